@@ -1,0 +1,84 @@
+"""Vectorised P1 assembly of the nonlinear A_z residual and tangent.
+
+scikit-fem's form assembly is general (any element, quadrature) but spends
+most of its time in Python-level bookkeeping; in a P1 sweep every Newton
+iteration re-assembles the tangent, so this kernel precomputes the constant
+element gradients and the CSR pattern once and then assembles by one
+``np.bincount``.  It computes exactly the forms of :mod:`fem.forms`
+(``tests/test_static.py`` compares the matrices).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["P1Kernel"]
+
+
+class P1Kernel:
+    """Element gradients, areas and the reduced CSR pattern of a P1 triangle mesh."""
+
+    def __init__(self, mesh, red: np.ndarray, nred: int):
+        p, t = mesh.p, mesh.t
+        self.t = t
+        self._geometry(p)
+        self.n_full = p.shape[1]
+        self.nred = nred
+        rows = red[t].T  # (m, 3)
+        I = np.repeat(rows, 3, axis=1)
+        J = np.tile(rows, (1, 3))
+        valid = (I >= 0) & (J >= 0)
+        self.valid = valid
+        lin = I[valid].astype(np.int64) * nred + J[valid]
+        uniq, inv = np.unique(lin, return_inverse=True)
+        self.inv = inv
+        self.nnz = len(uniq)
+        r, c = np.divmod(uniq, nred)
+        csr = sp.csr_matrix((np.arange(1, len(uniq) + 1, dtype=float), (r, c)), shape=(nred, nred))
+        # order of csr.data relative to uniq
+        self.order = (csr.data.astype(np.int64) - 1)
+        self.indices, self.indptr = csr.indices.copy(), csr.indptr.copy()
+
+    def _geometry(self, p):
+        t = self.t
+        x, y = p[0, t], p[1, t]  # (3, m)
+        det = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0])
+        if np.any(det == 0):
+            raise ValueError("degenerate triangle in mesh")
+        self.area = 0.5 * np.abs(det)
+        # gradients of the barycentric functions, shape (m, 3, 2)
+        gx = np.stack([y[1] - y[2], y[2] - y[0], y[0] - y[1]], axis=1) / det[:, None]
+        gy = np.stack([x[2] - x[1], x[0] - x[2], x[1] - x[0]], axis=1) / det[:, None]
+        self.G = np.stack([gx, gy], axis=2)
+        self.centroid = np.stack([x.mean(axis=0), y.mean(axis=0)], axis=1)
+
+    def moved(self, p_new: np.ndarray) -> "P1Kernel":
+        """Copy with new node coordinates and the same sparsity pattern."""
+        import copy
+
+        new = copy.copy(self)
+        new._geometry(p_new)
+        return new
+
+    def grad(self, a: np.ndarray) -> np.ndarray:
+        """Element gradient of the P1 field ``a`` (full DOFs), shape (m, 2)."""
+        return np.einsum("mkd,mk->md", self.G, a[self.t.T])
+
+    def residual(self, g: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """Full internal-force vector int nu grad A . grad v."""
+        re = (self.area * nu)[:, None] * np.einsum("mkd,md->mk", self.G, g)
+        return np.bincount(self.t.T.ravel(), weights=re.ravel(), minlength=self.n_full)
+
+    def element_matrices(self, g, nu, d):
+        """Element tangent matrices, shape (m, 3, 3)."""
+        GG = np.einsum("mid,mjd->mij", self.G, self.G)
+        Gg = np.einsum("mid,md->mi", self.G, g)
+        return self.area[:, None, None] * (nu[:, None, None] * GG + d[:, None, None] * Gg[:, :, None] * Gg[:, None, :])
+
+    def tangent(self, g, nu, d) -> sp.csc_matrix:
+        """Reduced tangent matrix P^T K P (CSR pattern fixed at construction)."""
+        Ke = self.element_matrices(g, nu, d).reshape(-1, 9)
+        vals = np.bincount(self.inv, weights=Ke[self.valid], minlength=self.nnz)
+        data = vals[self.order]
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.nred, self.nred))

@@ -1,0 +1,200 @@
+r"""Post-processing of a static solution: flux linkage, coenergy, torque, force, B.
+
+* Flux linkage :math:`\lambda = N\,d\,(\langle A\rangle_+ - \langle A\rangle_-) + L_{end} i`,
+  computed as :math:`N d\, f^T a` with :math:`f` the load vector per unit
+  ampere-turn, so that :math:`\lambda = \partial W'/\partial i` holds exactly
+  for the discrete coenergy.
+* Coenergy :math:`W' = d \int_\Omega w'(|B|)\,d\Omega` (+ :math:`\tfrac12 L_{end} i^2`).
+* Torque about the pivot, positive when it closes the gap, two ways:
+
+  - **weighted Maxwell-stress band**: :math:`T = \int \mathbf{w}\cdot(\sigma\nabla\phi)\,d\Omega`,
+    :math:`\mathbf{w} = e_z\times(\mathbf{x}-\mathbf{x}_p)`, with the weight
+    :math:`\phi` equal to 1 on the armature, 0 away from it, and linear
+    across the layers of the gap band (an Arkkio-type average over the gap);
+  - **virtual work**: :math:`T = -\partial W'/\partial\theta|_i` by a central
+    difference of the coenergy of two further nonlinear solves with the
+    armature nodes rigidly rotated by :math:`\pm\delta\theta` about the pivot.
+
+  The two are independent computations; they agree when the field is
+  resolved in the air around the armature.
+* Valve-equivalent force :math:`F_v = T/l_v` (SPEC §3, conjugate to the valve
+  position) and the force at the poles' resultant radius :math:`F_m = T/l_m`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from skfem import Basis, ElementTriP1, Functional
+
+from geometry import regions as R
+
+from . import forms
+from .constants import NU0
+from .static import StaticModel, StaticSolution, factorize
+
+__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "virtual_work_torque", "band_weight",
+           "element_B", "PointResult", "evaluate_point"]
+
+
+def flux_linkage(model: StaticModel, sol: StaticSolution, end_winding_H: float = 0.0) -> float:
+    """Coil flux linkage [Wb] (2-D part plus ``end_winding_H`` times the current)."""
+    c = model.coil
+    i = sol.mmf_At / c.turns
+    return float(c.turns * c.depth_m * (model.f_coil @ sol.a) + end_winding_H * i)
+
+
+def sense_flux_linkage(model: StaticModel, sol: StaticSolution) -> float:
+    """Flux linkage of the flux-sensing coil [Wb] (N_fc turns)."""
+    c = model.sense
+    return float(c.turns * c.depth_m * (model.f_sense @ sol.a))
+
+
+def element_B(model: StaticModel, a: np.ndarray) -> np.ndarray:
+    """Flux density (Bx, By) [T] per element (P1) or at quadrature points (P2)."""
+    if model.kernel is not None:
+        g = model.kernel.grad(a)
+        return np.stack([g[:, 1], -g[:, 0]], axis=0)
+    gA = model.basis.interpolate(a).grad
+    return np.stack([gA[1], -gA[0]], axis=0)
+
+
+def _coenergy_density(model: StaticModel, b2: np.ndarray) -> np.ndarray:
+    out = 0.5 * NU0 * b2
+    for k, c in enumerate(model.curves):
+        sel = model.mat == k
+        out[sel] = c.coenergy_density(np.sqrt(b2[sel]))
+    return out
+
+
+@Functional
+def _density(w):
+    return w["wp"]
+
+
+def coenergy(model: StaticModel, a: np.ndarray, mmf_At: float = 0.0, end_winding_H: float = 0.0) -> float:
+    """Magnetic coenergy [J] of the field ``a`` over the stack depth (+ end winding)."""
+    i = mmf_At / model.coil.turns
+    extra = 0.5 * end_winding_H * i * i
+    if model.kernel is not None:
+        g = model.kernel.grad(a)
+        wp = _coenergy_density(model, (g * g).sum(axis=1))
+        return float(model.coil.depth_m * np.sum(model.kernel.area * wp) + extra)
+    gA = model.basis.interpolate(a).grad
+    wp = _coenergy_density(model, (gA ** 2).sum(axis=0))
+    return float(model.coil.depth_m * _density.assemble(model.basis, wp=wp) + extra)
+
+
+def band_weight(model: StaticModel) -> np.ndarray:
+    """Nodal weight phi: 1 on the armature, linear across the gap layers, 0 elsewhere."""
+    md = model.md
+    phi = np.zeros(md.p.shape[1])
+    n = md.n_layers
+    for k, nodes in md.gap_layer_nodes.items():
+        phi[nodes] = k / n
+    phi[np.unique(md.t[:, md.subdomains[R.ARMATURE]])] = 1.0
+    return phi
+
+
+def maxwell_torque(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
+    """Weighted-band Maxwell-stress torque about ``pivot`` [N m], positive closing the gap."""
+    phi = band_weight(model)
+    if model.kernel is not None:
+        k = model.kernel
+        gphi = np.einsum("mkd,mk->md", k.G, phi[k.t.T])
+        sel = np.any(gphi != 0, axis=1)
+        g = k.grad(a)[sel]
+        bx, by = g[:, 1], -g[:, 0]
+        half = 0.5 * (bx * bx + by * by)
+        gp = gphi[sel]
+        sx = NU0 * ((bx * bx - half) * gp[:, 0] + bx * by * gp[:, 1])
+        sy = NU0 * (bx * by * gp[:, 0] + (by * by - half) * gp[:, 1])
+        x = k.centroid[sel, 0] - pivot[0]
+        y = k.centroid[sel, 1] - pivot[1]
+        return float(model.coil.depth_m * np.sum(k.area[sel] * (-y * sx + x * sy)))
+    return maxwell_torque_forms(model, a, pivot)
+
+
+def maxwell_torque_forms(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
+    """The same torque assembled with the readable skfem form (any element order)."""
+    phi = band_weight(model)
+    basis = model.basis or Basis(model.mesh, ElementTriP1(), intorder=2)
+    b1 = Basis(model.mesh, ElementTriP1(), intorder=basis.intorder if hasattr(basis, "intorder") else 2)
+    A = basis.interpolate(a)
+    ph = b1.interpolate(phi)
+    val = forms.maxwell_torque_density.assemble(basis, A=A, phi=ph, nu0=NU0, xp=pivot[0], yp=pivot[1])
+    return float(model.coil.depth_m * val)
+
+
+def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
+    p = model.mesh.p.copy()
+    nodes = np.unique(model.md.t[:, model.md.subdomains[R.ARMATURE]])
+    x, y = p[0, nodes] - pivot[0], p[1, nodes] - pivot[1]
+    c, s = np.cos(dtheta), np.sin(dtheta)
+    p[0, nodes] = pivot[0] + c * x - s * y
+    p[1, nodes] = pivot[1] + s * x + c * y
+    return p
+
+
+def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float = 2e-3,
+                        pivot=(0.0, 0.0), tol: float = 1e-10) -> tuple[float, int]:
+    """Torque closing the gap [N m] as -dW'/dtheta at constant current, and the extra iterations.
+
+    Two nonlinear solves with the armature rotated by +-dtheta (dtheta =
+    ``rel_step`` * theta), each by Newton started from ``sol`` with the
+    tangent of ``sol`` factorised once (the perturbation is tiny, so the
+    frozen tangent converges in a few cheap iterations).
+    """
+    theta = model.md.theta_rad
+    dth = rel_step * theta
+    K = factorize(model.tangent_reduced(sol.a))
+    f = model.restrict(sol.mmf_At * model.f_coil)
+    fn = np.linalg.norm(f)
+    W, iters = [], 0
+    for sgn in (1.0, -1.0):
+        m2 = model.moved(_rotated_nodes(model, sgn * dth, pivot))
+        x = sol.reduced.copy()
+        for _ in range(30):
+            r = m2.restrict(m2.residual_full(m2.expand(x))) - f
+            if np.linalg.norm(r) <= tol * fn:
+                break
+            x = x - K.solve(r)
+            iters += 1
+        W.append(coenergy(m2, m2.expand(x)))
+    return float(-(W[0] - W[1]) / (2 * dth)), iters
+
+
+@dataclass(frozen=True)
+class PointResult:
+    """Everything one static operating point reports (SI units)."""
+
+    gap_mm: float
+    mmf_At: float
+    current_A: float
+    flux_linkage_Wb: float
+    sense_flux_linkage_Wb: float
+    coenergy_J: float
+    torque_Nm: float
+    torque_virtual_work_Nm: float
+    force_valve_N: float
+    force_magnet_N: float
+    newton_iterations: int
+    residual: float
+    converged: bool
+
+
+def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> PointResult:
+    """Post-process one solution into a :class:`PointResult`."""
+    T = maxwell_torque(model, sol.a)
+    Tvw, _ = virtual_work_torque(model, sol) if virtual_work else (float("nan"), 0)
+    i = sol.mmf_At / geom.turns
+    return PointResult(
+        gap_mm=model.md.gap_m * 1e3, mmf_At=sol.mmf_At, current_A=i,
+        flux_linkage_Wb=flux_linkage(model, sol, geom.end_winding_inductance_H),
+        sense_flux_linkage_Wb=sense_flux_linkage(model, sol),
+        coenergy_J=coenergy(model, sol.a, sol.mmf_At, geom.end_winding_inductance_H),
+        torque_Nm=T, torque_virtual_work_Nm=Tvw,
+        force_valve_N=T / geom.lever_valve_m, force_magnet_N=T / geom.lever_magnet_m,
+        newton_iterations=sol.newton_iterations, residual=sol.residual, converged=sol.converged,
+    )

@@ -1,0 +1,352 @@
+"""gmsh builder: one magnet at one valve gap → a triangular mesh with named regions.
+
+The wedge air gap between the pole faces and the armature is meshed as its
+own region (``GAP``) with a structured (transfinite) band of triangles: a
+fixed number of elements along the pole faces and a few layers across the
+gap.  The node count therefore hardly changes between a 0.02 mm and an
+8 mm valve gap, and the elements in the gap are thin (high aspect ratio)
+rather than numerous.
+
+The open boundary is represented by a Kelvin transformation: the exterior
+of the air disc of radius ``R`` is mapped by inversion onto a second disc of
+the same radius (``AIR_EXTERIOR``) whose boundary nodes are the translated
+copies of the air-disc boundary nodes (gmsh periodic meshing).  In 2-D the
+inversion is conformal, so the image disc is plain air; its centre is the
+point at infinity.  With ``kelvin=False`` only the air disc is meshed and
+``A_z = 0`` is imposed on its boundary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import regions as R
+from .params import GAP_MAX_M, GAP_MIN_M, GeometryError, MagnetGeometry, MeshSettings, as_dict
+
+__all__ = ["MeshData", "build_mesh", "geometry_hash"]
+
+
+@dataclass(frozen=True)
+class MeshData:
+    """A triangular mesh with named regions, independent of gmsh.
+
+    Attributes
+    ----------
+    p : (2, n) float array
+        Node coordinates [m].
+    t : (3, m) int array
+        Triangle connectivity.
+    subdomains : dict[str, ndarray]
+        Element indices of each named region.
+    boundary_nodes : dict[str, ndarray]
+        Node indices of each named boundary (``OUTER``, ``KELVIN_OUTER``).
+    infinity_node : int or None
+        Node at the centre of the Kelvin disc (the point at infinity).
+    kelvin_offset_m : float
+        x-translation between the air disc and its Kelvin image [m].
+    gap_layer_nodes : dict[int, ndarray]
+        For the structured gap band: node indices of each layer k = 0..n,
+        k = 0 on the pole-face line, k = n on the armature face.
+    pivot_m : tuple[float, float]
+        Pivot position [m].
+    theta_rad : float
+        Armature rotation [rad].
+    msh : bytes
+        The gmsh ``.msh`` file of this mesh (physical names kept).
+    """
+
+    p: np.ndarray
+    t: np.ndarray
+    subdomains: dict
+    boundary_nodes: dict
+    infinity_node: int | None
+    kelvin_offset_m: float
+    gap_layer_nodes: dict
+    pivot_m: tuple
+    theta_rad: float
+    gap_m: float
+    n_layers: int
+    msh: bytes
+
+    @property
+    def nodes(self) -> int:
+        """Number of mesh nodes."""
+        return self.p.shape[1]
+
+    @property
+    def elements(self) -> int:
+        """Number of triangles."""
+        return self.t.shape[1]
+
+
+def geometry_hash(geom: MagnetGeometry, mesh: MeshSettings, extra: dict | None = None) -> str:
+    """Stable SHA-256 (16 hex digits) of the geometry, mesh settings and ``extra``."""
+    blob = json.dumps({"geometry": as_dict(geom), "mesh": as_dict(mesh), "extra": extra or {}},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class _Geo:
+    """Tiny helper over ``gmsh.model.geo`` that reuses points and oriented lines."""
+
+    def __init__(self, gmsh):
+        self.g = gmsh.model.geo
+        self.lines: dict[tuple[int, int], int] = {}
+
+    def pt(self, x, y, size):
+        return self.g.addPoint(x, y, 0.0, size)
+
+    def line(self, a, b):
+        if (a, b) in self.lines:
+            return self.lines[(a, b)]
+        if (b, a) in self.lines:
+            return -self.lines[(b, a)]
+        tag = self.g.addLine(a, b)
+        self.lines[(a, b)] = tag
+        return tag
+
+    def loop(self, pts):
+        return self.g.addCurveLoop([self.line(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts))])
+
+    def surface(self, pts, holes=()):
+        return self.g.addPlaneSurface([self.loop(pts), *holes])
+
+
+def _gmsh():
+    import gmsh
+
+    if not gmsh.isInitialized():
+        gmsh.initialize(readConfigFiles=False)
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.option.setNumber("General.Verbosity", 0)
+    return gmsh
+
+
+def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = None,
+               kelvin: bool = True) -> MeshData:
+    """Mesh one magnet with the armature at valve gap ``gap_m``.
+
+    Parameters
+    ----------
+    geom : MagnetGeometry
+        Validated magnet dimensions [m].
+    gap_m : float
+        Valve gap [m], in [0.02e-3, 8.00e-3].
+    mesh : MeshSettings
+        Element sizes [m].
+    kelvin : bool
+        Mesh the Kelvin image disc for the open boundary (else Dirichlet disc).
+
+    Returns
+    -------
+    MeshData
+    """
+    mesh = mesh or MeshSettings()
+    geom.validate()
+    mesh.validate()
+    if not (GAP_MIN_M * (1 - 1e-9) <= gap_m <= GAP_MAX_M * (1 + 1e-9)):
+        raise GeometryError(f"gap {gap_m*1e3:g} mm is outside [0.02, 8.00] mm")
+    gmsh = _gmsh()
+    gmsh.clear()
+    gmsh.model.add(f"{geom.name}_{gap_m:.6e}")
+    G = _Geo(gmsh)
+    s = mesh.scale
+    lc_i, lc_c, lc_a, lc_f = (mesh.iron_size_m * s, mesh.coil_size_m * s,
+                              mesh.air_size_m * s, mesh.far_size_m * s)
+    lc_g = mesh.gap_spacing_m * s
+
+    th = geom.theta(gap_m)
+    tn = math.tan(th)
+    c, sn = math.cos(th), math.sin(th)
+    p1a, p1b, p2a, p2b = geom.pole_edges_m
+    hl, tr = geom.leg_height_m, geom.root_thickness_m
+    cl, sh, ch = geom.clearance_m, geom.sense_height_m, geom.coil_height_m
+
+    # core
+    P = {k: G.pt(x, 0.0, lc_g) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
+    L = {k: G.pt(x, -hl, lc_i) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
+    R1 = G.pt(p1a, -hl - tr, lc_i)
+    R2 = G.pt(p2b, -hl - tr, lc_i)
+    # armature face points above the pole edges (on the line y = x tan(theta))
+    A = {k: G.pt(x, x * tn, lc_g) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
+    r0, r1, ta = geom.armature_start_m, geom.armature_end_m, geom.armature_thickness_m
+    Ast = G.pt(r0 * c, r0 * sn, lc_i)
+    Aen = G.pt(r1 * c, r1 * sn, lc_i)
+    Aen_t = G.pt(r1 * c - ta * sn, r1 * sn + ta * c, lc_i)
+    Ast_t = G.pt(r0 * c - ta * sn, r0 * sn + ta * c, lc_i)
+
+    # structured gap band: three quads (inner pole, window, outer pole)
+    h_max = p2b * tn
+    n_layers = int(min(max(math.ceil(h_max / (mesh.layer_height_m * s)), mesh.min_layers), mesh.max_layers))
+    band = []
+    for a, b in (("1a", "1b"), ("1b", "2a"), ("2a", "2b")):
+        xa, xb = {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}[a], {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}[b]
+        n_r = max(2, math.ceil((xb - xa) / lc_g))
+        bottom, top = G.line(P[a], P[b]), G.line(A[a], A[b])
+        left, right = G.line(P[a], A[a]), G.line(P[b], A[b])
+        band.append((G.surface([P[a], P[b], A[b], A[a]]), (bottom, top, n_r), (left, right)))
+
+    legs = [G.surface([P["1a"], L["1a"], L["1b"], P["1b"]]), G.surface([P["2a"], L["2a"], L["2b"], P["2b"]])]
+    root = G.surface([L["1a"], R1, R2, L["2b"], L["2a"], L["1b"]])
+    arm = G.surface([Ast, A["1a"], A["1b"], A["2a"], A["2b"], Aen, Aen_t, Ast_t])
+
+    def rect(x0, x1, y0, y1, size):
+        pts = [G.pt(x0, y0, size), G.pt(x1, y0, size), G.pt(x1, y1, size), G.pt(x0, y1, size)]
+        return pts, G.surface(pts)
+
+    xw0, xw1 = p1b + cl, p2a - cl
+    sense_pos_pts, sense_pos = rect(xw0, xw1, -hl + cl, -hl + cl + sh, lc_c)
+    coil_pos_pts, coil_pos = rect(xw0, xw1, -hl + 2 * cl + sh, -hl + 2 * cl + sh + ch, lc_c)
+    yb = -hl - tr
+    sense_neg_pts, sense_neg = rect(xw0, xw1, yb - cl - sh, yb - cl, lc_c)
+    coil_neg_pts, coil_neg = rect(xw0, xw1, yb - 2 * cl - sh - ch, yb - 2 * cl - sh, lc_c)
+
+    window = G.surface([P["1b"], L["1b"], L["2a"], P["2a"]],
+                       holes=[G.loop(sense_pos_pts), G.loop(coil_pos_pts)])
+
+    xmin, xmax, ymin, ymax = geom.box_m
+    cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+    radius = geom.air_radius_factor * 0.5 * math.hypot(xmax - xmin, ymax - ymin)
+
+    def disc(x0):
+        ctr = G.pt(x0, cy, lc_f)
+        pts = [G.pt(x0 + radius * math.cos(a), cy + radius * math.sin(a), lc_f)
+               for a in (0, 0.5 * math.pi, math.pi, 1.5 * math.pi)]
+        arcs = [G.g.addCircleArc(pts[i], ctr, pts[(i + 1) % 4]) for i in range(4)]
+        return ctr, arcs, G.g.addCurveLoop(arcs)
+
+    _, arcs, outer_loop = disc(cx)
+    cluster = G.loop([Ast, A["1a"], P["1a"], L["1a"], R1, R2, L["2b"], P["2b"], A["2b"], Aen, Aen_t, Ast_t])
+    air = G.g.addPlaneSurface([outer_loop, cluster, G.loop(sense_neg_pts), G.loop(coil_neg_pts)])
+
+    offset = 3.0 * radius
+    if kelvin:
+        inf_pt, k_arcs, k_loop = disc(cx + offset)
+        ext = G.g.addPlaneSurface([k_loop])
+    G.g.synchronize()
+
+    for surf, (bottom, top, n_r), (left, right) in band:
+        for cu in (bottom, top):
+            gmsh.model.mesh.setTransfiniteCurve(abs(cu), n_r + 1)
+        for cu in (left, right):
+            gmsh.model.mesh.setTransfiniteCurve(abs(cu), n_layers + 1)
+        gmsh.model.mesh.setTransfiniteSurface(surf, "Alternate")
+    if kelvin:
+        gmsh.model.mesh.embed(0, [inf_pt], 2, ext)
+        T = [1, 0, 0, offset, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+        gmsh.model.mesh.setPeriodic(1, k_arcs, arcs, T)
+
+    groups = {
+        R.ARMATURE: [arm], R.CORE_LEGS: legs, R.CORE_ROOT: [root],
+        R.COIL_POS: [coil_pos], R.COIL_NEG: [coil_neg], R.SENSE_POS: [sense_pos], R.SENSE_NEG: [sense_neg],
+        R.GAP: [b[0] for b in band], R.AIR: [air, window],
+    }
+    if kelvin:
+        groups[R.AIR_EXTERIOR] = [ext]
+    for name, tags in groups.items():
+        gmsh.model.addPhysicalGroup(2, tags, name=name)
+    gmsh.model.addPhysicalGroup(1, arcs, name=R.OUTER)
+    if kelvin:
+        gmsh.model.addPhysicalGroup(1, k_arcs, name=R.KELVIN_OUTER)
+        gmsh.model.addPhysicalGroup(0, [inf_pt], name=R.INFINITY)
+
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 1)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)
+    gmsh.option.setNumber("Mesh.ElementOrder", 1)
+    gmsh.model.mesh.generate(2)
+
+    data = _extract(gmsh, groups, kelvin, band, n_layers)
+    import os
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        fn = os.path.join(d, "mesh.msh")
+        gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+        gmsh.write(fn)
+        with open(fn, "rb") as fh:
+            msh = fh.read()
+    gmsh.clear()
+    return MeshData(p=data["p"], t=data["t"], subdomains=data["sub"], boundary_nodes=data["bnd"],
+                    infinity_node=data["inf"], kelvin_offset_m=offset if kelvin else 0.0,
+                    gap_layer_nodes=data["layers"], pivot_m=(0.0, 0.0), theta_rad=th, gap_m=gap_m,
+                    n_layers=n_layers, msh=msh)
+
+
+def _extract(gmsh, groups, kelvin, band, n_layers):
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    index = {int(tg): i for i, tg in enumerate(tags)}
+    xy = coords.reshape(-1, 3)[:, :2]
+
+    tris, sub = [], {}
+    n0 = 0
+    for name, ents in groups.items():
+        blocks = []
+        for e in ents:
+            etypes, _, enodes = gmsh.model.mesh.getElements(2, e)
+            for et, en in zip(etypes, enodes):
+                if et != 2:
+                    raise GeometryError(f"unexpected gmsh element type {et} in {name}")
+                blocks.append(en.reshape(-1, 3))
+        blk = np.vstack(blocks)
+        tris.append(blk)
+        sub[name] = np.arange(n0, n0 + len(blk))
+        n0 += len(blk)
+    tri_tags = np.vstack(tris)
+    t_full = np.vectorize(index.__getitem__)(tri_tags)
+    used = np.unique(t_full)
+    renum = -np.ones(len(tags), dtype=np.int64)
+    renum[used] = np.arange(len(used))
+    t = renum[t_full].T.copy()
+    p = xy[used].T.copy()
+
+    def curve_nodes(curves):
+        out = []
+        for cu in curves:
+            ntags, _, _ = gmsh.model.mesh.getNodes(1, abs(cu), includeBoundary=True)
+            out.extend(renum[index[int(x)]] for x in ntags)
+        return np.unique(np.array(out, dtype=np.int64))
+
+    bnd = {}
+    for dim, ptag in gmsh.model.getPhysicalGroups(1):
+        name = gmsh.model.getPhysicalName(dim, ptag)
+        bnd[name] = curve_nodes(gmsh.model.getEntitiesForPhysicalGroup(dim, ptag))
+    inf = None
+    if kelvin:
+        for dim, ptag in gmsh.model.getPhysicalGroups(0):
+            ent = gmsh.model.getEntitiesForPhysicalGroup(dim, ptag)[0]
+            ntags, _, _ = gmsh.model.mesh.getNodes(0, int(ent))
+            inf = int(renum[index[int(ntags[0])]])
+
+    # structured layers of the gap band: classify band nodes by their
+    # position between the pole-face line (y = 0) and the armature face.
+    band_nodes = np.unique(t[:, sub[R.GAP]])
+    x, y = p[0, band_nodes], p[1, band_nodes]
+    top = np.where(x > 0, x * 0, 0)
+    frac = np.zeros_like(x)
+    # the armature-face height above x is x*tan(theta); recover it from the mesh
+    ys = y.max()
+    if ys > 0:
+        # fraction across the wedge at this x
+        tn = _band_slope(p, t, sub)
+        top = x * tn
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = np.where(top > 0, y / top, 0.0)
+    k = np.rint(frac * n_layers).astype(int)
+    layers = {int(j): band_nodes[k == j] for j in range(n_layers + 1)}
+    return {"p": p, "t": t, "sub": sub, "bnd": bnd, "inf": inf, "layers": layers}
+
+
+def _band_slope(p, t, sub):
+    nodes = np.unique(t[:, sub[R.ARMATURE]])
+    x, y = p[0, nodes], p[1, nodes]
+    # armature face nodes satisfy y = x tan(theta) and are the lowest
+    # armature nodes at each x; the slope is that of the lowest hull
+    ratio = y[x > 1e-9] / x[x > 1e-9]
+    return float(ratio.min())

@@ -1,0 +1,298 @@
+"""Parametric description of the hinged (clapper) actuator cross-section.
+
+Conventions (SPEC §3)
+---------------------
+Each magnet is modelled on its own, in a 2-D planar cross-section normal to
+the pivot axis, with the pivot at the origin.  The pole faces of the U-core
+lie on the line ``y = 0`` with the core below it (``y < 0``); the armature
+plate lies above, its face toward the core on a line through the pivot
+rotated by ``theta = gap / lever_valve`` (valve gap ``gap`` in metres).  The
+air gap at radius ``r`` is therefore the wedge ``r * gap / lever_valve``.
+The closer is built the same way (its coordinates are the mirror image of
+the real closer side); its own dimensions distinguish it.
+
+The two poles are placed symmetrically about ``pole_center_radius_m``; with
+equal flux in both poles that radius is the resultant radius of the magnet
+force, which the thesis calls ``l_m``.
+
+The excitation coil is wound around the root (yoke) of the U: one coil side
+(``COIL_POS``) lies in the window between the legs, the other
+(``COIL_NEG``) behind the root.  The flux-sensing coil is concentric with
+it, wound directly on the root (``SENSE_POS``/``SENSE_NEG``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+
+GAP_MIN_M = 0.02e-3
+GAP_MAX_M = 8.00e-3
+STROKE_M = 8.00e-3
+LEVER_VALVE_M = 38.0e-3
+
+
+class GeometryError(ValueError):
+    """A dimension set that cannot describe a valid actuator."""
+
+
+@dataclass(frozen=True)
+class MeshSettings:
+    """Target element sizes [m] of the gmsh mesh.
+
+    Parameters
+    ----------
+    gap_spacing_m : float
+        Element length along the pole faces in the structured gap band [m].
+    iron_size_m, coil_size_m, air_size_m : float
+        Element sizes in iron, copper and the near air [m].
+    far_size_m : float
+        Element size on the outer (Kelvin) boundary [m].
+    layer_height_m : float
+        Target element height across the gap band [m]; the number of
+        structured layers is ``ceil(max gap height / layer_height_m)``,
+        clipped to ``[min_layers, max_layers]``.
+    scale : float
+        Multiplies every size (``--mesh-scale``); 0.5 halves every element.
+    """
+
+    gap_spacing_m: float = 0.35e-3
+    iron_size_m: float = 1.2e-3
+    coil_size_m: float = 1.8e-3
+    air_size_m: float = 2.0e-3
+    far_size_m: float = 8.0e-3
+    layer_height_m: float = 0.35e-3
+    min_layers: int = 2
+    max_layers: int = 16
+    scale: float = 1.0
+
+    def validate(self) -> None:
+        """Raise :class:`GeometryError` on a non-positive size."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise GeometryError(f"mesh.{f.name} must be a positive number, got {v!r}")
+        if self.min_layers > self.max_layers:
+            raise GeometryError("mesh.min_layers must not exceed mesh.max_layers")
+
+
+@dataclass(frozen=True)
+class MagnetGeometry:
+    """Dimensions [m] and data of one magnet (opener or closer) with the armature.
+
+    Parameters
+    ----------
+    name : str
+        ``"opener"`` or ``"closer"``.
+    depth_m : float
+        Stack depth along the pivot axis [m].
+    pole_center_radius_m : float
+        Mean radius of the two pole centres from the pivot [m].
+    pole_width_m : float
+        Radial width of each pole (and leg) [m].
+    window_width_m : float
+        Radial width of the window between the legs [m].
+    leg_height_m : float
+        Height of the legs, i.e. depth of the window [m].
+    root_thickness_m : float
+        Thickness of the root (yoke) joining the legs [m].
+    armature_start_m, armature_end_m : float
+        Radial extent of the armature plate from the pivot [m].
+    armature_thickness_m : float
+        Thickness of the armature plate [m].
+    coil_height_m : float
+        Height of each excitation-coil side [m]; its width is the window
+        width less two clearances.
+    sense_height_m : float
+        Height of each flux-sensing coil side [m].
+    clearance_m : float
+        Clearance between copper and iron [m].
+    air_radius_factor : float
+        Radius of the air disc over the half-diagonal of the device box.
+    turns, sense_turns : int
+        Excitation (N_ec) and flux-sensing (N_fc) coil turns.
+    resistance_ohm : float
+        Coil resistance (Table B.1) [Ω].
+    lever_valve_m, lever_magnet_m : float
+        Valve lever l_v and force resultant radius l_m [m].
+    legs_material, root_material, armature_material : str
+        B-H curve names (files ``NAME.csv`` in the materials directory).
+    end_winding_inductance_H : float
+        Constant end-winding leakage inductance added to the 2-D flux
+        linkage (SPEC §3) [H]; it changes no force.
+    """
+
+    name: str = "opener"
+    depth_m: float = 0.140
+    pole_center_radius_m: float = 19.4e-3
+    pole_width_m: float = 11.0e-3
+    window_width_m: float = 10.0e-3
+    leg_height_m: float = 12.0e-3
+    root_thickness_m: float = 11.0e-3
+    armature_start_m: float = 1.0e-3
+    armature_end_m: float = 42.0e-3
+    armature_thickness_m: float = 9.0e-3
+    coil_height_m: float = 8.0e-3
+    sense_height_m: float = 0.8e-3
+    clearance_m: float = 0.5e-3
+    air_radius_factor: float = 1.6
+    turns: int = 50
+    sense_turns: int = 10
+    resistance_ohm: float = 0.51
+    lever_valve_m: float = LEVER_VALVE_M
+    lever_magnet_m: float = 19.4e-3
+    legs_material: str = "M400-50A"
+    root_material: str = "M400-50A"
+    armature_material: str = "M400-50A"
+    end_winding_inductance_H: float = 0.0
+
+    # -- derived radii of the pole edges ---------------------------------
+    @property
+    def pole_edges_m(self) -> tuple[float, float, float, float]:
+        """Radii (p1a, p1b, p2a, p2b) of the inner and outer pole edges [m]."""
+        r, w, W = self.pole_center_radius_m, self.pole_width_m, self.window_width_m
+        return (r - W / 2 - w, r - W / 2, r + W / 2, r + W / 2 + w)
+
+    def theta(self, gap_m: float) -> float:
+        """Armature angle [rad] for a valve gap [m] (small-angle lever)."""
+        return gap_m / self.lever_valve_m
+
+    def validate(self) -> None:
+        """Raise :class:`GeometryError` naming the first inconsistent dimension."""
+        if self.name not in ("opener", "closer"):
+            raise GeometryError(f"magnet name must be 'opener' or 'closer', got {self.name!r}")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name.endswith(("_m", "_factor", "_ohm")) and not (
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+            ):
+                raise GeometryError(f"{self.name}.{f.name} must be a positive length/number, got {v!r}")
+        if not (isinstance(self.end_winding_inductance_H, (int, float))
+                and math.isfinite(self.end_winding_inductance_H)
+                and self.end_winding_inductance_H >= 0):
+            raise GeometryError(f"{self.name}.end_winding_inductance_H must be >= 0")
+        for k in ("turns", "sense_turns"):
+            v = getattr(self, k)
+            if not (isinstance(v, int) and v > 0):
+                raise GeometryError(f"{self.name}.{k} must be a positive integer, got {v!r}")
+        p1a, p1b, p2a, p2b = self.pole_edges_m
+        if p1a <= self.armature_start_m:
+            raise GeometryError(
+                f"{self.name}: inner pole edge at {p1a*1e3:.2f} mm does not clear the armature start "
+                f"({self.armature_start_m*1e3:.2f} mm); increase pole_center_radius_m or reduce pole/window width"
+            )
+        if p2b >= self.armature_end_m:
+            raise GeometryError(
+                f"{self.name}: outer pole edge at {p2b*1e3:.2f} mm lies beyond the armature end "
+                f"({self.armature_end_m*1e3:.2f} mm)"
+            )
+        if self.armature_end_m < self.lever_valve_m:
+            raise GeometryError(f"{self.name}: armature_end_m must reach the valve lever l_v")
+        c = self.clearance_m
+        if self.window_width_m <= 2 * c:
+            raise GeometryError(f"{self.name}: window_width_m leaves no room for the coil")
+        if self.coil_height_m + self.sense_height_m + 3 * c >= self.leg_height_m:
+            raise GeometryError(
+                f"{self.name}: coil_height_m + sense_height_m + 3 clearances must be less than leg_height_m "
+                "(the coil side does not fit in the window)"
+            )
+
+    @property
+    def box_m(self) -> tuple[float, float, float, float]:
+        """Bounding box (xmin, xmax, ymin, ymax) [m] of the device at the largest gap."""
+        th = self.theta(GAP_MAX_M)
+        ymin = -(self.leg_height_m + self.root_thickness_m + 3 * self.clearance_m
+                 + self.sense_height_m + self.coil_height_m)
+        ymax = self.armature_end_m * math.sin(th) + self.armature_thickness_m
+        return (0.0, self.armature_end_m, ymin, ymax)
+
+
+def default_opener() -> MagnetGeometry:
+    """Calibrated default opener (see ``docs/calibration.md``)."""
+    return MagnetGeometry(**DEFAULTS["opener"])
+
+
+def default_closer() -> MagnetGeometry:
+    """Calibrated default closer (see ``docs/calibration.md``)."""
+    return MagnetGeometry(**DEFAULTS["closer"])
+
+
+#: Default dimensions; the calibrated values are written here by
+#: ``python pipeline.py calibrate --write`` (see docs/calibration.md).
+DEFAULTS: dict[str, dict] = {
+    "opener": dict(name="opener", resistance_ohm=0.51, lever_magnet_m=19.4e-3,
+                   pole_center_radius_m=19.4e-3),
+    "closer": dict(name="closer", resistance_ohm=0.46, lever_magnet_m=20.8e-3,
+                   pole_center_radius_m=20.8e-3),
+}
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Both magnets and the mesh settings: the whole geometry input."""
+
+    opener: MagnetGeometry = field(default_factory=default_opener)
+    closer: MagnetGeometry = field(default_factory=default_closer)
+    mesh: MeshSettings = field(default_factory=MeshSettings)
+
+    def magnet(self, name: str) -> MagnetGeometry:
+        """Return the geometry of ``"opener"`` or ``"closer"``."""
+        if name == "opener":
+            return self.opener
+        if name == "closer":
+            return self.closer
+        raise GeometryError(f"unknown magnet {name!r}; expected 'opener' or 'closer'")
+
+    def validate(self) -> None:
+        """Validate both magnets and the mesh settings."""
+        self.opener.validate()
+        self.closer.validate()
+        self.mesh.validate()
+
+
+def _override(obj, table: dict, where: str):
+    names = {f.name: f for f in fields(obj)}
+    kw = {}
+    for k, v in table.items():
+        if k not in names:
+            raise GeometryError(f"unknown config key {where}.{k}")
+        cur = getattr(obj, k)
+        if isinstance(cur, bool) or isinstance(v, bool):
+            raise GeometryError(f"config key {where}.{k} has the wrong type")
+        if isinstance(cur, int) and not isinstance(cur, bool):
+            if not isinstance(v, int):
+                raise GeometryError(f"config key {where}.{k} must be an integer, got {v!r}")
+        elif isinstance(cur, float):
+            if not isinstance(v, (int, float)):
+                raise GeometryError(f"config key {where}.{k} must be a number, got {v!r}")
+            v = float(v)
+        elif isinstance(cur, str) and not isinstance(v, str):
+            raise GeometryError(f"config key {where}.{k} must be a string, got {v!r}")
+        kw[k] = v
+    return dataclasses.replace(obj, **kw)
+
+
+def actuator_from_dict(cfg: dict, base: Actuator | None = None) -> Actuator:
+    """Build an :class:`Actuator` from a nested dict (tables ``opener``, ``closer``, ``mesh``).
+
+    Unknown keys raise :class:`GeometryError`; the result is validated.
+    """
+    base = base or Actuator()
+    unknown = set(cfg) - {"opener", "closer", "mesh"}
+    if unknown:
+        raise GeometryError(f"unknown config key {sorted(unknown)[0]!r} in geometry")
+    act = Actuator(
+        opener=_override(base.opener, cfg.get("opener", {}), "opener"),
+        closer=_override(base.closer, cfg.get("closer", {}), "closer"),
+        mesh=_override(base.mesh, cfg.get("mesh", {}), "mesh"),
+    )
+    if act.opener.name != "opener" or act.closer.name != "closer":
+        raise GeometryError("the magnet 'name' keys cannot be changed")
+    act.validate()
+    return act
+
+
+def as_dict(obj) -> dict:
+    """Plain-dict form of a geometry dataclass (for JSON attributes and hashing)."""
+    return dataclasses.asdict(obj)
