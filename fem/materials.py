@@ -34,7 +34,7 @@ from scipy.interpolate import PchipInterpolator
 
 from .constants import MU0, NU0
 
-__all__ = ["BHCurve", "MaterialError", "load_bh_curve", "default_materials_dir"]
+__all__ = ["BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve", "default_materials_dir"]
 
 
 class MaterialError(ValueError):
@@ -166,7 +166,7 @@ class BHCurve:
 
 
 def load_bh_curve(path_or_name: str, materials_dir: str | None = None) -> BHCurve:
-    """Load a B-H curve by file path or by name (``NAME.csv`` in ``materials_dir``).
+    """Load a B-H curve by file path or by name (``NAME.csv`` in ``materials_dir``, then the shipped curves).
 
     Raises
     ------
@@ -175,7 +175,10 @@ def load_bh_curve(path_or_name: str, materials_dir: str | None = None) -> BHCurv
     """
     path = path_or_name
     if not os.path.isfile(path):
-        path = os.path.join(materials_dir or default_materials_dir(), f"{path_or_name}.csv")
+        for d in ([materials_dir] if materials_dir else []) + [default_materials_dir()]:
+            path = os.path.join(d, f"{path_or_name}.csv")
+            if os.path.isfile(path):
+                break
     if not os.path.isfile(path):
         raise MaterialError(f"B-H curve {path_or_name!r}: no such file ({path})")
     name = os.path.splitext(os.path.basename(path))[0]
@@ -204,3 +207,25 @@ def load_bh_curve(path_or_name: str, materials_dir: str | None = None) -> BHCurv
         return BHCurve(name, np.array(H), np.array(B))
     except MaterialError as exc:
         raise MaterialError(str(exc).replace(f"B-H curve {name}", f"B-H curve {path}")) from None
+
+
+@dataclass(frozen=True)
+class LinearMaterial:
+    """Linear material of relative permeability ``mu_r`` (benchmarks, linear-iron checks)."""
+
+    name: str
+    mu_r: float
+
+    def nu_d(self, b2):
+        """Constant reluctivity [m/H] and zero tangent coefficient."""
+        b2 = np.asarray(b2, float)
+        return np.full(b2.shape, NU0 / self.mu_r), np.zeros(b2.shape)
+
+    def coenergy_density(self, b):
+        """B^2 / (2 mu) [J/m^3]."""
+        return 0.5 * NU0 / self.mu_r * np.asarray(b, float) ** 2
+
+    @property
+    def working_table(self):
+        """Two-point (H, B) table of the straight line (for export)."""
+        return np.array([0.0, 1e6]), np.array([0.0, 1e6 * MU0 * self.mu_r])

@@ -34,7 +34,7 @@ from . import forms
 from .constants import NU0
 from .static import StaticModel, StaticSolution, factorize
 
-__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "virtual_work_torque", "band_weight",
+__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "band_weight",
            "element_B", "PointResult", "evaluate_point"]
 
 
@@ -148,17 +148,21 @@ def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float
     """
     theta = model.md.theta_rad
     dth = rel_step * theta
-    K = factorize(model.tangent_reduced(sol.a))
+    K = getattr(model, "last_lu", None)
+    if K is None:
+        K = factorize(model.tangent_reduced(sol.a))
     f = model.restrict(sol.mmf_At * model.f_coil)
     fn = np.linalg.norm(f)
     W, iters = [], 0
     for sgn in (1.0, -1.0):
         m2 = model.moved(_rotated_nodes(model, sgn * dth, pivot))
         x = sol.reduced.copy()
-        for _ in range(30):
+        for k in range(60):
             r = m2.restrict(m2.residual_full(m2.expand(x))) - f
             if np.linalg.norm(r) <= tol * fn:
                 break
+            if k == 30:  # the reused tangent is too far off: take a fresh one
+                K = factorize(m2.tangent_reduced(m2.expand(x)))
             x = x - K.solve(r)
             iters += 1
         W.append(coenergy(m2, m2.expand(x)))

@@ -71,6 +71,9 @@ class StaticSolution:
 class StaticModel:
     """Assembled data of one mesh: basis, materials, DOF reduction, coil loads."""
 
+    #: A reused (chord) tangent is kept while each step cuts the residual by this factor.
+    chord_rate = 0.2
+
     def __init__(self, md: MeshData, materials: dict[str, BHCurve], coil: Coil,
                  sense: Coil | None = None, order: int = 1, boundary: str = "kelvin"):
         if order not in (1, 2):
@@ -136,8 +139,8 @@ class StaticModel:
             shifted = loc[:, image].T - np.array([self.md.kelvin_offset_m, 0.0])
             dist, idx = tree.query(shifted)
             scale = np.ptp(loc[0])
-            if np.max(dist) > 1e-9 * scale:
-                raise RuntimeError("Kelvin image boundary nodes do not match the air-disc boundary")
+            if np.max(dist) > 1e-6 * scale:  # gmsh periodic copies agree to ~1e-9 relative
+                raise RuntimeError(f"Kelvin image boundary nodes do not match the air-disc boundary ({np.max(dist):.3e} m)")
             red[image] = outer[idx]
             inf_dof = self.md.infinity_node  # P1 node index == dof index for vertices
             fixed[inf_dof] = True
@@ -208,6 +211,13 @@ class StaticModel:
         return (self.P.T @ K @ self.P).tocsc()
 
     # -- solve ------------------------------------------------------------
+    def solve_load(self, f_full: np.ndarray, a0: np.ndarray | None = None, tol: float = 1e-8,
+                   maxiter: int = 40) -> StaticSolution:
+        """Newton solve for an arbitrary full load vector (manufactured solutions)."""
+        x0 = np.zeros(self.nred) if a0 is None else self._reduce_vector(a0)
+        x, it, res, conv = self._newton(x0, f_full, tol, maxiter)
+        return StaticSolution(self.expand(x), 0.0, it, res, conv, x)
+
     def solve(self, mmf_At: float, a0: np.ndarray | None = None, tol: float = 1e-8,
               maxiter: int = 40, max_substeps: int = 6) -> StaticSolution:
         """Solve for ampere-turns ``mmf_At`` [A] starting from full vector ``a0``.
@@ -253,16 +263,22 @@ class StaticModel:
         return float(r @ f / (f @ f)) if np.any(x) else 0.0
 
     def _newton(self, x, f_full, tol, maxiter):
+        """Newton with backtracking; the factorised tangent is reused (chord step)
+        while it still contracts the residual by at least ``chord_rate``."""
         f = self.restrict(f_full)
         fn = np.linalg.norm(f)
         if fn == 0.0:
             return np.zeros_like(x), 0, 0.0, True
         r = self.restrict(self.residual_full(self.expand(x))) - f
         res = np.linalg.norm(r) / fn
-        it = 0
+        it, lu, fresh = 0, None, False
+        self.factorizations = getattr(self, "factorizations", 0)
         while res > tol and it < maxiter:
-            K = self.tangent_reduced(self.expand(x))
-            dx = factorize(K).solve(-r)
+            if lu is None:
+                lu, fresh = factorize(self.tangent_reduced(self.expand(x))), True
+                self.factorizations += 1
+            self.last_lu = lu
+            dx = lu.solve(-r)
             s, best = 1.0, None
             for _ in range(12):
                 xt = x + s * dx
@@ -270,14 +286,20 @@ class StaticModel:
                 rest = np.linalg.norm(rt) / fn
                 if best is None or rest < best[2]:
                     best = (xt, rt, rest)
-                if rest <= (1 - 1e-4 * s) * res:
+                if rest <= (1 - 1e-4 * s) * res or not fresh:
                     break
                 s *= 0.5
-            x, r, new = best
             it += 1
-            if new >= res and new > tol:  # stagnation
+            if best[2] > self.chord_rate * res and not fresh:
+                lu = None  # chord step too slow: refactorise and retry from x
+                continue
+            x, r, new = best
+            if new >= res and new > tol:  # stagnation with a fresh tangent
                 res = new
                 break
+            if new > self.chord_rate * res:
+                lu = None
+            fresh = False
             res = new
         return x, it, res, bool(res <= tol)
 

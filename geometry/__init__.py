@@ -14,10 +14,11 @@ from .params import (
     as_dict,
     default_closer,
     default_opener,
+    estimate_end_winding_inductance,
 )
 
 __all__ = [
     "regions", "MeshData", "build_mesh", "geometry_hash", "GAP_MAX_M", "GAP_MIN_M", "STROKE_M",
     "Actuator", "GeometryError", "MagnetGeometry", "MeshSettings", "actuator_from_dict", "as_dict",
-    "default_closer", "default_opener",
+    "default_closer", "default_opener", "estimate_end_winding_inductance",
 ]

@@ -208,23 +208,48 @@ class MagnetGeometry:
         return (0.0, self.armature_end_m, ymin, ymax)
 
 
+#: End-winding permeance coefficient (inductance per turn squared per metre of
+#: end-turn length, in units of mu0); textbook values for the end connections
+#: of concentrated coils lie between about 0.2 and 0.5.
+END_WINDING_PERMEANCE = 0.3
+
+
+def estimate_end_winding_inductance(geom: "MagnetGeometry") -> float:
+    """End-winding leakage inductance [H] estimated from the coil geometry.
+
+    The coil wound on the root has, at each end of the stack, an end
+    connection bridging the window side and the back side: about a
+    half-circle of diameter equal to the distance between the coil-side
+    centres, so ``l_ew = pi * span`` for both ends together, and
+    ``L_end = mu0 N^2 l_ew * END_WINDING_PERMEANCE``.
+    """
+    span = geom.root_thickness_m + 2 * (2 * geom.clearance_m + geom.sense_height_m) + geom.coil_height_m
+    return 4e-7 * math.pi * geom.turns ** 2 * math.pi * span * END_WINDING_PERMEANCE
+
+
+def _calibrated(name: str) -> MagnetGeometry:
+    g = MagnetGeometry(**DEFAULTS[name])
+    return dataclasses.replace(g, end_winding_inductance_H=estimate_end_winding_inductance(g))
+
+
 def default_opener() -> MagnetGeometry:
-    """Calibrated default opener (see ``docs/calibration.md``)."""
-    return MagnetGeometry(**DEFAULTS["opener"])
+    """Calibrated default opener (see ``docs/calibration.md``), end winding estimated."""
+    return _calibrated("opener")
 
 
 def default_closer() -> MagnetGeometry:
-    """Calibrated default closer (see ``docs/calibration.md``)."""
-    return MagnetGeometry(**DEFAULTS["closer"])
+    """Calibrated default closer (see ``docs/calibration.md``), end winding estimated."""
+    return _calibrated("closer")
 
 
-#: Default dimensions; the calibrated values are written here by
-#: ``python pipeline.py calibrate --write`` (see docs/calibration.md).
+#: Default dimensions.  depth, pole width and pole radius come from
+#: ``python pipeline.py calibrate --fit`` (see docs/calibration.md); the
+#: rest are physical defaults of ``MagnetGeometry``.
 DEFAULTS: dict[str, dict] = {
     "opener": dict(name="opener", resistance_ohm=0.51, lever_magnet_m=19.4e-3,
-                   pole_center_radius_m=19.4e-3),
+                   depth_m=0.1325, pole_width_m=11.9e-3, pole_center_radius_m=17.93e-3),
     "closer": dict(name="closer", resistance_ohm=0.46, lever_magnet_m=20.8e-3,
-                   pole_center_radius_m=20.8e-3),
+                   depth_m=0.098, pole_width_m=12.06e-3, pole_center_radius_m=19.5e-3),
 }
 
 

@@ -1,0 +1,99 @@
+"""Solve operating points of a magnet: mesh + model + Newton + post-processing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from geometry import MagnetGeometry, MeshSettings, build_mesh
+from geometry import regions as R
+
+from .materials import BHCurve, load_bh_curve
+from .post import PointResult, evaluate_point
+from .static import StaticModel, build_model
+
+__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "solve_gap_sweep"]
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Numerical settings of the static solves.
+
+    Parameters
+    ----------
+    boundary : str
+        ``"kelvin"`` (open boundary) or ``"dirichlet"`` (A = 0 on the air disc).
+    element_order : int
+        1 (P1, fast kernel) or 2 (P2, skfem forms).
+    tol : float
+        Newton tolerance on ||R||/||F||.
+    virtual_work : bool
+        Also compute the virtual-work torque (two extra solves per point).
+    """
+
+    boundary: str = "kelvin"
+    element_order: int = 1
+    tol: float = 1e-8
+    virtual_work: bool = True
+
+
+def materials_for(geom: MagnetGeometry, materials_dir: str | None = None) -> dict[str, BHCurve]:
+    """Region name -> B-H curve for the three iron regions of ``geom``."""
+    cache: dict[str, BHCurve] = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = load_bh_curve(name, materials_dir)
+        return cache[name]
+
+    return {R.CORE_LEGS: get(geom.legs_material), R.CORE_ROOT: get(geom.root_material),
+            R.ARMATURE: get(geom.armature_material)}
+
+
+def magnet_model(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings, settings: SolverSettings,
+                 materials: dict[str, BHCurve]) -> StaticModel:
+    """Mesh and assemble one magnet at one valve gap."""
+    md = build_mesh(geom, gap_m, mesh, kelvin=settings.boundary == "kelvin")
+    return build_model(md, geom, materials, order=settings.element_order, boundary=settings.boundary)
+
+
+def solve_point(geom, gap_m, mmf_At, mesh, settings, materials, model=None, a0=None):
+    """Solve and post-process one point; returns (PointResult, StaticSolution, model)."""
+    model = model or magnet_model(geom, gap_m, mesh, settings, materials)
+    sol = model.solve(mmf_At, a0, tol=settings.tol)
+    res = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work and sol.converged)
+    return res, sol, model
+
+
+def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=None):
+    """All MMFs at one gap on one mesh, by continuation in MMF (ascending order).
+
+    The start of each solve is extrapolated linearly from the two previous
+    solutions (secant predictor), which typically halves the Newton
+    iterations.  A failed point is reported with ``converged=False`` and does
+    not seed its neighbours.
+    """
+    model = magnet_model(geom, gap_m, mesh, settings, materials)
+    order = np.argsort(mmfs_At)
+    out: dict[float, PointResult] = {}
+    hist: list = []
+    for k in order:
+        m = float(mmfs_At[k])
+        a0 = None
+        if len(hist) >= 2:
+            (m1, a1), (m2, a2) = hist[-2], hist[-1]
+            a0 = a2 + (a2 - a1) * (m - m2) / (m2 - m1)
+        elif len(hist) == 1:
+            m2, a2 = hist[-1]
+            a0 = a2 * (m / m2)
+        sol = model.solve(m, a0, tol=settings.tol)
+        if not sol.converged and a0 is not None:
+            sol = model.solve(m, hist[-1][1], tol=settings.tol)
+        res = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work and sol.converged)
+        if sol.converged:
+            hist.append((m, sol.a))
+        out[m] = res
+        if on_point is not None:
+            on_point(res)
+    return out, model

@@ -1,0 +1,118 @@
+r"""Saturable (Ilić-Spong) and linear lumped-parameter magnet models (SPEC §6).
+
+With :math:`g(s) = \beta/(\kappa - s) + \alpha` where :math:`s` is the
+magnet's own position coordinate (valve travel toward its poles, so the
+valve gap to the poles is :math:`S/2 - s`... written here directly with the
+gap :math:`h = \kappa_0 - s`):
+
+.. math::
+    \lambda = \psi\,(1 - e^{-i g}),\qquad
+    W' = \psi\left(i + \frac{e^{-i g} - 1}{g}\right),\qquad
+    F = \frac{\partial W'}{\partial s} = \psi g' \frac{1 - (1 + i g) e^{-i g}}{g^2}.
+
+All functions here take the **valve gap** to the magnet's poles
+``gap_m`` [m]: the opener's position is ``x = S/2 - gap`` and the closer's
+mirrored coordinate ``x' = S/2 - gap``, so ``kappa - x = kappa - S/2 + gap``.
+The force returned is the energy-consistent valve-equivalent force
+:math:`\partial W'/\partial x` (positive: attraction toward the poles).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di",
+           "dlambda_dx", "LinearParams", "linear_flux_linkage", "linear_force"]
+
+STROKE_M = 8.0e-3
+
+
+@dataclass(frozen=True)
+class SaturableParams:
+    """Parameters of the saturable LPM (Table B.1).
+
+    Parameters
+    ----------
+    psi_Wb : float
+        Saturation flux linkage [Wb].
+    beta_m_per_A : float
+        [m/A].
+    kappa_m : float
+        [m].
+    alpha_per_A : float
+        [1/A].
+    """
+
+    psi_Wb: float
+    beta_m_per_A: float
+    kappa_m: float
+    alpha_per_A: float
+
+    def g(self, gap_m):
+        """g = beta/(kappa - x) + alpha [1/A] at valve gap ``gap_m`` [m]."""
+        d = self.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+        return self.beta_m_per_A / d + self.alpha_per_A
+
+    def dg(self, gap_m):
+        """dg/dx = beta/(kappa - x)^2 [1/(A m)]."""
+        d = self.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+        return self.beta_m_per_A / d ** 2
+
+
+TABLE_B1 = {
+    "opener": SaturableParams(0.1354, 7.6801e-5, 4.1042e-3, 8.3263e-3),
+    "closer": SaturableParams(0.1184, 5.7479e-5, 4.0700e-3, 3.5562e-3),
+}
+
+
+def flux_linkage(p: SaturableParams, gap_m, i_A):
+    """lambda(x, i) [Wb]."""
+    return p.psi_Wb * (1 - np.exp(-np.asarray(i_A, float) * p.g(gap_m)))
+
+
+def dlambda_di(p: SaturableParams, gap_m, i_A):
+    """d lambda / d i [H]."""
+    g = p.g(gap_m)
+    return p.psi_Wb * g * np.exp(-np.asarray(i_A, float) * g)
+
+
+def dlambda_dx(p: SaturableParams, gap_m, i_A):
+    """d lambda / d x [Wb/m] (x toward the poles)."""
+    i = np.asarray(i_A, float)
+    return p.psi_Wb * i * p.dg(gap_m) * np.exp(-i * p.g(gap_m))
+
+
+def coenergy(p: SaturableParams, gap_m, i_A):
+    """W'(x, i) [J] (5.66)."""
+    i = np.asarray(i_A, float)
+    g = p.g(gap_m)
+    return p.psi_Wb * (i + np.expm1(-i * g) / g)
+
+
+def force(p: SaturableParams, gap_m, i_A):
+    """F = dW'/dx [N] (4.18 without the lever factor; attraction positive)."""
+    i = np.asarray(i_A, float)
+    g = p.g(gap_m)
+    return p.psi_Wb * p.dg(gap_m) * (1 - (1 + i * g) * np.exp(-i * g)) / g ** 2
+
+
+@dataclass(frozen=True)
+class LinearParams:
+    """Linear induction model lambda = beta i / (kappa - x) (SPEC §6)."""
+
+    beta_m_per_A: float
+    kappa_m: float
+
+
+def linear_flux_linkage(p: LinearParams, gap_m, i_A):
+    """lambda [Wb] of the linear model."""
+    d = p.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+    return p.beta_m_per_A * np.asarray(i_A, float) / d
+
+
+def linear_force(p: LinearParams, gap_m, i_A):
+    """F = beta i^2 / (2 (kappa - x)^2) [N] (with the 1/2 that (4.16) drops)."""
+    d = p.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+    return p.beta_m_per_A * np.asarray(i_A, float) ** 2 / (2 * d * d)

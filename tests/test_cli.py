@@ -1,0 +1,76 @@
+import json
+import os
+
+import meshio
+import numpy as np
+import pytest
+
+import pipeline
+
+REQUIRED = {"magnet", "gap_mm", "mmf_At", "current_A", "flux_linkage_Wb", "torque_Nm", "torque_virtual_work_Nm",
+            "force_valve_N", "force_magnet_N", "newton_iterations", "residual", "converged", "nodes", "elements",
+            "boundary"}
+
+
+def test_static_json_contract_and_export(tmp_path, capsys):
+    d = tmp_path / "exp"
+    rc = pipeline.main(["static", "--magnet", "closer", "--gap-mm", "1.0", "--mmf-At", "600",
+                        "--boundary", "dirichlet", "--export", str(d), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and REQUIRED <= set(out) and out["boundary"] == "dirichlet" and out["converged"]
+    assert out["force_valve_N"] == pytest.approx(out["torque_Nm"] / 0.038, rel=1e-12)
+    prob = json.loads((d / "problem.json").read_text())
+    for k in ("regions", "materials", "coil", "depth_m", "pivot_m", "lever_valve_m", "lever_magnet_m",
+              "armature_regions", "outer_boundary", "boundary", "element_order", "end_winding_inductance_H"):
+        assert k in prob
+    assert prob["regions"]["COIL_POS"] == "copper" and prob["regions"]["GAP"] == "air"
+    assert prob["regions"]["ARMATURE"] in prob["materials"]
+    assert prob["coil"]["current_A"] == pytest.approx(12.0)
+    m = meshio.read(d / "mesh.msh")
+    names = set(m.field_data)
+    assert {"ARMATURE", "COIL_POS", "COIL_NEG", "OUTER"} <= names and "KELVIN_OUTER" not in names
+    assert (d / "solution.vtu").exists() and (d / "field.png").exists()
+    # the exported Dirichlet problem re-solved independently: linear-air check of the stored A
+    v = meshio.read(d / "solution.vtu")
+    A = v.point_data["A_z_Wb_per_m"]
+    outer = m.cells_dict["line"] if "line" in m.cells_dict else None
+    assert outer is not None and np.max(np.abs(A[np.unique(outer)])) == 0.0
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["static", "--magnet", "opener", "--gap-mm", "0.01", "--mmf-At", "100"], "--gap-mm"),
+    (["static", "--magnet", "opener", "--gap-mm", "9", "--mmf-At", "100"], "--gap-mm"),
+    (["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "-5"], "--mmf-At"),
+    (["static", "--magnet", "middle", "--gap-mm", "1", "--mmf-At", "5"], "--magnet"),
+])
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, argv, msg):
+    d = tmp_path / "exp"
+    rc = pipeline.main(argv + ["--export", str(d)])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not d.exists()
+
+
+@pytest.mark.parametrize("text,msg", [
+    ("[opener]\ndepht_m = 0.1\n", "unknown config key opener.depht_m"),
+    ("[opener]\npole_center_radius_m = 0.008\n", "does not clear"),
+    ("[wrong]\nx = 1\n", "unknown key 'wrong'"),
+    ("[opener\n", "not valid TOML"),
+    ("[solver]\nboundary = 'open'\n", "solver.boundary"),
+])
+def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, msg):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    rc = pipeline.main(["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "5", "--config", str(cfg)])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.count("\n") == 1
+
+
+def test_bad_bh_file_in_config_is_one_line_exit_2(tmp_path, capsys):
+    (tmp_path / "BAD.csv").write_text("H_A_per_m,B_T\n0,0\n1,1\n")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"materials_dir = '{tmp_path}'\n[opener]\narmature_material = 'BAD'\n")
+    rc = pipeline.main(["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "5", "--config", str(cfg)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "at least 5 points" in err and err.count("\n") == 1
+    assert os.path.exists(cfg)

@@ -1,0 +1,63 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from geometry import GeometryError, MeshSettings, actuator_from_dict, build_mesh, default_closer, default_opener
+from geometry import regions as R
+
+
+@pytest.mark.parametrize("geom", [default_opener(), default_closer()], ids=["opener", "closer"])
+def test_small_and_large_gaps_mesh_to_similar_node_counts(geom):
+    n = {g: build_mesh(geom, g * 1e-3).nodes for g in (0.02, 0.1, 1.0, 8.0)}
+    # structured gap band: no isotropic blow-up at small gaps (a trial reached 3.7e5 nodes)
+    assert max(n.values()) < 1.5 * min(n.values()), n
+    assert max(n.values()) < 8000, n
+
+
+def test_gap_band_is_a_structured_wedge():
+    g = default_opener()
+    md = build_mesh(g, 0.5e-3)
+    th = md.theta_rad
+    assert th == pytest.approx(0.5e-3 / g.lever_valve_m, rel=1e-12)
+    n = md.n_layers
+    # every node of layer k lies at fraction k/n between the pole face (y=0) and the armature face
+    for k, nodes in md.gap_layer_nodes.items():
+        x, y = md.p[:, nodes]
+        np.testing.assert_allclose(y, k / n * x * np.tan(th), atol=1e-12)
+    # the armature face is the line through the pivot: gap at radius r equals r * gap / l_v
+    arm = np.unique(md.t[:, md.subdomains[R.ARMATURE]])
+    x, y = md.p[:, arm]
+    face = np.abs(y - x * np.tan(th)) < 1e-12
+    assert face.sum() > 50
+    all_names = {R.ARMATURE, R.CORE_LEGS, R.CORE_ROOT, R.COIL_POS, R.COIL_NEG, R.SENSE_POS, R.SENSE_NEG,
+                 R.GAP, R.AIR, R.AIR_EXTERIOR}
+    assert set(md.subdomains) == all_names
+    assert md.infinity_node is not None
+
+
+@pytest.mark.parametrize("change,msg", [
+    (dict(pole_center_radius_m=8e-3), "does not clear the armature start"),
+    (dict(armature_end_m=36e-3), "beyond the armature end|must reach"),
+    (dict(coil_height_m=12e-3), "does not fit in the window"),
+    (dict(depth_m=-0.1), "positive"),
+    (dict(turns=0), "positive integer"),
+])
+def test_inconsistent_dimensions_are_rejected(change, msg):
+    with pytest.raises(GeometryError, match=msg):
+        dataclasses.replace(default_opener(), **change).validate()
+
+
+def test_gap_outside_stroke_is_rejected():
+    with pytest.raises(GeometryError, match="outside"):
+        build_mesh(default_opener(), 8.5e-3)
+
+
+def test_config_overrides_and_unknown_keys():
+    a = actuator_from_dict({"opener": {"depth_m": 0.15}, "mesh": {"scale": 0.8}})
+    assert a.opener.depth_m == 0.15 and a.mesh.scale == 0.8 and a.closer == default_closer()
+    with pytest.raises(GeometryError, match="unknown config key opener.depht_m"):
+        actuator_from_dict({"opener": {"depht_m": 0.15}})
+    with pytest.raises(GeometryError, match="must be a number"):
+        actuator_from_dict({"opener": {"depth_m": "wide"}})
+    assert MeshSettings().scale == 1.0
