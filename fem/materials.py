@@ -160,7 +160,7 @@ class BHCurve:
         small = b < 1e-6
         bs = np.where(small, 1.0, b)
         H = self.H(bs)
-        nu = np.where(small, self._dh(0.0) if True else 0.0, H / bs)
+        nu = np.where(small, self._dh(0.0), H / bs)  # initial reluctivity at B -> 0
         d = np.where(small, 0.0, (self.dH(bs) - nu) / (bs * bs))
         return nu, d
 

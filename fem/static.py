@@ -84,12 +84,8 @@ class StaticModel:
             raise ValueError("boundary 'kelvin' needs a mesh built with kelvin=True")
         self.md, self.coil, self.sense, self.order, self.boundary = md, coil, sense, order, boundary
         self.materials = materials
-        nodes_outer = md.boundary_nodes[R.OUTER]
-        bnd = {}
-        for name, nodes in md.boundary_nodes.items():
-            bnd[name] = nodes
         self.mesh = MeshTri(md.p, md.t, _subdomains={k: np.asarray(v) for k, v in md.subdomains.items()},
-                            _boundaries=_facets_of(md, bnd), sort_t=False)
+                            _boundaries=_facets_of(md, md.boundary_nodes), sort_t=False)
         elem = ElementTriP1() if order == 1 else ElementTriP2()
         self.basis = Basis(self.mesh, elem, intorder=2 * order)
         # material of each element: index into self.curves, -1 for air/copper
@@ -102,7 +98,7 @@ class StaticModel:
                 self.curves.append(curve)
             mat[self.mesh.subdomains[region]] = self.curves.index(curve)
         self.mat = mat
-        self._reduction(nodes_outer)
+        self._reduction()
         self.f_coil = self._coil_load(coil)
         self.f_sense = self._coil_load(sense) if sense else None
         self.kernel = P1Kernel(self.mesh, self.red, self.nred) if order == 1 else None
@@ -124,7 +120,7 @@ class StaticModel:
         return new
 
     # -- DOF reduction -------------------------------------------------
-    def _reduction(self, nodes_outer):
+    def _reduction(self):
         b = self.basis
         n = b.N
         red = np.arange(n)

@@ -328,16 +328,9 @@ def _extract(gmsh, groups, kelvin, band, n_layers):
     # position between the pole-face line (y = 0) and the armature face.
     band_nodes = np.unique(t[:, sub[R.GAP]])
     x, y = p[0, band_nodes], p[1, band_nodes]
-    top = np.where(x > 0, x * 0, 0)
-    frac = np.zeros_like(x)
-    # the armature-face height above x is x*tan(theta); recover it from the mesh
-    ys = y.max()
-    if ys > 0:
-        # fraction across the wedge at this x
-        tn = _band_slope(p, t, sub)
-        top = x * tn
-        with np.errstate(invalid="ignore", divide="ignore"):
-            frac = np.where(top > 0, y / top, 0.0)
+    top = x * _band_slope(p, t, sub)  # armature-face height above x
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(top > 0, y / top, 0.0)
     k = np.rint(frac * n_layers).astype(int)
     layers = {int(j): band_nodes[k == j] for j in range(n_layers + 1)}
     return {"p": p, "t": t, "sub": sub, "bnd": bnd, "inf": inf, "layers": layers}
