@@ -1,7 +1,8 @@
 """Command line of the hinged-actuator toolchain.
 
     python pipeline.py static --magnet opener --gap-mm 0.5 --mmf-At 1000 --json
-    python pipeline.py calibrate [--write]
+    python pipeline.py calibrate [--fit]
+    python pipeline.py tables [--magnet both] [--grid thesis | --grid-file FILE] [--workers N] [--scheduler ADDR]
     python pipeline.py run [--out DIR]
 
 Every user error ends in one line on stderr and exit status 2.
@@ -15,6 +16,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -162,6 +164,128 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _parse_points(text: str) -> list[tuple[float, float]]:
+    pts = []
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        try:
+            g, m = (float(x) for x in item.split(":"))
+        except ValueError:
+            raise UsageError(f"--field-points {text!r}: expected GAP_MM:MMF_AT[,GAP_MM:MMF_AT...]") from None
+        _gap_m(g)
+        if not (math.isfinite(m) and m > 0):
+            raise UsageError(f"--field-points {item!r}: the MMF must be positive")
+        pts.append((g, m))
+    return pts
+
+
+def _writable_dir(path: str, flag: str = "--out") -> str:
+    try:
+        os.makedirs(path, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".probe-", dir=path)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    return path
+
+
+def _connect(address: str, timeout_s: float = 10.0):
+    """A dask.distributed Client for ``address`` or a one-line UsageError."""
+    if not (math.isfinite(timeout_s) and timeout_s > 0):
+        raise UsageError(f"--connect-timeout-s {timeout_s:g}: must be positive")
+    try:
+        from dask.distributed import Client
+
+        return Client(address, timeout=f"{timeout_s}s")
+    except (OSError, ValueError, TypeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UsageError(f"--scheduler {address}: cannot connect ({msg})") from None
+
+
+def cmd_tables(args) -> int:
+    """Regenerate the static FEA tables over an air-gap x MMF grid (resumable)."""
+    from fem import sweep as S
+    from fem import tables as T
+
+    cfg = load_config(args.config)
+    try:
+        grid = S.load_grid_file(args.grid_file) if args.grid_file else S.GRIDS[args.grid]
+    except S.GridError as exc:
+        raise UsageError(str(exc)) from None
+    points = _parse_points(args.field_points)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    workers = args.workers or os.cpu_count() or 1
+    magnets = ["opener", "closer"] if args.magnet == "both" else [args.magnet]
+    mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in magnets}
+    client = _connect(args.scheduler, args.connect_timeout_s) if args.scheduler else None
+    out = _writable_dir(args.out)
+    cache = os.path.join(out, ".cache", "fea")
+    summary = {"grid": grid.name, "points_per_magnet": grid.size, "executor":
+               f"dask {args.scheduler}" if client else ("serial" if workers == 1 else f"{workers} processes"),
+               "magnets": {}}
+    quiet = args.json or not sys.stderr.isatty()
+    pool = S.process_pool(workers) if client is None and workers > 1 else None
+    try:
+        for name in magnets:
+            geom = cfg.actuator.magnet(name)
+            from tqdm import tqdm
+
+            with tqdm(total=grid.size, desc=f"FEA {name}", unit="pt", disable=quiet, file=sys.stderr) as bar:
+                def progress(n, bar=bar):
+                    bar.update(n)
+
+                stats = S.sweep(geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, workers=workers,
+                                client=client, progress=progress, pool=pool)
+                bar.update(grid.size - bar.n)
+            ds = T.build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, stats)
+            files = T.write_tables(ds, out)
+            for fn, plot in ((f"fea_{name}_force_vs_gap.png", T.plot_force_vs_gap),
+                             (f"fea_{name}_flux_vs_current.png", T.plot_flux_vs_current)):
+                plot(ds, os.path.join(out, fn))
+                files[fn] = os.path.join(out, fn)
+            for g, m in points:
+                res, sol, model = solve_point(geom, g * 1e-3, m, cfg.actuator.mesh, cfg.solver, mats[name])
+                stem = f"field_{name}_{g:g}mm_{m:g}At"
+                if args.vtu:
+                    from fem.export import export_problem
+
+                    export_problem(os.path.join(out, stem), model, sol, geom, dataclasses.asdict(res))
+                    files[stem] = os.path.join(out, stem)
+                else:
+                    from fem.export import plot_field
+
+                    plot_field(model, sol, os.path.join(out, stem + ".png"))
+                    files[stem] = os.path.join(out, stem + ".png")
+            summary["magnets"][name] = {
+                "points": stats.points, "computed": stats.computed, "reused": stats.reused,
+                "unconverged": [list(p) for p in stats.unconverged],
+                "failed": [list(p) for p in stats.failed], "wall_time_s": round(stats.wall_time_s, 3),
+                "solve_time_s": round(stats.solve_time_s, 3),
+                "mesh_nodes": [int(ds.mesh_nodes.min()), int(ds.mesh_nodes.max())],
+                "geometry_hash": ds.attrs["geometry_hash"], "files": files,
+            }
+    except KeyboardInterrupt:
+        n = sum(len(fs) for _, _, fs in os.walk(cache)) if os.path.isdir(cache) else 0
+        print(f"error: interrupted; {n} finished points are kept in {cache}; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    finally:
+        if client is not None:
+            client.close()
+        if pool is not None:
+            S.stop_pool(pool)
+    bad = any(v["unconverged"] or v["failed"] for v in summary["magnets"].values())
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        for name, v in summary["magnets"].items():
+            print(f"{name}: {v['points']} points ({v['computed']} computed, {v['reused']} reused) in "
+                  f"{v['wall_time_s']:.1f} s; unconverged {len(v['unconverged'])}, failed {len(v['failed'])}; "
+                  f"wrote {v['files']['netcdf']}")
+    return 1 if bad else 0
+
+
 def cmd_run(args) -> int:
     """Main job on the default model: the stages that exist so far (see README)."""
     import calibrate as C
@@ -214,6 +338,22 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--fit", action="store_true", help="refit depth, pole width and pole radius per magnet")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_calibrate)
+
+    t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
+    t.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
+    g = t.add_mutually_exclusive_group()
+    g.add_argument("--grid", choices=["thesis", "measurement", "quick"], default="thesis")
+    g.add_argument("--grid-file", help="TOML with arrays gap_mm = [...] and mmf_At = [...]")
+    t.add_argument("--config", help="TOML config file")
+    t.add_argument("--workers", type=int, help="local worker processes (default: all cores; 1 = in process)")
+    t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
+    t.add_argument("--connect-timeout-s", type=float, default=10.0, help="how long to try the scheduler")
+    t.add_argument("--out", default="out")
+    t.add_argument("--field-points", default="0.49:1000,1.98:1000",
+                   help="GAP_MM:MMF_AT,... points whose flux lines and |B| are plotted ('' for none)")
+    t.add_argument("--vtu", action="store_true", help="also export VTU + problem.json of the field points")
+    t.add_argument("--json", action="store_true", help="print a JSON summary; no progress bar")
+    t.set_defaults(func=cmd_tables)
 
     r = sub.add_parser("run", help="main job on the default model")
     r.add_argument("--config")

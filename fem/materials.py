@@ -225,6 +225,8 @@ class LinearMaterial:
         """B^2 / (2 mu) [J/m^3]."""
         return 0.5 * NU0 / self.mu_r * np.asarray(b, float) ** 2
 
+    energy_density = coenergy_density  # equal for a linear material
+
     @property
     def working_table(self):
         """Two-point (H, B) table of the straight line (for export)."""

@@ -34,7 +34,7 @@ from . import forms
 from .constants import NU0
 from .static import StaticModel, StaticSolution, factorize
 
-__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "band_weight",
+__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "field_energy", "band_weight",
            "element_B", "PointResult", "evaluate_point"]
 
 
@@ -137,17 +137,39 @@ def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
     return p
 
 
-def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float = 2e-3,
-                        pivot=(0.0, 0.0), tol: float = 1e-10) -> tuple[float, int]:
-    """Torque closing the gap [N m] as -dW'/dtheta at constant current, and the extra iterations.
+def field_energy(model: StaticModel, a: np.ndarray) -> float:
+    """Stored field energy [J] of the 2-D field ``a`` over the stack depth (P1 kernel)."""
+    g = model.kernel.grad(a)
+    b = np.sqrt((g * g).sum(axis=1))
+    w = 0.5 * NU0 * b * b
+    for k, c in enumerate(model.curves):
+        sel = model.mat == k
+        w[sel] = c.energy_density(b[sel])
+    return float(model.coil.depth_m * np.sum(model.kernel.area * w))
 
-    Two nonlinear solves with the armature rotated by +-dtheta (dtheta =
-    ``rel_step`` * theta), each by Newton started from ``sol`` with the
-    tangent of ``sol`` factorised once (the perturbation is tiny, so the
-    frozen tangent converges in a few cheap iterations).
+
+def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float = 2e-3,
+                        pivot=(0.0, 0.0), tol: float = 1e-10, method: str = "fixed_potential") -> tuple[float, int]:
+    r"""Torque closing the gap [N m] as :math:`-dW'/d\theta` at constant current, and the extra iterations.
+
+    ``method="fixed_potential"`` (default, P1): Coulomb's virtual work.  The
+    coil does not move, so by the envelope theorem
+    :math:`dW'/d\theta|_i = -\partial W(a,\theta)/\partial\theta|_a`: the
+    field energy is differenced on the two meshes with the armature rotated by
+    :math:`\pm\delta\theta` *at the same nodal potentials*.  No extra solve.
+
+    ``method="resolve"``: two further nonlinear solves on the rotated meshes
+    (Newton from ``sol`` with its factorised tangent) and a central difference
+    of their coenergies.  The same derivative computed the long way; the test
+    suite checks that the two agree.
     """
     theta = model.md.theta_rad
     dth = rel_step * theta
+    if method == "fixed_potential" and model.kernel is not None:
+        W = [field_energy(model.moved(_rotated_nodes(model, s * dth, pivot)), sol.a) for s in (1.0, -1.0)]
+        return float((W[0] - W[1]) / (2 * dth)), 0
+    if method not in ("fixed_potential", "resolve"):
+        raise ValueError(f"virtual work method {method!r}: use 'fixed_potential' or 'resolve'")
     K = getattr(model, "last_lu", None)
     if K is None:
         K = factorize(model.tangent_reduced(sol.a))

@@ -223,6 +223,7 @@ class StaticModel:
         """
         f_full = mmf_At * self.f_coil
         x0 = np.zeros(self.nred) if a0 is None else self._reduce_vector(a0)
+        self.last_lu = None  # no factorisation carries over between operating points
         total = 0
         sol = self._newton(x0, f_full, tol, maxiter)
         total += sol[1]

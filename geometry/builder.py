@@ -118,13 +118,30 @@ class _Geo:
 
 
 def _gmsh():
+    """A fresh gmsh session with every option set before any entity exists.
+
+    gmsh keeps internal state between the models of one session (the first
+    mesh of a session was seen to differ from later ones in the gap band), and
+    geo entities copy some mesh options when they are created; a table must
+    not depend on what a worker meshed before, so each mesh gets a new session.
+    """
+    import threading
+
     import gmsh
 
-    if not gmsh.isInitialized():
-        gmsh.initialize(readConfigFiles=False)
-    gmsh.option.setNumber("General.Terminal", 0)
-    gmsh.option.setNumber("General.Verbosity", 0)
+    if gmsh.isInitialized():
+        gmsh.finalize()
+    # gmsh installs a SIGINT handler unless told not to; that is only allowed
+    # on the main thread (Dask workers run tasks on other threads)
+    gmsh.initialize(readConfigFiles=False, interruptible=threading.current_thread() is threading.main_thread())
+    for name, value in _OPTIONS:
+        gmsh.option.setNumber(name, value)
     return gmsh
+
+
+_OPTIONS = (("General.Terminal", 0), ("General.Verbosity", 0), ("Mesh.MeshSizeFromPoints", 1),
+            ("Mesh.MeshSizeExtendFromBoundary", 1), ("Mesh.MeshSizeFromCurvature", 0), ("Mesh.Algorithm", 6),
+            ("Mesh.ElementOrder", 1), ("Mesh.RandomSeed", 1), ("Mesh.MshFileVersion", 4.1))
 
 
 def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = None,
@@ -255,11 +272,6 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
         gmsh.model.addPhysicalGroup(1, k_arcs, name=R.KELVIN_OUTER)
         gmsh.model.addPhysicalGroup(0, [inf_pt], name=R.INFINITY)
 
-    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 1)
-    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-    gmsh.option.setNumber("Mesh.Algorithm", 6)
-    gmsh.option.setNumber("Mesh.ElementOrder", 1)
     gmsh.model.mesh.generate(2)
 
     data = _extract(gmsh, groups, kelvin, band, n_layers)
@@ -268,7 +280,6 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
 
     with tempfile.TemporaryDirectory() as d:
         fn = os.path.join(d, "mesh.msh")
-        gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
         gmsh.write(fn)
         with open(fn, "rb") as fh:
             msh = fh.read()

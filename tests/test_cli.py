@@ -74,3 +74,51 @@ def test_bad_bh_file_in_config_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "at least 5 points" in err and err.count("\n") == 1
     assert os.path.exists(cfg)
+
+
+@pytest.mark.parametrize("grid_text,msg", [
+    ("gap_mm = [0.1, 1.0]\nmmf_At = [100, 200\n", "not valid TOML"),
+    ("gap_mm = [0.01, 1.0]\nmmf_At = [100]\n", "gap_mm value 0.01 outside [0.02, 8.00] mm"),
+    ("gap_mm = [0.1, 9.0]\nmmf_At = [100]\n", "gap_mm value 9 outside"),
+    ("gap_mm = [0.1, 0.1]\nmmf_At = [100]\n", "duplicate gap_mm value 0.1"),
+    ("gap_mm = [0.1]\nmmf_At = [100, 50, 100]\n", "duplicate mmf_At value 100"),
+    ("gap_mm = [0.1]\n", "missing array 'mmf_At'"),
+    ("gap_mm = [0.1]\nmmf_At = ['a']\n", "is not a finite number"),
+    ("gap_mm = [0.1]\nmmf_At = [100]\ngaps = [1]\n", "unknown key 'gaps'"),
+    (None, "cannot read"),
+])
+def test_tables_bad_grid_is_one_line_exit_2_nothing_overwritten(tmp_path, capsys, grid_text, msg):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "fea_opener.nc").write_text("previous result")
+    grid = tmp_path / "grid.toml"
+    if grid_text is not None:
+        grid.write_text(grid_text)
+    rc = pipeline.main(["tables", "--grid-file", str(grid), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.count("\n") == 1 and "Traceback" not in err, err
+    assert sorted(os.listdir(out)) == ["fea_opener.nc"] and (out / "fea_opener.nc").read_text() == "previous result"
+
+
+def test_tables_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = pipeline.main(["tables", "--grid", "quick", "--scheduler", "tcp://127.0.0.1:9",
+                        "--connect-timeout-s", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--scheduler tcp://127.0.0.1:9: cannot connect" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_tables_json_summary_and_files(tmp_path, capsys):
+    grid = tmp_path / "g.toml"
+    grid.write_text("gap_mm = [0.3]\nmmf_At = [400, 1200]\n")
+    out = tmp_path / "out"
+    rc = pipeline.main(["tables", "--magnet", "closer", "--grid-file", str(grid), "--workers", "1", "--out", str(out),
+                        "--field-points", "0.3:1200", "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["grid"] == "g" and list(s["magnets"]) == ["closer"]
+    c = s["magnets"]["closer"]
+    assert (c["computed"], c["reused"], c["unconverged"], c["failed"]) == (2, 0, [], [])
+    for f in ("fea_closer.nc", "fea_closer.csv", "fea_closer_force_vs_gap.png", "fea_closer_flux_vs_current.png",
+              "field_closer_0.3mm_1200At.png"):
+        assert (out / f).exists(), f

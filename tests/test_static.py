@@ -140,7 +140,25 @@ def test_maxwell_stress_and_virtual_work_torque_agree(gap_mm):
     g = default_opener()
     res, _, _ = solve_point(g, gap_mm * 1e-3, 1000.0, MeshSettings(), SolverSettings(), materials_for(g))
     assert res.converged
-    assert abs(res.torque_Nm / res.torque_virtual_work_Nm - 1) < 0.02
+    # observed 1e-7 (0.1 mm) to 1e-3 (4 mm): the two differ by how the band
+    # weight and the virtual displacement spread over the air around the armature
+    assert abs(res.torque_Nm / res.torque_virtual_work_Nm - 1) < 0.005
+
+
+@pytest.mark.parametrize("gap_mm, mmf", [(0.02, 5000.0), (1.0, 100.0), (8.0, 1000.0)])
+def test_virtual_work_at_fixed_potential_equals_the_resolved_coenergy_derivative(gap_mm, mmf):
+    """Envelope theorem: dW'/dtheta at constant current equals -dW/dtheta at fixed nodal A_z
+    (the coil does not move), so differencing the field energy on rotated meshes needs no
+    re-solve.  Checked against two full nonlinear re-solves on the rotated meshes."""
+    from fem.post import virtual_work_torque
+
+    g = default_opener()
+    _, sol, model = solve_point(g, gap_mm * 1e-3, mmf, MeshSettings(), SolverSettings(virtual_work=False),
+                                materials_for(g))
+    fixed, it_fixed = virtual_work_torque(model, sol, method="fixed_potential")
+    resolved, it_resolved = virtual_work_torque(model, sol, method="resolve")
+    assert it_fixed == 0 and it_resolved > 0
+    assert abs(fixed / resolved - 1) < 1e-4, (fixed, resolved)
 
 
 def test_flux_linkage_is_the_current_derivative_of_the_coenergy():

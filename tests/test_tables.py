@@ -1,0 +1,207 @@
+"""FEA tables: executors give identical tables, interrupted sweeps resume exactly,
+the cache is invalidated by exactly what changes a field, and the tables obey
+the physics expected of a clapper magnet."""
+
+import dataclasses
+import glob
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fem import sweep as S
+from fem import tables as T
+from fem.driver import SolverSettings, materials_for
+from fem.static import StaticModel
+from geometry import MeshSettings, default_closer, default_opener
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMALL = S.Grid("small", (0.05, 1.0), (200.0, 1000.0, 3000.0))
+
+
+def _run(tmp, grid=SMALL, geom=None, **kw):
+    geom = geom or default_opener()
+    mats = materials_for(geom)
+    cache = os.path.join(tmp, "cache")
+    stats = S.sweep(geom, MeshSettings(), SolverSettings(), mats, grid, cache, **kw)
+    return T.build_dataset("opener", geom, MeshSettings(), SolverSettings(), mats, grid, cache, stats), stats
+
+
+def _assert_same_tables(a, b):
+    for k in T.VARIABLES:
+        np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
+
+
+def test_local_processes_and_a_dask_cluster_give_identical_tables(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    local, st = _run(str(tmp_path / "local"), workers=2)
+    assert st.computed == SMALL.size and not st.failed
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                                  processes=True) as cluster, distributed.Client(cluster) as client:
+        remote, st2 = _run(str(tmp_path / "dask"), client=client)
+    assert st2.computed == SMALL.size and not st2.failed
+    _assert_same_tables(local, remote)
+    serial, _ = _run(str(tmp_path / "serial"), workers=1)
+    _assert_same_tables(local, serial)
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def test_an_interrupted_sweep_resumes_with_only_the_missing_points_and_the_same_result(tmp_path):
+    full, _ = _run(str(tmp_path / "full"))
+    seen = []
+
+    def interrupt(m):
+        seen.append(m)
+        if len(seen) == 4:  # part-way through the second gap
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        _run(str(tmp_path / "part"), on_point=interrupt)
+    kept = glob.glob(str(tmp_path / "part" / "cache" / "*" / "*.npz"))
+    assert len(kept) == 4
+    assert not glob.glob(str(tmp_path / "part" / "cache" / "*" / ".tmp-*"))
+    resumed, st = _run(str(tmp_path / "part"))
+    assert (st.reused, st.computed) == (4, SMALL.size - 4)
+    _assert_same_tables(full, resumed)  # bit for bit: the cached solutions seed the continuation
+
+
+def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path):
+    grid = tmp_path / "g.toml"
+    grid.write_text("gap_mm = [0.05, 0.5, 2.0]\nmmf_At = [100, 500, 1000, 2000]\n")
+    out = tmp_path / "out"
+    cmd = [sys.executable, os.path.join(ROOT, "pipeline.py"), "tables", "--magnet", "opener", "--grid-file",
+           str(grid), "--workers", "2", "--out", str(out), "--json", "--field-points", ""]
+    # its own process group, so that SIGINT reaches the parent and the workers as Ctrl-C does
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    t0 = time.time()
+    while not glob.glob(str(out / ".cache" / "fea" / "*" / "*.npz")) and time.time() - t0 < 60:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "resume" in err and "Traceback" not in err
+    kept = glob.glob(str(out / ".cache" / "fea" / "*" / "*.npz"))
+    assert 1 <= len(kept) < 12
+    assert not glob.glob(str(out / "**" / ".tmp-*"), recursive=True)
+    assert not (out / "fea_opener.nc").exists()
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    s = json.loads(done.stdout)["magnets"]["opener"]
+    assert s["reused"] == len(kept) and s["computed"] == 12 - len(kept)
+    ds = T.read_tables(str(out / "fea_opener.nc"))
+    assert bool(ds.converged.all())
+
+
+def test_cache_invalidation_follows_what_the_field_depends_on(tmp_path):
+    d = str(tmp_path)
+    base, _ = _run(d)
+    g = default_opener()
+    # turns, the magnet lever and the end winding only rescale a solved field: nothing is re-solved
+    g2 = dataclasses.replace(g, lever_magnet_m=2 * g.lever_magnet_m, turns=2 * g.turns,
+                             end_winding_inductance_H=0.0)
+    ds, st = _run(d, geom=g2)
+    assert st.computed == 0
+    np.testing.assert_allclose(ds.force_magnet_N.values, base.force_magnet_N.values / 2, rtol=1e-15)
+    np.testing.assert_allclose(ds.current_A.values, base.current_A.values / 2, rtol=1e-15)
+    lam2d = base.flux_linkage_Wb.values - g.end_winding_inductance_H * base.current_A.values
+    np.testing.assert_allclose(ds.flux_linkage_Wb.values, 2 * lam2d, rtol=1e-12)
+    # the valve lever sets the armature angle of a valve gap: every field changes
+    ds, st = _run(d, geom=dataclasses.replace(g, lever_valve_m=0.99 * g.lever_valve_m))
+    assert st.computed == SMALL.size
+    # one more gap and one more MMF: only the new points are solved
+    bigger = S.Grid("bigger", (0.05, 0.3, 1.0), (200.0, 1000.0, 2000.0, 3000.0))
+    ds, st = _run(d, grid=bigger)
+    assert (st.reused, st.computed) == (SMALL.size, bigger.size - SMALL.size)
+    old = ds.sel(gap_mm=list(SMALL.gap_mm), mmf_At=list(SMALL.mmf_At))
+    _assert_same_tables(old, base)
+    # a dimension changes every field
+    ds, st = _run(d, geom=dataclasses.replace(g, pole_width_m=g.pole_width_m * 0.98))
+    assert st.computed == SMALL.size
+
+
+def test_a_failed_point_is_recorded_and_does_not_poison_its_neighbours(tmp_path, monkeypatch):
+    base, _ = _run(str(tmp_path / "base"))
+    orig = StaticModel.solve
+
+    def flaky(self, mmf, a0=None, tol=1e-8, **kw):
+        sol = orig(self, mmf, a0, tol=tol, **kw)
+        if mmf == 1000.0 and self.md.gap_m < 0.1e-3:
+            return dataclasses.replace(sol, converged=False, residual=1.0)
+        if mmf == 1000.0:
+            raise FloatingPointError("synthetic failure")
+        return sol
+
+    monkeypatch.setattr(StaticModel, "solve", flaky)
+    ds, st = _run(str(tmp_path / "flaky"))
+    assert st.unconverged == [(0.05, 1000.0)]
+    assert [(g, m) for g, m, _ in st.failed] == [(1.0, 1000.0)] and "synthetic" in st.failed[0][2]
+    assert not bool(ds.converged.sel(gap_mm=0.05, mmf_At=1000.0))
+    assert np.isnan(float(ds.flux_linkage_Wb.sel(gap_mm=0.05, mmf_At=1000.0)))
+    ok = ds.converged.values
+    assert ok.sum() == SMALL.size - 2
+    # neighbours started from an older solution but converged to the same field
+    np.testing.assert_allclose(ds.flux_linkage_Wb.values[ok], base.flux_linkage_Wb.values[ok], rtol=1e-6)
+    np.testing.assert_allclose(ds.torque_Nm.values[ok], base.torque_Nm.values[ok], rtol=1e-5)
+    # the raised point was not cached, so the next run retries it
+    monkeypatch.setattr(StaticModel, "solve", orig)
+    ds, st = _run(str(tmp_path / "flaky"))
+    assert st.computed == 1 and bool(ds.converged.sel(gap_mm=1.0, mmf_At=1000.0))
+
+
+@pytest.fixture(scope="module")
+def quick_tables(tmp_path_factory):
+    d = str(tmp_path_factory.mktemp("quick"))
+    out = {}
+    for name, geom in (("opener", default_opener()), ("closer", default_closer())):
+        mats = materials_for(geom)
+        S.sweep(geom, MeshSettings(), SolverSettings(), mats, S.GRIDS["quick"], d, workers=2)
+        out[name] = T.build_dataset(name, geom, MeshSettings(), SolverSettings(), mats, S.GRIDS["quick"], d)
+    return out
+
+
+@pytest.mark.parametrize("magnet", ["opener", "closer"])
+def test_quick_tables_obey_the_physics_of_a_clapper_magnet(quick_tables, magnet):
+    ds = quick_tables[magnet]
+    assert bool(ds.converged.all()), "every grid point converges, 5000 At at 0.02 mm included"
+    lam = ds.flux_linkage_Wb.values
+    F = ds.force_valve_N.values
+    assert np.all(np.diff(lam, axis=1) > 0), "lambda rises with MMF at every gap"
+    assert np.all(np.diff(lam, axis=0) < 0), "lambda falls with the gap at every MMF"
+    # force falls with the gap; in the saturated small-gap region the pole flux is
+    # pinned by saturation, so between the two smallest gaps we only require that it
+    # does not rise by more than 2 %
+    dF = np.diff(F, axis=0)
+    assert np.all(dF[1:] < 0)
+    assert np.all(F[1] <= 1.02 * F[0])
+    assert np.all(np.diff(F, axis=1) > 0), "force rises with MMF at every gap"
+    # the two torque methods agree over the whole grid
+    rel = ds.torque_virtual_work_Nm.values / ds.torque_Nm.values - 1
+    assert np.max(np.abs(rel)) < 5e-3
+
+
+def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_path):
+    ds = quick_tables["opener"]
+    files = T.write_tables(ds, str(tmp_path))
+    back = T.read_tables(files["netcdf"])
+    _assert_same_tables(ds, back)
+    for k, (units, _) in T.VARIABLES.items():
+        assert back[k].attrs["units"] == units
+    assert back.gap_mm.attrs["units"] == "mm" and back.mmf_At.attrs["units"] == "A"
+    assert json.loads(back.attrs["geometry_json"])["turns"] == default_opener().turns
+    assert back.attrs["boundary"] == "kelvin" and back.attrs["geometry_hash"]
+    with open(files["csv"]) as fh:
+        rows = fh.read().splitlines()
+    assert rows[0].startswith("#") and rows[1].split(",")[:4] == ["magnet", "gap_mm", "mmf_At", "flux_linkage_Wb"]
+    assert len(rows) == 2 + ds.gap_mm.size * ds.mmf_At.size
+    T.plot_force_vs_gap(ds, str(tmp_path / "f.png"))
+    T.plot_flux_vs_current(ds, str(tmp_path / "l.png"))
+    assert os.path.getsize(tmp_path / "f.png") > 10_000
