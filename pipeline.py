@@ -21,6 +21,8 @@ import time
 import tomllib
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from fem.driver import SolverSettings, materials_for, solve_point
 from fem.materials import MaterialError
 from geometry import GAP_MAX_M, GAP_MIN_M, Actuator, GeometryError, actuator_from_dict
@@ -286,6 +288,137 @@ def cmd_tables(args) -> int:
     return 1 if bad else 0
 
 
+def _read_table(directory: str, magnet: str, flag: str = "--tables"):
+    from fem.tables import read_tables
+
+    path = os.path.join(directory, f"fea_{magnet}.nc")
+    if not os.path.exists(path):
+        raise UsageError(f"{flag} {directory}: no fea_{magnet}.nc there (run 'python pipeline.py tables' first)")
+    try:
+        return read_tables(path)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{path}: not a readable FEA table ({exc})") from None
+
+
+def cmd_fit(args) -> int:
+    """Refit the saturable LPM to the FEA tables; lookup tables, C header, gas-model fit."""
+    from fit.saturable_fit import FitError
+    from fit.stage import fit_magnet
+    from lpm.gas import fit_f1
+
+    magnets = ["opener", "closer"] if args.magnet == "both" else [args.magnet]
+    tables = [_read_table(args.tables, m) for m in magnets]
+    out = _writable_dir(args.out or args.tables)
+    summary = {"magnets": {}}
+    for m, ds in zip(magnets, tables):
+        try:
+            r = fit_magnet(ds, out)
+        except FitError as exc:
+            raise UsageError(f"fit {m}: {exc}") from None
+        summary["magnets"][m] = {k: r[k] for k in ("published_table_B1", "recommended", "lookup")}
+        summary["magnets"][m]["fits"] = {k: {kk: v[kk] for kk in ("parameters", "standard_errors", "residuals",
+                                                                   "relative_to_published", "fit_region")}
+                                         for k, v in r["fits"].items()}
+    gas = fit_f1()
+    gas_path = os.path.join(out, "gas_f1.json")
+    with open(gas_path + ".tmp", "w") as fh:
+        json.dump(gas, fh, indent=1)
+    os.replace(gas_path + ".tmp", gas_path)
+    summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        for m, v in summary["magnets"].items():
+            f = v["fits"]["control_region"]
+            print(f"{m}: control-region fit {json.dumps(f['parameters'])}; lambda rms "
+                  f"{f['residuals']['lambda_rms_Wb']:.2e} Wb; wrote {out}/lpm_{m}.json, lookup_{m}.nc, fluxdat_{m}.h")
+        print(f"gas f1: c = {gas['c1']:.4g}, {gas['c2_per_m']:.4g} 1/m, {gas['c3_per_m2']:.4g} 1/m^2 "
+              f"(Table B.2: 0.997, 31.875, -11437.5)")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    """Measured (or example) forces vs the FEA tables and the LPM."""
+    import csv as _csv
+
+    from fit.stage import fea_force_interpolant, load_identified
+    from fit.validate import DataError, compare, example_path, plot_error_map, read_force_csv
+    from lpm.saturable import force as lpm_force
+
+    cfg = load_config(args.config)
+    measured = args.measured or example_path()
+    turns = {m: cfg.actuator.magnet(m).turns for m in ("opener", "closer")}
+    try:
+        pts = read_force_csv(measured, args.magnet, turns)
+    except DataError as exc:
+        raise UsageError(str(exc)) from None
+    mags = sorted(set(pts["magnet"].tolist()))
+    tables = {m: _read_table(args.tables, m) for m in mags} if not args.solve else {}
+    out = _writable_dir(args.out or args.tables)
+    fea = np.full(pts["force_N"].size, np.nan)
+    lpm = np.full(pts["force_N"].size, np.nan)
+    lpm_source = {}
+    for m in mags:
+        sel = pts["magnet"] == m
+        p, lpm_source[m] = load_identified(args.tables, m)
+        lpm[sel] = lpm_force(p, pts["gap_mm"][sel] * 1e-3, pts["current_A"][sel])
+        if args.solve:
+            geom = cfg.actuator.magnet(m)
+            mats = materials_for(geom, cfg.materials_dir)
+            for k in np.nonzero(sel)[0]:
+                res, _, _ = solve_point(geom, pts["gap_mm"][k] * 1e-3, pts["current_A"][k] * geom.turns,
+                                        cfg.actuator.mesh, dataclasses.replace(cfg.solver, virtual_work=False), mats)
+                fea[k] = res.force_valve_N if res.converged else np.nan
+        else:
+            fea[sel] = fea_force_interpolant(tables[m])(pts["gap_mm"][sel] * 1e-3, pts["current_A"][sel])
+    rows, stats = compare(pts, fea, lpm)
+    stem = os.path.splitext(os.path.basename(measured))[0]
+    csv_path = os.path.join(out, f"validation_{stem}.csv")
+    png_path = os.path.join(out, f"validation_{stem}.png")
+    with open(csv_path + ".tmp", "w", newline="") as fh:
+        w = _csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plot_error_map(rows, png_path + ".tmp.png")
+    os.replace(csv_path + ".tmp", csv_path)
+    os.replace(png_path + ".tmp.png", png_path)
+    summary = {"measured": measured, "points": len(rows), "magnets": mags,
+               "fea_source": "new static solves (--solve)" if args.solve else "FEA tables, monotone interpolation",
+               "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        for w in ("fea", "lpm"):
+            a = stats[w]["all"]
+            print(f"{w.upper()}: {a['n']} points, RMS {a['rms_abs_N']:.1f} N, max {a['max_abs_N']:.1f} N, "
+                  f"RMS rel {a['rms_rel']:.3f}")
+        print(f"wrote {csv_path} and {png_path}")
+    return 0
+
+
+def cmd_identify_mechanics(args) -> int:
+    """Grey-box identification of m, b, F_v from free-release records (k given)."""
+    from fit.mechanics import identify_mechanics, read_release_csv
+    from fit.validate import DataError
+
+    if not (math.isfinite(args.k_N_per_m) and args.k_N_per_m > 0):
+        raise UsageError(f"--k-N-per-m {args.k_N_per_m:g}: must be positive")
+    try:
+        recs = read_release_csv(args.data)
+        r = identify_mechanics(recs, args.k_N_per_m)
+    except DataError as exc:
+        raise UsageError(str(exc) if str(exc).startswith(args.data) else f"{args.data}: {exc}") from None
+    except RuntimeError as exc:
+        raise UsageError(f"{args.data}: {exc}") from None
+    if args.json:
+        print(json.dumps(r, indent=1))
+    else:
+        p = r["parameters"]
+        print(f"m {p['m_kg']:.4f} kg, b {p['b_N_s_per_m']:.3f} N s/m, F_v {p['F_v_N']:.2f} N "
+              f"(k {p['k_N_per_m']:.0f} N/m given); fit {r['fit_percent']:.1f} % on the {r['held_out']}")
+    return 0
+
+
 def cmd_run(args) -> int:
     """Main job on the default model: the stages that exist so far (see README)."""
     import calibrate as C
@@ -354,6 +487,30 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--vtu", action="store_true", help="also export VTU + problem.json of the field points")
     t.add_argument("--json", action="store_true", help="print a JSON summary; no progress bar")
     t.set_defaults(func=cmd_tables)
+
+    f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
+    f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
+    f.add_argument("--out", help="output directory (default: the tables directory)")
+    f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_fit)
+
+    v = sub.add_parser("validate", help="force data vs FEA tables and LPM")
+    v.add_argument("--measured", help="CSV: gap_mm, current_A or mmf_At, force_N[, magnet] "
+                                      "(default: the example generated from the published LPM, NOT measured)")
+    v.add_argument("--magnet", choices=["opener", "closer"])
+    v.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc (and lpm_<magnet>.json)")
+    v.add_argument("--config")
+    v.add_argument("--solve", action="store_true", help="new static solves instead of table interpolation")
+    v.add_argument("--out", help="output directory (default: the tables directory)")
+    v.add_argument("--json", action="store_true")
+    v.set_defaults(func=cmd_validate)
+
+    im = sub.add_parser("identify-mechanics", help="m, b, F_v from free-release records (k given)")
+    im.add_argument("--data", required=True, help="CSV: t_s, x_m[, v_m_per_s][, record]")
+    im.add_argument("--k-N-per-m", type=float, default=117.010e3, help="spring stiffness from a static test")
+    im.add_argument("--json", action="store_true")
+    im.set_defaults(func=cmd_identify_mechanics)
 
     r = sub.add_parser("run", help="main job on the default model")
     r.add_argument("--config")

@@ -176,12 +176,9 @@ def test_quick_tables_obey_the_physics_of_a_clapper_magnet(quick_tables, magnet)
     F = ds.force_valve_N.values
     assert np.all(np.diff(lam, axis=1) > 0), "lambda rises with MMF at every gap"
     assert np.all(np.diff(lam, axis=0) < 0), "lambda falls with the gap at every MMF"
-    # force falls with the gap; in the saturated small-gap region the pole flux is
-    # pinned by saturation, so between the two smallest gaps we only require that it
-    # does not rise by more than 2 %
-    dF = np.diff(F, axis=0)
-    assert np.all(dF[1:] < 0)
-    assert np.all(F[1] <= 1.02 * F[0])
+    # force falls with the gap at every MMF, the saturated small gaps included: no
+    # allowance was needed (on the full thesis grid too, 5000 At at 0.02 mm included)
+    assert np.all(np.diff(F, axis=0) < 0)
     assert np.all(np.diff(F, axis=1) > 0), "force rises with MMF at every gap"
     # the two torque methods agree over the whole grid
     rel = ds.torque_virtual_work_Nm.values / ds.torque_Nm.values - 1

@@ -1,0 +1,279 @@
+r"""Lookup tables on regular grids from an FEA table, and their C-header export.
+
+The FEA table is given on the (irregular) gap x MMF grid.  It is turned into
+a monotone interpolant :class:`TableInterpolant` — PCHIP along the current
+for each gap, then PCHIP along the gap — which preserves the monotonicity of
+the data (lambda and force rise with the current and fall with the gap), so
+the inverse tables are single-valued.  On regular grids it gives
+
+* ``lambda(x, i)`` [Wb] and ``force(x, i)`` [N] (valve-equivalent),
+* ``current(x, lambda)`` [A], the inverse in the current (hybrid plant),
+* ``position(i, lambda)`` [m], the inverse in the gap: the flux-based position
+  sensor of thesis Fig. 5.15 (``fluxdat.h``).  It is built on the flux
+  linkage the sensing coil measures, scaled to the excitation coil
+  (:math:`N_{ec}/N_{fc}\,\lambda_{fc}`, SPEC §7 (5.52)), which excludes the
+  end-winding leakage that the coil's own terminal flux linkage contains.
+
+Here ``x`` is the **valve gap** to the magnet's poles (0 = seated); lookups
+on the regular grids are bilinear, exactly as in the exported C header.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "bilinear", "write_c_header", "write_lookup"]
+
+
+class TableInterpolant:
+    """Separable monotone (PCHIP) interpolation of a table ``v[gap, current]``."""
+
+    def __init__(self, gap_m, current_A, values):
+        self.gap = np.asarray(gap_m, float)
+        self.cur = np.asarray(current_A, float)
+        self.v = np.asarray(values, float)
+        if self.v.shape != (self.gap.size, self.cur.size):
+            raise ValueError("values must have shape (gaps, currents)")
+        # anchor the current axis at i = 0 where every flux and force vanish
+        self._cur0 = np.concatenate([[0.0], self.cur]) if self.cur[0] > 0 else self.cur
+        pad = self._cur0.size - self.cur.size
+        self._rows = [PchipInterpolator(self._cur0, np.concatenate([np.zeros(pad), r]), extrapolate=True)
+                      for r in self.v]
+
+    def column(self, current_A: float) -> PchipInterpolator:
+        """The 1-D monotone interpolant along the gap at one current."""
+        vals = np.array([r(float(current_A)) for r in self._rows])
+        return PchipInterpolator(self.gap, vals, extrapolate=False)
+
+    def __call__(self, gap_m, current_A):
+        """Values at scattered points (NaN outside the table's gap range)."""
+        g, c = np.broadcast_arrays(np.atleast_1d(np.asarray(gap_m, float)),
+                                   np.atleast_1d(np.asarray(current_A, float)))
+        out = np.empty(g.shape)
+        for cu in np.unique(c):
+            sel = c == cu
+            out[sel] = self.column(cu)(g[sel])
+        return out
+
+    def grid(self, gap_m, current_A):
+        """Values on the tensor grid ``gap_m`` x ``current_A`` (fast path)."""
+        g = np.asarray(gap_m, float)
+        c = np.asarray(current_A, float)
+        rows = np.array([r(c) for r in self._rows])  # (ngap_table, nc)
+        return PchipInterpolator(self.gap, rows, axis=0, extrapolate=False)(g)
+
+
+def bilinear(x0, dx, y0, dy, table, x, y):
+    """Bilinear lookup on a regular grid, clamped at its edges (the C header's function)."""
+    table = np.asarray(table, float)
+    nx, ny = table.shape
+    u = np.clip((np.asarray(x, float) - x0) / dx, 0.0, nx - 1.0)
+    w = np.clip((np.asarray(y, float) - y0) / dy, 0.0, ny - 1.0)
+    i = np.minimum(np.floor(u).astype(int), nx - 2)
+    j = np.minimum(np.floor(w).astype(int), ny - 2)
+    fu, fw = u - i, w - j
+    return ((1 - fu) * (1 - fw) * table[i, j] + fu * (1 - fw) * table[i + 1, j]
+            + (1 - fu) * fw * table[i, j + 1] + fu * fw * table[i + 1, j + 1])
+
+
+def _invert_rows(xs, values, targets, clamp):
+    """For each row of ``values`` (monotone in ``xs``), the ``xs`` where it equals each target."""
+    out = np.empty((values.shape[0], targets.size))
+    for k, row in enumerate(values):
+        order = np.argsort(row)
+        r, xx = row[order], xs[order]
+        keep = np.concatenate([[True], np.diff(r) > 0])
+        r, xx = r[keep], xx[keep]
+        inv = PchipInterpolator(r, xx, extrapolate=False)(targets)
+        lo, hi = targets < r[0], targets > r[-1]
+        if clamp:
+            inv[lo], inv[hi] = xx[0], xx[-1]
+        else:  # beyond the last sample: linear continuation of the inverse (saturated iron ~ air slope)
+            s_hi = (xx[-1] - xx[-2]) / (r[-1] - r[-2])
+            inv[hi] = xx[-1] + s_hi * (targets[hi] - r[-1])
+            inv[lo] = xx[0] * targets[lo] / r[0] if r[0] > 0 else xx[0]
+        out[k] = inv
+    return out
+
+
+def table_accuracy(lt: "LookupTables", L: "TableInterpolant", S: "TableInterpolant", Fi: "TableInterpolant",
+                   gap_max_m=2e-3, cur=(2.0, 10.0)) -> dict:
+    """Worst bilinear-table error against the monotone interpolant on an off-grid check set."""
+    xs = np.linspace(lt.gap[0] * 1.013, gap_max_m, 97)
+    cs = np.linspace(cur[0], cur[1], 53)
+    X, C = np.meshgrid(xs, cs, indexing="ij")
+    lam = L(X, C)
+    sl = S(X, C)
+    F = Fi(X, C)
+    return {"check_region": {"gap_max_m": gap_max_m, "current_A": list(cur)},
+            "position_max_abs_error_m": float(np.max(np.abs(lt.lookup("position_gap", C, sl) - X))),
+            "flux_linkage_max_rel_error": float(np.max(np.abs(lt.lookup("flux_linkage", X, C) / lam - 1))),
+            "force_max_rel_error": float(np.max(np.abs(lt.lookup("force_valve", X, C) / F - 1))),
+            "current_max_rel_error": float(np.max(np.abs(lt.lookup("current", X, lam) / C - 1)))}
+
+
+class LookupTables:
+    """The four regular tables of one magnet (SI; ``gap`` is the valve gap)."""
+
+    def __init__(self, magnet, gap, cur, lam_grid, pos_cur, pos_lam, lam, force, current, position, source):
+        self.magnet = magnet
+        self.gap, self.cur, self.lam_grid = gap, cur, lam_grid
+        self.pos_cur, self.pos_lam = pos_cur, pos_lam
+        self.lam, self.force, self.current, self.position = lam, force, current, position
+        self.source = source
+
+    def tables(self):
+        """name -> (axis0 name, axis0, axis1 name, axis1, values, units)."""
+        return {
+            "flux_linkage": ("gap_m", self.gap, "current_A", self.cur, self.lam, "Wb"),
+            "force_valve": ("gap_m", self.gap, "current_A", self.cur, self.force, "N"),
+            "current": ("gap_m", self.gap, "flux_linkage_Wb", self.lam_grid, self.current, "A"),
+            "position_gap": ("current_A", self.pos_cur, "sense_flux_linkage_Wb", self.pos_lam, self.position, "m"),
+        }
+
+    def lookup(self, name, a, b):
+        _, ax0, _, ax1, v, _ = self.tables()[name]
+        return bilinear(ax0[0], ax0[1] - ax0[0], ax1[0], ax1[1] - ax1[0], v, a, b)
+
+
+def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, n_gap=201, n_cur=101,
+                 n_lam=801, gap_max_m=8e-3, cur_max_A=None, pos_cur=(0.5, 10.0), pos_n_cur=80, pos_n_lam=800,
+                 pos_gap_max_m=4e-3, source=""):
+    """Regular lookup tables from a table on (gap_m x current_A).
+
+    ``sense_equiv_lam`` is the sensing-coil flux linkage scaled to the
+    excitation turns (defaults to ``lam``).  The position table covers
+    currents ``pos_cur`` and gaps up to ``pos_gap_max_m`` (clamped at its ends).
+    """
+    gap_m = np.asarray(gap_m, float)
+    current_A = np.asarray(current_A, float)
+    cur_max_A = cur_max_A or float(current_A.max())
+    L = TableInterpolant(gap_m, current_A, lam)
+    Fi = TableInterpolant(gap_m, current_A, force)
+    S = TableInterpolant(gap_m, current_A, lam if sense_equiv_lam is None else sense_equiv_lam)
+    gap = np.linspace(gap_m.min(), min(gap_max_m, gap_m.max()), n_gap)
+    cur = np.linspace(0.0, cur_max_A, n_cur)
+    lam_t = L.grid(gap, cur)
+    F_t = Fi.grid(gap, cur)
+    lam_grid = np.linspace(0.0, float(np.nanmax(lam_t)), n_lam)
+    cur_t = _invert_rows(cur, lam_t, lam_grid, clamp=False)
+    pc = np.linspace(pos_cur[0], pos_cur[1], pos_n_cur)
+    pg = np.linspace(gap_m.min(), pos_gap_max_m, 400)
+    sl = S.grid(pg, pc).T  # (ncur, ngap), falls with the gap
+    pl = np.linspace(float(np.nanmin(sl)), float(np.nanmax(sl)), pos_n_lam)
+    pos_t = _invert_rows(pg, sl, pl, clamp=True)
+    # the inverse of a PCHIP-on-a-sample is exact only at the samples: refine by Newton on the interpolant
+    pos_t = _refine_position(S, pc, pl, pos_t, pg[0], pg[-1])
+    lt = LookupTables(magnet, gap, cur, lam_grid, pc, pl, lam_t, F_t, cur_t, pos_t, source)
+    lt.accuracy = table_accuracy(lt, L, S, Fi)
+    lt.interpolants = {"flux_linkage": L, "force_valve": Fi, "sense_flux_linkage": S}
+    return lt
+
+
+def _refine_position(S, pc, pl, pos, gmin, gmax, iters=8):
+    """Solve S(x, i) = lambda for x by Newton on the gap interpolant, from the tabulated inverse."""
+    x = pos.copy()
+    for k, c in enumerate(pc):
+        P = S.column(c)
+        dP = P.derivative()
+        xk = x[k]
+        for _ in range(iters):
+            f = P(xk) - pl
+            d = dP(xk)
+            ok = np.isfinite(f) & (d < 0)
+            xk = np.where(ok, np.clip(xk - np.where(ok, f, 0) / np.where(ok, d, -1), gmin, gmax), xk)
+        x[k] = xk
+    return x
+
+
+def write_lookup(lt: LookupTables, out_dir: str) -> dict:
+    """``lookup_<magnet>.nc`` (units attributes), ``.csv`` and ``fluxdat_<magnet>.h``, atomically."""
+    import xarray as xr
+
+    from fem.sweep import publish
+
+    ds = xr.Dataset()
+    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+        d0, d1 = f"{name}_{a0}", f"{name}_{a1}"
+        ds[name] = xr.DataArray(v, dims=(d0, d1), attrs={"units": units})
+        ds.coords[d0] = (d0, x0, {"units": _units(a0)})
+        ds.coords[d1] = (d1, x1, {"units": _units(a1)})
+    ds.attrs.update({"magnet": lt.magnet, "source": lt.source, "interpolation":
+                     "monotone PCHIP (current, then gap) of the source table, sampled on regular grids; "
+                     "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles"})
+    paths = {"netcdf": os.path.join(out_dir, f"lookup_{lt.magnet}.nc"),
+             "csv": os.path.join(out_dir, f"lookup_{lt.magnet}.csv"),
+             "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
+    tmp = {k: p + ".tmp" for k, p in paths.items()}
+    try:
+        ds.to_netcdf(tmp["netcdf"], engine="h5netcdf")
+        with open(tmp["csv"], "w") as fh:
+            fh.write(f"# lookup tables of the {lt.magnet} ({lt.source}); long format: table,axis0,axis1,value\n")
+            fh.write("table,axis0_name,axis0,axis1_name,axis1,value,units\n")
+            for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+                for p in range(x0.size):
+                    for q in range(x1.size):
+                        fh.write(f"{name},{a0},{x0[p]:.10g},{a1},{x1[q]:.10g},{v[p, q]:.10g},{units}\n")
+        with open(tmp["c_header"], "w") as fh:
+            fh.write(c_header_text(lt))
+        for k in paths:
+            publish(tmp[k], paths[k])
+    finally:
+        for p in tmp.values():
+            if os.path.exists(p):
+                os.unlink(p)
+    return paths
+
+
+def _units(axis_name):
+    return {"gap_m": "m", "current_A": "A", "flux_linkage_Wb": "Wb", "sense_flux_linkage_Wb": "Wb"}[axis_name]
+
+
+def c_header_text(lt: LookupTables) -> str:
+    """A self-contained C99 header: the four tables as static arrays and a bilinear lookup."""
+    m = lt.magnet
+    up = f"FLUXDAT_{m.upper()}_H"
+    lines = [f"/* Lookup tables of the {m} magnet, generated by clapper-valve ({lt.source}).",
+             " * SI units; gap = valve gap to the poles [m]. Bilinear, clamped at the edges.",
+             " * Tables: flux_linkage(gap, i) [Wb], force_valve(gap, i) [N],",
+             " *         position_gap(i, lambda_sense) [m] (flux-based position sensing). */",
+             f"#ifndef {up}", f"#define {up}", "",
+             "static double fluxdat_bilinear(double x0, double dx, int nx, double y0, double dy, int ny,",
+             "                               const double *t, double x, double y)",
+             "{",
+             "    double u = (x - x0) / dx, w = (y - y0) / dy;",
+             "    int i, j;",
+             "    double fu, fw;",
+             "    if (u < 0.0) u = 0.0;",
+             "    if (u > nx - 1.0) u = nx - 1.0;",
+             "    if (w < 0.0) w = 0.0;",
+             "    if (w > ny - 1.0) w = ny - 1.0;",
+             "    i = (int)u; if (i > nx - 2) i = nx - 2;",
+             "    j = (int)w; if (j > ny - 2) j = ny - 2;",
+             "    fu = u - i; fw = w - j;",
+             "    return (1.0 - fu) * (1.0 - fw) * t[i * ny + j] + fu * (1.0 - fw) * t[(i + 1) * ny + j]",
+             "         + (1.0 - fu) * fw * t[i * ny + j + 1] + fu * fw * t[(i + 1) * ny + j + 1];",
+             "}", ""]
+    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+        if name == "current":  # the plant's inverse: netCDF/CSV only, the controller does not need it
+            continue
+        base = f"fluxdat_{m}_{name}"
+        nx, ny = v.shape
+        lines.append(f"/* {name} [{units}] over {a0} ({nx} points) x {a1} ({ny} points) */")
+        lines.append(f"static const double {base}_table[{nx * ny}] = {{")
+        flat = [f"{val:.17g}" for val in np.asarray(v, float).ravel()]
+        for k in range(0, len(flat), 6):
+            lines.append("    " + ", ".join(flat[k:k + 6]) + ",")
+        lines.append("};")
+        lines.append(f"/* {base}({a0}, {a1}) */")
+        lines.append(f"static double {base}(double a, double b)")
+        lines.append("{")
+        lines.append(f"    return fluxdat_bilinear({x0[0]:.17g}, {x0[1] - x0[0]:.17g}, {nx}, "
+                     f"{x1[0]:.17g}, {x1[1] - x1[0]:.17g}, {ny}, {base}_table, a, b);")
+        lines.append("}")
+        lines.append("")
+    lines.append(f"#endif /* {up} */")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,314 @@
+"""Identification: LM parameter recovery, lookup and position tables, the C header,
+mechanical grey-box ID, gas model, validation statistics and their bad inputs."""
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import pipeline
+from fem.sweep import GRIDS
+from fem.tables import VARIABLES, write_tables
+from fit.lookup import TableInterpolant, bilinear, build_lookup, write_lookup
+from fit.mechanics import TABLE_B2, free_response, identify_mechanics
+from fit.saturable_fit import PARAM_NAMES, fit_saturable
+from lpm.gas import GasParams, curtain_area, fit_f1, mass_flow
+from lpm.saturable import TABLE_B1, coenergy, flux_linkage, force
+
+THESIS = GRIDS["thesis"]
+
+
+def _grid_arrays(grid=THESIS, turns=50):
+    gap = np.array(grid.gap_mm) * 1e-3
+    cur = np.array(grid.mmf_At) / turns
+    X, I = np.meshgrid(gap, cur, indexing="ij")
+    return gap, cur, X, I
+
+
+def synthetic_table(magnet, grid=THESIS):
+    """An FEA-table-shaped Dataset generated from the published LPM (for stage tests)."""
+    import xarray as xr
+
+    p = TABLE_B1[magnet]
+    gap, cur, X, I = _grid_arrays(grid)
+    lam = flux_linkage(p, X, I)
+    F = force(p, X, I)
+    v = {"flux_linkage_Wb": lam, "sense_flux_linkage_Wb": lam / 5, "coenergy_J": coenergy(p, X, I),
+         "torque_Nm": F * 0.038, "torque_virtual_work_Nm": F * 0.038, "force_valve_N": F,
+         "force_magnet_N": F * 0.038 / 0.0194, "current_A": I, "newton_iterations": np.zeros(X.shape, np.int32),
+         "residual": np.zeros(X.shape), "converged": np.ones(X.shape, bool)}
+    ds = xr.Dataset({k: (("gap_mm", "mmf_At"), a, {"units": VARIABLES[k][0]}) for k, a in v.items()},
+                    coords={"gap_mm": ("gap_mm", np.array(grid.gap_mm), {"units": "mm"}),
+                            "mmf_At": ("mmf_At", np.array(grid.mmf_At), {"units": "A"})})
+    ds.attrs.update(magnet=magnet, grid=grid.name, geometry_hash="synthetic-published-lpm",
+                    geometry_json=json.dumps({"turns": 50, "sense_turns": 10}))
+    return ds
+
+
+@pytest.mark.parametrize("magnet", ["opener", "closer"])
+@pytest.mark.parametrize("joint", [False, True])
+def test_lm_fit_recovers_table_b1_from_noisy_synthetic_data(magnet, joint):
+    p = TABLE_B1[magnet]
+    gap, cur, X, I = _grid_arrays()
+    rng = np.random.default_rng(1)
+    lam = flux_linkage(p, X, I) * (1 + 1e-3 * rng.standard_normal(X.shape))
+    F = force(p, X, I) * (1 + 1e-3 * rng.standard_normal(X.shape)) if joint else None
+    start = dataclasses.replace(p, psi_Wb=1.2 * p.psi_Wb, beta_m_per_A=0.8 * p.beta_m_per_A,
+                                kappa_m=1.05 * p.kappa_m, alpha_per_A=0.7 * p.alpha_per_A)
+    r = fit_saturable(X, I, lam, F, start=start)
+    for k in PARAM_NAMES:
+        err = getattr(r.params, k) - getattr(p, k)
+        assert abs(err / getattr(p, k)) < 0.01, k
+        assert abs(err) < 5 * r.stderr[k], (k, err, r.stderr[k])  # the standard errors mean something
+    assert r.lambda_rms_rel < 2e-3
+
+
+def test_control_region_fit_uses_only_gaps_up_to_2mm():
+    p = TABLE_B1["opener"]
+    gap, cur, X, I = _grid_arrays()
+    r = fit_saturable(X, I, flux_linkage(p, X, I), max_gap_m=2e-3)
+    assert r.n_points == int(np.sum(gap <= 2e-3)) * cur.size
+    assert np.all(np.isnan(r.residual_lambda_Wb[gap > 2e-3]))
+
+
+@pytest.fixture(scope="module")
+def opener_lookup():
+    p = TABLE_B1["opener"]
+    gap, cur, X, I = _grid_arrays()
+    lam = flux_linkage(p, X, I)
+    return build_lookup("opener", gap, cur, lam, force(p, X, I)), TableInterpolant(gap, cur, lam)
+
+
+def test_position_table_round_trip_within_5_um(opener_lookup):
+    lt, S = opener_lookup
+    xs = np.linspace(0.021e-3, 2e-3, 150)
+    cs = np.linspace(2.0, 10.0, 61)
+    X, C = np.meshgrid(xs, cs, indexing="ij")
+    x_back = lt.lookup("position_gap", C, S(X, C))
+    assert np.max(np.abs(x_back - X)) < 5e-6
+    assert lt.accuracy["position_max_abs_error_m"] < 5e-6
+
+
+def test_monotone_interpolant_reproduces_the_table_and_stays_monotone(opener_lookup):
+    lt, S = opener_lookup
+    p = TABLE_B1["opener"]
+    gap, cur, X, I = _grid_arrays()
+    np.testing.assert_allclose(S(X, I), flux_linkage(p, X, I), rtol=1e-12)
+    eps = 1e-15  # round-off where the LPM is saturated flat (lambda = psi)
+    assert np.all(np.diff(lt.lam, axis=1) >= -eps) and np.all(np.diff(lt.lam, axis=0) <= eps)
+    assert np.all(np.diff(lt.current, axis=1) >= -eps)
+
+
+def test_c_header_compiles_and_matches_python(tmp_path):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler on this machine (CI installs gcc)")
+    p = TABLE_B1["closer"]
+    gap, cur, X, I = _grid_arrays()
+    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, I), force(p, X, I), n_gap=41, n_cur=31, n_lam=51,
+                      pos_n_cur=20, pos_n_lam=60)
+    files = write_lookup(lt, str(tmp_path))
+    rng = np.random.default_rng(3)
+    q = {"flux_linkage": (rng.uniform(0, 9e-3, 40), rng.uniform(-1, 110, 40)),
+         "force_valve": (rng.uniform(0, 9e-3, 40), rng.uniform(0, 100, 40)),
+         "position_gap": (rng.uniform(0, 12, 40), rng.uniform(0, 0.13, 40))}
+    prog = ['#include <stdio.h>', f'#include "{os.path.basename(files["c_header"])}"', "int main(void) {"]
+    for name, (a, b) in q.items():
+        for x, y in zip(a, b):
+            prog.append(f'  printf("%.17g\\n", fluxdat_closer_{name}({float(x)!r}, {float(y)!r}));')
+    prog += ["  return 0;", "}"]
+    (tmp_path / "main.c").write_text("\n".join(prog) + "\n")
+    subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-O1", "-o", str(tmp_path / "main"), str(tmp_path / "main.c")],
+                   check=True, cwd=tmp_path)
+    got = np.array([float(s) for s in subprocess.run([str(tmp_path / "main")], capture_output=True, text=True,
+                                                     check=True).stdout.split()])
+    want = np.concatenate([lt.lookup(n, a, b) for n, (a, b) in q.items()])
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+    # and the netCDF carries units
+    import xarray as xr
+
+    with xr.open_dataset(files["netcdf"], engine="h5netcdf") as ds:
+        assert ds.position_gap.attrs["units"] == "m" and ds.flux_linkage.attrs["units"] == "Wb"
+        np.testing.assert_array_equal(ds.position_gap.values, lt.position)
+
+
+def test_bilinear_is_exact_on_bilinear_functions():
+    x0, dx, y0, dy = 1.0, 0.5, -2.0, 0.25
+    xs, ys = x0 + dx * np.arange(7), y0 + dy * np.arange(9)
+    T = 3 + 2 * xs[:, None] - ys[None, :] + 0.5 * xs[:, None] * ys[None, :]
+    x, y = np.array([1.1, 3.9, 2.2]), np.array([-1.9, -0.1, -1.0])
+    np.testing.assert_allclose(bilinear(x0, dx, y0, dy, T, x, y), 3 + 2 * x - y + 0.5 * x * y, rtol=1e-14)
+
+
+def _release_records(noise=1e-6, seed=0, x0s=(-3.0e-3, 2.5e-3, -2.0e-3), dt=5e-5, T=0.02):
+    p = TABLE_B2
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, T, dt)
+    recs = []
+    for x0 in x0s:
+        x, v = free_response(p.k_N_per_m / p.m_kg, p.b_N_s_per_m / p.m_kg, p.F_v_N / p.m_kg, x0, 0.0, t)
+        recs.append((t, x + noise * rng.standard_normal(t.size), None))
+    return recs
+
+
+def test_mechanical_id_recovers_table_b2_with_k_given():
+    r = identify_mechanics(_release_records())
+    for k in ("m_kg", "b_N_s_per_m", "F_v_N"):
+        assert abs(r["parameters"][k] / getattr(TABLE_B2, k) - 1) < 0.02, k
+    assert r["given"] == ["k_N_per_m"] and r["fit_percent"] >= 97
+
+
+def test_mechanical_id_ignores_samples_after_a_stop_contact():
+    p = TABLE_B2
+    t = np.arange(0, 0.02, 5e-5)
+    recs = []
+    for x0 in (-4.0e-3, -3.0e-3):  # from the closed stop the first swing reaches the open stop
+        x, _ = free_response(p.k_N_per_m / p.m_kg, p.b_N_s_per_m / p.m_kg, p.F_v_N / p.m_kg, x0, 0.0, t)
+        hit = np.nonzero(x >= 4e-3)[0]
+        if hit.size:
+            x[hit[0]:] = 4e-3  # held at the stop
+        recs.append((t, x, None))
+    r = identify_mechanics(recs)
+    assert abs(r["parameters"]["m_kg"] / p.m_kg - 1) < 1e-3
+
+
+def test_gas_model_curtain_area_and_choking():
+    g = GasParams()
+    assert float(curtain_area(g, 0.0)) == 0.0
+    w = g.d_os_m - g.d_is_m
+    a, b = curtain_area(g, w * (1 - 1e-9)), curtain_area(g, w * (1 + 1e-9))
+    assert abs(a / b - 1) < 1e-6  # the two stages meet at the lift limit
+    crit = (1 + (g.k_t - 1) / 2) ** (g.k_t / (g.k_t - 1))  # 1.893 for air
+    m1 = mass_flow(g, 1.01 * crit * g.p_atm_Pa, 1e-4)
+    m2 = mass_flow(g, 2.02 * crit * g.p_atm_Pa, 1e-4)
+    assert m2 / m1 == pytest.approx(2.0, rel=1e-9)  # choked: linear in the upstream pressure
+    assert float(mass_flow(g, g.p_atm_Pa, 1e-4)) == 0.0
+
+
+def test_gas_f1_fit_is_a_good_quadratic_and_starts_at_one():
+    r = fit_f1()
+    assert r["c1"] == pytest.approx(1.0, abs=0.03)
+    assert r["rms_residual"] < 0.05
+    assert r["table_B2"]["f1_at_8mm"] == pytest.approx(0.52, abs=0.01)  # SPEC §12's inconsistency
+
+
+# -- the commands -----------------------------------------------------------------
+@pytest.fixture
+def table_dir(tmp_path):
+    d = tmp_path / "tables"
+    d.mkdir()
+    for m in ("opener", "closer"):
+        write_tables(synthetic_table(m), str(d))
+    return d
+
+
+def test_fit_command_on_tables_made_from_the_published_lpm_returns_it(table_dir, capsys):
+    rc = pipeline.main(["fit", "--tables", str(table_dir), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    for m in ("opener", "closer"):
+        for k in ("full", "control_region", "control_region_joint_force"):
+            rel = s["magnets"][m]["fits"][k]["relative_to_published"]
+            assert max(abs(v) for v in rel.values()) < 1e-6, (m, k, rel)
+        for f in (f"lpm_{m}.json", f"lookup_{m}.nc", f"lookup_{m}.csv", f"fluxdat_{m}.h", f"lpm_{m}_residuals.png"):
+            assert (table_dir / f).exists(), f
+    assert (table_dir / "gas_f1.json").exists()
+
+
+def test_validation_statistics_are_exact_on_a_three_point_file(table_dir, tmp_path, capsys):
+    p = TABLE_B1["opener"]
+    pts = [(0.10, 10.0, 1.25), (0.49, 20.0, 0.8), (1.98, 30.0, 1.0)]  # on the table grid: no interpolation error
+    f = tmp_path / "three.csv"
+    f.write_text("gap_mm,current_A,force_N\n" + "".join(
+        f"{g},{i},{float(force(p, g * 1e-3, i)) * s!r}\n" for g, i, s in pts))
+    out = tmp_path / "val"
+    rc = pipeline.main(["validate", "--measured", str(f), "--magnet", "opener", "--tables", str(table_dir),
+                        "--out", str(out), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["points"] == 3
+    # predicted = F, measured = s F: relative errors 1/s - 1 = -0.2, +0.25, 0
+    rel = np.array([1 / 1.25 - 1, 1 / 0.8 - 1, 0.0])
+    for w in ("fea", "lpm"):
+        st = s["statistics"][w]
+        assert st["all"]["rms_rel"] == pytest.approx(np.sqrt(np.mean(rel ** 2)), rel=1e-9)
+        assert st["all"]["max_rel"] == pytest.approx(0.25, rel=1e-9)
+        assert st["gap_below_0.5mm"]["n"] == 2 and st["gap_from_0.5mm"]["max_abs_N"] == pytest.approx(0, abs=1e-6)
+    Fs = [float(force(p, g * 1e-3, i)) for g, i, _ in pts]
+    assert s["statistics"]["fea"]["all"]["max_abs_N"] == pytest.approx(max(abs(F * (1 - sc)) for F, (_, _, sc)
+                                                                           in zip(Fs, pts)), rel=1e-9)
+    assert (out / "validation_three.csv").exists() and (out / "validation_three.png").exists()
+
+
+def test_the_example_dataset_is_labelled_as_not_measured():
+    from fit.validate import example_path
+
+    path = example_path()
+    assert "NOT_MEASURED" in os.path.basename(path)
+    with open(path) as fh:
+        head = fh.readline()
+    assert head.startswith("# NOT MEASURED") and "published" in head.lower()
+
+
+BAD_FORCE = [
+    ("gap_mm,current_A\n0.1,5\n", "missing column 'force_N'"),
+    ("gap_mm,curent_A,force_N\n0.1,5,10\n", "missing column 'current_A' or 'mmf_At'"),
+    ("gap_m,current_A,force_N\n0.0001,5,10\n", "column 'gap_m' has the wrong units"),
+    ("gap_mm,current_A,force_kN\n0.1,5,10\n", "column 'force_kN' has the wrong units"),
+    ("gap_mm,current_A,force_N\n0.1,five,10\n", "row 2: column 'current_A': 'five' is not a number"),
+    ("gap_mm,current_A,force_N\n0.1,5,10\n0.2,5,nan\n", "row 3: column 'force_N': 'nan' is not a finite number"),
+    ("gap_mm,current_A,force_N\n-0.1,5,10\n", "row 2: negative gap_mm"),
+    ("gap_mm,current_A,force_N\n9.0,5,10\n", "row 2: gap_mm 9 is beyond the stroke"),
+    ("", "empty file"),
+    ("gap_mm,current_A,force_N\n", "no data rows"),
+    ("gap_mm,current_A,force_N\n0.1,5,10\n0.1,5,11\n", "row 3: duplicate point"),
+]
+
+
+@pytest.mark.parametrize("text,msg", BAD_FORCE)
+def test_validate_bad_input_is_one_line_exit_2_no_outputs(table_dir, tmp_path, capsys, text, msg):
+    f = tmp_path / "bad.csv"
+    f.write_text(text)
+    out = tmp_path / "out"
+    rc = pipeline.main(["validate", "--measured", str(f), "--tables", str(table_dir), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and str(f) in err and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+BAD_RELEASE = [
+    ("t_s\n0\n", "missing column 'x_m'"),
+    ("t_ms,x_m\n0,0\n", "column 't_ms' has the wrong units"),
+    ("t_s,x_mm\n0,0\n", "column 'x_mm' has the wrong units"),
+    ("t_s,x_m\n0,0.001\n1e-4,abc\n", "row 3: column 'x_m': 'abc' is not a number"),
+    ("t_s,x_m\n0,0.001\n1e-4,0.001\n5e-5,0.001\n", "row 4: time 5e-05 s is not increasing"),
+    ("t_s,x_m\n0,0.001\n0,0.001\n", "row 3: duplicate time"),
+    ("t_s,x_m\n0,0.009\n", "beyond the stroke"),
+    ("", "empty file"),
+]
+
+
+@pytest.mark.parametrize("text,msg", BAD_RELEASE)
+def test_identify_mechanics_bad_input_is_one_line_exit_2(tmp_path, capsys, text, msg):
+    f = tmp_path / "rel.csv"
+    f.write_text(text)
+    rc = pipeline.main(["identify-mechanics", "--data", str(f), "--json"])
+    cap = capsys.readouterr()
+    assert rc == 2 and msg in cap.err and str(f) in cap.err and cap.err.count("\n") == 1, cap.err
+    assert cap.out == ""
+
+
+def test_identify_mechanics_command(tmp_path, capsys):
+    f = tmp_path / "release.csv"
+    rows = ["record,t_s,x_m"]
+    for n, (t, x, _) in enumerate(_release_records(seed=5)):
+        rows += [f"r{n},{float(a)!r},{float(b)!r}" for a, b in zip(t, x)]
+    f.write_text("\n".join(rows) + "\n")
+    rc = pipeline.main(["identify-mechanics", "--data", str(f), "--json"])
+    r = json.loads(capsys.readouterr().out)
+    assert rc == 0 and set(r["parameters"]) == {"m_kg", "k_N_per_m", "b_N_s_per_m", "F_v_N"}
+    assert r["given"] == ["k_N_per_m"] and r["fit_percent"] >= 97
+    assert abs(r["parameters"]["b_N_s_per_m"] / TABLE_B2.b_N_s_per_m - 1) < 0.02
