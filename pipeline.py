@@ -278,6 +278,9 @@ def cmd_tables(args) -> int:
         if pool is not None:
             S.stop_pool(pool)
     bad = any(v["unconverged"] or v["failed"] for v in summary["magnets"].values())
+    args.summary = summary
+    if getattr(args, "silent", False):
+        return 1 if bad else 0
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -325,6 +328,9 @@ def cmd_fit(args) -> int:
         json.dump(gas, fh, indent=1)
     os.replace(gas_path + ".tmp", gas_path)
     summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
+    args.summary = summary
+    if getattr(args, "silent", False):
+        return 0
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -385,6 +391,9 @@ def cmd_validate(args) -> int:
     summary = {"measured": measured, "points": len(rows), "magnets": mags,
                "fea_source": "new static solves (--solve)" if args.solve else "FEA tables, monotone interpolation",
                "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
+    args.summary = summary
+    if getattr(args, "silent", False):
+        return 0
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -419,34 +428,215 @@ def cmd_identify_mechanics(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    """Main job on the default model: the stages that exist so far (see README)."""
-    import calibrate as C
-    from fem.export import plot_field
+def _stage_hash(*parts) -> str:
+    import hashlib
 
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _file_digest(path: str) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+class _Stages:
+    """Stage records in ``OUT/.stages.json``: inputs hash, outputs, wall time; a stage whose
+    inputs hash is unchanged and whose outputs all exist is not run again."""
+
+    def __init__(self, out: str):
+        self.path = os.path.join(out, ".stages.json")
+        try:
+            with open(self.path) as fh:
+                self.done = json.load(fh)
+        except (OSError, ValueError):
+            self.done = {}
+        self.ran: dict[str, str] = {}
+
+    def run(self, name: str, inputs: str, fn):
+        rec = self.done.get(name)
+        if rec and rec["inputs"] == inputs and all(os.path.exists(p) for p in rec["outputs"]):
+            self.ran[name] = "cached"
+            return rec
+        t0 = time.perf_counter()
+        outputs, info = fn()
+        rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(time.perf_counter() - t0, 2)}
+        self.done[name] = rec
+        self.ran[name] = "ran"
+        tmp = self.path + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump(self.done, fh, indent=1)
+        os.replace(tmp, self.path)
+        return rec
+
+
+def cmd_run(args) -> int:
+    """Main job: geometry -> meshes -> FEA tables -> fits and lookup tables -> validation -> report.
+
+    Each stage is skipped when its inputs are unchanged (see :class:`_Stages`);
+    a failing stage stops the run and leaves the earlier stages' results intact.
+    """
+    from fem import sweep as S
+    from fem.driver import materials_for as mats_for
+    from fem.sweep import _materials_digest
+    from fit.validate import example_path
+    from geometry import as_dict
+
+    t_start = time.perf_counter()
     cfg = load_config(args.config)
-    os.makedirs(args.out, exist_ok=True)
-    lines = ["# Hinged actuator: FEA of the default model", ""]
-    t0 = time.perf_counter()
-    rows = []
-    for name in ("opener", "closer"):
-        geom = cfg.actuator.magnet(name)
-        rows += C.evaluate(geom, C.CALIBRATION_POINTS + C.INFORMATIONAL_POINTS, cfg.actuator.mesh,
-                           cfg.solver)
-        for gap_mm, mmf in ((0.5, 1000.0), (2.0, 1000.0)):
-            res, sol, model = solve_point(geom, gap_mm * 1e-3, mmf, cfg.actuator.mesh, cfg.solver,
-                                          materials_for(geom, cfg.materials_dir))
-            fn = f"field_{name}_{gap_mm:.2f}mm_{mmf:g}At.png"
-            plot_field(model, sol, os.path.join(args.out, fn))
-            lines.append(f"![{name} {gap_mm} mm {mmf:g} At]({fn})")
-    lines += ["", "## FEA vs published LPM (SPEC §3 calibration and informational points)", "",
-              C.report_rows(rows), "", f"wall time {time.perf_counter() - t0:.1f} s"]
-    tmp = os.path.join(args.out, ".report.md.tmp")
-    with open(tmp, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-    os.replace(tmp, os.path.join(args.out, "report.md"))
-    print(f"wrote {os.path.join(args.out, 'report.md')}")
+    out = _writable_dir(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    grid = S.GRIDS["quick" if args.quick else "thesis"]
+    stages = _Stages(out)
+    fea_inputs = _stage_hash(
+        {m: as_dict(cfg.actuator.magnet(m)) for m in ("opener", "closer")}, as_dict(cfg.actuator.mesh),
+        dataclasses.asdict(cfg.solver),
+        {m: _materials_digest(mats_for(cfg.actuator.magnet(m), cfg.materials_dir)) for m in ("opener", "closer")},
+        dataclasses.asdict(grid))
+
+    def tables():
+        ns = argparse.Namespace(config=args.config, grid=grid.name, grid_file=None, field_points="0.49:1000,1.98:1000"
+                                if not args.quick else "0.5:500", workers=args.workers, scheduler=args.scheduler,
+                                connect_timeout_s=10.0, out=out, vtu=False, json=True, magnet="both", silent=True)
+        rc = cmd_tables(ns)
+        if rc != 0:
+            raise UsageError("stage tables: some points did not converge (see the table's 'converged')")
+        files = [f for v in ns.summary["magnets"].values() for f in v["files"].values()]
+        return files, ns.summary
+
+    rec_t = stages.run("tables", fea_inputs, tables)
+    fea_files = [os.path.join(out, f"fea_{m}.nc") for m in ("opener", "closer")]
+    fit_inputs = _stage_hash([_file_digest(f) for f in fea_files])
+
+    def fits():
+        ns = argparse.Namespace(tables=out, out=out, magnet="both", json=True, silent=True)
+        cmd_fit(ns)
+        files = [f for v in ns.summary["magnets"].values() for f in v["lookup"]["files"].values()]
+        return files + [os.path.join(out, "gas_f1.json")], ns.summary
+
+    rec_f = stages.run("fit", fit_inputs, fits)
+    lpm_files = [os.path.join(out, f"lpm_{m}.json") for m in ("opener", "closer")]
+    val_inputs = _stage_hash([_file_digest(f) for f in fea_files + lpm_files + [example_path()]])
+
+    def validate():
+        ns = argparse.Namespace(measured=None, magnet=None, tables=out, config=args.config, solve=False, out=out,
+                                json=True, silent=True)
+        cmd_validate(ns)
+        return list(ns.summary["files"].values()), ns.summary
+
+    rec_v = stages.run("validate", val_inputs, validate)
+    report = _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, time.perf_counter() - t_start)
+    summary = {"out": out, "stages": stages.ran, "report": report,
+               "wall_time_s": round(time.perf_counter() - t_start, 2),
+               "not_built_yet": ["transient check at the thesis gaps (issue 4)",
+                                 "controller simulation (issue 6)"]}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(" ".join(f"{k}: {v};" for k, v in stages.ran.items()) + f" wrote {report['markdown']} and "
+              f"{report['html']} in {summary['wall_time_s']:.1f} s")
     return 0
+
+
+def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
+    """report.md and a self-contained report.html (figures embedded as base64)."""
+    import base64
+    import html
+
+    from fem.tables import software_versions
+    from lpm.saturable import TABLE_B1
+
+    figs = []
+    for m in ("opener", "closer"):
+        figs += [(f"{m}: force vs gap (Fig. 7.1/7.3 style)", f"fea_{m}_force_vs_gap.png"),
+                 (f"{m}: flux linkage vs current", f"fea_{m}_flux_vs_current.png"),
+                 (f"{m}: LPM fit residuals", f"lpm_{m}_residuals.png")]
+    figs += [(os.path.basename(p), os.path.basename(p)) for p in sorted(os.listdir(out))
+             if p.startswith("field_") and p.endswith(".png")]
+    val_png = os.path.basename(rec_v["info"]["files"]["error_map"])
+    figs.append(("validation error map (Fig. 7.5 style) on the example dataset", val_png))
+    md = ["# Hinged actuator: end-to-end run", "",
+          f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "
+          f"Wall time {wall:.1f} s. Stages: " + ", ".join(f"{k} {v}" for k, v in stages.ran.items()) + ".", "",
+          "## FEA tables", ""]
+    for m, v in rec_t["info"]["magnets"].items():
+        md.append(f"- {m}: {v['points']} points ({v['computed']} computed, {v['reused']} reused), "
+                  f"unconverged {len(v['unconverged'])}, mesh {v['mesh_nodes'][0]}-{v['mesh_nodes'][1]} nodes, "
+                  f"geometry hash `{v['geometry_hash']}`")
+    md += ["", "## Saturable LPM fit (control region, gap <= 2 mm) beside Table B.1", "",
+           "| magnet | parameter | fitted | std. error | Table B.1 | rel. to B.1 |", "|---|---|---|---|---|---|"]
+    for m, v in rec_f["info"]["magnets"].items():
+        f = v["fits"]["control_region"]
+        for k, val in f["parameters"].items():
+            md.append(f"| {m} | {k} | {val:.5g} | {f['standard_errors'][k]:.2g} | {getattr(TABLE_B1[m], k):.5g} | "
+                      f"{f['relative_to_published'][k]:+.1%} |")
+        r = f["residuals"]
+        md.append(f"| {m} | lambda residual | RMS {r['lambda_rms_Wb']:.3g} Wb | max {r['lambda_max_abs_Wb']:.3g} Wb | "
+                  f"| RMS rel {r['lambda_rms_relative']:.1%} |")
+    g = rec_f["info"]["gas_f1"]
+    md += ["", f"Gas f1 refit: c1 = {g['c1']:.4g}, c2 = {g['c2_per_m']:.4g} 1/m, c3 = {g['c3_per_m2']:.4g} 1/m^2 "
+           f"(Table B.2: 0.997, 31.875, -11437.5); f1(4 mm) = {g['f1_at_4mm']:.3f} "
+           f"(Table B.2's: {g['table_B2']['f1_at_4mm']:.3f}). {g['note']}", "",
+           "## Validation on the example dataset (published LPM on the Table 6.1 grid, NOT measurements)", "",
+           "| model | region | n | RMS [N] | max [N] | RMS rel | max rel |", "|---|---|---|---|---|---|---|"]
+    for w, st in rec_v["info"]["statistics"].items():
+        for region, b in st.items():
+            if b["n"]:
+                md.append(f"| {w.upper()} | {region} | {b['n']} | {b['rms_abs_N']:.1f} | {b['max_abs_N']:.1f} | "
+                          f"{b['rms_rel']:.3f} | {b['max_rel']:.3f} |")
+    md += ["", "## Not built yet", "", "- transient eddy-current check at the thesis gaps (issue 4)",
+           "- controller simulation and the thesis comparison (issue 6)", "", "## Figures", ""]
+    for cap, fn in figs:
+        if os.path.exists(os.path.join(out, fn)):
+            md.append(f"![{cap}]({fn})")
+    md += ["", "## Provenance", "", f"- software: `{json.dumps(software_versions())}`",
+           f"- solver: `{json.dumps(dataclasses.asdict(cfg.solver))}`",
+           "- stage wall times: " + ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())]
+    md_path = os.path.join(out, "report.md")
+    with open(md_path + ".tmp", "w") as fh:
+        fh.write("\n".join(md) + "\n")
+    os.replace(md_path + ".tmp", md_path)
+    body, in_table = [], False
+    for line in md:
+        if in_table and not line.startswith("|"):
+            body.append("</table>")
+            in_table = False
+        if line.startswith("!["):
+            cap, fn = line[2:].split("](")
+            fn = fn.rstrip(")")
+            with open(os.path.join(out, fn), "rb") as fh:
+                b64 = base64.b64encode(fh.read()).decode()
+            body.append(f'<figure><img src="data:image/png;base64,{b64}" style="max-width:100%"><figcaption>'
+                        f"{html.escape(cap)}</figcaption></figure>")
+        elif line.startswith("#"):
+            lvl = len(line) - len(line.lstrip("#"))
+            body.append(f"<h{lvl}>{html.escape(line.lstrip('# '))}</h{lvl}>")
+        elif line.startswith("|"):
+            if set(line) <= set("|-"):
+                continue
+            if not in_table:
+                body.append("<table border=1 cellspacing=0 cellpadding=3>")
+                in_table = True
+            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+            body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        elif line.startswith("- "):
+            body.append(f"<li>{html.escape(line[2:])}</li>")
+        elif line:
+            body.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    text = "\n".join(body)
+    html_path = os.path.join(out, "report.html")
+    with open(html_path + ".tmp", "w") as fh:
+        fh.write("<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report</title></head><body>"
+                 + text + "</body></html>\n")
+    os.replace(html_path + ".tmp", html_path)
+    return {"markdown": md_path, "html": html_path}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -512,9 +702,13 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--json", action="store_true")
     im.set_defaults(func=cmd_identify_mechanics)
 
-    r = sub.add_parser("run", help="main job on the default model")
+    r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> report")
     r.add_argument("--config")
+    r.add_argument("--quick", action="store_true", help="the quick grid (CI, a few minutes at most)")
     r.add_argument("--out", default="out")
+    r.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
+    r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_run)
     return p
 

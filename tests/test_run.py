@@ -1,0 +1,60 @@
+"""The end-to-end run: artefacts, consistency with the stage commands, stage caching."""
+
+import json
+
+import pytest
+
+import pipeline
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    rc = pipeline.main(["run", "--quick", "--out", str(out), "--workers", "2"])
+    assert rc == 0
+    return out
+
+
+def test_run_quick_writes_every_artefact(quick_run):
+    for m in ("opener", "closer"):
+        for f in (f"fea_{m}.nc", f"fea_{m}.csv", f"lpm_{m}.json", f"lookup_{m}.nc", f"fluxdat_{m}.h",
+                  f"fea_{m}_force_vs_gap.png", f"lpm_{m}_residuals.png"):
+            assert (quick_run / f).exists(), f
+    assert (quick_run / "report.md").exists() and (quick_run / "report.html").exists()
+    html = (quick_run / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<table" in html
+    md = (quick_run / "report.md").read_text()
+    assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" in md
+
+
+def test_run_artefacts_match_the_stage_commands(quick_run, tmp_path, capsys):
+    rc = pipeline.main(["fit", "--tables", str(quick_run), "--out", str(tmp_path), "--json"])
+    capsys.readouterr()
+    assert rc == 0
+    for m in ("opener", "closer"):
+        a = json.loads((quick_run / f"lpm_{m}.json").read_text())
+        b = json.loads((tmp_path / f"lpm_{m}.json").read_text())
+        assert a["fits"] == b["fits"]
+
+
+def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_tables(quick_run, tmp_path, capsys):
+    capsys.readouterr()
+    rc = pipeline.main(["run", "--quick", "--out", str(quick_run), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and set(s["stages"].values()) == {"cached"} and s["wall_time_s"] < 10
+    cfg = tmp_path / "edit.toml"
+    cfg.write_text("[opener]\npole_width_m = 11.8e-3\n")
+    rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(quick_run), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["stages"] == {"tables": "ran", "fit": "ran", "validate": "ran"}
+    stages = json.loads((quick_run / ".stages.json").read_text())
+    t = stages["tables"]["info"]["magnets"]
+    assert t["opener"]["computed"] == 20 and t["closer"]["computed"] == 0  # only the edited magnet re-solved
+
+
+def test_run_with_an_unwritable_output_is_one_line_exit_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc = pipeline.main(["run", "--quick", "--out", str(blocker / "sub")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--out" in err and err.count("\n") == 1
