@@ -428,6 +428,128 @@ def cmd_identify_mechanics(args) -> int:
     return 0
 
 
+def _transient_case(cfg, magnet, gap_mm, waveform, dt_s, theta, out):
+    """One transient comparison; writes the time series (netCDF) and a PNG; returns the JSON summary."""
+    import xarray as xr
+
+    from fem.driver import magnet_model
+    from fem.sweep import publish
+    from fem.transient import compare_case
+
+    geom = cfg.actuator.magnet(magnet)
+    settings = dataclasses.replace(cfg.solver, element_order=1)
+    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
+    r = compare_case(model, geom, magnet, waveform, dt_s=dt_s, theta=theta)
+    tr = r.pop("_traces")
+    fea = tr["fea"]
+    stem = os.path.join(out, f"transient_{magnet}_{gap_mm:.2f}mm")
+    ds = xr.Dataset({"voltage_V": ("t_s", fea.v_V, {"units": "V"}), "current_A": ("t_s", fea.i_A, {"units": "A"}),
+                     "flux_linkage_Wb": ("t_s", fea.lambda_Wb, {"units": "Wb"}),
+                     "torque_Nm": ("t_s", fea.torque_Nm, {"units": "N m"}),
+                     "force_valve_N": ("t_s", fea.force_valve_N, {"units": "N"}),
+                     "eddy_power_W": ("t_s", fea.eddy_power_W, {"units": "W"})},
+                    coords={"t_s": ("t_s", fea.t_s, {"units": "s"})},
+                    attrs={"magnet": magnet, "gap_mm": gap_mm, "waveform": waveform.label, "scheme": r["scheme"],
+                           "dt_s": dt_s, "summary_json": json.dumps(r)})
+    ds.to_netcdf(stem + ".nc.tmp", engine="h5netcdf")
+    publish(stem + ".nc.tmp", stem + ".nc")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4), dpi=110)
+    ax[0].plot(fea.t_s * 1e3, fea.i_A, "k", label="transient FEA")
+    for k, st in (("hybrid", "--"), ("lpm", ":"), ("hybrid_eddy", "-.")):
+        ax[0].plot(tr[k]["t"] * 1e3, tr[k]["i"], st, label=k)
+        ax[1].plot(tr[k]["t"] * 1e3, tr[k]["F"], st, label=k)
+    ax[1].plot(fea.t_s * 1e3, fea.force_valve_N, "k", label="transient FEA")
+    ax[0].set_ylabel("current [A]")
+    ax[1].set_ylabel("valve force [N]")
+    for a in ax:
+        a.set_xlabel("t [ms]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"{magnet}, gap {gap_mm:g} mm: {waveform.label}")
+    fig.tight_layout()
+    fig.savefig(stem + ".png")
+    plt.close(fig)
+    r["files"] = {"netcdf": stem + ".nc", "png": stem + ".png"}
+    flat = {"peak_current_A": r["fea"]["peak_current_A"], "peak_force_valve_N": r["fea"]["peak_force_valve_N"],
+            "time_to_peak_current_s": r["fea"]["time_to_peak_current_s"], "eddy_loss_J": r["fea"]["eddy_loss_J"],
+            "energy_balance_error": r["fea"]["energy_balance_error"]}
+    return {**flat, **r}
+
+
+def _transient_job(job):
+    cfg, magnet, gap_mm, waveform, dt_s, theta, out = job
+    return _transient_case(cfg, magnet, gap_mm, waveform, dt_s, theta, out)
+
+
+def cmd_transient(args) -> int:
+    """Transient eddy-current FEA of a voltage-driven coil at a fixed gap, vs the hybrid and analytic LPMs."""
+    from fem.transient import WaveformError, constant_waveform, read_waveform, thesis_waveform
+
+    cfg = load_config(args.config)
+    if not (math.isfinite(args.dt_us) and args.dt_us > 0):
+        raise UsageError(f"--dt-us {args.dt_us:g}: the time step must be positive")
+    if not (math.isfinite(args.on_ms) and args.on_ms > 0):
+        raise UsageError(f"--on-ms {args.on_ms:g}: must be positive")
+    if args.waveform:
+        try:
+            wf = read_waveform(args.waveform)
+        except WaveformError as exc:
+            raise UsageError(str(exc)) from None
+    elif args.constant:
+        wf = constant_waveform(args.voltage_V, args.end_ms * 1e-3)
+    else:
+        wf = thesis_waveform(args.voltage_V, args.on_ms * 1e-3, args.end_ms * 1e-3)
+    theta = 0.5 if args.scheme == "cn" else 1.0
+    if args.thesis_gaps:
+        gaps, magnet = [0.50, 0.75, 1.00, 1.50, 2.00], args.magnet or "opener"
+    else:
+        if args.gap_mm is None:
+            raise UsageError("transient: give --gap-mm G or --thesis-gaps")
+        gaps, magnet = [args.gap_mm], args.magnet or "opener"
+    for g in gaps:
+        _gap_m(g)
+    out = _writable_dir(args.out)
+    jobs = [(cfg, magnet, g, wf, args.dt_us * 1e-6, theta, out) for g in gaps]
+    if len(jobs) > 1 and (args.workers or os.cpu_count() or 1) > 1:
+        from fem.sweep import process_pool
+
+        with process_pool(min(args.workers or os.cpu_count() or 1, len(jobs))) as pool:
+            results = list(pool.map(_transient_job, jobs))
+    else:
+        results = [_transient_job(j) for j in jobs]
+    summary = results[0] if len(results) == 1 else {"magnet": magnet, "cases": results}
+    if args.thesis_gaps:
+        lines = ["| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
+                 "|---|---|---|---|---|---|---|---|---|"]
+        for r in results:
+            lines.append(f"| {r['gap_mm']:.2f} | {r['peak_current_A']:.3f} | "
+                         f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%} | "
+                         f"{r['lpm']['relative_to_fea']['peak_current_A']:+.1%} | {r['peak_force_valve_N']:.1f} | "
+                         f"{r['hybrid']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
+                         f"{r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
+                         f"{r['eddy_loss_J'] * 1e3:.2f} | {r['energy_balance_error']:.1e} |")
+        lines += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force."]
+        tp = os.path.join(out, f"transient_{magnet}_thesis_gaps.md")
+        with open(tp, "w") as fh:
+            fh.write("\n".join(lines) + "\n")
+        summary["table"] = tp
+    if args.json:
+        print(json.dumps(summary, indent=1, default=float))
+    else:
+        for r in results:
+            print(f"{magnet} {r['gap_mm']:.2f} mm: peak i {r['peak_current_A']:.3f} A (hybrid "
+                  f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%}, LPM "
+                  f"{r['lpm']['relative_to_fea']['peak_current_A']:+.1%}), peak F {r['peak_force_valve_N']:.1f} N "
+                  f"(LPM {r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%}), eddy loss "
+                  f"{r['eddy_loss_J'] * 1e3:.2f} mJ, energy balance {r['energy_balance_error']:.1e}")
+    return 0
+
+
 def _stage_hash(*parts) -> str:
     import hashlib
 
@@ -701,6 +823,23 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--k-N-per-m", type=float, default=117.010e3, help="spring stiffness from a static test")
     im.add_argument("--json", action="store_true")
     im.set_defaults(func=cmd_identify_mechanics)
+
+    tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
+    tr.add_argument("--magnet", choices=["opener", "closer"])
+    tr.add_argument("--gap-mm", type=float)
+    tr.add_argument("--thesis-gaps", action="store_true", help="the opener at 0.50, 0.75, 1.00, 1.50, 2.00 mm")
+    tr.add_argument("--voltage-V", type=float, default=42.0)
+    tr.add_argument("--on-ms", type=float, default=1.74, help="time at +V before the reversal")
+    tr.add_argument("--end-ms", type=float, default=3.5, help="simulated time")
+    tr.add_argument("--constant", action="store_true", help="hold the voltage (no reversal)")
+    tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
+    tr.add_argument("--scheme", choices=["be", "cn"], default="cn")
+    tr.add_argument("--dt-us", type=float, default=10.0)
+    tr.add_argument("--workers", type=int)
+    tr.add_argument("--config")
+    tr.add_argument("--out", default="out")
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(func=cmd_transient)
 
     r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> report")
     r.add_argument("--config")

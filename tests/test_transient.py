@@ -1,0 +1,123 @@
+"""Transient eddy-current FEA: time order of the theta-scheme against the analytic diffusion
+solution, the RL limit, the energy balance, and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import erfc
+from skfem import Basis, BilinearForm, ElementTriP1, FacetBasis, LinearForm, MeshTri
+from skfem.helpers import dot, grad
+
+import pipeline
+from fem import LinearMaterial, SolverSettings
+from fem.driver import magnet_model, materials_for
+from fem.post import flux_linkage
+from fem.transient import constant_waveform, run_transient, theta_integrate, thesis_waveform
+from geometry import MeshSettings, default_opener
+from geometry import regions as R
+
+SIGMA, NU = 1.0, 1.0  # D = nu / sigma = 1
+
+
+def _ierfc(z):
+    return np.exp(-z * z) / math.sqrt(math.pi) - z * erfc(z)
+
+
+def _exact(x, t, H0=1.0):
+    """sigma A_t = nu A_xx on x > 0, -nu A_x(0) = H0 (a surface current sheet), A(x, 0) = 0."""
+    D = NU / SIGMA
+    return 2 * H0 / NU * np.sqrt(D * t) * _ierfc(x / (2 * np.sqrt(D * t)))
+
+
+@pytest.fixture(scope="module")
+def slab():
+    m = MeshTri.init_tensor(np.linspace(0, 8.0, 801), np.array([0.0, 0.01]))
+    b = Basis(m, ElementTriP1())
+    M = BilinearForm(lambda u, v, w: SIGMA * u * v).assemble(b)
+    K = BilinearForm(lambda u, v, w: NU * dot(grad(u), grad(v))).assemble(b)
+    left = FacetBasis(m, ElementTriP1(), facets=m.facets_satisfying(lambda x: x[0] < 1e-12))
+    f = LinearForm(lambda v, w: 1.0 * v).assemble(left)
+    return m, b, M.tocsr(), K.tocsr(), f
+
+
+def _integrate(slab, theta, n, t0=0.25, t1=1.0):
+    m, b, M, K, f = slab
+    x0 = _exact(m.p[0], t0)
+    times = np.linspace(t0, t1, n + 1)
+    out = theta_integrate(M, lambda x: K @ x, lambda x: K, lambda t: f, x0, times, theta=theta, tol=1e-13,
+                          rannacher=4)
+    return out[-1]
+
+
+def test_theta_scheme_against_the_analytic_diffusion_solution_and_its_time_order(slab):
+    m, b, M, K, f = slab
+    exact = _exact(m.p[0], 1.0)
+    ref = _integrate(slab, 0.5, 4096)  # the semi-discrete solution (time error ~1e-9)
+    # the mesh resolves the analytic solution: its spatial error is far below the time errors measured
+    assert np.max(np.abs(ref - exact)) / np.max(exact) < 2e-4
+    for theta, order in ((1.0, 1.0), (0.5, 2.0)):
+        errs = [np.max(np.abs(_integrate(slab, theta, n) - ref)) for n in (16, 32, 64)]
+        rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+        assert np.all(np.abs(rates - order) < 0.15), (theta, rates)
+        # and against the analytic solution at the coarse steps, where time dominates
+        assert np.max(np.abs(_integrate(slab, theta, 16) - exact)) == pytest.approx(errs[0], rel=0.2)
+
+
+def test_without_conductivity_and_with_linear_iron_the_current_is_the_rl_response():
+    g = default_opener()
+    lin = LinearMaterial("linear iron", 2000.0)
+    mats = {R.CORE_LEGS: lin, R.CORE_ROOT: lin, R.ARMATURE: lin}
+    model = magnet_model(g, 1.0e-3, MeshSettings(scale=1.6), SolverSettings(), mats)
+    L = flux_linkage(model, model.solve(g.turns * 1.0), g.end_winding_inductance_H) / 1.0
+    tau = L / g.resistance_ohm
+    V, T = 42.0, 2e-3
+    r = run_transient(model, g, constant_waveform(V, T), dt_s=10e-6, theta=0.5, resistivity={})
+    i_rl = V / g.resistance_ohm * (1 - np.exp(-r.t_s / tau))
+    assert np.max(np.abs(r.i_A - i_rl)) / np.max(i_rl) < 1e-4
+    assert r.energy["eddy_loss_J"] == 0.0
+    assert abs(r.energy["balance_error"]) < 1e-6
+
+
+def test_energy_balance_on_the_thesis_test_within_1_percent():
+    g = default_opener()
+    model = magnet_model(g, 0.5e-3, MeshSettings(scale=1.6), SolverSettings(), materials_for(g))
+    r = run_transient(model, g, thesis_waveform(end_s=4.0e-3), dt_s=20e-6, theta=0.5)
+    e = r.energy
+    assert abs(e["balance_error"]) < 0.01, e
+    assert e["eddy_loss_J"] > 0 and r.mode[-1] == "open" and r.i_A[-1] == 0.0
+    assert np.all(r.i_A >= 0)  # the diodes never let the current reverse
+    k = int(np.argmax(r.i_A))
+    assert r.t_s[k] == pytest.approx(1.74e-3, abs=1e-9)  # the current peaks at the reversal
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--gap-mm", "0.01"], "--gap-mm"),
+    (["--gap-mm", "0.5", "--dt-us", "0"], "--dt-us 0: the time step must be positive"),
+    (["--gap-mm", "0.5", "--dt-us", "-3"], "--dt-us -3"),
+])
+def test_transient_bad_input(tmp_path, capsys, argv, msg):
+    rc = pipeline.main(["transient", "--out", str(tmp_path / "o"), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_transient_waveform_file_that_is_not_time_increasing(tmp_path, capsys):
+    w = tmp_path / "w.csv"
+    w.write_text("t_s,v_V\n0,42\n1e-3,42\n0.5e-3,0\n")
+    rc = pipeline.main(["transient", "--gap-mm", "0.5", "--waveform", str(w), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "row 4: time 0.0005 s is not increasing" in err and str(w) in err
+
+
+def test_eddy_resistance_is_recovered_from_a_synthetic_trace():
+    from lpm.hybrid import fit_eddy_resistance, lpm_curve, simulate_circuit
+    from lpm.saturable import TABLE_B1
+
+    curve = lpm_curve(TABLE_B1["opener"], 0.5e-3)
+    wf = thesis_waveform()
+    ref = simulate_circuit(curve, 0.51, wf, dt_s=2e-6, R_e_ohm=8.0)
+    r = fit_eddy_resistance(curve, 0.51, wf, ref["t"][::5], ref["i"][::5])
+    assert r["R_e_ohm"] == pytest.approx(8.0, rel=1e-2)
+    assert r["rms_current_error_A"] < 1e-3 < r["rms_current_error_without_A"]
