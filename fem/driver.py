@@ -13,7 +13,7 @@ from .materials import BHCurve, load_bh_curve
 from .post import PointResult, evaluate_point
 from .static import StaticModel, build_model
 
-__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "solve_gap_sweep"]
+__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "solve_gap_sweep", "secant_predictor"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,18 @@ def solve_point(geom, gap_m, mmf_At, mesh, settings, materials, model=None, a0=N
     return res, sol, model
 
 
+def secant_predictor(hist: list, m: float):
+    """Start for MMF ``m`` from the last two converged (mmf, a) pairs: linear extrapolation
+    (one pair: scaling; none: ``None``, i.e. a start from zero)."""
+    if len(hist) >= 2:
+        (m1, a1), (m2, a2) = hist[-2], hist[-1]
+        return a2 + (a2 - a1) * (m - m2) / (m2 - m1)
+    if len(hist) == 1:
+        m2, a2 = hist[-1]
+        return a2 * (m / m2)
+    return None
+
+
 def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=None):
     """All MMFs at one gap on one mesh, by continuation in MMF (ascending order).
 
@@ -80,13 +92,7 @@ def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=No
     hist: list = []
     for k in order:
         m = float(mmfs_At[k])
-        a0 = None
-        if len(hist) >= 2:
-            (m1, a1), (m2, a2) = hist[-2], hist[-1]
-            a0 = a2 + (a2 - a1) * (m - m2) / (m2 - m1)
-        elif len(hist) == 1:
-            m2, a2 = hist[-1]
-            a0 = a2 * (m / m2)
+        a0 = secant_predictor(hist, m)
         sol = model.solve(m, a0, tol=settings.tol)
         if not sol.converged and a0 is not None:
             sol = model.solve(m, hist[-1][1], tol=settings.tol)

@@ -41,7 +41,7 @@ import numpy as np
 
 from geometry import GAP_MAX_M, GAP_MIN_M, MagnetGeometry, MeshSettings, as_dict
 
-from .driver import SolverSettings, magnet_model
+from .driver import SolverSettings, magnet_model, secant_predictor
 from .post import coenergy, flux_linkage, maxwell_torque, sense_flux_linkage, virtual_work_torque
 
 __all__ = ["Grid", "GRIDS", "GridError", "load_grid_file", "solve_key", "GapTask", "GapResult", "run_gap",
@@ -285,13 +285,7 @@ def run_gap(task: GapTask, on_point=None) -> GapResult:
                 hist.append((m, seeds[m]))
             continue
         try:
-            a0 = None
-            if len(hist) >= 2:
-                (m1, a1), (m2, a2) = hist[-2], hist[-1]
-                a0 = a2 + (a2 - a1) * (m - m2) / (m2 - m1)
-            elif len(hist) == 1:
-                m2, a2 = hist[-1]
-                a0 = a2 * (m / m2)
+            a0 = secant_predictor(hist, m)
             sol = model.solve(m, a0, tol=task.settings.tol)
             if not sol.converged and a0 is not None:
                 sol = model.solve(m, hist[-1][1], tol=task.settings.tol)

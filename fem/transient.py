@@ -299,16 +299,13 @@ def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mo
 
 def static_curve(model: StaticModel, geom, currents_A=None):
     """lambda(i), F_valve(i) of the model's gap from static solves (continuation in current)."""
+    from .driver import secant_predictor
     from .post import flux_linkage
 
     currents_A = np.geomspace(0.1, 60.0, 28) if currents_A is None else np.asarray(currents_A, float)
     lam, F, hist = [], [], []
     for c in currents_A:
-        a0 = None
-        if len(hist) >= 2:
-            (c1, a1), (c2, a2) = hist[-2], hist[-1]
-            a0 = a2 + (a2 - a1) * (c - c2) / (c2 - c1)
-        sol = model.solve(c * geom.turns, a0)
+        sol = model.solve(c * geom.turns, secant_predictor(hist, c))
         if not sol.converged:
             raise RuntimeError(f"static solve at {c:g} A did not converge")
         hist.append((c, sol.a))
