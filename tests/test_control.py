@@ -1,0 +1,108 @@
+"""Controller foundation (issue 6, partial): flat maps, the Lambert-W branch, the SLSQP
+reference trajectory's constraints, and the plant's energy and diode behaviour."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from lpm.cycle import Coil, _Plant
+from lpm.flatness import TABLE_B2_MECH, Mech, flat_current, flat_states, optimise_reference
+from lpm.gas import GasParams
+from lpm.magnets import SaturableMagnet
+from lpm.saturable import STROKE_M, TABLE_B1
+
+S2 = STROKE_M / 2
+MECH = TABLE_B2_MECH
+
+
+@pytest.fixture(scope="module", params=["opener", "closer"])
+def landing(request):
+    name = request.param
+    mag = SaturableMagnet(TABLE_B1[name], 0.51 if name == "opener" else 0.46)
+    F_pre = MECH.F_v_N if name == "opener" else -MECH.F_v_N
+    v0, i0, tf = (2.58, 5.5, 2.35e-3) if name == "opener" else (2.34, 7.0, 2.60e-3)
+    ref, info = optimise_reference(mag, MECH, F_pre, S2 - 1.5e-3, v0, i0, tf)
+    return mag, F_pre, v0, i0, ref, info
+
+
+def test_lambert_w_branch_gives_the_force_over_the_operating_range():
+    mag = SaturableMagnet(TABLE_B1["opener"], 0.51)
+    for gap in (0.02e-3, 0.5e-3, 1.5e-3, 4e-3):
+        for i in (0.5, 5.5, 20.0, 40.0):
+            F = mag.force(gap, i)
+            # deep saturation (0.02 mm, 40 A: u = i g ~ 30) leaves ~8 digits in 1 - Phi(u)
+            assert flat_current(mag, S2 - gap, F) == pytest.approx(i, rel=1e-7)
+
+
+def test_reference_trajectory_satisfies_every_table_5_1_constraint(landing):
+    mag, F_pre, v0, i0, ref, info = landing
+    assert info["success"], info["message"]
+    y0, yd0, ydd0, _ = ref(0.0)
+    yf, ydf, yddf, _ = ref(ref.tf)
+    assert y0 == pytest.approx(S2 - 1.5e-3, abs=1e-9) and yd0 == pytest.approx(v0, abs=1e-6)
+    assert ydd0 == pytest.approx(info["a0"], rel=1e-6)  # the acceleration the initial current makes
+    assert yf == pytest.approx(S2, abs=1e-9) and 0 <= ydf <= 0.1 and abs(yddf) < 1e-3
+    ts = np.linspace(0, ref.tf, 400)
+    vals = np.array([ref(t) for t in ts])
+    assert np.all(vals[:, 1] >= 0)  # velocity sign
+    F_req = MECH.m_kg * vals[:, 2] + MECH.b_N_s_per_m * vals[:, 1] + MECH.k_N_per_m * vals[:, 0] - F_pre
+    assert np.all(F_req >= -1e-6)  # attractive force only (the acceleration bound)
+    volts = np.array([flat_states(mag, MECH, F_pre, tuple(r))[2] for r in vals[1:]])
+    assert np.max(np.abs(volts)) <= 42.0 * (1 + 1e-4)
+    i_start = flat_states(mag, MECH, F_pre, tuple(vals[0]))[0]
+    assert i_start == pytest.approx(i0, rel=1e-6)
+
+
+def test_flat_maps_fed_through_the_plant_reproduce_the_trajectory(landing):
+    mag, F_pre, v0, i0, ref, info = landing
+    _, lam0, _ = flat_states(mag, MECH, F_pre, ref(0.0))
+
+    def rhs(t, s):
+        y, yd, lam = s
+        i = mag.current(S2 - y, lam)
+        F = mag.force(S2 - y, i)
+        v = flat_states(mag, MECH, F_pre, ref(t))[2]
+        return [yd, (F - MECH.b_N_s_per_m * yd - MECH.k_N_per_m * y + F_pre) / MECH.m_kg, v - mag.R * i]
+
+    y0 = ref(0.0)
+    sol = solve_ivp(rhs, (0, ref.tf * 0.999), [y0[0], y0[1], lam0], method="LSODA", rtol=1e-10,
+                    atol=[1e-12, 1e-9, 1e-12], dense_output=True)
+    err = max(abs(sol.sol(t)[0] - ref(t)[0]) for t in np.linspace(0, ref.tf * 0.999, 80))
+    assert err < 1e-7  # 0.1 um over the 1.5 mm landing, open loop
+
+
+def _plant(mech):
+    mags = {m: SaturableMagnet(TABLE_B1[m], 0.5) for m in ("opener", "closer")}
+    o = Coil(mags["opener"], mags["opener"], +1)
+    c = Coil(mags["closer"], mags["closer"], -1)
+    return _Plant(mech, o, c, GasParams())
+
+
+def test_free_oscillation_without_damping_or_magnets_conserves_mechanical_energy():
+    mech = Mech(m_kg=0.116, b_N_s_per_m=0.0, k_N_per_m=117.010e3, F_v_N=0.0)
+    p = _plant(mech)
+    p.x, p.v = -3.0e-3, 0.0
+    E0 = 0.5 * mech.k_N_per_m * p.x ** 2
+    h = 10e-6
+    worst = 0.0
+    for _ in range(2000):  # 20 ms, three periods
+        p.step(h, 0.0, 0.0)
+        E = 0.5 * mech.m_kg * p.v ** 2 + 0.5 * mech.k_N_per_m * p.x ** 2
+        worst = max(worst, abs(E / E0 - 1))
+    assert worst < 1e-6
+
+
+def test_minus_42_volt_mode_stops_at_zero_current():
+    p = _plant(Mech())
+    p.x, p.v = -S2, 0.0
+    p.c.lam = p.c.mag.flux(0.0, 4.0)
+    seen_zero = None
+    for k in range(2000):
+        p.step(10e-6, 0.0, -42.0)
+        i = p.c.mag.current(S2 + p.x, p.c.lam)
+        assert i >= 0.0
+        if i == 0.0 and seen_zero is None:
+            seen_zero = k
+    assert seen_zero is not None and p.c.lam == 0.0  # the diodes hold it at zero from then on
