@@ -684,7 +684,9 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
     figs.append(("validation error map (Fig. 7.5 style) on the example dataset", val_png))
     md = ["# Hinged actuator: end-to-end run", "",
           f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "
-          f"Wall time {wall:.1f} s. Stages: " + ", ".join(f"{k} {v}" for k, v in stages.ran.items()) + ".", "",
+          f"This run: {wall:.1f} s; stages " + ", ".join(f"{k} {v}" for k, v in stages.ran.items())
+          + " (wall time when each last ran: " + ", ".join(f"{k} {v.get('wall_time_s', 0)} s"
+                                                           for k, v in stages.done.items()) + ").", "",
           "## FEA tables", ""]
     for m, v in rec_t["info"]["magnets"].items():
         md.append(f"- {m}: {v['points']} points ({v['computed']} computed, {v['reused']} reused), "
