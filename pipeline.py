@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fem.driver import SolverSettings, materials_for, solve_point
+from fem.sweep import write_text_atomic
 from fem.materials import MaterialError
 from geometry import GAP_MAX_M, GAP_MIN_M, Actuator, GeometryError, actuator_from_dict
 
@@ -324,9 +325,7 @@ def cmd_fit(args) -> int:
                                          for k, v in r["fits"].items()}
     gas = fit_f1()
     gas_path = os.path.join(out, "gas_f1.json")
-    with open(gas_path + ".tmp", "w") as fh:
-        json.dump(gas, fh, indent=1)
-    os.replace(gas_path + ".tmp", gas_path)
+    write_text_atomic(gas_path, json.dumps(gas, indent=1))
     summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
     args.summary = summary
     if getattr(args, "silent", False):
@@ -589,10 +588,7 @@ class _Stages:
         rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(time.perf_counter() - t0, 2)}
         self.done[name] = rec
         self.ran[name] = "ran"
-        tmp = self.path + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump(self.done, fh, indent=1)
-        os.replace(tmp, self.path)
+        write_text_atomic(self.path, json.dumps(self.done, indent=1))
         return rec
 
 
@@ -722,9 +718,7 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
            f"- solver: `{json.dumps(dataclasses.asdict(cfg.solver))}`",
            "- stage wall times: " + ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())]
     md_path = os.path.join(out, "report.md")
-    with open(md_path + ".tmp", "w") as fh:
-        fh.write("\n".join(md) + "\n")
-    os.replace(md_path + ".tmp", md_path)
+    write_text_atomic(md_path, "\n".join(md) + "\n")
     body, in_table = [], False
     for line in md:
         if in_table and not line.startswith("|"):
@@ -756,10 +750,8 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
         body.append("</table>")
     text = "\n".join(body)
     html_path = os.path.join(out, "report.html")
-    with open(html_path + ".tmp", "w") as fh:
-        fh.write("<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report</title></head><body>"
-                 + text + "</body></html>\n")
-    os.replace(html_path + ".tmp", html_path)
+    write_text_atomic(html_path, "<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report"
+                      "</title></head><body>" + text + "</body></html>\n")
     return {"markdown": md_path, "html": html_path}
 
 

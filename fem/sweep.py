@@ -45,7 +45,7 @@ from .driver import SolverSettings, magnet_model, secant_predictor
 from .post import coenergy, flux_linkage, maxwell_torque, sense_flux_linkage, virtual_work_torque
 
 __all__ = ["Grid", "GRIDS", "GridError", "load_grid_file", "solve_key", "GapTask", "GapResult", "run_gap",
-           "SweepStats", "sweep", "process_pool", "stop_pool", "load_points", "publish", "POST_ONLY_FIELDS", "CACHE_VERSION"]
+           "SweepStats", "sweep", "process_pool", "stop_pool", "load_points", "publish", "write_text_atomic", "POST_ONLY_FIELDS", "CACHE_VERSION"]
 
 #: Bump when the meaning of a cached point changes (invalidates every cache).
 CACHE_VERSION = 1
@@ -165,6 +165,19 @@ def publish(tmp: str, path: str) -> None:
     """Give ``tmp`` the usual file mode and rename it onto ``path`` (atomic on POSIX)."""
     os.chmod(tmp, 0o666 & ~_umask())
     os.replace(tmp, path)
+
+
+def write_text_atomic(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same directory (never half-written)."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=os.path.dirname(os.path.abspath(path)))
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        publish(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def _point_file(cache_root: str, key: str, mmf: float) -> str:

@@ -331,11 +331,9 @@ def compare_case(model: StaticModel, geom, magnet: str, waveform: Waveform, dt_s
     hyb = simulate_circuit(curve, geom.resistance_ohm, waveform)
     lpm = simulate_circuit(lpm_curve(TABLE_B1[magnet], gap), geom.resistance_ohm, waveform)
     eddy = fit_eddy_resistance(curve, geom.resistance_ohm, waveform, fea.t_s, fea.i_A)
-    sel = np.array([m == "voltage" for m in fea.mode])
     eddy["R_e_from_loss_ohm"] = eddy_resistance_from_loss(fea.t_s, fea.lambda_Wb, fea.energy["eddy_loss_J"])
     eddy["identification"] = ("R_e_ohm: least-squares fit of the hybrid+eddy current trace to the FEA trace; "
                               "R_e_from_loss_ohm: int(lambda'^2)dt / FEA eddy loss")
-    del sel
     hyb_e = simulate_circuit(curve, geom.resistance_ohm, waveform, R_e_ohm=eddy["R_e_ohm"])
     p_fea = peaks(fea.t_s, fea.i_A, fea.force_valve_N)
     out = {"magnet": magnet, "gap_mm": gap * 1e3, "waveform": waveform.label, "dt_s": dt_s,

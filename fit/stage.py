@@ -32,7 +32,7 @@ def _table_arrays(ds):
 
 def fit_magnet(ds, out_dir: str) -> dict:
     """Fits (full grid, control region, control region jointly with force), lookup tables, plots."""
-    from fem.sweep import publish
+    from fem.sweep import write_text_atomic
 
     magnet = ds.attrs["magnet"]
     geom, gap, cur, X, I, lam, F, sense = _table_arrays(ds)
@@ -66,10 +66,7 @@ def fit_magnet(ds, out_dir: str) -> dict:
     plot_residuals(ds, fits, png)
     files["residual_plot"] = png
     path = os.path.join(out_dir, f"lpm_{magnet}.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(out, fh, indent=1)
-    publish(tmp, path)
+    write_text_atomic(path, json.dumps(out, indent=1))
     files["lpm_json"] = path
     return out
 
