@@ -1,52 +1,81 @@
-r"""Multi-cycle simulation of the valve actuator under the landing controller (SPEC §8, §10).
+r"""Multi-cycle simulation of the valve actuator under the thesis' control strategy (SPEC §8, §10).
 
-**Status: prototype (issue 6 open).**  The plant, the H-bridge and diode
-logic, the observer and the closing landings work; the opening landing
-against the gas is not yet reliable (impacts of 0.03–2.6 m/s in a 1/3/5 bar
-trial) because the re-planned quintic is often infeasible under 42 V.  There
-is no ``simulate`` command yet.
+Plant (``_Plant``): the rigid valve-armature of SPEC §6 (energy-consistent
+magnet forces) with stroke stops (plastic contact: the impact velocity is
+|ẋ| at contact); two coils driven by flux linkage, ``dλ/dt = v − R i``, with
+the current and force from the plant's magnet model — the FEA tables for
+the hybrid LPM-FEA plant, or the saturable LPM; an H-bridge **averaged over
+its 50 kHz PWM period** (the commanded voltage clipped to ±V_supply; the −V
+mode only while i > 0 — the flux cannot go below zero, which is the diodes
+blocking); a 40 A current limit; the exhaust blowdown gas force on the
+opener (compressible flow, ``lpm.gas``).  Fixed-step RK4 at ``substeps``
+steps per 20 µs control period (the plant is not stiff at that step: its
+fastest pole, R/L at the largest gap, is ~150 1/s·… well below 1/h).
 
-Plant: rigid valve-armature (SPEC §6, energy-consistent magnet forces) with
-stroke stops; two coils driven through an H-bridge **averaged over the
-50 kHz PWM period** (the controller's voltage command, clipped to ±V; the
-−V mode only while i > 0: the flux linkage cannot fall below zero, which is
-the diodes blocking); a 40 A current limit; the opener fights the exhaust
-blowdown gas force (compressible-flow model, ``lpm.gas``).  The magnets are
-the saturable LPM or the FEA tables (hybrid plant).
+Sensors: Hall current (optional noise, ADC quantisation); flux-coil
+integrators with linear drift ``c_fd·t``, reset to the controller's belief
+whenever the coil current is zero or the coil starts holding.  With
+``sensing="flux"`` the position comes from a coil's (current, flux) through
+the position table (FEA model) or the controller's LPM inverse (5.54), from
+the landing coil while it carries ≥ 1 A, else from the other coil; the
+velocity and the gas amplitude come from the disturbance observer.  With
+``sensing="ideal"`` the controller sees the plant's position, velocity and
+flux (the laser reference — for comparison only).
 
-Controller at 50 kHz (20 µs), one cycle = hold closed → release the closer
-(−V until i = 0) → energy-based feedforward on the opener (current chosen so
-the predicted kinetic energy at the landing point is the nominal one,
-including the estimated gas work) → flatness landing from 1.5 mm gap on a
-trajectory re-planned from the state at engagement → hold open (4.0 ± 0.1 A
-on-off) → release the opener → feedforward and landing on the closer → hold
-closed.  The gas amplitude is estimated by the nonlinear disturbance
-observer of (5.68)–(5.77) (gain ℓ3 = −λ0 m / f1(y)), discretised here by
-forward Euler at 50 kHz (not Tustin).
+Controller at 50 kHz, one cycle = hold closed (on-off 4.0 ± 0.1 A) →
+release → energy-based feedforward + observer → landing control from
+1.5 mm gap → hold open → release → feedforward → landing on the closer →
+hold closed (Fig. 5.2).  The pieces:
 
-Sensing: ``ideal`` (the plant's position, as the laser reference) or
-``flux``: position from the landing coil's flux linkage and current through
-the controller's LPM (the closed-form inverse), with a flux-integrator drift
-``c_fd`` reset at every hold; velocity from the observer.
+* **Energy-based feedforward** (5.55)–(5.67), the same energy balance for
+  both strokes: the kinetic energy predicted at the landing point (spring,
+  preload, friction, the observer's gas work γ̂∫f1, and the landing coil's
+  coenergy work at constant current) is set to the nominal engagement energy
+  ½ m v_e².  The landing coil's current is the solution of that balance, but
+  never below the engagement current (5.5 A opener, 7.0 A closer: the coil
+  must carry flux at engagement, and the flux gives the position).
+  **Addition to the thesis:** when even that minimum current predicts *too
+  much* energy (low EVO pressure: in this model the spring preload alone
+  brings the armature to 1.5 mm gap at ~2.7–3.0 m/s, outside the landing
+  law's capture region), the releasing coil brakes: it free-wheels (0 V,
+  keeping its flux and its pull) instead of discharging at −V, until the
+  predicted excess is gone.  Magnets only attract, so this is the only
+  actuator that can take energy out of the stroke.
+* **Disturbance observer** (5.68)–(5.77) on (y, ẏ, γ) with the gain
+  ℓ3(y) = −λ0³ m / f1(y) (all three error poles at −λ0), discretised by the
+  trapezoidal (Tustin) rule with one predictor-corrector pass for the
+  nonlinear terms; γ̂ starts at the 1 bar equivalent; order 2 (γ = 0) when
+  closing.
+* **Landing laws** from 1.5 mm gap: ``flatness`` (``lpm.flatness``: the
+  SLSQP-optimised nominal trajectory plus a quintic correction that matches
+  the engagement state and vanishes at the seat), ``pi`` (position PI on the
+  flat-map current with a proportional current loop) and ``lti-linear`` /
+  ``lti-saturable`` (state feedback about the reference on the model
+  linearised at x_e = 3.25 mm, same poles).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .flatness import Mech, TABLE_B2_MECH, control_voltage, flat_states, quintic
+from .flatness import TABLE_B2_MECH, Mech, Reference, _F_y_lam, control_voltage, flat_states, gains, \
+    optimise_reference, quintic
 from .gas import GasParams, curtain_area, mass_flow
 from .magnets import SaturableMagnet
 from .saturable import STROKE_M
 
-__all__ = ["SimConfig", "simulate_cycles", "pressure_sequence", "summarise"]
+__all__ = ["SimConfig", "Coil", "simulate_cycles", "pressure_sequence", "summarise", "CONTROLLERS", "SENSING",
+           "nominal_references", "Observer", "land_from"]
 
 S2 = STROKE_M / 2
-X_LC_GAP = 1.5e-3  # landing control engages at this gap
-X98 = 3.84e-3
+X_LC_GAP = 1.5e-3   # landing control engages at this gap (x_lc)
+X98 = 3.84e-3       # 98 % of the half stroke
+CONTROLLERS = ("flatness", "pi", "lti-linear", "lti-saturable")
+SENSING = ("flux", "ideal")
+MAGNETS = ("opener", "closer")
 
 
 @dataclass
@@ -56,38 +85,65 @@ class SimConfig:
     substeps: int = 2
     i_hold_A: float = 4.0
     hold_band_A: float = 0.1
-    hold_s: float = 3e-3
+    hold_s: float = 2e-3
+    settle_s: float = 0.3e-3           # after first contact: seated this long counts as landed
     i_limit_A: float = 40.0
-    v_final_m_per_s: float = 0.03
-    sensing: str = "ideal"
+    controller: str = "flatness"
+    sensing: str = "flux"
+    v_final_m_per_s: float = 0.03      # the reference's seating velocity
+    v_engage_m_per_s: tuple = (2.2, 2.2)   # nominal velocity at engagement (opener, closer)
+    # engagement velocity targeted by the feedforward as a function of the engagement current (the landing
+    # law's capture band: the more current at engagement, the slower the armature must come in)
+    v_engage_vs_i: tuple = (((5.5, 2.3), (11.0, 2.1), (15.0, 1.9), (20.0, 1.6)),
+                            ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
+    brake_after_s: float = 0.5e-3     # braking only once the observer has watched the armature this long
+    i_engage_A: tuple = (5.5, 7.0)     # minimum landing-coil current before engagement
+    t_land_s: tuple = (2.35e-3, 2.60e-3)  # nominal landing durations (Sec. 5.5)
+    brake: bool = True                 # releasing coil free-wheels while the energy is in excess
+    i_sense_min_A: float = 1.0         # flux-based position needs this much current
     flux_drift_Wb_per_s: float = 2e-4
+    current_noise_A: float = 0.0
+    flux_noise_Wb: float = 0.0
+    adc_bits: int = 0                  # 0: no quantisation
+    current_range_A: float = 50.0
+    flux_range_Wb: float = 0.2
     observer_pole_rad_s: float = 3000.0
-    ff_delay_s: float = 0.6e-3
+    gamma0_bar: float = 1.0
     timeout_s: float = 12e-3
     poles: tuple = (-10000.0, -10000.0, -1500.0)
-    f1: tuple = (1.0, 0.0, 0.0)
-    i_engage_A: tuple = (5.5, 7.0)  # opener, closer  # the observer's quadratic gas shape (c1, c2 [1/m], c3 [1/m^2])
+    f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])
+    seed: int = 0
 
 
 @dataclass
 class Coil:
-    mag: object        # plant magnet (i, F from gap and lambda)
-    ctrl: object       # controller's model (SaturableMagnet)
-    sign: int          # +1 opener (pulls +x), -1 closer
-    lam: float = 0.0
-    u: float = 0.0
+    mag: object          # plant magnet: current(gap, lam), force(gap, i), flux(gap, i)
+    ctrl: object         # controller's model (SaturableMagnet)
+    sign: int            # +1 opener (pulls +x), -1 closer
+    position: object = None  # (i, lam_sense) -> gap, or None for the LPM inverse
+    lam: float = 0.0     # plant state
+    u: float = 0.0       # bridge command [V]
+    L_ew: float = 0.0    # end-winding leakage not seen by the flux coil [H]
+    # flux-coil integrator
+    integ_offset: float = 0.0
+    integ_t0: float = 0.0
 
     def gap(self, x):
         return S2 - self.sign * x
 
+    def current(self, x):
+        return self.mag.current(self.gap(x), self.lam)
+
 
 def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
-    """EVO gauge pressures [bar] per cycle: '3', 'random:1:5', 'alternate:1:5'."""
+    """EVO gauge pressures [bar] per cycle: 'P', 'random:LO:HI' or 'alternate:LO:HI'."""
     rng = np.random.default_rng(seed)
-    parts = spec.split(":")
+    parts = str(spec).split(":")
     try:
         if parts[0] == "random" and len(parts) == 3:
             lo, hi = float(parts[1]), float(parts[2])
+            if hi < lo:
+                raise ValueError
             vals = list(rng.uniform(lo, hi, n))
         elif parts[0] == "alternate" and len(parts) == 3:
             lo, hi = float(parts[1]), float(parts[2])
@@ -108,7 +164,6 @@ class _Plant:
         self.mech, self.o, self.c, self.gas = mech, opener, closer, gas
         self.x, self.v, self.P = -S2, 0.0, gas.p_atm_Pa
         self.gas_on = False
-        self.limit_hits = 0
 
     def forces(self, x, lam_o, lam_c, P):
         io = self.o.mag.current(S2 - x, lam_o)
@@ -127,8 +182,8 @@ class _Plant:
         dP = 0.0
         if self.gas_on and P > self.gas.p_atm_Pa:
             g = self.gas
-            dP = -mass_flow(g, P, float(curtain_area(g, x + S2))) * g.R_g * g.T_K / g.volume_m3
-        return v, a, uo - self.o.mag.R * io, uc - self.c.mag.R * ic, float(dP)
+            dP = -float(mass_flow(g, P, float(curtain_area(g, x + S2)))) * g.R_g * g.T_K / g.volume_m3
+        return v, a, uo - self.o.mag.R * io, uc - self.c.mag.R * ic, dP
 
     def step(self, h, uo, uc):
         """One RK4 step; returns the impact velocity if a stop was hit (else None)."""
@@ -137,15 +192,14 @@ class _Plant:
         k2 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k1)], uo, uc)
         k3 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k2)], uo, uc)
         k4 = self.rhs(*[a + h * b for a, b in zip(s, k3)], uo, uc)
-        new = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-        x, v, lo, lc, P = new
+        x, v, lo, lc, P = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
         self.o.lam, self.c.lam = max(lo, 0.0), max(lc, 0.0)  # diodes: no negative flux / current
         self.P = max(P, self.gas.p_atm_Pa)
         impact = None
         if x >= S2:
             if v > 0:
                 impact = v
-            x, v = S2, min(v, 0.0) if v < 0 else 0.0
+            x, v = S2, 0.0
         elif x <= -S2:
             if v < 0:
                 impact = -v
@@ -154,252 +208,591 @@ class _Plant:
         return impact
 
 
-def _hold(coil_i, u_prev, cfg):
-    if coil_i < cfg.i_hold_A - cfg.hold_band_A:
+# ---------------------------------------------------------------------------------------------------------------
+# sensing
+
+
+def _quantise(val, full_scale, bits):
+    if bits <= 0:
+        return val
+    q = 2.0 * full_scale / (1 << bits)
+    return round(val / q) * q
+
+
+def _lpm_gap(ctrl: SaturableMagnet, i, lam):
+    """Closed-form position (5.54) from the controller's LPM: g = -ln(1 - lam/psi)/i."""
+    g = -math.log1p(-min(max(lam, 0.0) / ctrl.psi, 1 - 1e-12)) / i
+    return ctrl.beta / max(g - ctrl.alpha, 1e-9) - ctrl.off
+
+
+class Observer:
+    r"""Nonlinear disturbance observer (5.68)–(5.77) in the landing coil's coordinate y.
+
+    ``z = (ŷ, ŷ', γ̂)``; :math:`m\ddot y = -b\dot y - ky + F_{pre} + F_m - \gamma f_1(y)`.
+    Gains place the three error poles at ``-w0`` (``l3 = -w0^3 m / f1(ŷ)``); with
+    ``gas=False`` (closing) γ is held at zero and the observer is of order 2.
+    Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
+    """
+
+    def __init__(self, mech: Mech, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf):
+        self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
+        self.z = [0.0, 0.0, gamma0 if gas else 0.0]
+        self.gamma_max = gamma_max
+
+    def f1(self, y):
+        if not self.gas:
+            return 0.0
+        L = y + S2
+        c = self.f1c
+        return max(c[0] + c[1] * L + c[2] * L * L, 0.0)
+
+    def _rate(self, z, y_meas, Fm, Fm_y):
+        m = self.m
+        y, v, gam = z
+        f1 = self.f1(y)
+        acc = (-m.b_N_s_per_m * v - m.k_N_per_m * y + self.F_pre + Fm(y) - gam * f1) / m.m_kg
+        if y_meas is None:
+            return [v, acc, 0.0]
+        e = y_meas - y
+        w = self.w0
+        l1 = 3 * w - m.b_N_s_per_m / m.m_kg
+        # the magnets' stiffness at fixed current enters the error dynamics: compensated in l2
+        l2 = 3 * w * w - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
+        l3 = -(w ** 3) * m.m_kg / f1 if (self.gas and f1 > 0.05) else 0.0
+        return [v + l1 * e, acc + l2 * e, l3 * e]
+
+    def update(self, dt, y_meas, Fm):
+        """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held)."""
+        z0 = self.z
+        h = 1e-6
+        Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
+        r0 = self._rate(z0, y_meas, Fm, Fm_y)
+        zp = [a + dt * b for a, b in zip(z0, r0)]
+        r1 = self._rate(zp, y_meas, Fm, Fm_y)
+        z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1)]
+        z[2] = min(max(z[2], 0.0), self.gamma_max) if self.gas else 0.0
+        self.z = z
+
+    def pin(self, y):
+        """On the starting stop: the observer's model has no contact force, so hold it at rest there."""
+        self.z[0], self.z[1] = y, 0.0
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# feedforward
+
+
+def _energy_excess(ctrl, mech: Mech, sign, y, yd, gamma, f1, i, v_target):
+    """Predicted kinetic energy at the landing point minus ½ m v_target(i)² [J], constant landing current i."""
+    ke_target = 0.5 * mech.m_kg * v_target(i) ** 2
+    y_lc = S2 - X_LC_GAP
+    F_pre = sign * mech.F_v_N
+    W = -0.5 * mech.k_N_per_m * (y_lc * y_lc - y * y) + F_pre * (y_lc - y)
+    W -= mech.b_N_s_per_m * max(abs(yd), 1.0) * (y_lc - y)
+    if gamma > 0.0:
+        # gas work: gamma * int f1(x_L) dy, x_L = y + S/2 (opener only), on 9 Simpson-like points
+        ys = np.linspace(y, y_lc, 9)
+        L = ys + S2
+        W -= gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * L + f1[2] * L * L, 0.0, None), ys))
+    W += ctrl.coenergy(X_LC_GAP, i) - ctrl.coenergy(S2 - y, i)
+    return 0.5 * mech.m_kg * yd * yd + W - ke_target
+
+
+def feedforward_current(ctrl, mech: Mech, sign, y, yd, gamma, f1, i_min, i_max, v_target):
+    """Energy-based feedforward (5.55)–(5.67): (landing-coil current, predicted excess at ``i_min`` [J]).
+
+    The current solves the energy balance to the landing point (bisection on the
+    coenergy; ``v_target`` a number or a non-increasing function of the current,
+    so the balance stays monotone); if even ``i_min`` predicts too much energy it returns ``i_min``
+    and the positive excess, which the releasing coil must take out.
+    """
+    ke = v_target if callable(v_target) else (lambda i, v=v_target: v)
+    ex = _energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_min, ke)
+    if ex >= 0.0:
+        return i_min, ex
+    if _energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_max, ke) < 0.0:
+        return i_max, ex
+    lo, hi = i_min, i_max
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if _energy_excess(ctrl, mech, sign, y, yd, gamma, f1, mid, ke) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return hi, ex
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# landing laws
+
+
+def nominal_references(ctrl_magnets, mech: Mech = TABLE_B2_MECH, cfg: SimConfig | None = None) -> dict:
+    """SLSQP reference per magnet from the nominal engagement state (Table 5.1 constraints)."""
+    cfg = cfg or SimConfig()
+    out = {}
+    for k, name in enumerate(MAGNETS):
+        F_pre = (1 if name == "opener" else -1) * mech.F_v_N
+        ref, info = optimise_reference(ctrl_magnets[name], mech, F_pre, S2 - X_LC_GAP, cfg.v_engage_m_per_s[k],
+                                       cfg.i_engage_A[k], cfg.t_land_s[k], v_final=cfg.v_final_m_per_s,
+                                       v_supply=cfg.supply_V, n_eval=80)
+        out[name] = (ref, info)
+    return out
+
+
+class _Corrected:
+    """Nominal optimised reference plus a quintic that removes the engagement-state mismatch by the seat."""
+
+    def __init__(self, nominal: Reference, y0, v0, a0):
+        self.n = nominal
+        self.tf = nominal.tf
+        r0 = nominal(0.0)
+        self.d = quintic(y0 - r0[0], v0 - r0[1], a0 - r0[2], 0.0, 0.0, 0.0, self.tf)
+
+    def __call__(self, t):
+        a, b = self.n(t), self.d(t)
+        return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3])
+
+
+class FlatnessLanding:
+    name = "flatness"
+
+    def __init__(self, ctrl, mech, F_pre, cfg: SimConfig, nominal: Reference | None):
+        self.ctrl, self.mech, self.F_pre, self.cfg = ctrl, mech, F_pre, cfg
+        self.K = gains(cfg.poles)
+        self.nominal = nominal
+
+    def start(self, y, yd, lam, F_d):
+        m = self.mech
+        F, _, _, _ = _F_y_lam(self.ctrl, y, lam)
+        a0 = (F - m.b_N_s_per_m * yd - m.k_N_per_m * y + self.F_pre - F_d) / m.m_kg
+        if self.nominal is not None:
+            self.ref = _Corrected(self.nominal, y, yd, a0)
+        else:
+            self.ref = quintic(y, yd, a0, S2, self.cfg.v_final_m_per_s, 0.0, self.cfg.t_land_s[0])
+        self.tf = self.ref.tf
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d, 0.0, self.K)
+        return 0.0 if math.isnan(u) else u
+
+
+class PILanding(FlatnessLanding):
+    """Position PI on top of the flat-map current of the reference, with a proportional current loop
+    (bandwidth ``w_c``) through the controller model's incremental inductance (Sec. 5.4.4)."""
+
+    name = "pi"
+
+    def __init__(self, *a, kp_A_per_m=4000.0, ki_A_per_m_s=2.0e6, w_c=8000.0, **k):
+        super().__init__(*a, **k)
+        self.kp, self.ki, self.wc = kp_A_per_m, ki_A_per_m_s, w_c
+
+    def start(self, *a):
+        super().start(*a)
+        self.integ, self.t_prev = 0.0, 0.0
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        r = self.ref(t)
+        i_ref, _, v_ref = flat_states(self.ctrl, self.mech, self.F_pre, r, F_d)
+        e = r[0] - y
+        self.integ += e * (t - self.t_prev)
+        self.t_prev = t
+        i_cmd = max(i_ref + self.kp * e + self.ki * self.integ, 0.0)
+        c = self.ctrl
+        gap = S2 - y
+        g = c.g(gap)
+        L = c.psi * g * math.exp(-i * g)
+        v_ff = v_ref if math.isfinite(v_ref) else 0.0
+        return v_ff + c.R * (i - i_ref) + L * self.wc * (i_cmd - i)
+
+
+class LTILanding(FlatnessLanding):
+    """State feedback on (y, y', i) about the reference's flat states, the gain placed on the model
+    linearised at x_e = 3.25 mm (gap 0.75 mm) at its equilibrium current (Sec. 5.4.2–5.4.3).
+    ``linear=True`` uses the unsaturated limit of the LPM, lambda = psi (beta/(kappa - x) + alpha) i."""
+
+    def __init__(self, *a, linear=False, **k):
+        super().__init__(*a, **k)
+        self.linear = linear
+        self.name = "lti-linear" if linear else "lti-saturable"
+        self.Kx = self._gain()
+
+    def _model(self, gap, i):
+        c = self.ctrl
+        if self.linear:
+            g, gp = c.g(gap), c.gp(gap)
+            # lambda = psi g i: F = psi gp i^2 / 2, dlam/di = psi g, dlam/dy = psi gp i
+            return 0.5 * c.psi * gp * i * i, c.psi * g, c.psi * gp * i
+        g, gp = c.g(gap), c.gp(gap)
+        e = math.exp(-i * g)
+        return c.force(gap, i), c.psi * g * e, c.psi * i * gp * e
+
+    def _gain(self):
+        m = self.mech
+        gap_e = S2 - 3.25e-3
+        y_e = 3.25e-3
+        F_need = m.k_N_per_m * y_e - self.F_pre
+        lo, hi = 0.0, 60.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._model(gap_e, mid)[0] < F_need else (lo, mid)
+        i_e = 0.5 * (lo + hi)
+        h = 1e-7
+        F0, Li, Ly = self._model(gap_e, i_e)
+        F_y = (self._model(gap_e - h, i_e)[0] - self._model(gap_e + h, i_e)[0]) / (2 * h)
+        F_i = (self._model(gap_e, i_e + 1e-5)[0] - self._model(gap_e, i_e - 1e-5)[0]) / 2e-5
+        A = np.array([[0, 1, 0], [(-m.k_N_per_m + F_y) / m.m_kg, -m.b_N_s_per_m / m.m_kg, F_i / m.m_kg],
+                      [0, -Ly / Li, -self.ctrl.R / Li]])
+        B = np.array([0.0, 0.0, 1.0 / Li])
+        # Ackermann (single input; repeated poles are fine)
+        Cm = np.column_stack([B, A @ B, A @ A @ B])
+        coeffs = np.poly(np.array(self.cfg.poles))
+        phi = A @ A @ A + coeffs[1] * A @ A + coeffs[2] * A + coeffs[3] * np.eye(3)
+        return np.array([0.0, 0.0, 1.0]) @ np.linalg.solve(Cm, phi)
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        r = self.ref(t)
+        gap = S2 - r[0]
+        m = self.mech
+        F_req = m.m_kg * r[2] + m.b_N_s_per_m * r[1] + m.k_N_per_m * r[0] - self.F_pre + F_d
+        lo, hi = 0.0, 60.0
+        if F_req > 0:
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if self._model(gap, mid)[0] < F_req else (lo, mid)
+        i_ref = 0.5 * (lo + hi) if F_req > 0 else 0.0
+        _, Li, Ly = self._model(gap, max(i_ref, 1e-6))
+        # feedforward voltage of the model along the reference (di/dt by a small difference)
+        r2 = self.ref(t + 1e-6)
+        F2 = m.m_kg * r2[2] + m.b_N_s_per_m * r2[1] + m.k_N_per_m * r2[0] - self.F_pre + F_d
+        lo2, hi2 = 0.0, 60.0
+        if F2 > 0:
+            for _ in range(40):
+                mid = 0.5 * (lo2 + hi2)
+                lo2, hi2 = (mid, hi2) if self._model(S2 - r2[0], mid)[0] < F2 else (lo2, mid)
+        i2 = 0.5 * (lo2 + hi2) if F2 > 0 else 0.0
+        v_ff = self.ctrl.R * i_ref + Li * (i2 - i_ref) / 1e-6 + Ly * r[1]
+        dx = np.array([y - r[0], yd - r[1], i - i_ref])
+        return v_ff - float(self.Kx @ dx)
+
+
+def _landing_law(kind, ctrl, mech, F_pre, cfg, nominal):
+    if kind == "flatness":
+        return FlatnessLanding(ctrl, mech, F_pre, cfg, nominal)
+    if kind == "pi":
+        return PILanding(ctrl, mech, F_pre, cfg, nominal)
+    if kind in ("lti-linear", "lti-saturable"):
+        return LTILanding(ctrl, mech, F_pre, cfg, nominal, linear=(kind == "lti-linear"))
+    raise ValueError(f"controller {kind!r}: choose one of {', '.join(CONTROLLERS)}")
+
+
+def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = None, mech: Mech = TABLE_B2_MECH,
+              plant_mech: Mech | None = None, nominal: Reference | None = None, t_end_s=6e-3):
+    """Landing law alone from a full-state engagement (Sec. 5.4.6 study): the impact velocity (None if
+    the armature never seats) and the peak current."""
+    cfg = cfg or SimConfig()
+    sign = 1 if magnet == "opener" else -1
+    F_pre = sign * mech.F_v_N
+    land = Coil(plant_mag, ctrl_mag, sign)
+    other = Coil(SaturableMagnet(ctrl_mag.p, ctrl_mag.R), ctrl_mag, -sign)
+    o, c = (land, other) if sign > 0 else (other, land)
+    plant = _Plant(plant_mech or mech, o, c, GasParams())
+    plant.x, plant.v = sign * y0, sign * v0
+    land.lam = plant_mag.flux(S2 - y0, i0)
+    law = _landing_law(cfg.controller, ctrl_mag, mech, F_pre, cfg, nominal)
+    law.start(y0, v0, land.lam, 0.0)
+    dt, h = cfg.dt_control_s, cfg.dt_control_s / cfg.substeps
+    t, peak, V = 0.0, 0.0, cfg.supply_V
+    while t < t_end_s:
+        i = land.current(plant.x)
+        peak = max(peak, i)
+        u = law.voltage(t, sign * plant.x, sign * plant.v, land.lam, i, 0.0)
+        land.u = min(max(u, -V), V)
+        if i >= cfg.i_limit_A and land.u > land.mag.R * i:
+            land.u = land.mag.R * i
+        for _ in range(cfg.substeps):
+            r = plant.step(h, o.u, c.u)
+            if r is not None and sign * plant.x >= S2:
+                return r, peak
+        t += dt
+    return None, peak
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the cycle simulation
+
+
+def _hold(i, u_prev, cfg):
+    if i < cfg.i_hold_A - cfg.hold_band_A:
         return cfg.supply_V
-    if coil_i > cfg.i_hold_A + cfg.hold_band_A:
+    if i > cfg.i_hold_A + cfg.hold_band_A:
         return 0.0
     return u_prev
 
 
-def _ff_current(ctrl: SaturableMagnet, mech: Mech, sign, x, v, gamma, f1, cfg, target_v):
-    """Energy-based feedforward: constant landing-coil current giving the nominal kinetic energy at
-    the landing point (spring, preload, friction estimate and the estimated gas work included)."""
-    y = sign * x
-    yd = sign * v
-    y_lc = S2 - X_LC_GAP
-    if y >= y_lc:
-        return None
-    F_pre = sign * mech.F_v_N
-    W_spring = -0.5 * mech.k_N_per_m * (y_lc ** 2 - y ** 2) + F_pre * (y_lc - y)
-    W_fric = -mech.b_N_s_per_m * max(abs(yd), 0.5) * (y_lc - y)
-    W_gas = 0.0
-    if sign > 0 and gamma > 0:
-        ys = np.linspace(y, y_lc, 9)
-        W_gas = -gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * (ys + S2) + f1[2] * (ys + S2) ** 2, 0, None), ys))
-    need = 0.5 * mech.m_kg * target_v ** 2 - 0.5 * mech.m_kg * yd * yd - W_spring - W_fric - W_gas
-    if need <= 0:
-        return 0.0
+class _Sim:
+    def __init__(self, plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas, positions, trace, nominal):
+        self.cfg, self.mech, self.gas = cfg, mech, gas
+        self.o = Coil(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"))
+        self.c = Coil(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"))
+        for coil, name in ((self.o, "opener"), (self.c, "closer")):
+            coil.L_ew = getattr(coil.mag, "L_ew", 0.0)
+        self.plant = _Plant(plant_mech or mech, self.o, self.c, gas)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.t = 0.0
+        self.tr = {k: [] for k in ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est")} if trace else None
+        self.nominal = nominal
+        self.laws = {s: _landing_law(cfg.controller, coil.ctrl, mech, s * mech.F_v_N, cfg,
+                                     nominal.get("opener" if s > 0 else "closer") if nominal else None)
+                     for s, coil in ((1, self.o), (-1, self.c))}
+        # start seated on the closer, holding at 4 A, integrators reset there
+        self.plant.x = -S2
+        self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
+        self._reset(self.c, self.c.ctrl.flux(0.0, cfg.i_hold_A))
+        self._reset(self.o, 0.0)
 
-    def work(i):
-        return ctrl.coenergy(X_LC_GAP, i) - ctrl.coenergy(S2 - y, i)
+    # sensors ------------------------------------------------------------------------------------------------
+    def _reset(self, coil, believed):
+        """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux."""
+        sense = coil.lam - coil.L_ew * coil.current(self.plant.x)
+        coil.integ_offset = believed - sense
+        coil.integ_t0 = self.t
 
-    lo, hi = 0.0, cfg.i_limit_A
-    if work(hi) < need:
-        return hi
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if work(mid) < need:
-            lo = mid
-        else:
-            hi = mid
-    return hi
+    def _meas(self, coil):
+        cfg = self.cfg
+        i = coil.current(self.plant.x)
+        lam_s = coil.lam - coil.L_ew * i
+        if cfg.sensing == "ideal":
+            return i, lam_s
+        i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
+        lam_m = lam_s + coil.integ_offset + cfg.flux_drift_Wb_per_s * (self.t - coil.integ_t0)
+        if cfg.flux_noise_Wb:
+            lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
+        return (_quantise(i_m, cfg.current_range_A, cfg.adc_bits), _quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits))
 
+    def _gap_from(self, coil, i, lam):
+        if coil.position is not None:
+            return min(max(coil.position(i, lam), 0.0), STROKE_M)
+        return min(max(_lpm_gap(coil.ctrl, i, lam), 0.0), STROKE_M)
 
-def _plan(ctrl, mech, F_pre, y, yd, ydd, F_d, cfg, tfs=np.arange(0.8e-3, 4.01e-3, 0.1e-3)):
-    """Landing re-planned at engagement: of the quintics to y = S/2 (v_final, zero acceleration),
-    the shortest within |v| <= V, attractive force and no reversal; if none is, the one that
-    exceeds the voltage least (the feedback absorbs a short saturation)."""
-    best, best_excess = None, math.inf
-    for tf in tfs:
-        ref = quintic(y, yd, ydd, S2, cfg.v_final_m_per_s, 0.0, tf)
-        excess = 0.0
-        for t in np.linspace(0, tf, 30):
-            r = ref(t)
-            if r[1] < -1e-6:
-                excess = math.inf
-                break
-            i, lam, vv = flat_states(ctrl, mech, F_pre, r, F_d)
-            if not math.isfinite(vv) or i > cfg.i_limit_A:
-                if t == 0.0 and math.isfinite(vv):
-                    continue
-                excess = max(excess, 1e3 if not math.isfinite(vv) else abs(vv) - cfg.supply_V)
-                continue
-            excess = max(excess, abs(vv) - cfg.supply_V)
-        if excess <= 0.0:
-            return ref
-        if excess < best_excess:
-            best, best_excess = ref, excess
-    return best if best is not None else ref
+    def _record(self, mode, y_est=None, sign=1, v_est=None):
+        tr = self.tr
+        if tr is None:
+            return
+        p = self.plant
+        tr["t"].append(self.t)
+        tr["x"].append(p.x)
+        tr["v"].append(p.v)
+        tr["io"].append(self.o.current(p.x))
+        tr["ic"].append(self.c.current(p.x))
+        tr["uo"].append(self.o.u)
+        tr["uc"].append(self.c.u)
+        tr["P"].append(p.P)
+        tr["mode"].append(mode)
+        tr["x_est"].append(np.nan if y_est is None else sign * y_est)
+        tr["v_est"].append(np.nan if v_est is None else sign * v_est)
 
+    def _advance(self, energy=None):
+        cfg, p = self.cfg, self.plant
+        h = cfg.dt_control_s / cfg.substeps
+        impact = None
+        for coil in (self.o, self.c):
+            i = coil.current(p.x)
+            if i >= cfg.i_limit_A and coil.u > coil.mag.R * i:
+                coil.u = coil.mag.R * i  # current limit: the bridge holds the current
+        e = 0.0
+        for _ in range(cfg.substeps):
+            e += h * (self.o.u * self.o.current(p.x) + self.c.u * self.c.current(p.x))
+            r = p.step(h, self.o.u, self.c.u)
+            if r is not None:
+                impact = r if impact is None else max(impact, r)
+        self.t += cfg.dt_control_s
+        return impact, e
 
-def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None, mech: Mech = TABLE_B2_MECH,
-                    plant_mech: Mech | None = None, gas: GasParams | None = None, trace=False):
-    """Run len(pressures_bar) open-close cycles; returns per-cycle records (and traces if asked)."""
-    cfg = cfg or SimConfig()
-    gas = gas or GasParams()
-    pm = plant_mech or mech
-    o = Coil(plant_magnets["opener"], ctrl_magnets["opener"], +1)
-    c = Coil(plant_magnets["closer"], ctrl_magnets["closer"], -1)
-    plant = _Plant(pm, o, c, gas)
-    K = None
-    from .flatness import gains
+    # phases -------------------------------------------------------------------------------------------------
+    def hold(self, coil, other, duration):
+        cfg = self.cfg
+        t_end = self.t + duration
+        other.u = 0.0
+        while self.t < t_end - 1e-12:
+            i, _ = self._meas(coil)
+            coil.u = _hold(i, coil.u, cfg)
+            self._advance()
+            self._record("hold")
 
-    K = gains(cfg.poles)
-    dt = cfg.dt_control_s
-    h = dt / cfg.substeps
-    # start held closed at 4 A on the closer
-    c.lam = c.mag.flux(0.0, cfg.i_hold_A) if hasattr(c.mag, "flux") else 0.0
-    t = 0.0
-    cycles = []
-    tr = {k: [] for k in ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode")} if trace else None
-    w0 = cfg.observer_pole_rad_s
-    for n, p_bar in enumerate(pressures_bar):
-        rec = {"cycle": n, "evo_bar": p_bar}
-        for direction, land, other in (("open", o, c), ("close", c, o)):
-            sign = land.sign
-            F_pre = sign * mech.F_v_N
-            # hold on the starting side
-            t_end_hold = t + cfg.hold_s
-            while t < t_end_hold:
-                i_other = other.mag.current(other.gap(plant.x), other.lam)
-                other.u = _hold(i_other, other.u, cfg)
+    def transition(self, land: Coil, other: Coil, p_bar):
+        cfg, mech, p, gas = self.cfg, self.mech, self.plant, self.gas
+        sign = land.sign
+        k = 0 if sign > 0 else 1
+        F_pre = sign * mech.F_v_N
+        V = cfg.supply_V
+        dt = cfg.dt_control_s
+        t_cmd = self.t
+        opening = sign > 0
+        if opening:
+            p.gas_on = True
+            p.P = gas.p_atm_Pa + p_bar * 1e5
+        gam_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
+        obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gam_unit, gas=opening,
+                       gamma_max=10 * gam_unit)
+        obs.pin(-S2)
+        self._reset(land, 0.0)  # the landing coil carries no current when its stroke starts
+        law = self.laws[sign]
+        mode = "release"
+        other.u = -V
+        land.u = 0.0
+        i_ff, brake = cfg.i_engage_A[k], False
+        impacts, t_first, t98a, t98b, t_land0 = [], None, None, None, None
+        peak, energy, moved, t_moved = 0.0, 0.0, False, None
+        vt_i, vt_v = zip(*cfg.v_engage_vs_i[k])
+        v_target = lambda i: float(np.interp(i, vt_i, vt_v))  # noqa: E731
+        landed = False
+        n = 0
+        while self.t - t_cmd < cfg.timeout_s:
+            i_l, lam_l = self._meas(land)
+            i_o, lam_o = self._meas(other)
+            # position measurement: landing coil, else the other coil
+            if cfg.sensing == "ideal":
+                y_meas = sign * p.x
+            elif i_l >= cfg.i_sense_min_A:
+                y_meas = S2 - self._gap_from(land, i_l, lam_l)
+            elif i_o >= cfg.i_sense_min_A:
+                y_meas = self._gap_from(other, i_o, lam_o) - S2
+            else:
+                y_meas = None
+            if other.u < 0 and i_o <= 0.0:
+                self._reset(other, 0.0)
+            # observer
+            lc, oc = land.ctrl, other.ctrl
+            Fm = lambda yy, lc=lc, oc=oc, a=i_l, b=i_o: lc.force(S2 - yy, a) - oc.force(S2 + yy, b)  # noqa: E731
+            if y_meas is not None and y_meas <= -S2 + 10e-6 and not moved:
+                obs.pin(y_meas)
+            else:
+                if not moved:
+                    moved, t_moved = True, self.t
+                obs.update(dt, y_meas, Fm)
+            if cfg.sensing == "ideal":
+                y, yd = sign * p.x, sign * p.v
+            else:
+                y, yd = obs.z[0], obs.z[1]
+            gam = obs.z[2]
+            F_gas = gam * obs.f1(y)
+            # releasing coil: discharge at -V, or free-wheel to brake while the energy is in excess
+            if mode == "feedforward" and brake and moved:
+                other.u = 0.0
+            else:
+                other.u = -V if other.lam > 0.0 else 0.0
+            # landing coil
+            if mode in ("release", "feedforward"):
+                mode = "feedforward"
+                if n % 5 == 0:
+                    i_ff, excess = feedforward_current(land.ctrl, mech, sign, y, yd, gam if opening else 0.0,
+                                                       cfg.f1, cfg.i_engage_A[k], cfg.i_limit_A, v_target)
+                    brake = cfg.brake and excess > 0.0 and t_moved is not None and \
+                        self.t - t_moved >= cfg.brake_after_s
+                land.u = V if i_l < i_ff else 0.0
+                if S2 - y <= X_LC_GAP and (y_meas is not None or cfg.sensing == "ideal"):
+                    mode = "landing"
+                    F_d = F_gas + other.ctrl.force(S2 + y, i_o)
+                    law.start(y, yd, lam_l, F_d)
+                    t_land0 = self.t
+            if mode == "landing":
+                F_d = F_gas + other.ctrl.force(S2 + y, i_o)
+                tl = self.t - t_land0
+                land.u = min(max(law.voltage(tl, y, yd, lam_l, i_l, F_d), -V), V)
+                if tl > law.tf and y >= S2 - 20e-6:
+                    mode = "hold"
+            elif mode == "hold":
+                land.u = _hold(i_l, land.u, cfg)
+            if land.u < 0 and land.lam <= 0.0:
                 land.u = 0.0
-                for _ in range(cfg.substeps):
-                    plant.step(h, o.u, c.u)
-                t += dt
-                _trace(tr, t, plant, o, c, "hold")
-            # release
-            t_cmd = t
-            if direction == "open":
-                plant.gas_on = True
-                plant.P = gas.p_atm_Pa + p_bar * 1e5
-            other.u = -cfg.supply_V
-            mode = "release"
-            # observer in the landing coil's coordinate (gas amplitude only when opening)
-            yh, vh, gam = sign * plant.x, sign * plant.v, (gas.C_gf * 1e5 * gas.A_v_m2 if sign > 0 else 0.0)
-            gam_max = gas.C_gf * 10e5 * gas.A_v_m2
-            drift0 = t
-            ref, t_land0, i_ff = None, None, None
-            impact, t98a, t98b, peak_i, energy = None, None, None, 0.0, 0.0
-            landed = False
-            while t - t_cmd < cfg.timeout_s:
-                x, v = plant.x, plant.v
-                i_land = land.mag.current(land.gap(x), land.lam)
-                i_oth = other.mag.current(other.gap(x), other.lam)
-                # sensing
-                if cfg.sensing == "ideal":
-                    y_meas = sign * x
-                else:
-                    lam_meas = land.lam + cfg.flux_drift_Wb_per_s * (t - drift0)
-                    if i_land > 1.0:
-                        ctrlm = land.ctrl
-                        gg = -math.log1p(-min(lam_meas / ctrlm.psi, 1 - 1e-12)) / i_land
-                        gap_est = ctrlm.beta / max(gg - ctrlm.alpha, 1e-9) - ctrlm.off
-                        y_meas = S2 - min(max(gap_est, 0.0), STROKE_M)
-                    else:
-                        y_meas = None
-                # observer (5.68)-(5.77): forward Euler at the control rate
-                f1v = cfg.f1[0] + cfg.f1[1] * (yh + S2) + cfg.f1[2] * (yh + S2) ** 2 if sign > 0 else 0.0
-                f1v = max(f1v, 0.0)
-                Fm_hat = land.ctrl.force(S2 - yh, i_land) - other.ctrl.force(S2 + yh, i_oth)
-                acc = (-mech.b_N_s_per_m * vh - mech.k_N_per_m * yh + F_pre + Fm_hat - gam * f1v) / mech.m_kg
-                if y_meas is not None and y_meas <= -S2 + 10e-6:
-                    yh, vh = y_meas, 0.0  # still on the stop: the observer's model has no contact force
-                elif y_meas is not None:
-                    e = y_meas - yh
-                    l1 = 3 * w0 - mech.b_N_s_per_m / mech.m_kg
-                    l2 = 3 * w0 * w0 - mech.k_N_per_m / mech.m_kg - l1 * mech.b_N_s_per_m / mech.m_kg
-                    l3 = -(w0 ** 3) * mech.m_kg / f1v if (sign > 0 and f1v > 0.05) else 0.0
-                    yh, vh, gam = yh + dt * (vh + l1 * e), vh + dt * (acc + l2 * e), min(max(gam + dt * l3 * e, 0.0), gam_max)
-                else:
-                    yh, vh = yh + dt * vh, vh + dt * acc
-                y_c, yd_c = (sign * x, sign * v) if cfg.sensing == "ideal" else (yh, vh)
-                # the other coil: release until its current is zero
-                if other.lam <= 0.0:
-                    other.u = 0.0
-                # landing coil
-                if mode == "release":
-                    if t - t_cmd >= cfg.ff_delay_s:
-                        mode = "feedforward"
-                    land.u = 0.0
-                if mode == "feedforward":
-                    i_ff = _ff_current(land.ctrl, mech, sign, sign * y_c, sign * yd_c, gam, cfg.f1, cfg,
-                                       target_v=2.4) if (i_ff is None or int((t - t_cmd) / dt) % 10 == 0) else i_ff
-                    # never engage without flux: at least the thesis' landing-start current (5.5 / 7.0 A)
-                    i_ff = max(0.0 if i_ff is None else i_ff, cfg.i_engage_A[0 if sign > 0 else 1])
-                    land.u = cfg.supply_V if i_land < i_ff else 0.0
-                    if S2 - y_c <= X_LC_GAP:
-                        mode = "landing"
-                        F, _, _, _ = _fy(land.ctrl, y_c, land.lam)
-                        F_d = gam * f1v if sign > 0 else 0.0
-                        ydd = (F - mech.b_N_s_per_m * yd_c - mech.k_N_per_m * y_c + F_pre - F_d) / mech.m_kg
-                        ref = _plan(land.ctrl, mech, F_pre, y_c, yd_c, ydd, F_d, cfg)
-                        t_land0 = t
-                if mode == "landing":
-                    F_d = gam * f1v if sign > 0 else 0.0
-                    u, _ = control_voltage(land.ctrl, mech, F_pre, y_c, yd_c, max(land.lam, 1e-9), ref(t - t_land0),
-                                           F_d, 0.0, K)
-                    land.u = min(max(u, -cfg.supply_V), cfg.supply_V) if not math.isnan(u) else 0.0
-                if i_land >= cfg.i_limit_A and land.u > 0:
-                    land.u = land.mag.R * i_land  # current limit: hold the current
-                    plant.limit_hits += 1
-                hit = None
-                for _ in range(cfg.substeps):
-                    r = plant.step(h, o.u, c.u)
-                    hit = hit if r is None else r
-                    if r is not None and impact is None and sign * plant.x >= S2:
-                        impact = r
-                t += dt
-                peak_i = max(peak_i, i_land)
-                energy += dt * (o.u * o.mag.current(o.gap(plant.x), o.lam) + c.u * c.mag.current(c.gap(plant.x), c.lam))
-                yy = sign * plant.x
-                if t98a is None and yy > -X98:
-                    t98a = t
-                if t98b is None and yy >= X98:
-                    t98b = t
-                _trace(tr, t, plant, o, c, mode)
-                if impact is not None and sign * plant.x >= S2 and abs(plant.v) < 1e-9:
-                    landed = True
-                    break
-            rec[direction] = {
-                "impact_velocity_m_per_s": float(impact) if impact is not None else None,
-                "transition_command_s": (t - t_cmd) if landed else None,
-                "transition_98_s": (t98b - t98a) if (t98a is not None and t98b is not None) else None,
-                "energy_J": energy, "peak_current_A": peak_i, "landed": bool(landed),
-                "gas_estimate_bar": gam / (gas.C_gf * gas.A_v_m2 * 1e5) if sign > 0 else None,
-            }
-            if not landed:
-                # recover: put the armature back on the target side so the next phase can run
-                plant.x, plant.v = sign * S2, 0.0
-            plant.gas_on = False
-            plant.P = gas.p_atm_Pa
+            imp, e = self._advance()
+            energy += e
+            n += 1
+            i_now = land.current(p.x)
+            peak = max(peak, i_now, other.current(p.x))
+            yy = sign * p.x
+            if t98a is None and yy > -X98:
+                t98a = self.t
+            if t98b is None and yy >= X98:
+                t98b = self.t
+            if imp is not None and yy >= S2:
+                impacts.append(imp)
+                if t_first is None:
+                    t_first = self.t
+            self._record(mode, y if cfg.sensing != "ideal" else None, sign, yd if cfg.sensing != "ideal" else None)
+            if t_first is not None and yy >= S2 and mode != "hold":
+                mode = "hold" if mode == "landing" and self.t - t_land0 > 0.3 * law.tf else mode
+            if t_first is not None and self.t - t_first >= cfg.settle_s:
+                landed = yy >= S2 and p.v == 0.0
+                break
+        rec = {
+            "impact_velocity_m_per_s": float(max(impacts)) if impacts else None,
+            "first_impact_velocity_m_per_s": float(impacts[0]) if impacts else None,
+            "impacts": len(impacts),
+            "transition_command_s": (t_first - t_cmd) if t_first is not None else None,
+            "transition_98_s": (t98b - t98a) if (t98a is not None and t98b is not None) else None,
+            "energy_J": float(energy), "peak_current_A": float(peak), "landed": bool(landed),
+            "gas_estimate_bar": obs.z[2] / gam_unit if opening else None,
+        }
+        if not landed:
+            # a failed stroke is recorded as such; put the armature on the target side so the next stroke runs
+            p.x, p.v = sign * S2, 0.0
+            land.lam = land.mag.flux(0.0, cfg.i_hold_A)
+            other.lam = 0.0
+            self._reset(land, land.ctrl.flux(0.0, cfg.i_hold_A))
+        p.gas_on = False
+        p.P = gas.p_atm_Pa
+        # hold from here: the controller's integrator reset at the hold (the thesis resets at holds)
+        self._reset(land, land.ctrl.flux(0.0, land.current(p.x)))
+        return rec
+
+
+def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
+                    mech: Mech = TABLE_B2_MECH, plant_mech: Mech | None = None, gas: GasParams | None = None,
+                    positions: dict | None = None, nominal: dict | None = None, trace=False, progress=None):
+    """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
+
+    ``nominal``: the SLSQP references from :func:`nominal_references` (computed here if None);
+    ``positions``: per magnet a function (i, lam_sense) -> gap (the position table), else the LPM inverse.
+    Returns (per-cycle records, trace dict or None).
+    """
+    cfg = cfg or SimConfig()
+    if cfg.controller not in CONTROLLERS:
+        raise ValueError(f"controller {cfg.controller!r}: choose one of {', '.join(CONTROLLERS)}")
+    if cfg.sensing not in SENSING:
+        raise ValueError(f"sensing {cfg.sensing!r}: choose one of {', '.join(SENSING)}")
+    if nominal is None:
+        nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
+    sim = _Sim(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {}, trace,
+               nominal)
+    cycles = []
+    for n, p_bar in enumerate(pressures_bar):
+        rec = {"cycle": n, "evo_bar": float(p_bar)}
+        sim.hold(sim.c, sim.o, cfg.hold_s)
+        rec["open"] = sim.transition(sim.o, sim.c, p_bar)
+        sim.hold(sim.o, sim.c, cfg.hold_s)
+        rec["close"] = sim.transition(sim.c, sim.o, 0.0)
         cycles.append(rec)
-    return cycles, tr
-
-
-def _fy(ctrl, y, lam):
-    from .flatness import _F_y_lam
-
-    return _F_y_lam(ctrl, y, lam)
-
-
-def _trace(tr, t, plant, o, c, mode):
-    if tr is None:
-        return
-    tr["t"].append(t)
-    tr["x"].append(plant.x)
-    tr["v"].append(plant.v)
-    tr["io"].append(o.mag.current(o.gap(plant.x), o.lam))
-    tr["ic"].append(c.mag.current(c.gap(plant.x), c.lam))
-    tr["uo"].append(o.u)
-    tr["uc"].append(c.u)
-    tr["P"].append(plant.P)
-    tr["mode"].append(mode)
+        if progress is not None:
+            progress(n)
+    return cycles, sim.tr
 
 
 def _stats(vals):
     v = np.array([a for a in vals if a is not None], float)
     if v.size == 0:
         return {"mean": None, "std": None, "p95": None, "max": None}
-    return {"mean": float(v.mean()), "std": float(v.std()), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
+    return {"mean": float(v.mean()), "std": float(v.std()), "p95": float(np.percentile(v, 95)),
+            "max": float(v.max())}
 
 
 def summarise(cycles) -> dict:
+    """Per magnet: {quantity: {mean, std, p95, max}} and the landed fraction."""
     out = {}
     for direction, magnet in (("open", "opener"), ("close", "closer")):
         rows = [c[direction] for c in cycles]
         out[magnet] = {k: _stats([r[k] for r in rows]) for k in ("impact_velocity_m_per_s", "transition_command_s",
                                                                  "transition_98_s", "energy_J", "peak_current_A")}
-        out[magnet]["landed_fraction"] = float(np.mean([r["landed"] for r in rows]))
+        out[magnet]["landed_fraction"] = float(np.mean([r["landed"] for r in rows])) if rows else 0.0
+        out[magnet]["failed_cycles"] = [c["cycle"] for c in cycles if not c[direction]["landed"]]
     return out
