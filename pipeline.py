@@ -549,6 +549,63 @@ def cmd_transient(args) -> int:
     return 0
 
 
+def cmd_simulate(args) -> int:
+    """Controller simulation on the identified (or published) model: cycles, statistics, figures."""
+    from lpm.cycle import SimConfig
+    from lpm.simulate import ModelError, run_simulation, thesis_comparison
+
+    if not (isinstance(args.cycles, int) and args.cycles > 0):
+        raise UsageError(f"--cycles {args.cycles}: must be a positive integer")
+    for flag, val in (("--supply-V", args.supply_V), ("--stiffness-scale", args.stiffness_scale),
+                      ("--damping-scale", args.damping_scale)):
+        if not (math.isfinite(val) and val > 0):
+            raise UsageError(f"{flag} {val:g}: must be positive")
+    if not (math.isfinite(args.rpm) and args.rpm >= 0):
+        raise UsageError(f"--rpm {args.rpm:g}: must be zero (fixed volume) or positive")
+    out = _writable_dir(args.out)
+    try:
+        if args.thesis_comparison:
+            res = thesis_comparison(args.model)
+            path = os.path.join(out, "simulate_thesis_comparison.md")
+            write_text_atomic(path, res["markdown"])
+            res["files"] = {"table": path}
+            args.summary = res
+            if not getattr(args, "silent", False):
+                print(json.dumps(res, indent=1, default=float) if args.json else res["markdown"])
+            return 0
+        from lpm.cycle import pressure_sequence
+
+        try:
+            pressure_sequence(args.evo_bar, 1, 0)
+        except ValueError as exc:
+            raise UsageError(f"--evo-bar: {exc}") from None
+        cfg = SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed)
+        t0 = time.perf_counter()
+        doc = run_simulation(cfg, args.cycles, args.evo_bar, model_dir=args.model, rpm=args.rpm,
+                             stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale, out_dir=out,
+                             progress=not (args.json or getattr(args, "silent", False)))
+    except ModelError as exc:
+        raise UsageError(str(exc)) from None
+    doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
+    path = os.path.join(out, "simulate.json")
+    write_text_atomic(path, json.dumps(doc, indent=1, default=float))
+    doc.setdefault("files", {})["json"] = path
+    args.summary = doc
+    if getattr(args, "silent", False):
+        return 0
+    if args.json:
+        print(json.dumps(doc, indent=1, default=float))
+    else:
+        for m, s in doc["summary"].items():
+            iv = s["impact_velocity_m_per_s"]
+            t98 = s["transition_98_s"]
+            print(f"{m}: landed {s['landed_fraction']:.1%}, impact velocity mean {iv['mean']:.3f} / max "
+                  f"{iv['max']:.3f} m/s, 98-98 transition mean {t98['mean'] * 1e3:.2f} ms, peak current max "
+                  f"{s['peak_current_A']['max']:.1f} A")
+        print(f"wrote {path} in {doc['config']['wall_time_s']:.1f} s")
+    return 0
+
+
 def _stage_hash(*parts) -> str:
     import hashlib
 
@@ -834,6 +891,23 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default="out")
     tr.add_argument("--json", action="store_true")
     tr.set_defaults(func=cmd_transient)
+
+    sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
+    sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
+                                    "default: the published Table B.1 LPM for both")
+    sm.add_argument("--cycles", type=int, default=200)
+    sm.add_argument("--evo-bar", default="random:1:5", help="P, random:LO:HI or alternate:LO:HI [bar gauge]")
+    sm.add_argument("--rpm", type=float, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
+    sm.add_argument("--seed", type=int, default=0)
+    sm.add_argument("--controller", choices=["flatness", "pi", "lti-linear", "lti-saturable"], default="flatness")
+    sm.add_argument("--supply-V", type=float, default=42.0)
+    sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
+    sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
+    sm.add_argument("--sensing", choices=["flux", "ideal"], default="flux")
+    sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")
+    sm.add_argument("--out", default="out")
+    sm.add_argument("--json", action="store_true")
+    sm.set_defaults(func=cmd_simulate)
 
     r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> report")
     r.add_argument("--config")

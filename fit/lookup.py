@@ -140,8 +140,8 @@ class LookupTables:
 
 
 def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, n_gap=201, n_cur=101,
-                 n_lam=801, gap_max_m=8e-3, cur_max_A=None, pos_cur=(0.5, 10.0), pos_n_cur=80, pos_n_lam=800,
-                 pos_gap_max_m=4e-3, source=""):
+                 n_lam=801, gap_max_m=8e-3, cur_max_A=None, pos_cur=(0.5, 40.0), pos_n_cur=313, pos_n_lam=800,
+                 pos_gap_max_m=8e-3, source=""):
     """Regular lookup tables from a table on (gap_m x current_A).
 
     ``sense_equiv_lam`` is the sensing-coil flux linkage scaled to the
@@ -161,7 +161,7 @@ def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, 
     lam_grid = np.linspace(0.0, float(np.nanmax(lam_t)), n_lam)
     cur_t = _invert_rows(cur, lam_t, lam_grid, clamp=False)
     pc = np.linspace(pos_cur[0], pos_cur[1], pos_n_cur)
-    pg = np.linspace(gap_m.min(), pos_gap_max_m, 400)
+    pg = np.linspace(gap_m.min(), min(pos_gap_max_m, gap_m.max()), 800)
     sl = S.grid(pg, pc).T  # (ncur, ngap), falls with the gap
     pl = np.linspace(float(np.nanmin(sl)), float(np.nanmax(sl)), pos_n_lam)
     pos_t = _invert_rows(pg, sl, pl, clamp=True)

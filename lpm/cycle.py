@@ -96,7 +96,7 @@ class SimConfig:
     # law's capture band: the more current at engagement, the slower the armature must come in)
     v_engage_vs_i: tuple = (((5.5, 2.3), (11.0, 2.1), (15.0, 1.9), (20.0, 1.6)),
                             ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
-    brake_after_s: float = 0.5e-3     # braking only once the observer has watched the armature this long
+    brake_after_s: float = 0.3e-3     # braking only once the observer has watched the armature this long
     i_engage_A: tuple = (5.5, 7.0)     # minimum landing-coil current before engagement
     t_land_s: tuple = (2.35e-3, 2.60e-3)  # nominal landing durations (Sec. 5.5)
     brake: bool = True                 # releasing coil free-wheels while the energy is in excess
@@ -487,8 +487,9 @@ def _landing_law(kind, ctrl, mech, F_pre, cfg, nominal):
 
 def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = None, mech: Mech = TABLE_B2_MECH,
               plant_mech: Mech | None = None, nominal: Reference | None = None, t_end_s=6e-3):
-    """Landing law alone from a full-state engagement (Sec. 5.4.6 study): the impact velocity (None if
-    the armature never seats) and the peak current."""
+    """Landing law alone from a full-state engagement (Sec. 5.4.6 study).
+
+    Returns (impact velocity or None if the armature never seats, peak current, closest gap [m])."""
     cfg = cfg or SimConfig()
     sign = 1 if magnet == "opener" else -1
     F_pre = sign * mech.F_v_N
@@ -501,20 +502,23 @@ def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = N
     law = _landing_law(cfg.controller, ctrl_mag, mech, F_pre, cfg, nominal)
     law.start(y0, v0, land.lam, 0.0)
     dt, h = cfg.dt_control_s, cfg.dt_control_s / cfg.substeps
-    t, peak, V = 0.0, 0.0, cfg.supply_V
+    t, peak, V, y_max = 0.0, 0.0, cfg.supply_V, y0
     while t < t_end_s:
         i = land.current(plant.x)
         peak = max(peak, i)
         u = law.voltage(t, sign * plant.x, sign * plant.v, land.lam, i, 0.0)
         land.u = min(max(u, -V), V)
+        if land.u < 0 and land.lam <= 0.0:
+            land.u = 0.0
         if i >= cfg.i_limit_A and land.u > land.mag.R * i:
             land.u = land.mag.R * i
         for _ in range(cfg.substeps):
             r = plant.step(h, o.u, c.u)
+            y_max = max(y_max, sign * plant.x)
             if r is not None and sign * plant.x >= S2:
-                return r, peak
+                return r, peak, 0.0
         t += dt
-    return None, peak
+    return None, peak, S2 - y_max
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -547,10 +551,17 @@ class _Sim:
         # start seated on the closer, holding at 4 A, integrators reset there
         self.plant.x = -S2
         self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
-        self._reset(self.c, self.c.ctrl.flux(0.0, cfg.i_hold_A))
+        self._reset(self.c, self._seated_flux(self.c, cfg.i_hold_A))
         self._reset(self.o, 0.0)
 
     # sensors ------------------------------------------------------------------------------------------------
+    def _seated_flux(self, coil, i):
+        """The controller's belief of the sensed flux when seated at current i: the lookup table when the
+        model has one (the same tables that give the position), else its LPM."""
+        if coil.position is not None:
+            return coil.mag.flux(0.0, i) - coil.L_ew * i
+        return coil.ctrl.flux(0.0, i)
+
     def _reset(self, coil, believed):
         """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux."""
         sense = coil.lam - coil.L_ew * coil.current(self.plant.x)
@@ -570,8 +581,13 @@ class _Sim:
         return (_quantise(i_m, cfg.current_range_A, cfg.adc_bits), _quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits))
 
     def _gap_from(self, coil, i, lam):
+        """Flux-based gap of one coil, or None outside the position table (current range, far edge)."""
         if coil.position is not None:
-            return min(max(coil.position(i, lam), 0.0), STROKE_M)
+            g = coil.position(i, lam)
+            lo, hi, g_max = getattr(coil.position, "range", (0.0, math.inf, math.inf))
+            if not (lo <= i <= hi) or g >= 0.98 * g_max:
+                return None
+            return min(max(g, 0.0), STROKE_M)
         return min(max(_lpm_gap(coil.ctrl, i, lam), 0.0), STROKE_M)
 
     def _record(self, mode, y_est=None, sign=1, v_est=None):
@@ -650,22 +666,23 @@ class _Sim:
         while self.t - t_cmd < cfg.timeout_s:
             i_l, lam_l = self._meas(land)
             i_o, lam_o = self._meas(other)
-            # position measurement: landing coil, else the other coil
+            # position measurement: from the coil nearest the armature among those with enough current
             if cfg.sensing == "ideal":
                 y_meas = sign * p.x
-            elif i_l >= cfg.i_sense_min_A:
-                y_meas = S2 - self._gap_from(land, i_l, lam_l)
-            elif i_o >= cfg.i_sense_min_A:
-                y_meas = self._gap_from(other, i_o, lam_o) - S2
             else:
-                y_meas = None
+                y_meas, best = None, math.inf
+                for coil, i_m, lam_m, s_ in ((land, i_l, lam_l, 1), (other, i_o, lam_o, -1)):
+                    if i_m >= cfg.i_sense_min_A:
+                        g_est = self._gap_from(coil, i_m, lam_m)
+                        if g_est is not None and g_est < best:
+                            best, y_meas = g_est, s_ * (S2 - g_est)
             if other.u < 0 and i_o <= 0.0:
                 self._reset(other, 0.0)
             # observer
             lc, oc = land.ctrl, other.ctrl
             Fm = lambda yy, lc=lc, oc=oc, a=i_l, b=i_o: lc.force(S2 - yy, a) - oc.force(S2 + yy, b)  # noqa: E731
-            if y_meas is not None and y_meas <= -S2 + 10e-6 and not moved:
-                obs.pin(y_meas)
+            if not moved and (y_meas is None or y_meas <= -S2 + 50e-6):
+                obs.pin(-S2)  # still on the starting stop (or not yet measurable there)
             else:
                 if not moved:
                     moved, t_moved = True, self.t
@@ -739,11 +756,11 @@ class _Sim:
             p.x, p.v = sign * S2, 0.0
             land.lam = land.mag.flux(0.0, cfg.i_hold_A)
             other.lam = 0.0
-            self._reset(land, land.ctrl.flux(0.0, cfg.i_hold_A))
+            self._reset(land, self._seated_flux(land, cfg.i_hold_A))
         p.gas_on = False
         p.P = gas.p_atm_Pa
         # hold from here: the controller's integrator reset at the hold (the thesis resets at holds)
-        self._reset(land, land.ctrl.flux(0.0, land.current(p.x)))
+        self._reset(land, self._seated_flux(land, self._meas(land)[0]))
         return rec
 
 

@@ -70,7 +70,7 @@ def flat_current(mag: SaturableMagnet, y, F_req):
 
 def _F_y_lam(mag: SaturableMagnet, y, lam):
     """F, dF/dy at fixed lambda, dF/dlambda at fixed y (closed form), and i."""
-    gap = STROKE_M / 2 - y
+    gap = max(STROKE_M / 2 - y, 0.0)
     d = mag.off + gap
     g = mag.beta / d + mag.alpha
     gp = mag.beta / (d * d)

@@ -31,11 +31,12 @@ class SaturableMagnet:
         self.R = R_ohm
         self.off = self.kappa - STROKE_M / 2  # kappa - x = off + gap
 
+    # gaps below zero do not exist (the armature is on the poles); estimates that stray there are clamped
     def g(self, gap):
-        return self.beta / (self.off + gap) + self.alpha
+        return self.beta / (self.off + (gap if gap > 0.0 else 0.0)) + self.alpha
 
     def gp(self, gap):
-        d = self.off + gap
+        d = self.off + (gap if gap > 0.0 else 0.0)
         return self.beta / (d * d)
 
     def flux(self, gap, i):

@@ -106,3 +106,63 @@ def test_minus_42_volt_mode_stops_at_zero_current():
         if i == 0.0 and seen_zero is None:
             seen_zero = k
     assert seen_zero is not None and p.c.lam == 0.0  # the diodes hold it at zero from then on
+
+
+def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
+    """Free release from the closed stop against a gas force of exactly the observer's form; the
+    observer starts at the 1 bar equivalent and must find the true 3.5 bar one."""
+    from lpm.cycle import Observer, SimConfig
+
+    f1c = SimConfig().f1
+    gas = GasParams()
+    gam_true = 3.5e5 * gas.C_gf * gas.A_v_m2
+
+    def f1(y):
+        L = y + S2
+        return max(f1c[0] + f1c[1] * L + f1c[2] * L * L, 0.0)
+
+    def rhs(t, s):
+        y, v = s
+        return [v, (-MECH.b_N_s_per_m * v - MECH.k_N_per_m * y + MECH.F_v_N - gam_true * f1(y)) / MECH.m_kg]
+
+    dt = 20e-6
+    ts = np.arange(0, 2.2e-3, dt)
+    sol = solve_ivp(rhs, (0, ts[-1]), [-S2, 0.0], t_eval=ts, rtol=1e-10, atol=1e-13)
+    obs = Observer(MECH, MECH.F_v_N, 3000.0, f1c, gamma0=1e5 * gas.C_gf * gas.A_v_m2, gas=True)
+    obs.z = [-S2, 0.0, obs.z[2]]
+    for y in sol.y[0][:-1]:  # each update predicts the next sample's state
+        obs.update(dt, float(y), lambda yy: 0.0)
+    assert sol.y[0][-1] + S2 < 5.5e-3  # still where f1 > 0: the gas is observable throughout
+    # from 71 % low to within 5 %: the gain l3 = -w0^3 m / f1(y) freezes the error poles at -w0, but f1
+    # falls 5x along the way, so the error system is time-varying and overshoots by a few per cent
+    assert obs.z[2] / gam_true == pytest.approx(1.0, abs=0.05)
+
+
+def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing():
+    from lpm.cycle import SimConfig, simulate_cycles
+
+    mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
+    cfg = SimConfig(sensing="flux")
+    cycles, _ = simulate_cycles(mags, mags, [1.0, 5.0, 2.5, 4.0], cfg)
+    for c in cycles:
+        for d in ("open", "close"):
+            r = c[d]
+            assert r["landed"], (c["evo_bar"], d)
+            assert r["impact_velocity_m_per_s"] < 0.1, (c["evo_bar"], d, r["impact_velocity_m_per_s"])
+            assert r["peak_current_A"] <= 40.0
+    # the observer saw the pressure: its estimate orders the cycles like the true EVO pressures
+    est = [c["open"]["gas_estimate_bar"] for c in cycles]
+    assert est[1] > est[3] > est[2] > est[0]
+
+
+def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
+    """The check above can fail: with the landing coil's minimum current only (no energy
+    feedforward, no braking), 5 bar stalls the armature or slams it."""
+    from lpm.cycle import SimConfig, simulate_cycles
+
+    mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
+    cfg = SimConfig(sensing="flux", brake=False, v_engage_vs_i=(((0.0, 50.0), (40.0, 50.0)),
+                                                                ((0.0, 50.0), (40.0, 50.0))))
+    cycles, _ = simulate_cycles(mags, mags, [5.0], cfg)
+    r = cycles[0]["open"]
+    assert not r["landed"] or r["impact_velocity_m_per_s"] > 0.1

@@ -1,0 +1,286 @@
+"""The controller-simulation stage (``pipeline.py simulate``): model loading, cycles, figures, the
+Sec. 5.4.6 comparison.  The physics lives in :mod:`lpm.cycle` and :mod:`lpm.flatness`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+
+import numpy as np
+
+from .cycle import CONTROLLERS, S2, X_LC_GAP, SimConfig, land_from, nominal_references, pressure_sequence, \
+    simulate_cycles, summarise
+from .flatness import TABLE_B2_MECH, Mech
+from .gas import GasParams
+from .magnets import SaturableMagnet, TableMagnet
+from .saturable import TABLE_B1, SaturableParams
+
+__all__ = ["ModelError", "load_model", "run_simulation", "thesis_comparison", "MODEL_FILES"]
+
+R_TABLE_B1 = {"opener": 0.51, "closer": 0.46}
+MODEL_FILES = ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json", "lpm_closer.json")
+
+
+class ModelError(ValueError):
+    """A model directory that cannot be used (reported as one line, exit 2)."""
+
+
+class _NcLookup:
+    """The regular tables of ``lookup_<magnet>.nc`` (as written by ``fit.lookup.write_lookup``)."""
+
+    def __init__(self, path):
+        import xarray as xr
+
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            self._t = {}
+            for name in ("flux_linkage", "force_valve", "current", "position_gap"):
+                da = ds[name]
+                d0, d1 = da.dims
+                self._t[name] = (d0, ds[d0].values.copy(), d1, ds[d1].values.copy(), da.values.copy(),
+                                 da.attrs.get("units", ""))
+
+    def tables(self):
+        return self._t
+
+
+def _position_fn(lookup: _NcLookup):
+    from fit.lookup import bilinear
+
+    _, ax0, _, ax1, v, _ = lookup.tables()["position_gap"]
+    args = (float(ax0[0]), float(ax0[1] - ax0[0]), float(ax1[0]), float(ax1[1] - ax1[0]), v)
+
+    def position(i, lam):
+        return float(bilinear(*args, i, lam))
+
+    position.range = (float(ax0[0]), float(ax0[-1]), float(np.nanmax(v)))  # current range, largest gap
+    return position
+
+
+def load_model(model_dir: str | None, fit: str | None = None):
+    """(plant magnets, controller magnets, position functions, f1, description).
+
+    No directory: plant and controller are the published saturable LPM (Table B.1), position
+    from its closed-form inverse.  A directory from ``pipeline.py fit``: the plant is the FEA
+    lookup tables (hybrid LPM-FEA plant), the controller the identified LPM, the position the
+    position table, the observer's gas shape the refitted f1 — model-plant mismatch as in the thesis.
+    """
+    if model_dir is None:
+        mags = {m: SaturableMagnet(TABLE_B1[m], R_TABLE_B1[m]) for m in ("opener", "closer")}
+        return mags, mags, {}, None, "published Table B.1 LPM as plant and controller model"
+    if not os.path.isdir(model_dir):
+        raise ModelError(f"--model {model_dir}: not a directory")
+    missing = [f for f in MODEL_FILES if not os.path.exists(os.path.join(model_dir, f))]
+    if missing:
+        raise ModelError(f"--model {model_dir}: missing {', '.join(missing)} (run pipeline.py fit first)")
+    plant, ctrl, pos = {}, {}, {}
+    for m in ("opener", "closer"):
+        R, L_ew = R_TABLE_B1[m], 0.0
+        fea = os.path.join(model_dir, f"fea_{m}.nc")
+        if os.path.exists(fea):
+            import xarray as xr
+
+            with xr.open_dataset(fea, engine="h5netcdf") as ds:
+                geom = json.loads(ds.attrs["geometry_json"])
+            R, L_ew = float(geom["resistance_ohm"]), float(geom["end_winding_inductance_H"])
+        try:
+            lk = _NcLookup(os.path.join(model_dir, f"lookup_{m}.nc"))
+            with open(os.path.join(model_dir, f"lpm_{m}.json")) as fh:
+                d = json.load(fh)
+            params = SaturableParams(**d["fits"][fit or d["recommended"]]["parameters"])
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise ModelError(f"--model {model_dir}: cannot read the {m} model ({exc})") from None
+        tm = TableMagnet(lk, R)
+        tm.L_ew = L_ew
+        plant[m] = tm
+        ctrl[m] = SaturableMagnet(params, R)
+        pos[m] = _position_fn(lk)
+    f1 = None
+    gp = os.path.join(model_dir, "gas_f1.json")
+    if os.path.exists(gp):
+        with open(gp) as fh:
+            g = json.load(fh)
+        f1 = (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"]))
+    return plant, ctrl, pos, f1, f"FEA lookup tables of {model_dir} as plant, identified LPM as controller model"
+
+
+def _rename(rec):
+    return {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
+
+
+def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=None, rpm=0.0,
+                   stiffness_scale=1.0, damping_scale=1.0, out_dir=None, progress=False, plots=True) -> dict:
+    """Run the cycles and return the JSON document; write the figures into ``out_dir``."""
+    pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
+    plant, ctrl, pos, f1, desc = load_model(model_dir)
+    if f1 is not None:
+        cfg = dataclasses.replace(cfg, f1=f1)
+    mech = TABLE_B2_MECH
+    plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * stiffness_scale,
+                                     b_N_s_per_m=mech.b_N_s_per_m * damping_scale)
+    gas = GasParams(rpm=rpm)
+    nominal = nominal_references(ctrl, mech, cfg)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_cycles, unit="cycle", desc="simulate")
+    try:
+        cycles, tr = simulate_cycles(plant, ctrl, pressures, cfg, mech, plant_mech, gas, pos,
+                                     {k: v[0] for k, v in nominal.items()}, trace=plots and out_dir is not None,
+                                     progress=(lambda n: bar.update(1)) if bar else None)
+    finally:
+        if bar:
+            bar.close()
+    summary = summarise(cycles)
+    config = {"model": desc, "model_dir": model_dir, "cycles": n_cycles, "evo_bar": evo_spec, "rpm": rpm,
+              "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
+              dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
+              "controller_model": {m: dataclasses.asdict(ctrl[m].p) for m in ctrl},
+              "sim": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()},
+              "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
+                                     for m in nominal},
+              "pwm": "H-bridge averaged over the 50 kHz PWM period", "force_convention": "energy-consistent (SPEC 3)"}
+    doc = {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary}
+    if out_dir is not None and plots:
+        doc["files"] = _plots(tr, cycles, out_dir, cfg)
+    return doc
+
+
+def _plots(tr, cycles, out, cfg):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = {}
+    t = np.asarray(tr["t"])
+    # traces of the first cycle with the modes marked (Fig. 5.3)
+    n_show = min(2, len(cycles))
+    t_end = t[-1] if len(cycles) <= n_show else None
+    if t_end is None:
+        # the end of cycle n_show: count hold phases
+        modes = tr["mode"]
+        holds, k_end = 0, len(modes) - 1
+        for k in range(1, len(modes)):
+            if modes[k] == "hold" and modes[k - 1] != "hold":
+                holds += 1
+                if holds > 2 * n_show:
+                    k_end = k
+                    break
+        t_end = t[k_end]
+    sel = t <= t_end
+    ts = t[sel] * 1e3
+    fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True, dpi=110)
+    ax[0].plot(ts, np.asarray(tr["x"])[sel] * 1e3, label="plant")
+    ax[0].plot(ts, np.asarray(tr["x_est"])[sel] * 1e3, "--", lw=0.8, label="estimate")
+    ax[0].set_ylabel("x [mm]")
+    ax[0].legend(fontsize=8)
+    ax[1].plot(ts, np.asarray(tr["v"])[sel], label="plant")
+    ax[1].plot(ts, np.asarray(tr["v_est"])[sel], "--", lw=0.8, label="estimate")
+    ax[1].set_ylabel("v [m/s]")
+    ax[2].plot(ts, np.asarray(tr["io"])[sel], label="opener")
+    ax[2].plot(ts, np.asarray(tr["ic"])[sel], label="closer")
+    ax[2].set_ylabel("i [A]")
+    ax[2].legend(fontsize=8)
+    ax[3].plot(ts, (np.asarray(tr["P"])[sel] - 101325.0) / 1e5)
+    ax[3].set_ylabel("cylinder gauge P [bar]")
+    ax[3].set_xlabel("t [ms]")
+    colours = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0"}
+    modes = np.asarray(tr["mode"])[sel]
+    start = 0
+    for k in range(1, len(modes) + 1):
+        if k == len(modes) or modes[k] != modes[start]:
+            c = colours.get(modes[start])
+            if c:
+                for a in ax:
+                    a.axvspan(ts[start], ts[k - 1], color=c, lw=0)
+            start = k
+    ax[0].set_title("control modes: grey hold, blue release + feedforward, orange landing (Fig. 5.3 style)",
+                    fontsize=9)
+    fig.tight_layout()
+    files["traces"] = os.path.join(out, "simulate_traces.png")
+    fig.savefig(files["traces"])
+    plt.close(fig)
+    # phase plane (Fig. 7.23)
+    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=110)
+    x = np.asarray(tr["x"]) * 1e3
+    v = np.asarray(tr["v"])
+    m = np.asarray(tr["mode"]) != "hold"
+    ax.plot(np.where(m, x, np.nan), np.where(m, v, np.nan), lw=0.3, alpha=0.6)
+    ax.axvline(S2 * 1e3 - X_LC_GAP * 1e3, ls=":", c="k", lw=0.8)
+    ax.axvline(-S2 * 1e3 + X_LC_GAP * 1e3, ls=":", c="k", lw=0.8)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("v [m/s]")
+    ax.set_title(f"phase plane, {len(cycles)} cycles (dotted: landing engagement)", fontsize=9)
+    fig.tight_layout()
+    files["phase_plane"] = os.path.join(out, "simulate_phase_plane.png")
+    fig.savefig(files["phase_plane"])
+    plt.close(fig)
+    # impact-velocity histograms (Fig. 7.26-7.28)
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110, sharey=True)
+    for a, d, name in zip(ax, ("open", "close"), ("opener", "closer")):
+        vals = [c[d]["impact_velocity_m_per_s"] for c in cycles if c[d]["impact_velocity_m_per_s"] is not None]
+        a.hist(vals, bins=np.linspace(0, max(0.2, max(vals, default=0.2)), 41))
+        a.axvline(0.1, c="r", ls="--", lw=0.8)
+        a.set_xlabel(f"{name} impact velocity [m/s]")
+        a.set_title(f"{name}: mean {np.mean(vals):.3f}, max {np.max(vals):.3f} m/s" if vals else name, fontsize=9)
+    ax[0].set_ylabel("cycles")
+    fig.tight_layout()
+    files["histograms"] = os.path.join(out, "simulate_impact_histograms.png")
+    fig.savefig(files["histograms"])
+    plt.close(fig)
+    return files
+
+
+# Sec. 5.4.6: landing laws alone, full state, no gas, opener from the nominal engagement state
+THESIS_5_4_6 = {
+    ("500 V", "nominal"): {"flatness": "0.05 m/s"},
+    ("42 V", "nominal"): {"flatness": "best of the four", "pi": "0.33 m/s", "lti-linear": "fails to land"},
+    ("42 V", "v0 -0.5 m/s"): {"flatness": "only flatness lands in all cases"},
+    ("42 V", "v0 +0.5 m/s"): {"flatness": "only flatness lands in all cases"},
+    ("42 V", "stiffness -10 %"): {"flatness": "0.17 m/s", "pi": "0.35 m/s"},
+    ("42 V", "stiffness +10 %"): {"flatness": "0.05 mm bias", "pi": "fails"},
+    ("42 V", "damping x6 (+500 %)"): {"flatness": "changes little", "pi": "changes little"},
+    ("42 V", "damping /6"): {"flatness": "changes little", "pi": "changes little"},
+}
+
+
+def thesis_comparison(model_dir=None, magnet="opener") -> dict:
+    """The Sec. 5.4.6 study as a table: each landing law at 500 V and 42 V under the thesis' perturbations."""
+    plant, ctrl, _, _, desc = load_model(model_dir)
+    mech = TABLE_B2_MECH
+    base = SimConfig()
+    k = 0 if magnet == "opener" else 1
+    v0, i0 = base.v_engage_m_per_s[k], base.i_engage_A[k]
+    cases = [("nominal", 0.0, mech), ("v0 -0.5 m/s", -0.5, mech), ("v0 +0.5 m/s", 0.5, mech),
+             ("stiffness -10 %", 0.0, dataclasses.replace(mech, k_N_per_m=0.9 * mech.k_N_per_m)),
+             ("stiffness +10 %", 0.0, dataclasses.replace(mech, k_N_per_m=1.1 * mech.k_N_per_m)),
+             ("damping x6 (+500 %)", 0.0, dataclasses.replace(mech, b_N_s_per_m=6 * mech.b_N_s_per_m)),
+             ("damping /6", 0.0, dataclasses.replace(mech, b_N_s_per_m=mech.b_N_s_per_m / 6))]
+    rows = []
+    for supply in (500.0, 42.0):
+        cfg0 = dataclasses.replace(base, supply_V=supply)
+        nom = nominal_references(ctrl, mech, cfg0)[magnet][0]
+        for label, dv, pm in cases:
+            if supply == 500.0 and label != "nominal":
+                continue
+            for c in CONTROLLERS:
+                cfg = dataclasses.replace(cfg0, controller=c)
+                imp, peak, bias = land_from(plant[magnet], ctrl[magnet], magnet, S2 - X_LC_GAP, v0 + dv, i0, cfg,
+                                            mech, pm, nom)
+                key = (f"{supply:g} V", label)
+                rows.append({"supply_V": supply, "case": label, "controller": c,
+                             "impact_velocity_m_per_s": imp, "landed": imp is not None,
+                             "stall_gap_mm": None if imp is not None else bias * 1e3,
+                             "peak_current_A": peak, "thesis": THESIS_5_4_6.get(key, {}).get(c, "")})
+    lines = [f"Sec. 5.4.6 study: {magnet}, landing law alone from 1.5 mm gap, v0 = {v0} m/s, i0 = {i0} A, "
+             f"full state, no gas; plant: {desc}.", "",
+             "| supply | case | controller | impact velocity [m/s] | peak i [A] | thesis |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        iv = (f"{r['impact_velocity_m_per_s']:.3f}" if r["landed"]
+              else f"no landing (stops {r['stall_gap_mm']:.2f} mm short)")
+        lines.append(f"| {r['supply_V']:g} V | {r['case']} | {r['controller']} | {iv} | {r['peak_current_A']:.1f} | "
+                     f"{r['thesis']} |")
+    return {"magnet": magnet, "model": desc, "rows": rows, "markdown": "\n".join(lines) + "\n"}
