@@ -537,6 +537,9 @@ def cmd_transient(args) -> int:
         with open(tp, "w") as fh:
             fh.write("\n".join(lines) + "\n")
         summary["table"] = tp
+    args.summary = summary
+    if getattr(args, "silent", False):
+        return 0
     if args.json:
         print(json.dumps(summary, indent=1, default=float))
     else:
@@ -705,11 +708,58 @@ def cmd_run(args) -> int:
         return list(ns.summary["files"].values()), ns.summary
 
     rec_v = stages.run("validate", val_inputs, validate)
-    report = _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, time.perf_counter() - t_start)
+    tr_inputs = _stage_hash(fea_inputs, args.quick)
+
+    def transient():
+        ns = argparse.Namespace(config=args.config, magnet="opener", gap_mm=0.5 if args.quick else None,
+                                thesis_gaps=not args.quick, voltage_V=42.0, on_ms=1.74, end_ms=3.5, constant=False,
+                                waveform=None, scheme="cn", dt_us=20.0 if args.quick else 10.0, workers=args.workers,
+                                out=out, json=True, silent=True)
+        cmd_transient(ns)
+        cases = ns.summary["cases"] if "cases" in ns.summary else [ns.summary]
+        info = {"cases": [{k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
+                                              "energy_balance_error")} | {
+            "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"]} for c in cases]}
+        path = os.path.join(out, "transient_summary.json")
+        write_text_atomic(path, json.dumps(info, indent=1, default=float))
+        return [path] + ([ns.summary["table"]] if "table" in ns.summary else []), info
+
+    rec_tr = stages.run("transient", tr_inputs, transient)
+    model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
+                                                   "lpm_closer.json", "gas_f1.json")]
+    n_cycles = 10 if args.quick else 200
+
+    def simulate(model, tag):
+        def fn():
+            sub = os.path.join(out, f"simulate_{tag}")
+            os.makedirs(sub, exist_ok=True)
+            ns = argparse.Namespace(model=model, cycles=n_cycles, evo_bar="random:1:5", rpm=0.0, seed=0,
+                                    controller="flatness", supply_V=42.0, stiffness_scale=1.0, damping_scale=1.0,
+                                    sensing="flux", thesis_comparison=False, out=sub, json=True, silent=True)
+            cmd_simulate(ns)
+            return list(ns.summary["files"].values()), {"summary": ns.summary["summary"],
+                                                        "model": ns.summary["config"]["model"],
+                                                        "wall_time_s": ns.summary["config"]["wall_time_s"],
+                                                        "files": ns.summary["files"]}
+        return fn
+
+    rec_si = stages.run("simulate_identified", _stage_hash([_file_digest(f) for f in model_files], n_cycles),
+                        simulate(out, "identified"))
+    rec_sp = stages.run("simulate_published", _stage_hash("table_B1", n_cycles), simulate(None, "published"))
+
+    def comparison():
+        ns = argparse.Namespace(model=None, cycles=1, evo_bar="1", rpm=0.0, seed=0, controller="flatness",
+                                supply_V=42.0, stiffness_scale=1.0, damping_scale=1.0, sensing="flux",
+                                thesis_comparison=True, out=out, json=True, silent=True)
+        cmd_simulate(ns)
+        return [ns.summary["files"]["table"]], {"rows": ns.summary["rows"]}
+
+    rec_c = stages.run("thesis_comparison", _stage_hash("table_B1", "5.4.6"), comparison)
+    report = _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, time.perf_counter() - t_start,
+                           extra={"transient": rec_tr, "simulate_identified": rec_si, "simulate_published": rec_sp,
+                                  "comparison": rec_c})
     summary = {"out": out, "stages": stages.ran, "report": report,
-               "wall_time_s": round(time.perf_counter() - t_start, 2),
-               "not_built_yet": ["transient check at the thesis gaps (issue 4)",
-                                 "controller simulation (issue 6)"]}
+               "wall_time_s": round(time.perf_counter() - t_start, 2)}
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -718,7 +768,7 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
+def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall, extra=None):
     """report.md and a self-contained report.html (figures embedded as base64)."""
     import base64
     import html
@@ -766,8 +816,8 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
             if b["n"]:
                 md.append(f"| {w.upper()} | {region} | {b['n']} | {b['rms_abs_N']:.1f} | {b['max_abs_N']:.1f} | "
                           f"{b['rms_rel']:.3f} | {b['max_rel']:.3f} |")
-    md += ["", "## Not built yet", "", "- transient eddy-current check at the thesis gaps (issue 4)",
-           "- controller simulation and the thesis comparison (issue 6)", "", "## Figures", ""]
+    md += _report_downstream(out, extra or {}, figs)
+    md += ["", "## Figures", ""]
     for cap, fn in figs:
         if os.path.exists(os.path.join(out, fn)):
             md.append(f"![{cap}]({fn})")
@@ -810,6 +860,60 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall):
     write_text_atomic(html_path, "<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report"
                       "</title></head><body>" + text + "</body></html>\n")
     return {"markdown": md_path, "html": html_path}
+
+
+def _stats_row(name, s):
+    iv, t98, tc = s["impact_velocity_m_per_s"], s["transition_98_s"], s["transition_command_s"]
+
+    def f(d, k, scale=1.0, fmt=".3f"):
+        return "-" if d[k] is None else format(d[k] * scale, fmt)
+
+    return (f"| {name} | {s['landed_fraction']:.1%} | {f(iv, 'mean')} | {f(iv, 'std')} | {f(iv, 'max')} | "
+            f"{f(tc, 'mean', 1e3, '.2f')} | {f(t98, 'mean', 1e3, '.2f')} / {f(t98, 'max', 1e3, '.2f')} | "
+            f"{f(s['energy_J'], 'mean')} | {f(s['peak_current_A'], 'max', 1, '.1f')} |")
+
+
+def _report_downstream(out, extra, figs):
+    """Report sections of the transient check and the controller simulation."""
+    md = []
+    tr = extra.get("transient")
+    if tr:
+        md += ["", "## Transient eddy-current FEA vs hybrid and LPM (opener, 42 V with reversal)", "",
+               "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | LPM | eddy loss mJ | energy balance |",
+               "|---|---|---|---|---|---|---|---|"]
+        for c in tr["info"]["cases"]:
+            md.append(f"| {c['gap_mm']:.2f} | {c['peak_current_A']:.3f} | {c['hybrid']['peak_current_A']:+.1%} | "
+                      f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
+                      f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
+                      f"{c['energy_balance_error']:.1e} |")
+        md += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force."]
+    sims = [(k, extra[k]) for k in ("simulate_identified", "simulate_published") if extra.get(k)]
+    if sims:
+        md += ["", "## Controller simulation (flatness landing, observer, energy feedforward, flux sensing, 42 V)",
+               "", "Random EVO pressure 1-5 bar, seed 0. Thesis testbench (Sec. 7.4): mean impact < 0.1 m/s, "
+               "sigma 0.06 m/s over 200 cycles, worst 0.17 m/s (alternating 1/5 bar); command-to-impact "
+               "4.1-6.2 ms; 98 %-98 % 3.0-4.5 ms; energy not reported.", "",
+               "| plant / magnet | landed | impact mean m/s | std | max | command-impact ms | 98-98 mean / max ms "
+               "| energy J | peak i A |", "|---|---|---|---|---|---|---|---|---|"]
+        for k, rec in sims:
+            md.append(f"| **{rec['info']['model']}** | | | | | | | | |")
+            for m, s in rec["info"]["summary"].items():
+                md.append(_stats_row(m, s))
+        for k, rec in sims:
+            for name, key in (("traces", "traces"), ("phase plane", "phase_plane"), ("impact histograms",
+                                                                                     "histograms")):
+                p = rec["info"]["files"].get(key)
+                if p and os.path.exists(p):
+                    figs.append((f"{k.replace('_', ' ')}: {name}", os.path.relpath(p, out)))
+    cmp_ = extra.get("comparison")
+    if cmp_:
+        md += ["", "## Sec. 5.4.6 landing-law comparison (published model, full state, no gas)", "",
+               "| supply | case | controller | impact velocity m/s | thesis |", "|---|---|---|---|---|"]
+        for r in cmp_["info"]["rows"]:
+            iv = f"{r['impact_velocity_m_per_s']:.3f}" if r["landed"] else \
+                f"no landing ({r['stall_gap_mm']:.2f} mm short)"
+            md.append(f"| {r['supply_V']:g} V | {r['case']} | {r['controller']} | {iv} | {r['thesis']} |")
+    return md
 
 
 def build_parser() -> argparse.ArgumentParser:

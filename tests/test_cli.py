@@ -122,3 +122,46 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
     for f in ("fea_closer.nc", "fea_closer.csv", "fea_closer_force_vs_gap.png", "fea_closer_flux_vs_current.png",
               "field_closer_0.3mm_1200At.png"):
         assert (out / f).exists(), f
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--controller", "bang-bang"], "--controller"),
+    (["--evo-bar", "lots"], "--evo-bar"),
+    (["--evo-bar", "random:5:1"], "--evo-bar"),
+    (["--supply-V", "0"], "--supply-V"),
+    (["--cycles", "0"], "--cycles"),
+])
+def test_simulate_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, word):
+    rc = pipeline.main(["simulate", "--out", str(tmp_path / "o")] + argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and word in err and "\n" not in err
+    assert not (tmp_path / "o" / "simulate.json").exists()
+
+
+def test_simulate_model_directory_missing_files(tmp_path, capsys):
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "lookup_opener.nc").write_text("")
+    rc = pipeline.main(["simulate", "--model", str(tmp_path / "m"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "lookup_closer.nc" in err and "\n" not in err
+
+
+def test_simulate_json_contract_and_figures(tmp_path, capsys):
+    rc = pipeline.main(["simulate", "--cycles", "2", "--evo-bar", "alternate:1:5", "--out", str(tmp_path), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and set(doc) >= {"config", "cycles", "summary"}
+    assert [c["evo_bar"] for c in doc["cycles"]] == [1.0, 5.0]
+    for c in doc["cycles"]:
+        for m in ("opener", "closer"):
+            assert {"impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J",
+                    "peak_current_A", "landed"} <= set(c[m])
+    for m in ("opener", "closer"):
+        s = doc["summary"][m]
+        for k in ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J",
+                  "peak_current_A"):
+            assert set(s[k]) == {"mean", "std", "p95", "max"}
+        assert 0.0 <= s["landed_fraction"] <= 1.0
+        # the electrical energy of a stroke is positive and of the order of the stroke's mechanical work
+        assert 0.05 < s["energy_J"]["mean"] < 5.0
+    for k in ("traces", "phase_plane", "histograms", "json"):
+        assert os.path.getsize(doc["files"][k]) > 1000

@@ -24,7 +24,16 @@ def test_run_quick_writes_every_artefact(quick_run):
     html = (quick_run / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table" in html
     md = (quick_run / "report.md").read_text()
-    assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" in md
+    assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" not in md
+    assert "Transient eddy-current FEA" in md and "Controller simulation" in md and "Sec. 5.4.6" in md
+    for f in ("transient_summary.json", "simulate_thesis_comparison.md"):
+        assert (quick_run / f).exists(), f
+    for tag in ("identified", "published"):
+        for f in ("simulate.json", "simulate_traces.png", "simulate_phase_plane.png",
+                  "simulate_impact_histograms.png"):
+            assert (quick_run / f"simulate_{tag}" / f).exists(), (tag, f)
+        doc = json.loads((quick_run / f"simulate_{tag}" / "simulate.json").read_text())
+        assert len(doc["cycles"]) == 10
 
 
 def test_run_artefacts_match_the_stage_commands(quick_run, tmp_path, capsys):
@@ -35,6 +44,10 @@ def test_run_artefacts_match_the_stage_commands(quick_run, tmp_path, capsys):
         a = json.loads((quick_run / f"lpm_{m}.json").read_text())
         b = json.loads((tmp_path / f"lpm_{m}.json").read_text())
         assert a["fits"] == b["fits"]
+    rc = pipeline.main(["simulate", "--model", str(quick_run), "--cycles", "10", "--out", str(tmp_path), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    staged = json.loads((quick_run / "simulate_identified" / "simulate.json").read_text())
+    assert rc == 0 and doc["summary"] == staged["summary"]  # seeded: the stage is the command
 
 
 def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_tables(quick_run, tmp_path, capsys):
@@ -46,7 +59,9 @@ def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_table
     cfg.write_text("[opener]\npole_width_m = 11.8e-3\n")
     rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(quick_run), "--json"])
     s = json.loads(capsys.readouterr().out)
-    assert rc == 0 and s["stages"] == {"tables": "ran", "fit": "ran", "validate": "ran"}
+    assert rc == 0 and s["stages"] == {"tables": "ran", "fit": "ran", "validate": "ran", "transient": "ran",
+                                       "simulate_identified": "ran", "simulate_published": "cached",
+                                       "thesis_comparison": "cached"}
     stages = json.loads((quick_run / ".stages.json").read_text())
     t = stages["tables"]["info"]["magnets"]
     assert t["opener"]["computed"] == 20 and t["closer"]["computed"] == 0  # only the edited magnet re-solved
