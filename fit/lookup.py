@@ -13,6 +13,12 @@ the inverse tables are single-valued.  On regular grids it gives
   linkage the sensing coil measures, scaled to the excitation coil
   (:math:`N_{ec}/N_{fc}\,\lambda_{fc}`, SPEC §7 (5.52)), which excludes the
   end-winding leakage that the coil's own terminal flux linkage contains.
+  Its flux axis is **normalised per current row**: r = (lambda - lambda_lo(i)) /
+  (lambda_hi(i) - lambda_lo(i)) with lambda_lo/hi the sensed flux at the largest and
+  the smallest gap, so every current row spends its full resolution on its own
+  flux range (a shared flux axis leaves the low-current rows a few cells and
+  gives errors of ~0.5 mm at large gaps).  ``lookup("position_gap", i, lambda)``
+  and the C header's ``fluxdat_<m>_position_gap(i, lambda)`` do the normalisation.
 
 Here ``x`` is the **valve gap** to the magnet's poles (0 = seated); lookups
 on the regular grids are bilinear, exactly as in the exported C header.
@@ -25,7 +31,8 @@ import os
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "bilinear", "write_c_header", "write_lookup"]
+__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "bilinear", "linear", "relative_flux",
+           "write_lookup"]
 
 
 class TableInterpolant:
@@ -118,10 +125,12 @@ def table_accuracy(lt: "LookupTables", L: "TableInterpolant", S: "TableInterpola
 class LookupTables:
     """The four regular tables of one magnet (SI; ``gap`` is the valve gap)."""
 
-    def __init__(self, magnet, gap, cur, lam_grid, pos_cur, pos_lam, lam, force, current, position, source):
+    def __init__(self, magnet, gap, cur, lam_grid, pos_cur, pos_r, lam, force, current, position, source,
+                 pos_lam_lo=None, pos_lam_hi=None):
         self.magnet = magnet
         self.gap, self.cur, self.lam_grid = gap, cur, lam_grid
-        self.pos_cur, self.pos_lam = pos_cur, pos_lam
+        self.pos_cur, self.pos_r = pos_cur, pos_r
+        self.pos_lam_lo, self.pos_lam_hi = pos_lam_lo, pos_lam_hi
         self.lam, self.force, self.current, self.position = lam, force, current, position
         self.source = source
 
@@ -131,12 +140,31 @@ class LookupTables:
             "flux_linkage": ("gap_m", self.gap, "current_A", self.cur, self.lam, "Wb"),
             "force_valve": ("gap_m", self.gap, "current_A", self.cur, self.force, "N"),
             "current": ("gap_m", self.gap, "flux_linkage_Wb", self.lam_grid, self.current, "A"),
-            "position_gap": ("current_A", self.pos_cur, "sense_flux_linkage_Wb", self.pos_lam, self.position, "m"),
+            "position_gap": ("current_A", self.pos_cur, "relative_sense_flux", self.pos_r, self.position, "m"),
         }
 
     def lookup(self, name, a, b):
         _, ax0, _, ax1, v, _ = self.tables()[name]
+        if name == "position_gap":
+            b = relative_flux(self.pos_cur, self.pos_lam_lo, self.pos_lam_hi, a, b)
         return bilinear(ax0[0], ax0[1] - ax0[0], ax1[0], ax1[1] - ax1[0], v, a, b)
+
+
+def linear(x0, dx, table, x):
+    """Linear lookup on a regular 1-D grid, clamped at its edges (the C header's function)."""
+    table = np.asarray(table, float)
+    u = np.clip((np.asarray(x, float) - x0) / dx, 0.0, table.size - 1.0)
+    k = np.minimum(np.floor(u).astype(int), table.size - 2)
+    f = u - k
+    return (1 - f) * table[k] + f * table[k + 1]
+
+
+def relative_flux(pos_cur, lam_lo, lam_hi, current_A, lam):
+    """The position table's flux coordinate r in [0, 1] at (current, sensed flux)."""
+    c0, dc = float(pos_cur[0]), float(pos_cur[1] - pos_cur[0])
+    lo = linear(c0, dc, lam_lo, current_A)
+    hi = linear(c0, dc, lam_hi, current_A)
+    return (np.asarray(lam, float) - lo) / (hi - lo)
 
 
 def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, n_gap=201, n_cur=101,
@@ -163,25 +191,28 @@ def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, 
     pc = np.linspace(pos_cur[0], pos_cur[1], pos_n_cur)
     pg = np.linspace(gap_m.min(), min(pos_gap_max_m, gap_m.max()), 800)
     sl = S.grid(pg, pc).T  # (ncur, ngap), falls with the gap
-    pl = np.linspace(float(np.nanmin(sl)), float(np.nanmax(sl)), pos_n_lam)
-    pos_t = _invert_rows(pg, sl, pl, clamp=True)
+    lam_hi, lam_lo = sl[:, 0].copy(), sl[:, -1].copy()
+    pr = np.linspace(0.0, 1.0, pos_n_lam)
+    targets = lam_lo[:, None] + pr[None, :] * (lam_hi - lam_lo)[:, None]
+    pos_t = np.vstack([_invert_rows(pg, sl[k:k + 1], targets[k], clamp=True) for k in range(pc.size)])
     # the inverse of a PCHIP-on-a-sample is exact only at the samples: refine by Newton on the interpolant
-    pos_t = _refine_position(S, pc, pl, pos_t, pg[0], pg[-1])
-    lt = LookupTables(magnet, gap, cur, lam_grid, pc, pl, lam_t, F_t, cur_t, pos_t, source)
+    pos_t = _refine_position(S, pc, targets, pos_t, pg[0], pg[-1])
+    lt = LookupTables(magnet, gap, cur, lam_grid, pc, pr, lam_t, F_t, cur_t, pos_t, source, lam_lo, lam_hi)
     lt.accuracy = table_accuracy(lt, L, S, Fi)
     lt.interpolants = {"flux_linkage": L, "force_valve": Fi, "sense_flux_linkage": S}
     return lt
 
 
-def _refine_position(S, pc, pl, pos, gmin, gmax, iters=8):
-    """Solve S(x, i) = lambda for x by Newton on the gap interpolant, from the tabulated inverse."""
+def _refine_position(S, pc, targets, pos, gmin, gmax, iters=8):
+    """Solve S(x, i) = lambda for x by Newton on the gap interpolant, from the tabulated inverse
+    (``targets[k]``: the flux values of current row k)."""
     x = pos.copy()
     for k, c in enumerate(pc):
         P = S.column(c)
         dP = P.derivative()
         xk = x[k]
         for _ in range(iters):
-            f = P(xk) - pl
+            f = P(xk) - targets[k]
             d = dP(xk)
             ok = np.isfinite(f) & (d < 0)
             xk = np.where(ok, np.clip(xk - np.where(ok, f, 0) / np.where(ok, d, -1), gmin, gmax), xk)
@@ -201,6 +232,10 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
         ds[name] = xr.DataArray(v, dims=(d0, d1), attrs={"units": units})
         ds.coords[d0] = (d0, x0, {"units": _units(a0)})
         ds.coords[d1] = (d1, x1, {"units": _units(a1)})
+    for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
+        ds[name] = xr.DataArray(vals, dims=("position_gap_current_A",), attrs={
+            "units": "Wb", "description": "sensed flux at the largest (lo) / smallest (hi) gap of the position table: "
+                                          "relative_sense_flux = (lambda - lo) / (hi - lo), lo/hi linear in current"})
     ds.attrs.update({"magnet": lt.magnet, "source": lt.source, "interpolation":
                      "monotone PCHIP (current, then gap) of the source table, sampled on regular grids; "
                      "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles"})
@@ -217,6 +252,9 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
                 for p in range(x0.size):
                     for q in range(x1.size):
                         fh.write(f"{name},{a0},{x0[p]:.10g},{a1},{x1[q]:.10g},{v[p, q]:.10g},{units}\n")
+            for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
+                for p, c in enumerate(lt.pos_cur):
+                    fh.write(f"{name},current_A,{c:.10g},,,{vals[p]:.10g},Wb\n")
         with open(tmp["c_header"], "w") as fh:
             fh.write(c_header_text(lt))
         for k in paths:
@@ -229,7 +267,8 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
 
 
 def _units(axis_name):
-    return {"gap_m": "m", "current_A": "A", "flux_linkage_Wb": "Wb", "sense_flux_linkage_Wb": "Wb"}[axis_name]
+    return {"gap_m": "m", "current_A": "A", "flux_linkage_Wb": "Wb", "sense_flux_linkage_Wb": "Wb",
+            "relative_sense_flux": "1"}[axis_name]
 
 
 def c_header_text(lt: LookupTables) -> str:
@@ -256,6 +295,16 @@ def c_header_text(lt: LookupTables) -> str:
              "    fu = u - i; fw = w - j;",
              "    return (1.0 - fu) * (1.0 - fw) * t[i * ny + j] + fu * (1.0 - fw) * t[(i + 1) * ny + j]",
              "         + (1.0 - fu) * fw * t[i * ny + j + 1] + fu * fw * t[(i + 1) * ny + j + 1];",
+             "}", "",
+             "static double fluxdat_linear(double x0, double dx, int n, const double *t, double x)",
+             "{",
+             "    double u = (x - x0) / dx, f;",
+             "    int k;",
+             "    if (u < 0.0) u = 0.0;",
+             "    if (u > n - 1.0) u = n - 1.0;",
+             "    k = (int)u; if (k > n - 2) k = n - 2;",
+             "    f = u - k;",
+             "    return (1.0 - f) * t[k] + f * t[k + 1];",
              "}", ""]
     for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
         if name == "current":  # the plant's inverse: netCDF/CSV only, the controller does not need it
@@ -268,6 +317,24 @@ def c_header_text(lt: LookupTables) -> str:
         for k in range(0, len(flat), 6):
             lines.append("    " + ", ".join(flat[k:k + 6]) + ",")
         lines.append("};")
+        if name == "position_gap":
+            c0, dc = x0[0], x0[1] - x0[0]
+            for bname, vals in (("lam_lo", lt.pos_lam_lo), ("lam_hi", lt.pos_lam_hi)):
+                lines.append(f"static const double {base}_{bname}[{nx}] = {{")
+                flat = [f"{val:.17g}" for val in np.asarray(vals, float)]
+                for k in range(0, len(flat), 6):
+                    lines.append("    " + ", ".join(flat[k:k + 6]) + ",")
+                lines.append("};")
+            lines.append(f"/* {base}(current_A, sense_flux_linkage_Wb): the flux normalised per current row */")
+            lines.append(f"static double {base}(double a, double b)")
+            lines.append("{")
+            lines.append(f"    double lo = fluxdat_linear({c0:.17g}, {dc:.17g}, {nx}, {base}_lam_lo, a);")
+            lines.append(f"    double hi = fluxdat_linear({c0:.17g}, {dc:.17g}, {nx}, {base}_lam_hi, a);")
+            lines.append(f"    return fluxdat_bilinear({x0[0]:.17g}, {dc:.17g}, {nx}, "
+                         f"{x1[0]:.17g}, {x1[1] - x1[0]:.17g}, {ny}, {base}_table, a, (b - lo) / (hi - lo));")
+            lines.append("}")
+            lines.append("")
+            continue
         lines.append(f"/* {base}({a0}, {a1}) */")
         lines.append(f"static double {base}(double a, double b)")
         lines.append("{")

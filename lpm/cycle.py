@@ -38,8 +38,9 @@ hold closed (Fig. 5.2).  The pieces:
   much* energy (low EVO pressure: in this model the spring preload alone
   brings the armature to 1.5 mm gap at ~2.7–3.0 m/s, outside the landing
   law's capture region), the releasing coil brakes: it free-wheels (0 V,
-  keeping its flux and its pull) instead of discharging at −V, until the
-  predicted excess is gone.  Magnets only attract, so this is the only
+  keeping its flux and its pull) instead of discharging at −V while its
+  current is below the one whose pull would take the predicted excess out
+  over its first 3 mm of gap.  Magnets only attract, so this is the only
   actuator that can take energy out of the stroke.
 * **Disturbance observer** (5.68)–(5.77) on (y, ẏ, γ) with the gain
   ℓ3(y) = −λ0³ m / f1(y) (all three error poles at −λ0), discretised by the
@@ -96,11 +97,12 @@ class SimConfig:
     # law's capture band: the more current at engagement, the slower the armature must come in)
     v_engage_vs_i: tuple = (((5.5, 2.3), (11.0, 2.1), (15.0, 1.9), (20.0, 1.6)),
                             ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
-    brake_after_s: float = 0.3e-3     # braking only once the observer has watched the armature this long
+    brake_after_s: float = 0.1e-3     # braking only once the observer has watched the armature this long
     i_engage_A: tuple = (5.5, 7.0)     # minimum landing-coil current before engagement
     t_land_s: tuple = (2.35e-3, 2.60e-3)  # nominal landing durations (Sec. 5.5)
-    brake: bool = True                 # releasing coil free-wheels while the energy is in excess
-    i_sense_min_A: float = 1.0         # flux-based position needs this much current
+    brake: bool = True                 # releasing coil brakes while the energy is in excess
+    brake_range_m: float = 3e-3        # ... spreading the excess over its gap up to this
+    i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
     flux_drift_Wb_per_s: float = 2e-4
     current_noise_A: float = 0.0
     flux_noise_Wb: float = 0.0
@@ -121,6 +123,7 @@ class Coil:
     ctrl: object         # controller's model (SaturableMagnet)
     sign: int            # +1 opener (pulls +x), -1 closer
     position: object = None  # (i, lam_sense) -> gap, or None for the LPM inverse
+    obs_model: object = None  # the observer's force model F(gap, i) (the identified lookup table), else ctrl
     lam: float = 0.0     # plant state
     u: float = 0.0       # bridge command [V]
     L_ew: float = 0.0    # end-winding leakage not seen by the flux coil [H]
@@ -320,6 +323,17 @@ def feedforward_current(ctrl, mech: Mech, sign, y, yd, gamma, f1, i_min, i_max, 
         else:
             hi = mid
     return hi, ex
+
+
+def _current_for_force(model, gap, F, i_max):
+    """The current at which ``model`` pulls with F at ``gap`` (bisection; i_max if out of reach)."""
+    if model.force(gap, i_max) <= F:
+        return i_max
+    lo, hi = 0.0, i_max
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if model.force(gap, mid) < F else (lo, mid)
+    return hi
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -536,8 +550,10 @@ def _hold(i, u_prev, cfg):
 class _Sim:
     def __init__(self, plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas, positions, trace, nominal):
         self.cfg, self.mech, self.gas = cfg, mech, gas
-        self.o = Coil(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"))
-        self.c = Coil(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"))
+        self.o = Coil(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"),
+                      getattr(positions.get("opener"), "force_model", None))
+        self.c = Coil(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"),
+                      getattr(positions.get("closer"), "force_model", None))
         for coil, name in ((self.o, "opener"), (self.c, "closer")):
             coil.L_ew = getattr(coil.mag, "L_ew", 0.0)
         self.plant = _Plant(plant_mech or mech, self.o, self.c, gas)
@@ -555,23 +571,28 @@ class _Sim:
         self._reset(self.o, 0.0)
 
     # sensors ------------------------------------------------------------------------------------------------
+    def _sensed(self, coil, i):
+        """The flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
+        if hasattr(coil.mag, "sense"):
+            return coil.mag.sense(coil.gap(self.plant.x), i)
+        return coil.lam - coil.L_ew * i
+
     def _seated_flux(self, coil, i):
         """The controller's belief of the sensed flux when seated at current i: the lookup table when the
         model has one (the same tables that give the position), else its LPM."""
         if coil.position is not None:
-            return coil.mag.flux(0.0, i) - coil.L_ew * i
+            return coil.mag.sense(0.0, i) if hasattr(coil.mag, "sense") else coil.mag.flux(0.0, i) - coil.L_ew * i
         return coil.ctrl.flux(0.0, i)
 
     def _reset(self, coil, believed):
         """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux."""
-        sense = coil.lam - coil.L_ew * coil.current(self.plant.x)
-        coil.integ_offset = believed - sense
+        coil.integ_offset = believed - self._sensed(coil, coil.current(self.plant.x))
         coil.integ_t0 = self.t
 
     def _meas(self, coil):
         cfg = self.cfg
         i = coil.current(self.plant.x)
-        lam_s = coil.lam - coil.L_ew * i
+        lam_s = self._sensed(coil, i)
         if cfg.sensing == "ideal":
             return i, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
@@ -624,6 +645,13 @@ class _Sim:
         self.t += cfg.dt_control_s
         return impact, e
 
+    def _force_error(self, land, other, y, lam, i_l, i_o):
+        """Force the landing law treats as a known disturbance: the releasing coil's pull.  (Adding the
+        LPM-vs-table force error here was tried: its fast variation near the poles, with the law's
+        dF_d/dt = 0, made the landings far worse, 3.3-3.9 m/s.)"""
+        om = other.obs_model or other.ctrl
+        return om.force(S2 + y, i_o)
+
     # phases -------------------------------------------------------------------------------------------------
     def hold(self, coil, other, duration):
         cfg = self.cfg
@@ -656,7 +684,7 @@ class _Sim:
         mode = "release"
         other.u = -V
         land.u = 0.0
-        i_ff, brake = cfg.i_engage_A[k], False
+        i_ff, brake, i_brake = cfg.i_engage_A[k], False, 0.0
         impacts, t_first, t98a, t98b, t_land0 = [], None, None, None, None
         peak, energy, moved, t_moved = 0.0, 0.0, False, None
         vt_i, vt_v = zip(*cfg.v_engage_vs_i[k])
@@ -679,7 +707,7 @@ class _Sim:
             if other.u < 0 and i_o <= 0.0:
                 self._reset(other, 0.0)
             # observer
-            lc, oc = land.ctrl, other.ctrl
+            lc, oc = land.obs_model or land.ctrl, other.obs_model or other.ctrl
             Fm = lambda yy, lc=lc, oc=oc, a=i_l, b=i_o: lc.force(S2 - yy, a) - oc.force(S2 + yy, b)  # noqa: E731
             if not moved and (y_meas is None or y_meas <= -S2 + 50e-6):
                 obs.pin(-S2)  # still on the starting stop (or not yet measurable there)
@@ -694,7 +722,7 @@ class _Sim:
             gam = obs.z[2]
             F_gas = gam * obs.f1(y)
             # releasing coil: discharge at -V, or free-wheel to brake while the energy is in excess
-            if mode == "feedforward" and brake and moved:
+            if mode == "feedforward" and brake and moved and i_o < i_brake:
                 other.u = 0.0
             else:
                 other.u = -V if other.lam > 0.0 else 0.0
@@ -702,18 +730,24 @@ class _Sim:
             if mode in ("release", "feedforward"):
                 mode = "feedforward"
                 if n % 5 == 0:
-                    i_ff, excess = feedforward_current(land.ctrl, mech, sign, y, yd, gam if opening else 0.0,
+                    i_ff, excess = feedforward_current(land.obs_model or land.ctrl, mech, sign, y, yd,
+                                                       gam if opening else 0.0,
                                                        cfg.f1, cfg.i_engage_A[k], cfg.i_limit_A, v_target)
                     brake = cfg.brake and excess > 0.0 and t_moved is not None and \
                         self.t - t_moved >= cfg.brake_after_s
+                    if brake:
+                        # the pull that takes the excess out before the releasing coil is 3 mm away
+                        gap_o = S2 + y
+                        F_brake = excess / max(cfg.brake_range_m - gap_o, 0.2e-3)
+                        i_brake = _current_for_force(other.obs_model or other.ctrl, gap_o, F_brake, cfg.i_limit_A)
                 land.u = V if i_l < i_ff else 0.0
                 if S2 - y <= X_LC_GAP and (y_meas is not None or cfg.sensing == "ideal"):
                     mode = "landing"
-                    F_d = F_gas + other.ctrl.force(S2 + y, i_o)
+                    F_d = F_gas + self._force_error(land, other, y, lam_l, i_l, i_o)
                     law.start(y, yd, lam_l, F_d)
                     t_land0 = self.t
             if mode == "landing":
-                F_d = F_gas + other.ctrl.force(S2 + y, i_o)
+                F_d = F_gas + self._force_error(land, other, y, lam_l, i_l, i_o)
                 tl = self.t - t_land0
                 land.u = min(max(law.voltage(tl, y, yd, lam_l, i_l, F_d), -V), V)
                 if tl > law.tf and y >= S2 - 20e-6:

@@ -90,6 +90,16 @@ class TableMagnet:
         for name, (a0, x0, a1, x1, v, _) in lookup.tables().items():
             self._t[name] = (float(x0[0]), float(x0[1] - x0[0]), len(x0), float(x1[0]), float(x1[1] - x1[0]),
                              len(x1), [list(map(float, row)) for row in v])
+        # coenergy W'(gap, i) = int_0^i lambda di (trapezoid along the current axis of the flux table)
+        g0, dg, ng, c0, dc, nc, lam = self._t["flux_linkage"]
+        W = []
+        for row in lam:
+            acc, out = 0.0, [0.0]
+            for a, b in zip(row[:-1], row[1:]):
+                acc += 0.5 * (a + b) * dc
+                out.append(acc)
+            W.append(out)
+        self._t["coenergy"] = (g0, dg, ng, c0, dc, nc, W)
 
     def current(self, gap, lam):
         if lam <= 0.0:
@@ -106,3 +116,6 @@ class TableMagnet:
 
     def force_lam(self, gap, lam):
         return self.force(gap, self.current(gap, lam))
+
+    def coenergy(self, gap, i):
+        return _bilinear(*self._t["coenergy"], gap, i)

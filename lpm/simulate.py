@@ -34,28 +34,124 @@ class _NcLookup:
         import xarray as xr
 
         with xr.open_dataset(path, engine="h5netcdf") as ds:
+            if "position_lam_lo" not in ds:
+                raise ValueError(f"{os.path.basename(path)} has the old position table; rerun pipeline.py fit")
             self._t = {}
             for name in ("flux_linkage", "force_valve", "current", "position_gap"):
                 da = ds[name]
                 d0, d1 = da.dims
                 self._t[name] = (d0, ds[d0].values.copy(), d1, ds[d1].values.copy(), da.values.copy(),
                                  da.attrs.get("units", ""))
+            self.lam_lo = ds["position_lam_lo"].values.copy()
+            self.lam_hi = ds["position_lam_hi"].values.copy()
 
     def tables(self):
         return self._t
 
 
 def _position_fn(lookup: _NcLookup):
-    from fit.lookup import bilinear
-
+    """The controller's flux-based position sensor: the exported position table (as ``fluxdat.h``)."""
     _, ax0, _, ax1, v, _ = lookup.tables()["position_gap"]
-    args = (float(ax0[0]), float(ax0[1] - ax0[0]), float(ax1[0]), float(ax1[1] - ax1[0]), v)
+    c0, dc, n = float(ax0[0]), float(ax0[1] - ax0[0]), len(ax0)
+    r0, dr, nr = float(ax1[0]), float(ax1[1] - ax1[0]), len(ax1)
+    rows = [list(map(float, row)) for row in v]
+    lo, hi = list(map(float, lookup.lam_lo)), list(map(float, lookup.lam_hi))
 
     def position(i, lam):
-        return float(bilinear(*args, i, lam))
+        u = min(max((i - c0) / dc, 0.0), n - 1.0)
+        k = min(int(u), n - 2)
+        f = u - k
+        a = (1 - f) * lo[k] + f * lo[k + 1]
+        b = (1 - f) * hi[k] + f * hi[k + 1]
+        w = min(max(((lam - a) / (b - a) - r0) / dr, 0.0), nr - 1.0)
+        j = min(int(w), nr - 2)
+        g = w - j
+        r1, r2 = rows[k], rows[k + 1]
+        return ((1 - f) * (1 - g) * r1[j] + f * (1 - g) * r2[j] + (1 - f) * g * r1[j + 1] + f * g * r2[j + 1])
 
-    position.range = (float(ax0[0]), float(ax0[-1]), float(np.nanmax(v)))  # current range, largest gap
+    position.range = (c0, float(ax0[-1]), float(np.nanmax(v)))  # current range, largest gap
     return position
+
+
+class _LogGapMagnet:
+    """Hybrid-plant magnet from the FEA table: lambda(g, i), F(g, i) and i(g, lambda) sampled from the
+    monotone interpolant on a **logarithmic gap grid** (fine where the field changes fastest), bilinear.
+    The exported regular tables (uniform gap steps of 40 um) err by up to ~15 % in the current below
+    0.1 mm; this grid keeps the plant's own round trip i -> lambda -> i within ~0.1 %."""
+
+    def __init__(self, ds, R, L_ew, n_gap=321, n_cur=401, n_lam=1601, i_max=40.0):
+        from fit.lookup import TableInterpolant, _invert_rows
+        from fit.stage import _table_arrays
+
+        geom, gap, cur, X, I, lam, F, sense = _table_arrays(ds)
+        ok_g = np.all(np.isfinite(lam), axis=1)
+        ok_c = np.all(np.isfinite(lam), axis=0)
+        gap, cur = gap[ok_g], cur[ok_c]
+        L = TableInterpolant(gap, cur, lam[np.ix_(ok_g, ok_c)])
+        Fi = TableInterpolant(gap, cur, F[np.ix_(ok_g, ok_c)])
+        self.R, self.L_ew = R, L_ew
+        self.g0 = float(gap.min())
+        self.lg0 = math.log(self.g0)
+        lg = np.linspace(self.lg0, math.log(min(float(gap.max()), 8e-3)), n_gap)
+        self.dlg = float(lg[1] - lg[0])
+        self.n_gap = n_gap
+        g = np.clip(np.exp(lg), float(gap.min()), float(gap.max()))
+        self.di = i_max / (n_cur - 1)
+        ci = np.linspace(0.0, i_max, n_cur)
+        lam_t = L.grid(g, ci)
+        self.lam_t = [list(map(float, r)) for r in lam_t]
+        W = np.concatenate([np.zeros((n_gap, 1)), np.cumsum(0.5 * (lam_t[:, 1:] + lam_t[:, :-1]) * self.di, axis=1)],
+                           axis=1)
+        self.W_t = [list(map(float, r)) for r in W]  # coenergy int_0^i lambda di
+        self.F_t = [list(map(float, r)) for r in np.maximum(Fi.grid(g, ci), 0.0)]
+        # what the flux-sensing coil links, scaled to the excitation turns (no end-winding leakage)
+        Si = TableInterpolant(gap, cur, sense[np.ix_(ok_g, ok_c)])
+        self.S_t = [list(map(float, r)) for r in Si.grid(g, ci)]
+        lam_max = float(np.nanmax(lam_t))
+        self.dl = lam_max / (n_lam - 1)
+        self.cur_t = [list(map(float, r)) for r in _invert_rows(ci, lam_t, np.linspace(0, lam_max, n_lam),
+                                                                    clamp=False)]
+        self.n_cur, self.n_lam = n_cur, n_lam
+
+    def _u(self, gap):
+        u = ((math.log(gap) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
+        return u if u < self.n_gap - 1.0 else self.n_gap - 1.0
+
+    @staticmethod
+    def _bl(t, u, w, nu, nw):
+        w = 0.0 if w < 0.0 else (nw - 1.0 if w > nw - 1.0 else w)
+        i = int(u)
+        j = int(w)
+        if i > nu - 2:
+            i = nu - 2
+        if j > nw - 2:
+            j = nw - 2
+        fu, fw = u - i, w - j
+        r0, r1 = t[i], t[i + 1]
+        return (1 - fu) * (1 - fw) * r0[j] + fu * (1 - fw) * r1[j] + (1 - fu) * fw * r0[j + 1] + fu * fw * r1[j + 1]
+
+    def current(self, gap, lam):
+        if lam <= 0.0:
+            return 0.0
+        return max(self._bl(self.cur_t, self._u(gap), lam / self.dl, self.n_gap, self.n_lam), 0.0)
+
+    def force(self, gap, i):
+        if i <= 0.0:
+            return 0.0
+        return self._bl(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
+
+    def flux(self, gap, i):
+        return self._bl(self.lam_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
+
+    def force_lam(self, gap, lam):
+        return self.force(gap, self.current(gap, lam))
+
+    def coenergy(self, gap, i):
+        return self._bl(self.W_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
+
+    def sense(self, gap, i):
+        """Sensing-coil flux linkage times N_ec/N_fc [Wb] (what the flux-based position table inverts)."""
+        return self._bl(self.S_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
 
 def load_model(model_dir: str | None, fit: str | None = None):
@@ -76,26 +172,30 @@ def load_model(model_dir: str | None, fit: str | None = None):
         raise ModelError(f"--model {model_dir}: missing {', '.join(missing)} (run pipeline.py fit first)")
     plant, ctrl, pos = {}, {}, {}
     for m in ("opener", "closer"):
-        R, L_ew = R_TABLE_B1[m], 0.0
+        R, L_ew, ds = R_TABLE_B1[m], 0.0, None
         fea = os.path.join(model_dir, f"fea_{m}.nc")
-        if os.path.exists(fea):
-            import xarray as xr
-
-            with xr.open_dataset(fea, engine="h5netcdf") as ds:
-                geom = json.loads(ds.attrs["geometry_json"])
-            R, L_ew = float(geom["resistance_ohm"]), float(geom["end_winding_inductance_H"])
         try:
+            if os.path.exists(fea):
+                import xarray as xr
+
+                ds = xr.open_dataset(fea, engine="h5netcdf").load()
+                geom = json.loads(ds.attrs["geometry_json"])
+                R, L_ew = float(geom["resistance_ohm"]), float(geom["end_winding_inductance_H"])
             lk = _NcLookup(os.path.join(model_dir, f"lookup_{m}.nc"))
             with open(os.path.join(model_dir, f"lpm_{m}.json")) as fh:
                 d = json.load(fh)
             params = SaturableParams(**d["fits"][fit or d["recommended"]]["parameters"])
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ModelError(f"--model {model_dir}: cannot read the {m} model ({exc})") from None
-        tm = TableMagnet(lk, R)
-        tm.L_ew = L_ew
+        if ds is not None:  # the hybrid plant from the FEA table itself
+            tm = _LogGapMagnet(ds, R, L_ew)
+        else:  # only the exported lookup tables: coarser at small gaps
+            tm = TableMagnet(lk, R)
+            tm.L_ew = L_ew
         plant[m] = tm
         ctrl[m] = SaturableMagnet(params, R)
         pos[m] = _position_fn(lk)
+        pos[m].force_model = TableMagnet(lk, R)  # the observer's force: the identified lookup table
     f1 = None
     gp = os.path.join(model_dir, "gas_f1.json")
     if os.path.exists(gp):
