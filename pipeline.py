@@ -586,7 +586,8 @@ def cmd_simulate(args) -> int:
         t0 = time.perf_counter()
         doc = run_simulation(cfg, args.cycles, args.evo_bar, model_dir=args.model, rpm=args.rpm,
                              stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale, out_dir=out,
-                             progress=not (args.json or getattr(args, "silent", False)))
+                             progress=not (args.json or getattr(args, "silent", False)),
+                             initialise=getattr(args, "initialise", False))
     except ModelError as exc:
         raise UsageError(str(exc)) from None
     doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
@@ -1008,6 +1009,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
     sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
     sm.add_argument("--sensing", choices=["flux", "ideal"], default="flux")
+    sm.add_argument("--initialise", action="store_true",
+                    help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")
     sm.add_argument("--out", default="out")
     sm.add_argument("--json", action="store_true")

@@ -663,6 +663,45 @@ class _Sim:
             self._advance()
             self._record("hold")
 
+    def initialise(self, i_pulse_A=10.0, max_s=0.15):
+        """Initialisation swing (Fig. 5.2): from rest at the spring equilibrium, alternate closer and
+        opener pulses, each half a natural period long and current-regulated at ``i_pulse_A``, so the
+        armature swings up in resonance; once the closer senses it within the landing gap the closer
+        keeps pulling until it is seated, then holds (4 A).  Returns a record of the swing."""
+        cfg, p, m = self.cfg, self.plant, self.mech
+        V = cfg.supply_V
+        p.x, p.v = m.F_v_N / m.k_N_per_m, 0.0
+        self.o.lam = self.c.lam = 0.0
+        self._reset(self.o, 0.0)
+        self._reset(self.c, 0.0)
+        half = math.pi * math.sqrt(m.m_kg / m.k_N_per_m)
+        t0, catching, t_seat, impact = self.t, False, None, None
+        while self.t - t0 < max_s:
+            n_half = int((self.t - t0) / half)
+            on, off = (self.c, self.o) if (catching or n_half % 2 == 0) else (self.o, self.c)
+            i_on, lam_on = self._meas(on)
+            on.u = V if i_on < i_pulse_A else 0.0
+            off.u = -V if off.lam > 0.0 else 0.0
+            if off.lam <= 0.0:
+                self._reset(off, 0.0)
+            if on is self.c and not catching and i_on >= cfg.i_sense_min_A:
+                gap = (S2 + p.x) if cfg.sensing == "ideal" else self._gap_from(self.c, i_on, lam_on)
+                catching = gap is not None and gap <= X_LC_GAP
+            imp, _ = self._advance()
+            if imp is not None and p.x <= -S2:
+                impact = imp if impact is None else max(impact, imp)
+                catching = True
+            seated = p.x <= -S2 and p.v == 0.0
+            t_seat = (t_seat if t_seat is not None else self.t) if (catching and seated) else None
+            self._record("init")
+            if t_seat is not None and self.t - t_seat >= cfg.settle_s:
+                break
+        done = t_seat is not None and p.x <= -S2
+        if done:
+            self._reset(self.c, self._seated_flux(self.c, self._meas(self.c)[0]))
+        return {"initialised": bool(done), "time_s": self.t - t0, "half_periods": int((self.t - t0) / half) + 1,
+                "impact_velocity_m_per_s": impact}
+
     def transition(self, land: Coil, other: Coil, p_bar):
         cfg, mech, p, gas = self.cfg, self.mech, self.plant, self.gas
         sign = land.sign
@@ -800,8 +839,12 @@ class _Sim:
 
 def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
                     mech: Mech = TABLE_B2_MECH, plant_mech: Mech | None = None, gas: GasParams | None = None,
-                    positions: dict | None = None, nominal: dict | None = None, trace=False, progress=None):
+                    positions: dict | None = None, nominal: dict | None = None, trace=False, progress=None,
+                    initialise=False):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
+
+    ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
+    (its record is the first cycle's ``initialisation``).
 
     ``nominal``: the SLSQP references from :func:`nominal_references` (computed here if None);
     ``positions``: per magnet a function (i, lam_sense) -> gap (the position table), else the LPM inverse.
@@ -817,8 +860,11 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     sim = _Sim(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {}, trace,
                nominal)
     cycles = []
+    init = sim.initialise() if initialise else None
     for n, p_bar in enumerate(pressures_bar):
         rec = {"cycle": n, "evo_bar": float(p_bar)}
+        if n == 0 and init is not None:
+            rec["initialisation"] = init
         sim.hold(sim.c, sim.o, cfg.hold_s)
         rec["open"] = sim.transition(sim.o, sim.c, p_bar)
         sim.hold(sim.o, sim.c, cfg.hold_s)

@@ -210,7 +210,8 @@ def _rename(rec):
 
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=None, rpm=0.0,
-                   stiffness_scale=1.0, damping_scale=1.0, out_dir=None, progress=False, plots=True) -> dict:
+                   stiffness_scale=1.0, damping_scale=1.0, out_dir=None, progress=False, plots=True,
+                   initialise=False) -> dict:
     """Run the cycles and return the JSON document; write the figures into ``out_dir``."""
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
     plant, ctrl, pos, f1, desc = load_model(model_dir)
@@ -229,12 +230,13 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=No
     try:
         cycles, tr = simulate_cycles(plant, ctrl, pressures, cfg, mech, plant_mech, gas, pos,
                                      {k: v[0] for k, v in nominal.items()}, trace=plots and out_dir is not None,
-                                     progress=(lambda n: bar.update(1)) if bar else None)
+                                     progress=(lambda n: bar.update(1)) if bar else None, initialise=initialise)
     finally:
         if bar:
             bar.close()
     summary = summarise(cycles)
     config = {"model": desc, "model_dir": model_dir, "cycles": n_cycles, "evo_bar": evo_spec, "rpm": rpm,
+              "initialisation": cycles[0].get("initialisation") if cycles else None,
               "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
               dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
               "controller_model": {m: dataclasses.asdict(ctrl[m].p) for m in ctrl},
@@ -287,7 +289,7 @@ def _plots(tr, cycles, out, cfg):
     ax[3].plot(ts, (np.asarray(tr["P"])[sel] - 101325.0) / 1e5)
     ax[3].set_ylabel("cylinder gauge P [bar]")
     ax[3].set_xlabel("t [ms]")
-    colours = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0"}
+    colours = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0", "init": "#e4f5dc"}
     modes = np.asarray(tr["mode"])[sel]
     start = 0
     for k in range(1, len(modes) + 1):
@@ -297,7 +299,7 @@ def _plots(tr, cycles, out, cfg):
                 for a in ax:
                     a.axvspan(ts[start], ts[k - 1], color=c, lw=0)
             start = k
-    ax[0].set_title("control modes: grey hold, blue release + feedforward, orange landing (Fig. 5.3 style)",
+    ax[0].set_title("control modes: green initialisation, grey hold, blue release + feedforward, orange landing (Fig. 5.3)",
                     fontsize=9)
     fig.tight_layout()
     files["traces"] = os.path.join(out, "simulate_traces.png")

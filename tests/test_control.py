@@ -166,3 +166,20 @@ def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
     cycles, _ = simulate_cycles(mags, mags, [5.0], cfg)
     r = cycles[0]["open"]
     assert not r["landed"] or r["impact_velocity_m_per_s"] > 0.1
+
+
+def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
+    """Fig. 5.2: alternate half-period pulses pump the spring-mass up in resonance; the closer
+    catches and holds it.  Then the first cycle runs from that hold."""
+    from lpm.cycle import SimConfig, simulate_cycles
+
+    mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
+    cycles, tr = simulate_cycles(mags, mags, [2.0], SimConfig(), initialise=True, trace=True)
+    init = cycles[0]["initialisation"]
+    assert init["initialised"] and init["time_s"] < 0.1
+    assert init["half_periods"] >= 3  # it took a swing-up, not a single pull from mid-stroke
+    modes = np.array(tr["mode"])
+    x = np.array(tr["x"])
+    assert abs(x[0] - MECH.F_v_N / MECH.k_N_per_m) < 1e-4  # started at rest at the equilibrium
+    assert x[np.nonzero(modes == "init")[0][-1]] == -S2  # ended seated on the closer
+    assert cycles[0]["open"]["landed"] and cycles[0]["close"]["landed"]
