@@ -582,12 +582,21 @@ def cmd_simulate(args) -> int:
             pressure_sequence(args.evo_bar, 1, 0)
         except ValueError as exc:
             raise UsageError(f"--evo-bar: {exc}") from None
-        cfg = SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed)
+        for flag, val in (("--current-noise-A", args.current_noise_A), ("--flux-noise-Wb", args.flux_noise_Wb),
+                          ("--flux-drift-Wb-per-s", args.flux_drift_Wb_per_s)):
+            if not (math.isfinite(val) and val >= 0):
+                raise UsageError(f"{flag} {val:g}: must be zero or positive")
+        if not 0 <= args.adc_bits <= 24:
+            raise UsageError(f"--adc-bits {args.adc_bits}: use 0 (none) to 24")
+        cfg = SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
+                        current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
+                        flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits)
         t0 = time.perf_counter()
         doc = run_simulation(cfg, args.cycles, args.evo_bar, model_dir=args.model, rpm=args.rpm,
                              stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale, out_dir=out,
                              progress=not (args.json or getattr(args, "silent", False)),
-                             initialise=getattr(args, "initialise", False))
+                             initialise=getattr(args, "initialise", False),
+                             lever_convention=getattr(args, "lever_convention", "energy"))
     except ModelError as exc:
         raise UsageError(str(exc)) from None
     doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
@@ -736,7 +745,8 @@ def cmd_run(args) -> int:
             os.makedirs(sub, exist_ok=True)
             ns = argparse.Namespace(model=model, cycles=n_cycles, evo_bar="random:1:5", rpm=0.0, seed=0,
                                     controller="flatness", supply_V=42.0, stiffness_scale=1.0, damping_scale=1.0,
-                                    sensing="flux", thesis_comparison=False, out=sub, json=True, silent=True)
+                                    sensing="flux", thesis_comparison=False, out=sub, json=True, silent=True,
+                                    current_noise_A=0.0, flux_noise_Wb=0.0, flux_drift_Wb_per_s=2e-4, adc_bits=0)
             cmd_simulate(ns)
             return list(ns.summary["files"].values()), {"summary": ns.summary["summary"],
                                                         "model": ns.summary["config"]["model"],
@@ -1009,6 +1019,12 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
     sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
     sm.add_argument("--sensing", choices=["flux", "ideal"], default="flux")
+    sm.add_argument("--lever-convention", choices=["energy", "thesis"], default="energy",
+                    help="'thesis' multiplies the magnet forces by l_m/l_v as (4.19)-(4.20) do (not energy-consistent)")
+    sm.add_argument("--current-noise-A", type=float, default=0.0, help="Hall sensor noise (standard deviation)")
+    sm.add_argument("--flux-noise-Wb", type=float, default=0.0, help="flux integrator noise (standard deviation)")
+    sm.add_argument("--flux-drift-Wb-per-s", type=float, default=2e-4, help="flux integrator drift c_fd")
+    sm.add_argument("--adc-bits", type=int, default=0, help="ADC resolution of both sensors (0: none)")
     sm.add_argument("--initialise", action="store_true",
                     help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")

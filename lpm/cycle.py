@@ -64,7 +64,7 @@ import numpy as np
 
 from .flatness import TABLE_B2_MECH, Mech, Reference, _F_y_lam, control_voltage, flat_states, gains, \
     optimise_reference, quintic
-from .gas import GasParams, curtain_area, mass_flow
+from .gas import GasParams, _volume, curtain_area, mass_flow
 from .magnets import SaturableMagnet
 from .saturable import STROKE_M
 
@@ -167,6 +167,7 @@ class _Plant:
         self.mech, self.o, self.c, self.gas = mech, opener, closer, gas
         self.x, self.v, self.P = -S2, 0.0, gas.p_atm_Pa
         self.gas_on = False
+        self.t_gas = 0.0  # time since the exhaust valve was commanded open (crank angle of the piston motion)
 
     def forces(self, x, lam_o, lam_c, P):
         io = self.o.mag.current(S2 - x, lam_o)
@@ -176,7 +177,7 @@ class _Plant:
         Fg = self.gas.C_gf * max(P - self.gas.p_atm_Pa, 0.0) * self.gas.A_v_m2 if self.gas_on else 0.0
         return io, ic, Fo, Fc, Fg
 
-    def rhs(self, x, v, lo, lc, P, uo, uc):
+    def rhs(self, x, v, lo, lc, P, uo, uc, tg=0.0):
         m = self.mech
         io, ic, Fo, Fc, Fg = self.forces(x, lo, lc, P)
         a = (-m.b_N_s_per_m * v - m.k_N_per_m * x + m.F_v_N - Fg + Fo - Fc) / m.m_kg
@@ -185,16 +186,19 @@ class _Plant:
         dP = 0.0
         if self.gas_on and P > self.gas.p_atm_Pa:
             g = self.gas
-            dP = -float(mass_flow(g, P, float(curtain_area(g, x + S2)))) * g.R_g * g.T_K / g.volume_m3
+            V, dV = _volume(g, tg)  # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
+            dP = (-float(mass_flow(g, P, float(curtain_area(g, x + S2)))) * g.R_g * g.T_K - P * dV) / V
         return v, a, uo - self.o.mag.R * io, uc - self.c.mag.R * ic, dP
 
     def step(self, h, uo, uc):
         """One RK4 step; returns the impact velocity if a stop was hit (else None)."""
         s = (self.x, self.v, self.o.lam, self.c.lam, self.P)
-        k1 = self.rhs(*s, uo, uc)
-        k2 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k1)], uo, uc)
-        k3 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k2)], uo, uc)
-        k4 = self.rhs(*[a + h * b for a, b in zip(s, k3)], uo, uc)
+        tg = self.t_gas
+        k1 = self.rhs(*s, uo, uc, tg)
+        k2 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k1)], uo, uc, tg + h / 2)
+        k3 = self.rhs(*[a + h / 2 * b for a, b in zip(s, k2)], uo, uc, tg + h / 2)
+        k4 = self.rhs(*[a + h * b for a, b in zip(s, k3)], uo, uc, tg + h)
+        self.t_gas = tg + h
         x, v, lo, lc, P = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
         self.o.lam, self.c.lam = max(lo, 0.0), max(lc, 0.0)  # diodes: no negative flux / current
         self.P = max(P, self.gas.p_atm_Pa)
@@ -297,7 +301,7 @@ def _energy_excess(ctrl, mech: Mech, sign, y, yd, gamma, f1, i, v_target):
         ys = np.linspace(y, y_lc, 9)
         L = ys + S2
         W -= gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * L + f1[2] * L * L, 0.0, None), ys))
-    W += ctrl.coenergy(X_LC_GAP, i) - ctrl.coenergy(S2 - y, i)
+    W += getattr(ctrl, "lever", 1.0) * (ctrl.coenergy(X_LC_GAP, i) - ctrl.coenergy(S2 - y, i))
     return 0.5 * mech.m_kg * yd * yd + W - ke_target
 
 
@@ -714,6 +718,7 @@ class _Sim:
         if opening:
             p.gas_on = True
             p.P = gas.p_atm_Pa + p_bar * 1e5
+            p.t_gas = 0.0
         gam_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
         obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gam_unit, gas=opening,
                        gamma_max=10 * gam_unit)

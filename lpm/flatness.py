@@ -59,7 +59,7 @@ def flat_current(mag: SaturableMagnet, y, F_req):
     """Current [A] that makes the force F_req at position y (Lambert W_-1); NaN if unreachable."""
     gap = STROKE_M / 2 - y
     g, gp = mag.g(gap), mag.gp(gap)
-    phi = F_req * g * g / (mag.psi * gp)
+    phi = F_req * g * g / (mag.lever * mag.psi * gp)
     if F_req <= 0:
         return 0.0
     if phi >= 1.0:
@@ -81,7 +81,8 @@ def _F_y_lam(mag: SaturableMagnet, y, lam):
     dgp_dy = 2 * mag.beta / d ** 3  # d(gap)/dy = -1, d(d)/dy = -1
     F_y = mag.psi * phi * (dgp_dy / (g * g) - 2 * gp * gp / g ** 3)
     F_lam = gp * u / (g * g)
-    return F, F_y, F_lam, u / g
+    s = mag.lever
+    return s * F, s * F_y, s * F_lam, u / g
 
 
 def control_voltage(mag, mech: Mech, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.0, K=None):

@@ -30,6 +30,7 @@ class SaturableMagnet:
         self.psi, self.beta, self.kappa, self.alpha = p.psi_Wb, p.beta_m_per_A, p.kappa_m, p.alpha_per_A
         self.R = R_ohm
         self.off = self.kappa - STROKE_M / 2  # kappa - x = off + gap
+        self.lever = 1.0  # force factor seen by the mechanics: 1 (energy-consistent), l_m/l_v (thesis (4.19))
 
     # gaps below zero do not exist (the armature is on the poles); estimates that stray there are clamped
     def g(self, gap):
@@ -53,7 +54,7 @@ class SaturableMagnet:
             return 0.0
         g = self.g(gap)
         u = i * g
-        return self.psi * self.gp(gap) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
+        return self.lever * self.psi * self.gp(gap) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
 
     def force_lam(self, gap, lam):
         """F at (gap, lambda): with e^{-u} = 1 - lambda/psi."""
@@ -85,6 +86,7 @@ class TableMagnet:
 
     def __init__(self, lookup, R_ohm: float):
         self.R = R_ohm
+        self.lever = 1.0
         self.lt = lookup
         self._t = {}
         for name, (a0, x0, a1, x1, v, _) in lookup.tables().items():
@@ -109,7 +111,7 @@ class TableMagnet:
     def force(self, gap, i):
         if i <= 0.0:
             return 0.0
-        return max(_bilinear(*self._t["force_valve"], gap, i), 0.0)
+        return self.lever * max(_bilinear(*self._t["force_valve"], gap, i), 0.0)
 
     def flux(self, gap, i):
         return _bilinear(*self._t["flux_linkage"], gap, i)

@@ -90,6 +90,7 @@ class _LogGapMagnet:
         L = TableInterpolant(gap, cur, lam[np.ix_(ok_g, ok_c)])
         Fi = TableInterpolant(gap, cur, F[np.ix_(ok_g, ok_c)])
         self.R, self.L_ew = R, L_ew
+        self.lever = 1.0
         self.g0 = float(gap.min())
         self.lg0 = math.log(self.g0)
         lg = np.linspace(self.lg0, math.log(min(float(gap.max()), 8e-3)), n_gap)
@@ -138,7 +139,7 @@ class _LogGapMagnet:
     def force(self, gap, i):
         if i <= 0.0:
             return 0.0
-        return self._bl(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
+        return self.lever * self._bl(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
     def flux(self, gap, i):
         return self._bl(self.lam_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
@@ -154,7 +155,33 @@ class _LogGapMagnet:
         return self._bl(self.S_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
 
-def load_model(model_dir: str | None, fit: str | None = None):
+LEVERS_M = {"opener": (19.4e-3, 38.0e-3), "closer": (20.8e-3, 38.0e-3)}  # (l_m, l_v), SPEC §3
+
+
+def _apply_lever(mags, convention):
+    """The thesis' convention multiplies every magnet force the mechanics sees by l_m/l_v ((4.19)-(4.20));
+    SPEC §3/§12: energy-inconsistent by that factor, offered only to reproduce the thesis."""
+    if convention not in ("energy", "thesis"):
+        raise ModelError(f"lever convention {convention!r}: choose 'energy' or 'thesis'")
+    for objs in mags:
+        for m, obj in objs.items():
+            target = getattr(obj, "force_model", obj)
+            for o in {id(obj): obj, id(target): target}.values():
+                if hasattr(o, "lever"):
+                    l_m, l_v = LEVERS_M[m]
+                    o.lever = l_m / l_v if convention == "thesis" else 1.0
+
+
+def load_model(model_dir: str | None, fit: str | None = None, lever_convention: str = "energy"):
+    """See :func:`_load_model`; ``lever_convention`` 'energy' (default) or 'thesis' (SPEC §6 option)."""
+    plant, ctrl, pos, f1, desc = _load_model(model_dir, fit)
+    _apply_lever((plant, ctrl, pos), lever_convention)
+    if lever_convention == "thesis":
+        desc += "; thesis lever convention (magnet forces x l_m/l_v)"
+    return plant, ctrl, pos, f1, desc
+
+
+def _load_model(model_dir: str | None, fit: str | None = None):
     """(plant magnets, controller magnets, position functions, f1, description).
 
     No directory: plant and controller are the published saturable LPM (Table B.1), position
@@ -211,10 +238,10 @@ def _rename(rec):
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=None, rpm=0.0,
                    stiffness_scale=1.0, damping_scale=1.0, out_dir=None, progress=False, plots=True,
-                   initialise=False) -> dict:
+                   initialise=False, lever_convention="energy") -> dict:
     """Run the cycles and return the JSON document; write the figures into ``out_dir``."""
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
-    plant, ctrl, pos, f1, desc = load_model(model_dir)
+    plant, ctrl, pos, f1, desc = load_model(model_dir, lever_convention=lever_convention)
     if f1 is not None:
         cfg = dataclasses.replace(cfg, f1=f1)
     mech = TABLE_B2_MECH
@@ -243,7 +270,9 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=No
               "sim": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()},
               "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
                                      for m in nominal},
-              "pwm": "H-bridge averaged over the 50 kHz PWM period", "force_convention": "energy-consistent (SPEC 3)"}
+              "pwm": "H-bridge averaged over the 50 kHz PWM period",
+              "force_convention": "energy-consistent (SPEC 3)" if lever_convention == "energy" else
+              "thesis (4.19)-(4.20): magnet forces x l_m/l_v (energy-inconsistent, for comparison only)"}
     doc = {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary}
     if out_dir is not None and plots:
         doc["files"] = _plots(tr, cycles, out_dir, cfg)

@@ -130,6 +130,9 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
     (["--evo-bar", "random:5:1"], "--evo-bar"),
     (["--supply-V", "0"], "--supply-V"),
     (["--cycles", "0"], "--cycles"),
+    (["--adc-bits", "40"], "--adc-bits"),
+    (["--flux-noise-Wb", "-1"], "--flux-noise-Wb"),
+    (["--lever-convention", "both"], "--lever-convention"),
 ])
 def test_simulate_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, word):
     rc = pipeline.main(["simulate", "--out", str(tmp_path / "o")] + argv)
