@@ -47,6 +47,15 @@ class Config:
     actuator: Actuator = field(default_factory=Actuator)
     solver: SolverSettings = field(default_factory=SolverSettings)
     materials_dir: str | None = None
+    transient: dict = field(default_factory=lambda: dict(TRANSIENT_DEFAULTS))
+    simulate: dict = field(default_factory=lambda: dict(SIMULATE_DEFAULTS))
+
+
+# the run's downstream stages (``[transient]`` and ``[simulate]`` in the config; --quick overrides some)
+TRANSIENT_DEFAULTS = {"magnet": "opener", "gaps_mm": [0.50, 0.75, 1.00, 1.50, 2.00], "voltage_V": 42.0,
+                      "on_ms": 1.74, "end_ms": 3.5, "scheme": "cn", "dt_us": 10.0}
+SIMULATE_DEFAULTS = {"cycles": 200, "evo_bar": "random:1:5", "seed": 0, "supply_V": 42.0, "sensing": "flux",
+                     "controller": "flatness"}
 
 
 def load_config(path: str | None) -> Config:
@@ -60,7 +69,7 @@ def load_config(path: str | None) -> Config:
         raise UsageError(f"config {path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"config {path}: not valid TOML ({exc})") from None
-    allowed = {"opener", "closer", "mesh", "solver", "materials_dir"}
+    allowed = {"opener", "closer", "mesh", "solver", "materials_dir", "transient", "simulate"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise UsageError(f"config {path}: unknown key {unknown[0]!r}")
@@ -79,7 +88,46 @@ def load_config(path: str | None) -> Config:
     md = raw.get("materials_dir")
     if md is not None:
         md = os.path.join(os.path.dirname(os.path.abspath(path)), md)
-    return Config(actuator=act, solver=solver, materials_dir=md)
+    tr = _section(raw, "transient", TRANSIENT_DEFAULTS, path)
+    sm = _section(raw, "simulate", SIMULATE_DEFAULTS, path)
+    if tr["magnet"] not in ("opener", "closer") or tr["scheme"] not in ("be", "cn"):
+        raise UsageError(f"config {path}: transient.magnet must be opener/closer and transient.scheme be/cn")
+    if not tr["gaps_mm"] or any(not isinstance(g, (int, float)) for g in tr["gaps_mm"]):
+        raise UsageError(f"config {path}: transient.gaps_mm must be a non-empty list of numbers")
+    for k in ("voltage_V", "on_ms", "end_ms", "dt_us"):
+        if not tr[k] > 0:
+            raise UsageError(f"config {path}: transient.{k} must be positive")
+    if not (isinstance(sm["cycles"], int) and sm["cycles"] > 0) or not sm["supply_V"] > 0:
+        raise UsageError(f"config {path}: simulate.cycles and simulate.supply_V must be positive")
+    if sm["sensing"] not in ("flux", "ideal") or sm["controller"] not in ("flatness", "pi", "lti-linear",
+                                                                          "lti-saturable"):
+        raise UsageError(f"config {path}: simulate.sensing must be flux/ideal and simulate.controller one of "
+                         "flatness, pi, lti-linear, lti-saturable")
+    try:
+        from lpm.cycle import pressure_sequence
+
+        pressure_sequence(sm["evo_bar"], 1, 0)
+    except ValueError as exc:
+        raise UsageError(f"config {path}: simulate.evo_bar: {exc}") from None
+    return Config(actuator=act, solver=solver, materials_dir=md, transient=tr, simulate=sm)
+
+
+def _section(raw, name, defaults, path):
+    """A config table merged over its defaults; unknown keys and wrong types are errors."""
+    sec = raw.get(name, {})
+    if not isinstance(sec, dict):
+        raise UsageError(f"config {path}: {name!r} must be a table")
+    out = dict(defaults)
+    for k, v in sec.items():
+        if k not in defaults:
+            raise UsageError(f"config {path}: unknown key '{name}.{k}'")
+        d = defaults[k]
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) if isinstance(d, float) else \
+            isinstance(v, type(d)) and not (isinstance(v, bool) and not isinstance(d, bool))
+        if not ok:
+            raise UsageError(f"config {path}: {name}.{k} must be of type {type(d).__name__}")
+        out[k] = float(v) if isinstance(d, float) else v
+    return out
 
 
 def _check_solver(s: SolverSettings, where: str):
@@ -504,7 +552,9 @@ def cmd_transient(args) -> int:
     else:
         wf = thesis_waveform(args.voltage_V, args.on_ms * 1e-3, args.end_ms * 1e-3)
     theta = 0.5 if args.scheme == "cn" else 1.0
-    if args.thesis_gaps:
+    if getattr(args, "gaps", None):
+        gaps, magnet = list(args.gaps), args.magnet or "opener"
+    elif args.thesis_gaps:
         gaps, magnet = [0.50, 0.75, 1.00, 1.50, 2.00], args.magnet or "opener"
     else:
         if args.gap_mm is None:
@@ -522,7 +572,7 @@ def cmd_transient(args) -> int:
     else:
         results = [_transient_job(j) for j in jobs]
     summary = results[0] if len(results) == 1 else {"magnet": magnet, "cases": results}
-    if args.thesis_gaps:
+    if args.thesis_gaps or len(results) > 1:
         lines = ["| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
                  "|---|---|---|---|---|---|---|---|---|"]
         for r in results:
@@ -718,13 +768,16 @@ def cmd_run(args) -> int:
         return list(ns.summary["files"].values()), ns.summary
 
     rec_v = stages.run("validate", val_inputs, validate)
-    tr_inputs = _stage_hash(fea_inputs, args.quick)
+    tcfg = dict(cfg.transient)
+    if args.quick:
+        tcfg.update(gaps_mm=[tcfg["gaps_mm"][0]], dt_us=max(tcfg["dt_us"], 20.0))
+    tr_inputs = _stage_hash(fea_inputs, tcfg)
 
     def transient():
-        ns = argparse.Namespace(config=args.config, magnet="opener", gap_mm=0.5 if args.quick else None,
-                                thesis_gaps=not args.quick, voltage_V=42.0, on_ms=1.74, end_ms=3.5, constant=False,
-                                waveform=None, scheme="cn", dt_us=20.0 if args.quick else 10.0, workers=args.workers,
-                                out=out, json=True, silent=True)
+        ns = argparse.Namespace(config=args.config, magnet=tcfg["magnet"], gap_mm=None, thesis_gaps=False,
+                                gaps=tcfg["gaps_mm"], voltage_V=tcfg["voltage_V"], on_ms=tcfg["on_ms"],
+                                end_ms=tcfg["end_ms"], constant=False, waveform=None, scheme=tcfg["scheme"],
+                                dt_us=tcfg["dt_us"], workers=args.workers, out=out, json=True, silent=True)
         cmd_transient(ns)
         cases = ns.summary["cases"] if "cases" in ns.summary else [ns.summary]
         info = {"cases": [{k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
@@ -737,15 +790,19 @@ def cmd_run(args) -> int:
     rec_tr = stages.run("transient", tr_inputs, transient)
     model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
                                                    "lpm_closer.json", "gas_f1.json")]
-    n_cycles = 10 if args.quick else 200
+    scfg = dict(cfg.simulate)
+    if args.quick:
+        scfg["cycles"] = min(scfg["cycles"], 10)
+    n_cycles = scfg["cycles"]
 
     def simulate(model, tag):
         def fn():
             sub = os.path.join(out, f"simulate_{tag}")
             os.makedirs(sub, exist_ok=True)
-            ns = argparse.Namespace(model=model, cycles=n_cycles, evo_bar="random:1:5", rpm=0.0, seed=0,
-                                    controller="flatness", supply_V=42.0, stiffness_scale=1.0, damping_scale=1.0,
-                                    sensing="flux", thesis_comparison=False, out=sub, json=True, silent=True,
+            ns = argparse.Namespace(model=model, cycles=n_cycles, evo_bar=scfg["evo_bar"], rpm=0.0, seed=scfg["seed"],
+                                    controller=scfg["controller"], supply_V=scfg["supply_V"], stiffness_scale=1.0,
+                                    damping_scale=1.0, sensing=scfg["sensing"], thesis_comparison=False, out=sub,
+                                    json=True, silent=True,
                                     current_noise_A=0.0, flux_noise_Wb=0.0, flux_drift_Wb_per_s=2e-4, adc_bits=0)
             cmd_simulate(ns)
             return list(ns.summary["files"].values()), {"summary": ns.summary["summary"],
@@ -754,9 +811,9 @@ def cmd_run(args) -> int:
                                                         "files": ns.summary["files"]}
         return fn
 
-    rec_si = stages.run("simulate_identified", _stage_hash([_file_digest(f) for f in model_files], n_cycles),
+    rec_si = stages.run("simulate_identified", _stage_hash([_file_digest(f) for f in model_files], scfg),
                         simulate(out, "identified"))
-    rec_sp = stages.run("simulate_published", _stage_hash("table_B1", n_cycles), simulate(None, "published"))
+    rec_sp = stages.run("simulate_published", _stage_hash("table_B1", scfg), simulate(None, "published"))
 
     def comparison():
         ns = argparse.Namespace(model=None, cycles=1, evo_bar="1", rpm=0.0, seed=0, controller="flatness",

@@ -67,6 +67,20 @@ def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_table
     assert t["opener"]["computed"] == 20 and t["closer"]["computed"] == 0  # only the edited magnet re-solved
 
 
+@pytest.mark.parametrize("text, word", [("[simulate]\ncycles = 0\n", "simulate.cycles"),
+                                        ("[simulate]\nfoo = 1\n", "simulate.foo"),
+                                        ("[transient]\nscheme = \"rk4\"\n", "transient.scheme"),
+                                        ("[simulate]\nevo_bar = \"lots\"\n", "simulate.evo_bar"),
+                                        ("[simulate]\nsupply_V = \"high\"\n", "simulate.supply_V")])
+def test_run_config_bad_downstream_keys_are_one_line_exit_2(tmp_path, capsys, text, word):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and word in err and err.count("\n") == 1
+    assert not (tmp_path / "o" / "report.md").exists()
+
+
 def test_run_with_an_unwritable_output_is_one_line_exit_2(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
