@@ -66,8 +66,11 @@ class SaturableMagnet:
 
 
 def _bilinear(x0, dx, nx, y0, dy, ny, t, x, y):
-    u = (x - x0) / dx
-    w = (y - y0) / dy
+    return _cell(t, (x - x0) / dx, (y - y0) / dy, nx, ny)
+
+
+def _cell(t, u, w, nx, ny):
+    """Bilinear value of the row-list table ``t`` at fractional indices (u, w), clamped to the table."""
     u = 0.0 if u < 0.0 else (nx - 1.0 if u > nx - 1.0 else u)
     w = 0.0 if w < 0.0 else (ny - 1.0 if w > ny - 1.0 else w)
     i = int(u)

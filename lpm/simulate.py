@@ -14,7 +14,7 @@ from .cycle import CONTROLLERS, S2, X_LC_GAP, SimConfig, land_from, nominal_refe
     simulate_cycles, summarise
 from .flatness import TABLE_B2_MECH, Mech
 from .gas import GasParams
-from .magnets import SaturableMagnet, TableMagnet
+from .magnets import SaturableMagnet, TableMagnet, _cell
 from .saturable import TABLE_B1, SaturableParams
 
 __all__ = ["ModelError", "load_model", "run_simulation", "thesis_comparison", "MODEL_FILES"]
@@ -118,18 +118,7 @@ class _LogGapMagnet:
         u = ((math.log(gap) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
         return u if u < self.n_gap - 1.0 else self.n_gap - 1.0
 
-    @staticmethod
-    def _bl(t, u, w, nu, nw):
-        w = 0.0 if w < 0.0 else (nw - 1.0 if w > nw - 1.0 else w)
-        i = int(u)
-        j = int(w)
-        if i > nu - 2:
-            i = nu - 2
-        if j > nw - 2:
-            j = nw - 2
-        fu, fw = u - i, w - j
-        r0, r1 = t[i], t[i + 1]
-        return (1 - fu) * (1 - fw) * r0[j] + fu * (1 - fw) * r1[j] + (1 - fu) * fw * r0[j + 1] + fu * fw * r1[j + 1]
+    _bl = staticmethod(_cell)
 
     def current(self, gap, lam):
         if lam <= 0.0:
@@ -229,7 +218,7 @@ def _load_model(model_dir: str | None, fit: str | None = None):
         with open(gp) as fh:
             g = json.load(fh)
         f1 = (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"]))
-    return plant, ctrl, pos, f1, f"FEA lookup tables of {model_dir} as plant, identified LPM as controller model"
+    return plant, ctrl, pos, f1, f"FEA tables of {model_dir} as plant, identified LPM as controller model"
 
 
 def _rename(rec):
