@@ -8,19 +8,21 @@ the hybrid LPM-FEA plant, or the saturable LPM; an H-bridge **averaged over
 its 50 kHz PWM period** (the commanded voltage clipped to ±V_supply; the −V
 mode only while i > 0 — the flux cannot go below zero, which is the diodes
 blocking); a 40 A current limit; the exhaust blowdown gas force on the
-opener (compressible flow, ``lpm.gas``).  Fixed-step RK4 at ``substeps``
-steps per 20 µs control period (the plant is not stiff at that step: its
-fastest pole, R/L at the largest gap, is ~150 1/s·… well below 1/h).
+opener (compressible flow, ``lpm.gas``; fixed head volume, or the piston
+motion when ``GasParams.rpm`` > 0).  Fixed-step RK4 at ``substeps`` steps per
+20 µs control period: the plant is not stiff at that step (its fastest poles
+— R/L of a coil at large gap, ~200 1/s, the mechanics ~1000 rad/s — are far
+below 1/h).
 
 Sensors: Hall current (optional noise, ADC quantisation); flux-coil
 integrators with linear drift ``c_fd·t``, reset to the controller's belief
 whenever the coil current is zero or the coil starts holding.  With
-``sensing="flux"`` the position comes from a coil's (current, flux) through
-the position table (FEA model) or the controller's LPM inverse (5.54), from
-the landing coil while it carries ≥ 1 A, else from the other coil; the
-velocity and the gas amplitude come from the disturbance observer.  With
-``sensing="ideal"`` the controller sees the plant's position, velocity and
-flux (the laser reference — for comparison only).
+``sensing="flux"`` the position comes from a coil's (current, sensed flux)
+through the position table (identified model) or the controller's LPM
+inverse (5.54), from the coil nearest the armature among those carrying at
+least 0.5 A; the velocity and the gas amplitude come from the disturbance
+observer.  With ``sensing="ideal"`` the controller sees the plant's
+position, velocity and flux (the laser reference — for comparison only).
 
 Controller at 50 kHz, one cycle = hold closed (on-off 4.0 ± 0.1 A) →
 release → energy-based feedforward + observer → landing control from
@@ -43,10 +45,13 @@ hold closed (Fig. 5.2).  The pieces:
   over its first 3 mm of gap.  Magnets only attract, so this is the only
   actuator that can take energy out of the stroke.
 * **Disturbance observer** (5.68)–(5.77) on (y, ẏ, γ) with the gain
-  ℓ3(y) = −λ0³ m / f1(y) (all three error poles at −λ0), discretised by the
-  trapezoidal (Tustin) rule with one predictor-corrector pass for the
-  nonlinear terms; γ̂ starts at the 1 bar equivalent; order 2 (γ = 0) when
-  closing.
+  ℓ3(y) = −λ0³ m / f1(y) (all three error poles at −λ0) and, beyond the
+  thesis, the magnets' stiffness ∂F/∂y at the measured currents in ℓ2 (near
+  the poles it is of the order of 3λ0² m and would otherwise move the poles);
+  discretised by the trapezoidal (Tustin) rule with one predictor-corrector
+  pass for the nonlinear terms; γ̂ starts at the 1 bar equivalent; order 2
+  (γ = 0) when closing.  Its force model is the identified lookup table when
+  the model has one, else the controller's LPM.
 * **Landing laws** from 1.5 mm gap: ``flatness`` (``lpm.flatness``: the
   SLSQP-optimised nominal trajectory plus a quintic correction that matches
   the engagement state and vanishes at the seat), ``pi`` (position PI on the
@@ -58,7 +63,7 @@ hold closed (Fig. 5.2).  The pieces:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -528,8 +533,8 @@ def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = N
         land.u = min(max(u, -V), V)
         if land.u < 0 and land.lam <= 0.0:
             land.u = 0.0
-        if i >= cfg.i_limit_A and land.u > land.mag.R * i:
-            land.u = land.mag.R * i
+        if i >= cfg.i_limit_A:
+            land.u = min(land.u, 0.0) if i < 1.02 * cfg.i_limit_A else -V
         for _ in range(cfg.substeps):
             r = plant.step(h, o.u, c.u)
             y_max = max(y_max, sign * plant.x)
@@ -638,8 +643,8 @@ class _Sim:
         impact = None
         for coil in (self.o, self.c):
             i = coil.current(p.x)
-            if i >= cfg.i_limit_A and coil.u > coil.mag.R * i:
-                coil.u = coil.mag.R * i  # current limit: the bridge holds the current
+            if i >= cfg.i_limit_A:  # current limit (chopper): no more supply; reverse if it still rises
+                coil.u = min(coil.u, 0.0) if i < 1.02 * cfg.i_limit_A else -cfg.supply_V
         e = 0.0
         for _ in range(cfg.substeps):
             e += h * (self.o.u * self.o.current(p.x) + self.c.u * self.c.current(p.x))

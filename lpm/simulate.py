@@ -12,7 +12,7 @@ import numpy as np
 
 from .cycle import CONTROLLERS, S2, X_LC_GAP, SimConfig, land_from, nominal_references, pressure_sequence, \
     simulate_cycles, summarise
-from .flatness import TABLE_B2_MECH, Mech
+from .flatness import TABLE_B2_MECH
 from .gas import GasParams
 from .magnets import SaturableMagnet, TableMagnet, _cell
 from .saturable import TABLE_B1, SaturableParams
