@@ -120,6 +120,7 @@ class SimConfig:
     poles: tuple = (-10000.0, -10000.0, -1500.0)
     f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])
     seed: int = 0
+    force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
 
 
 @dataclass
@@ -655,11 +656,16 @@ class _Sim:
         return impact, e
 
     def _force_error(self, land, other, y, lam, i_l, i_o):
-        """Force the landing law treats as a known disturbance: the releasing coil's pull.  (Adding the
-        LPM-vs-table force error here was tried: its fast variation near the poles, with the law's
-        dF_d/dt = 0, made the landings far worse, 3.3-3.9 m/s.)"""
+        """Force the landing law treats as a known disturbance: the releasing coil's pull and, when the
+        model has identified force tables, how much the law's LPM force F(y, lambda) exceeds the table's
+        F(y, i) at the measured current — so the acceleration the law predicts is the table's, while its
+        flat maps and derivatives stay the LPM's.  (With the earlier uniform-gap, 1 A-step tables this
+        correction made the landings worse: their own force error near the poles was 5-6 %.)"""
         om = other.obs_model or other.ctrl
-        return om.force(S2 + y, i_o)
+        F = om.force(S2 + y, i_o)
+        if land.obs_model is not None and self.cfg.force_correction:
+            F += _F_y_lam(land.ctrl, y, lam)[0] - land.obs_model.force(S2 - y, i_l)
+        return F
 
     # phases -------------------------------------------------------------------------------------------------
     def hold(self, coil, other, duration):
@@ -771,7 +777,7 @@ class _Sim:
             gam = obs.z[2]
             F_gas = gam * obs.f1(y)
             # releasing coil: discharge at -V, or free-wheel to brake while the energy is in excess
-            if mode == "feedforward" and brake and moved and i_o < i_brake:
+            if mode == "feedforward" and brake and moved and i_o < i_brake and S2 + y < cfg.brake_range_m:
                 other.u = 0.0
             else:
                 other.u = -V if other.lam > 0.0 else 0.0
@@ -799,7 +805,9 @@ class _Sim:
                 F_d = F_gas + self._force_error(land, other, y, lam_l, i_l, i_o)
                 tl = self.t - t_land0
                 land.u = min(max(law.voltage(tl, y, yd, lam_l, i_l, F_d), -V), V)
-                if tl > law.tf and y >= S2 - 20e-6:
+                # seated by the estimate (within 5 um), or long past the reference: hold.  Until then the law
+                # keeps tracking the reference's end point (y = S/2 at the seating velocity)
+                if (tl > law.tf and y >= S2 - 5e-6) or tl > law.tf + 2e-3:
                     mode = "hold"
             elif mode == "hold":
                 land.u = _hold(i_l, land.u, cfg)

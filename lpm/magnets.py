@@ -93,8 +93,14 @@ class TableMagnet:
         self.lt = lookup
         self._t = {}
         for name, (a0, x0, a1, x1, v, _) in lookup.tables().items():
-            self._t[name] = (float(x0[0]), float(x0[1] - x0[0]), len(x0), float(x1[0]), float(x1[1] - x1[0]),
-                             len(x1), [list(map(float, row)) for row in v])
+            if a0 == "gap_m":  # logarithmic gap axis (fit.lookup): the lookups take ln(gap)
+                lg0, dlg = math.log(float(x0[0])), math.log(float(x0[-1]) / float(x0[0])) / (len(x0) - 1)
+                self._t[name] = (lg0, dlg, len(x0), float(x1[0]), float(x1[1] - x1[0]), len(x1),
+                                 [list(map(float, row)) for row in v])
+                self.g0 = float(x0[0])
+            else:
+                self._t[name] = (float(x0[0]), float(x0[1] - x0[0]), len(x0), float(x1[0]), float(x1[1] - x1[0]),
+                                 len(x1), [list(map(float, row)) for row in v])
         # coenergy W'(gap, i) = int_0^i lambda di (trapezoid along the current axis of the flux table)
         g0, dg, ng, c0, dc, nc, lam = self._t["flux_linkage"]
         W = []
@@ -106,21 +112,24 @@ class TableMagnet:
             W.append(out)
         self._t["coenergy"] = (g0, dg, ng, c0, dc, nc, W)
 
+    def _lg(self, gap):
+        return math.log(gap if gap > self.g0 else self.g0)
+
     def current(self, gap, lam):
         if lam <= 0.0:
             return 0.0
-        return max(_bilinear(*self._t["current"], gap, lam), 0.0)
+        return max(_bilinear(*self._t["current"], self._lg(gap), lam), 0.0)
 
     def force(self, gap, i):
         if i <= 0.0:
             return 0.0
-        return self.lever * max(_bilinear(*self._t["force_valve"], gap, i), 0.0)
+        return self.lever * max(_bilinear(*self._t["force_valve"], self._lg(gap), i), 0.0)
 
     def flux(self, gap, i):
-        return _bilinear(*self._t["flux_linkage"], gap, i)
+        return _bilinear(*self._t["flux_linkage"], self._lg(gap), i)
 
     def force_lam(self, gap, lam):
         return self.force(gap, self.current(gap, lam))
 
     def coenergy(self, gap, i):
-        return _bilinear(*self._t["coenergy"], gap, i)
+        return _bilinear(*self._t["coenergy"], self._lg(gap), i)

@@ -40,8 +40,11 @@ class _NcLookup:
             for name in ("flux_linkage", "force_valve", "current", "position_gap"):
                 da = ds[name]
                 d0, d1 = da.dims
-                self._t[name] = (d0, ds[d0].values.copy(), d1, ds[d1].values.copy(), da.values.copy(),
-                                 da.attrs.get("units", ""))
+                # dims are '<table>_<axis>' in the file; the axis names are those of LookupTables.tables()
+                self._t[name] = (d0[len(name) + 1:], ds[d0].values.copy(), d1[len(name) + 1:], ds[d1].values.copy(),
+                                 da.values.copy(), da.attrs.get("units", ""))
+            if ds.attrs.get("gap_spacing") != "log":
+                raise ValueError(f"{os.path.basename(path)} has the old uniform gap axis; rerun pipeline.py fit")
             self.lam_lo = ds["position_lam_lo"].values.copy()
             self.lam_hi = ds["position_lam_hi"].values.copy()
 

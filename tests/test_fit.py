@@ -122,8 +122,8 @@ def test_c_header_compiles_and_matches_python(tmp_path):
             prog.append(f'  printf("%.17g\\n", fluxdat_closer_{name}({float(x)!r}, {float(y)!r}));')
     prog += ["  return 0;", "}"]
     (tmp_path / "main.c").write_text("\n".join(prog) + "\n")
-    subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-O1", "-o", str(tmp_path / "main"), str(tmp_path / "main.c")],
-                   check=True, cwd=tmp_path)
+    subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-O1", "-o", str(tmp_path / "main"), str(tmp_path / "main.c"),
+                    "-lm"], check=True, cwd=tmp_path)
     got = np.array([float(s) for s in subprocess.run([str(tmp_path / "main")], capture_output=True, text=True,
                                                      check=True).stdout.split()])
     want = np.concatenate([lt.lookup(n, a, b) for n, (a, b) in q.items()])
