@@ -183,3 +183,30 @@ def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
     assert abs(x[0] - MECH.F_v_N / MECH.k_N_per_m) < 1e-4  # started at rest at the equilibrium
     assert x[np.nonzero(modes == "init")[0][-1]] == -S2  # ended seated on the closer
     assert cycles[0]["open"]["landed"] and cycles[0]["close"]["landed"]
+
+
+def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
+    """Plant with psi 15 % above the controller's LPM (as an identified model's force table would
+    show): the landing law predicting its acceleration from the table lands softly, the bare LPM
+    law does not."""
+    import dataclasses
+
+    from lpm.cycle import SimConfig, _lpm_gap, simulate_cycles
+
+    R = {"opener": 0.51, "closer": 0.46}
+    plant = {m: SaturableMagnet(dataclasses.replace(TABLE_B1[m], psi_Wb=1.15 * TABLE_B1[m].psi_Wb), R[m]) for m in R}
+    ctrl = {m: SaturableMagnet(TABLE_B1[m], R[m]) for m in R}
+
+    def sensor(m):  # the identified model: position from the plant's flux map, force table = the plant's
+        f = lambda i, lam, pm=plant[m]: _lpm_gap(pm, i, lam)  # noqa: E731
+        f.range, f.force_model = (0.0, math.inf, math.inf), plant[m]
+        return f
+
+    pos = {m: sensor(m) for m in R}
+    res = {}
+    for fc in (True, False):
+        cycles, _ = simulate_cycles(plant, ctrl, [1.5, 4.5], SimConfig(force_correction=fc), positions=pos)
+        res[fc] = [c[d]["impact_velocity_m_per_s"] for c in cycles for d in ("open", "close")]
+        assert all(c[d]["landed"] for c in cycles for d in ("open", "close"))
+    assert max(res[True]) < 0.1
+    assert min(res[False]) > 0.3
