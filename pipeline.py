@@ -304,10 +304,14 @@ def cmd_tables(args) -> int:
                     export_problem(os.path.join(out, stem), model, sol, geom, dataclasses.asdict(res))
                     files[stem] = os.path.join(out, stem)
                 else:
-                    from fem.export import plot_field
+                    from fem.export import plot_field, plot_geometry_mesh
 
                     plot_field(model, sol, os.path.join(out, stem + ".png"))
                     files[stem] = os.path.join(out, stem + ".png")
+                    if (g, m) == points[0]:
+                        mp = os.path.join(out, f"mesh_{name}_{g:g}mm.png")
+                        plot_geometry_mesh(model, mp)
+                        files[os.path.basename(mp)] = mp
             summary["magnets"][name] = {
                 "points": stats.points, "computed": stats.computed, "reused": stats.reused,
                 "unconverged": [list(p) for p in stats.unconverged],
@@ -849,6 +853,8 @@ def _write_report(out, cfg, grid, stages, rec_t, rec_f, rec_v, wall, extra=None)
         figs += [(f"{m}: force vs gap (Fig. 7.1/7.3 style)", f"fea_{m}_force_vs_gap.png"),
                  (f"{m}: flux linkage vs current", f"fea_{m}_flux_vs_current.png"),
                  (f"{m}: LPM fit residuals", f"lpm_{m}_residuals.png")]
+    figs = [(f"geometry and mesh: {p[5:-4].replace('_', ' at ')}", p) for p in sorted(os.listdir(out))
+            if p.startswith("mesh_") and p.endswith(".png")] + figs
     figs += [(os.path.basename(p), os.path.basename(p)) for p in sorted(os.listdir(out))
              if p.startswith("field_") and p.endswith(".png")]
     val_png = os.path.basename(rec_v["info"]["files"]["error_map"])

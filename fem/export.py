@@ -143,3 +143,47 @@ def plot_field(model: StaticModel, sol: StaticSolution, path: str, zoom: bool = 
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plot_geometry_mesh(model: StaticModel, path: str) -> None:
+    """The cross-section's regions and the mesh: the whole magnet, and the wedge gap band at the poles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+    from matplotlib.tri import Triangulation
+
+    colours = {R.ARMATURE: "#8fa8c8", R.CORE_LEGS: "#9a9a9a", R.CORE_ROOT: "#6f6f6f", R.COIL_POS: "#d9853b",
+               R.COIL_NEG: "#b8652a", R.SENSE_POS: "#d9c83b", R.SENSE_NEG: "#b8a82a", R.GAP: "#c8e6f5",
+               R.AIR: "#f3f8fb"}
+    m = model.mesh
+    p = m.p * 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), dpi=120)
+    arm = p[:, np.unique(m.t[:, m.subdomains[R.ARMATURE]])]
+    for ax, zoom in zip(axes, (False, True)):
+        for name, col in colours.items():
+            if name in m.subdomains:
+                tri = Triangulation(p[0], p[1], m.t.T[m.subdomains[name]])
+                ax.tripcolor(tri, facecolors=np.zeros(tri.triangles.shape[0]), cmap=matplotlib.colors.ListedColormap(
+                    [col]), shading="flat")
+                ax.triplot(tri, lw=0.15 if not zoom else 0.4, color="k", alpha=0.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        if zoom:  # the gap band at the outer edge of the outer pole, where the wedge is widest
+            legs = p[:, np.unique(m.t[:, m.subdomains[R.CORE_LEGS]])]
+            x1 = float(legs[0].max())
+            ax.set_xlim(x1 - 4.0, x1 + 1.0)
+            ax.set_ylim(-0.6, 1.4)
+            ax.set_title("wedge gap band at the outer pole (structured layers)", fontsize=9)
+        else:
+            ax.set_xlim(-3, float(arm[0].max()) + 5)
+            ax.set_ylim(-45, 20)
+            ax.set_title(f"regions and mesh, gap {model.md.gap_m * 1e3:.2f} mm: {m.p.shape[1]} nodes, "
+                         f"{m.t.shape[1]} triangles (air disc clipped)", fontsize=9)
+    axes[0].legend(handles=[Patch(color=c, label=n.lower()) for n, c in colours.items() if n in m.subdomains],
+                   fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -18,7 +18,7 @@ def quick_run(tmp_path_factory):
 def test_run_quick_writes_every_artefact(quick_run):
     for m in ("opener", "closer"):
         for f in (f"fea_{m}.nc", f"fea_{m}.csv", f"lpm_{m}.json", f"lookup_{m}.nc", f"fluxdat_{m}.h",
-                  f"fea_{m}_force_vs_gap.png", f"lpm_{m}_residuals.png"):
+                  f"fea_{m}_force_vs_gap.png", f"lpm_{m}_residuals.png", f"mesh_{m}_0.5mm.png"):
             assert (quick_run / f).exists(), f
     assert (quick_run / "report.md").exists() and (quick_run / "report.html").exists()
     html = (quick_run / "report.html").read_text()
@@ -26,6 +26,7 @@ def test_run_quick_writes_every_artefact(quick_run):
     md = (quick_run / "report.md").read_text()
     assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" not in md
     assert "Transient eddy-current FEA" in md and "Controller simulation" in md and "Sec. 5.4.6" in md
+    assert "geometry and mesh" in md
     for f in ("transient_summary.json", "simulate_thesis_comparison.md"):
         assert (quick_run / f).exists(), f
     for tag in ("identified", "published"):
