@@ -640,6 +640,8 @@ def cmd_simulate(args) -> int:
                           ("--flux-drift-Wb-per-s", args.flux_drift_Wb_per_s)):
             if not (math.isfinite(val) and val >= 0):
                 raise UsageError(f"{flag} {val:g}: must be zero or positive")
+        if args.eddy_R_ohm is not None and not (math.isfinite(args.eddy_R_ohm) and args.eddy_R_ohm > 0):
+            raise UsageError(f"--eddy-R-ohm {args.eddy_R_ohm:g}: must be positive")
         if not 0 <= args.adc_bits <= 24:
             raise UsageError(f"--adc-bits {args.adc_bits}: use 0 (none) to 24")
         cfg = SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
@@ -650,7 +652,8 @@ def cmd_simulate(args) -> int:
                              stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale, out_dir=out,
                              progress=not (args.json or getattr(args, "silent", False)),
                              initialise=getattr(args, "initialise", False),
-                             lever_convention=getattr(args, "lever_convention", "energy"))
+                             lever_convention=getattr(args, "lever_convention", "energy"),
+                             eddy_R_ohm=getattr(args, "eddy_R_ohm", None))
     except ModelError as exc:
         raise UsageError(str(exc)) from None
     doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
@@ -784,16 +787,18 @@ def cmd_run(args) -> int:
                                 dt_us=tcfg["dt_us"], workers=args.workers, out=out, json=True, silent=True)
         cmd_transient(ns)
         cases = ns.summary["cases"] if "cases" in ns.summary else [ns.summary]
-        info = {"cases": [{k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
-                                              "energy_balance_error")} | {
-            "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"]} for c in cases]}
+        info = {"magnet": tcfg["magnet"], "cases": [
+            {k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
+                               "energy_balance_error")} | {
+                "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"],
+                "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"]} for c in cases]}
         path = os.path.join(out, "transient_summary.json")
         write_text_atomic(path, json.dumps(info, indent=1, default=float))
         return [path] + ([ns.summary["table"]] if "table" in ns.summary else []), info
 
     rec_tr = stages.run("transient", tr_inputs, transient)
     model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
-                                                   "lpm_closer.json", "gas_f1.json")]
+                                                   "lpm_closer.json", "gas_f1.json", "transient_summary.json")]
     scfg = dict(cfg.simulate)
     if args.quick:
         scfg["cycles"] = min(scfg["cycles"], 10)
@@ -807,7 +812,8 @@ def cmd_run(args) -> int:
                                     controller=scfg["controller"], supply_V=scfg["supply_V"], stiffness_scale=1.0,
                                     damping_scale=1.0, sensing=scfg["sensing"], thesis_comparison=False, out=sub,
                                     json=True, silent=True,
-                                    current_noise_A=0.0, flux_noise_Wb=0.0, flux_drift_Wb_per_s=2e-4, adc_bits=0)
+                                    current_noise_A=0.0, flux_noise_Wb=0.0, flux_drift_Wb_per_s=2e-4, adc_bits=0,
+                                    eddy_R_ohm=None)
             cmd_simulate(ns)
             return list(ns.summary["files"].values()), {"summary": ns.summary["summary"],
                                                         "model": ns.summary["config"]["model"],
@@ -1088,6 +1094,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--flux-noise-Wb", type=float, default=0.0, help="flux integrator noise (standard deviation)")
     sm.add_argument("--flux-drift-Wb-per-s", type=float, default=2e-4, help="flux integrator drift c_fd")
     sm.add_argument("--adc-bits", type=int, default=0, help="ADC resolution of both sensors (0: none)")
+    sm.add_argument("--eddy-R-ohm", type=float, help="eddy-current LPM in the plant: parallel resistance [ohm] "
+                                                     "(default: from DIR/transient_summary.json with --model, else none)")
     sm.add_argument("--initialise", action="store_true",
                     help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")

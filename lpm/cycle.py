@@ -133,6 +133,7 @@ class Coil:
     lam: float = 0.0     # plant state
     u: float = 0.0       # bridge command [V]
     L_ew: float = 0.0    # end-winding leakage not seen by the flux coil [H]
+    R_e: float = 0.0     # eddy-current LPM: coil-referred resistance parallel to the magnetising branch (0: none)
     # flux-coil integrator
     integ_offset: float = 0.0
     integ_t0: float = 0.0
@@ -141,7 +142,15 @@ class Coil:
         return S2 - self.sign * x
 
     def current(self, x):
+        """Magnetising current (what makes flux and force)."""
         return self.mag.current(self.gap(x), self.lam)
+
+    def terminal_current(self, x):
+        """Coil terminal current: the magnetising current plus the eddy branch's (u - R i_m)/(R + R_e)."""
+        i = self.mag.current(self.gap(x), self.lam)
+        if self.R_e and self.lam > 0.0:
+            i += (self.u - self.mag.R * i) / (self.mag.R + self.R_e)
+        return i
 
 
 def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
@@ -194,7 +203,11 @@ class _Plant:
             g = self.gas
             V, dV = _volume(g, tg)  # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
             dP = (-float(mass_flow(g, P, float(curtain_area(g, x + S2)))) * g.R_g * g.T_K - P * dV) / V
-        return v, a, uo - self.o.mag.R * io, uc - self.c.mag.R * ic, dP
+        # flux rates: with an eddy-current branch R_e the terminal voltage drop R i_t includes its current,
+        # d(lambda)/dt = (u - R i_m) / (1 + R / R_e)
+        do = (uo - self.o.mag.R * io) / (1.0 + self.o.mag.R / self.o.R_e) if self.o.R_e else uo - self.o.mag.R * io
+        dc = (uc - self.c.mag.R * ic) / (1.0 + self.c.mag.R / self.c.R_e) if self.c.R_e else uc - self.c.mag.R * ic
+        return v, a, do, dc, dP
 
     def step(self, h, uo, uc):
         """One RK4 step; returns the impact velocity if a stop was hit (else None)."""
@@ -558,7 +571,8 @@ def _hold(i, u_prev, cfg):
 
 
 class _Sim:
-    def __init__(self, plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas, positions, trace, nominal):
+    def __init__(self, plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas, positions, trace, nominal,
+                 eddy_R_ohm=None):
         self.cfg, self.mech, self.gas = cfg, mech, gas
         self.o = Coil(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"),
                       getattr(positions.get("opener"), "force_model", None))
@@ -566,6 +580,7 @@ class _Sim:
                       getattr(positions.get("closer"), "force_model", None))
         for coil, name in ((self.o, "opener"), (self.c, "closer")):
             coil.L_ew = getattr(coil.mag, "L_ew", 0.0)
+            coil.R_e = float((eddy_R_ohm or {}).get(name) or 0.0)
         self.plant = _Plant(plant_mech or mech, self.o, self.c, gas)
         self.rng = np.random.default_rng(cfg.seed)
         self.t = 0.0
@@ -601,8 +616,9 @@ class _Sim:
 
     def _meas(self, coil):
         cfg = self.cfg
-        i = coil.current(self.plant.x)
-        lam_s = self._sensed(coil, i)
+        i_m = coil.current(self.plant.x)
+        lam_s = self._sensed(coil, i_m)
+        i = coil.terminal_current(self.plant.x)  # what the Hall sensor sees
         if cfg.sensing == "ideal":
             return i, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
@@ -648,7 +664,7 @@ class _Sim:
                 coil.u = min(coil.u, 0.0) if i < 1.02 * cfg.i_limit_A else -cfg.supply_V
         e = 0.0
         for _ in range(cfg.substeps):
-            e += h * (self.o.u * self.o.current(p.x) + self.c.u * self.c.current(p.x))
+            e += h * (self.o.u * self.o.terminal_current(p.x) + self.c.u * self.c.terminal_current(p.x))
             r = p.step(h, self.o.u, self.c.u)
             if r is not None:
                 impact = r if impact is None else max(impact, r)
@@ -858,11 +874,12 @@ class _Sim:
 def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
                     mech: Mech = TABLE_B2_MECH, plant_mech: Mech | None = None, gas: GasParams | None = None,
                     positions: dict | None = None, nominal: dict | None = None, trace=False, progress=None,
-                    initialise=False):
+                    initialise=False, eddy_R_ohm: dict | None = None):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
 
     ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
-    (its record is the first cycle's ``initialisation``).
+    (its record is the first cycle's ``initialisation``).  ``eddy_R_ohm``: per magnet the eddy-current
+    LPM's parallel resistance in the plant (issue 4's identification), or None.
 
     ``nominal``: the SLSQP references from :func:`nominal_references` (computed here if None);
     ``positions``: per magnet a function (i, lam_sense) -> gap (the position table), else the LPM inverse.
@@ -876,7 +893,7 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     if nominal is None:
         nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
     sim = _Sim(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {}, trace,
-               nominal)
+               nominal, eddy_R_ohm)
     cycles = []
     init = sim.initialise() if initialise else None
     for n, p_bar in enumerate(pressures_bar):

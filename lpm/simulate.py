@@ -224,16 +224,34 @@ def _load_model(model_dir: str | None, fit: str | None = None):
     return plant, ctrl, pos, f1, f"FEA tables of {model_dir} as plant, identified LPM as controller model"
 
 
+def eddy_resistance(model_dir):
+    """The eddy-current LPM of the run's transient stage (``transient_summary.json``): per magnet the
+    R_e identified from the FEA eddy loss at its smallest gap, or None."""
+    p = os.path.join(model_dir, "transient_summary.json")
+    if not os.path.exists(p):
+        return None
+    with open(p) as fh:
+        d = json.load(fh)
+    out = {}
+    for c in sorted(d.get("cases", []), key=lambda c: c["gap_mm"], reverse=True):
+        if c.get("R_e_from_loss_ohm"):
+            out[d.get("magnet", "opener")] = float(c["R_e_from_loss_ohm"])
+    return out or None
+
+
 def _rename(rec):
     return {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
 
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=None, rpm=0.0,
                    stiffness_scale=1.0, damping_scale=1.0, out_dir=None, progress=False, plots=True,
-                   initialise=False, lever_convention="energy") -> dict:
+                   initialise=False, lever_convention="energy", eddy_R_ohm=None) -> dict:
     """Run the cycles and return the JSON document; write the figures into ``out_dir``."""
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
     plant, ctrl, pos, f1, desc = load_model(model_dir, lever_convention=lever_convention)
+    if eddy_R_ohm is None and model_dir is not None:
+        eddy_R_ohm = eddy_resistance(model_dir)
+    eddy = {m: eddy_R_ohm for m in ("opener", "closer")} if isinstance(eddy_R_ohm, (int, float)) else eddy_R_ohm
     if f1 is not None:
         cfg = dataclasses.replace(cfg, f1=f1)
     mech = TABLE_B2_MECH
@@ -249,13 +267,15 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model_dir=No
     try:
         cycles, tr = simulate_cycles(plant, ctrl, pressures, cfg, mech, plant_mech, gas, pos,
                                      {k: v[0] for k, v in nominal.items()}, trace=plots and out_dir is not None,
-                                     progress=(lambda n: bar.update(1)) if bar else None, initialise=initialise)
+                                     progress=(lambda n: bar.update(1)) if bar else None, initialise=initialise,
+                                     eddy_R_ohm=eddy)
     finally:
         if bar:
             bar.close()
     summary = summarise(cycles)
     config = {"model": desc, "model_dir": model_dir, "cycles": n_cycles, "evo_bar": evo_spec, "rpm": rpm,
               "initialisation": cycles[0].get("initialisation") if cycles else None,
+              "eddy_current_lpm_R_ohm": eddy,
               "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
               dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
               "controller_model": {m: dataclasses.asdict(ctrl[m].p) for m in ctrl},
