@@ -210,3 +210,33 @@ def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
         assert all(c[d]["landed"] for c in cycles for d in ("open", "close"))
     assert max(res[True]) < 0.1
     assert min(res[False]) > 0.3
+
+
+def test_plant_eddy_branch_matches_the_issue_4_circuit_model():
+    """Armature held on the closer's poles, +42 V on the closer for 1.5 ms: the cycle plant's terminal
+    current with an eddy branch R_e follows lpm.hybrid.simulate_circuit (the eddy-current LPM that was
+    identified against the transient FEA), and differs visibly from the plant without it."""
+    from fem.transient import constant_waveform
+    from lpm.hybrid import lpm_curve, simulate_circuit
+
+    R_e = 20.0
+    mags = {m: SaturableMagnet(TABLE_B1[m], 0.46) for m in ("opener", "closer")}
+    traces = {}
+    for re_ in (R_e, 0.0):
+        p = _plant(Mech(k_N_per_m=0.0, F_v_N=0.0))  # no spring: the closer's pull keeps it seated
+        p.o.mag, p.c.mag = mags["opener"], mags["closer"]
+        p.c.R_e = re_
+        p.x, p.v = -S2, 0.0
+        p.c.u = 42.0
+        out = []
+        for k in range(150):
+            p.step(10e-6, 0.0, 42.0)
+            assert p.x == -S2  # held on the poles
+            out.append(p.c.terminal_current(p.x))
+        traces[re_] = np.array(out)
+    ref = simulate_circuit(lpm_curve(TABLE_B1["closer"], 0.0, i_max=20.0), 0.46, constant_waveform(42.0, 1.5e-3),
+                           R_e_ohm=R_e)
+    t = 10e-6 * np.arange(1, 151)
+    i_ref = np.interp(t, ref["t"], ref["i"])
+    assert np.max(np.abs(traces[R_e] - i_ref)) < 0.01 * np.max(i_ref)
+    assert np.max(np.abs(traces[0.0] - i_ref)) > 0.05 * np.max(i_ref)
