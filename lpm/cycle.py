@@ -620,12 +620,16 @@ class _Sim:
         lam_s = self._sensed(coil, i_m)
         i = coil.terminal_current(self.plant.x)  # what the Hall sensor sees
         if cfg.sensing == "ideal":
-            return i, lam_s
+            return i_m, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
         lam_m = lam_s + coil.integ_offset + cfg.flux_drift_Wb_per_s * (self.t - coil.integ_t0)
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
-        return (_quantise(i_m, cfg.current_range_A, cfg.adc_bits), _quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits))
+        i_q = _quantise(i_m, cfg.current_range_A, cfg.adc_bits)
+        if coil.R_e:  # the identified eddy-current LPM: magnetising current from the terminal one and the command
+            R = coil.ctrl.R
+            i_q = max((i_q * (R + coil.R_e) - coil.u) / coil.R_e, 0.0)
+        return i_q, _quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)
 
     def _gap_from(self, coil, i, lam):
         """Flux-based gap of one coil, or None outside the position table (current range, far edge)."""
