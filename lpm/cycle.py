@@ -848,8 +848,6 @@ class _Sim:
                 if t_first is None:
                     t_first = self.t
             self._record(mode, y if cfg.sensing != "ideal" else None, sign, yd if cfg.sensing != "ideal" else None)
-            if t_first is not None and yy >= S2 and mode != "hold":
-                mode = "hold" if mode == "landing" and self.t - t_land0 > 0.3 * law.tf else mode
             if t_first is not None and self.t - t_first >= cfg.settle_s:
                 landed = yy >= S2 and p.v == 0.0
                 break
