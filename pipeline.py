@@ -3,7 +3,8 @@
     python pipeline.py static --magnet opener --gap-mm 0.5 --mmf-At 1000 --json
     python pipeline.py calibrate [--fit]
     python pipeline.py tables [--magnet both] [--grid thesis | --grid-file FILE] [--workers N] [--scheduler ADDR]
-    python pipeline.py run [--out DIR]
+    python pipeline.py simulate [--model DIR] [--cycles N] [--evo-bar random:1:5] [--controller flatness] --json
+    python pipeline.py run [--config FILE] [--quick] [--out DIR]
 
 Every user error ends in one line on stderr and exit status 2.
 """
@@ -1103,7 +1104,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--json", action="store_true")
     sm.set_defaults(func=cmd_simulate)
 
-    r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> report")
+    r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
+                                   "controller simulations -> report")
     r.add_argument("--config")
     r.add_argument("--quick", action="store_true", help="the quick grid (CI, a few minutes at most)")
     r.add_argument("--out", default="out")
