@@ -145,6 +145,18 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
+def _emit(args, summary) -> bool:
+    """Keep a command's summary for ``run`` (``args.summary``), print it as JSON with ``--json``; True when
+    the command should print its own text lines instead (neither ``silent`` nor ``--json``)."""
+    args.summary = summary
+    if getattr(args, "silent", False):
+        return False
+    if args.json:
+        print(json.dumps(summary, indent=1, default=float))
+        return False
+    return True
+
+
 def _gap_m(gap_mm: float) -> float:
     if not (math.isfinite(gap_mm) and GAP_MIN_M * 1e3 - 1e-12 <= gap_mm <= GAP_MAX_M * 1e3 + 1e-12):
         raise UsageError(f"--gap-mm {gap_mm:g}: the valve gap must lie in [0.02, 8.00] mm")
@@ -332,12 +344,7 @@ def cmd_tables(args) -> int:
         if pool is not None:
             S.stop_pool(pool)
     bad = any(v["unconverged"] or v["failed"] for v in summary["magnets"].values())
-    args.summary = summary
-    if getattr(args, "silent", False):
-        return 1 if bad else 0
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
+    if _emit(args, summary):
         for name, v in summary["magnets"].items():
             print(f"{name}: {v['points']} points ({v['computed']} computed, {v['reused']} reused) in "
                   f"{v['wall_time_s']:.1f} s; unconverged {len(v['unconverged'])}, failed {len(v['failed'])}; "
@@ -380,12 +387,7 @@ def cmd_fit(args) -> int:
     gas_path = os.path.join(out, "gas_f1.json")
     write_text_atomic(gas_path, json.dumps(gas, indent=1))
     summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
-    args.summary = summary
-    if getattr(args, "silent", False):
-        return 0
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
+    if _emit(args, summary):
         for m, v in summary["magnets"].items():
             f = v["fits"]["control_region"]
             print(f"{m}: control-region fit {json.dumps(f['parameters'])}; lambda rms "
@@ -443,12 +445,7 @@ def cmd_validate(args) -> int:
     summary = {"measured": measured, "points": len(rows), "magnets": mags,
                "fea_source": "new static solves (--solve)" if args.solve else "FEA tables, monotone interpolation",
                "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
-    args.summary = summary
-    if getattr(args, "silent", False):
-        return 0
-    if args.json:
-        print(json.dumps(summary, indent=1))
-    else:
+    if _emit(args, summary):
         for w in ("fea", "lpm"):
             a = stats[w]["all"]
             print(f"{w.upper()}: {a['n']} points, RMS {a['rms_abs_N']:.1f} N, max {a['max_abs_N']:.1f} N, "
@@ -592,12 +589,7 @@ def cmd_transient(args) -> int:
         with open(tp, "w") as fh:
             fh.write("\n".join(lines) + "\n")
         summary["table"] = tp
-    args.summary = summary
-    if getattr(args, "silent", False):
-        return 0
-    if args.json:
-        print(json.dumps(summary, indent=1, default=float))
-    else:
+    if _emit(args, summary):
         for r in results:
             print(f"{magnet} {r['gap_mm']:.2f} mm: peak i {r['peak_current_A']:.3f} A (hybrid "
                   f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%}, LPM "
@@ -627,9 +619,8 @@ def cmd_simulate(args) -> int:
             path = os.path.join(out, "simulate_thesis_comparison.md")
             write_text_atomic(path, res["markdown"])
             res["files"] = {"table": path}
-            args.summary = res
-            if not getattr(args, "silent", False):
-                print(json.dumps(res, indent=1, default=float) if args.json else res["markdown"])
+            if _emit(args, res):
+                print(res["markdown"])
             return 0
         from lpm.cycle import pressure_sequence
 
@@ -661,12 +652,7 @@ def cmd_simulate(args) -> int:
     path = os.path.join(out, "simulate.json")
     write_text_atomic(path, json.dumps(doc, indent=1, default=float))
     doc.setdefault("files", {})["json"] = path
-    args.summary = doc
-    if getattr(args, "silent", False):
-        return 0
-    if args.json:
-        print(json.dumps(doc, indent=1, default=float))
-    else:
+    if _emit(args, doc):
         for m, s in doc["summary"].items():
             iv = s["impact_velocity_m_per_s"]
             t98 = s["transition_98_s"]
