@@ -145,9 +145,10 @@ class Coil:
         """Magnetising current (what makes flux and force)."""
         return self.mag.current(self.gap(x), self.lam)
 
-    def terminal_current(self, x):
-        """Coil terminal current: the magnetising current plus the eddy branch's (u - R i_m)/(R + R_e)."""
-        i = self.mag.current(self.gap(x), self.lam)
+    def terminal_current(self, x, i_m=None):
+        """Coil terminal current: the magnetising current ``i_m`` (computed if not given) plus the eddy
+        branch's (u - R i_m)/(R + R_e)."""
+        i = self.mag.current(self.gap(x), self.lam) if i_m is None else i_m
         if self.R_e and self.lam > 0.0:
             i += (self.u - self.mag.R * i) / (self.mag.R + self.R_e)
         return i
@@ -618,7 +619,7 @@ class _Sim:
         cfg = self.cfg
         i_m = coil.current(self.plant.x)
         lam_s = self._sensed(coil, i_m)
-        i = coil.terminal_current(self.plant.x)  # what the Hall sensor sees
+        i = coil.terminal_current(self.plant.x, i_m)  # what the Hall sensor sees
         if cfg.sensing == "ideal":
             return i_m, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
