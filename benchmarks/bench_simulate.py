@@ -12,17 +12,20 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from lpm.cycle import SimConfig  # noqa: E402
-from lpm.simulate import run_simulation  # noqa: E402
+from control.config import SimConfig  # noqa: E402
+from control.simulation import run_simulation  # noqa: E402
+from fit.io import load_model  # noqa: E402
 
 
 def main():
+    """Run the benchmark and print its figures."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--model")
     ap.add_argument("--cycles", type=int, default=200)
     a = ap.parse_args()
     t0 = time.perf_counter()
-    doc = run_simulation(SimConfig(), a.cycles, "random:1:5", model_dir=a.model, plots=False)
+    model = load_model(a.model) if a.model else None
+    doc, _ = run_simulation(SimConfig(), a.cycles, "random:1:5", model=model)
     wall = time.perf_counter() - t0
     print(f"{a.cycles} cycles ({doc['config']['model']}): {wall:.1f} s wall")
     for m, s in doc["summary"].items():

@@ -26,6 +26,7 @@ MMFS = np.array([10, 25, 50, 100, 200, 300, 400, 500, 600, 800, 1000, 1250, 1500
 
 
 def main():
+    """Run the benchmark and print its figures."""
     gaps = GAPS if "--all" in sys.argv else [0.02, 0.10, 0.49, 1.98, 8.00]
     print(f"{'magnet':7} {'gap mm':>6} {'nodes':>6} {'mesh s':>7} {'zero s':>7} {'zero it':>7} "
           f"{'cont s/pt':>9} {'cont it':>7} {'+vw s/pt':>8}")

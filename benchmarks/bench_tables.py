@@ -19,6 +19,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def main():
+    """Run the benchmark and print its figures."""
     grid = "thesis"
     workers = [1, 2]
     args = sys.argv[1:]

@@ -14,11 +14,13 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from fem.driver import SolverSettings, magnet_model, materials_for  # noqa: E402
-from fem.transient import run_transient, thesis_waveform  # noqa: E402
+from fem.transient import run_transient  # noqa: E402
 from geometry import MeshSettings, default_opener  # noqa: E402
+from lpm.circuit import thesis_waveform  # noqa: E402
 
 
 def main():
+    """Run the benchmark and print its figures."""
     a = sys.argv[1:]
     gap = float(a[a.index("--gap-mm") + 1]) if "--gap-mm" in a else 0.5
     dt = float(a[a.index("--dt-us") + 1]) * 1e-6 if "--dt-us" in a else 10e-6

@@ -1,7 +1,12 @@
-"""Finite-element magnetostatics of the actuator cross-sections (scikit-fem)."""
+"""Third floor: finite-element magnetostatics of the actuator cross-sections (scikit-fem).
 
-from .constants import MU0, NU0
-from .driver import SolverSettings, magnet_model, materials_for, solve_gap_sweep, solve_point
+The nonlinear static solver, the sweep over the air-gap x MMF grid with its cache and tables, and the
+transient eddy-current solver.
+"""
+
+from .cache import materials_digest, solve_key
+from .driver import SolverSettings, magnet_model, materials_for, secant_predictor, solve_gap_sweep, solve_point
+from .grids import GRIDS, Grid, GridError, make_grid
 from .materials import BHCurve, LinearMaterial, MaterialError, load_bh_curve
 from .post import (
     PointResult,
@@ -12,11 +17,15 @@ from .post import (
     maxwell_torque_forms,
     virtual_work_torque,
 )
-from .static import Coil, StaticModel, StaticSolution, build_model
+from .static import StaticModel, StaticSolution, StrandedCoil, build_model
+from .tables import VARIABLES, build_dataset, software_versions
+from .transient import TransientResult, run_transient, static_curve
 
 __all__ = [
-    "MU0", "NU0", "SolverSettings", "magnet_model", "materials_for", "solve_gap_sweep", "solve_point",
-    "BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve", "PointResult", "coenergy",
-    "evaluate_point", "flux_linkage", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque",
-    "Coil", "StaticModel", "StaticSolution", "build_model",
+    "materials_digest", "solve_key", "SolverSettings", "magnet_model", "materials_for", "secant_predictor",
+    "solve_gap_sweep", "solve_point", "GRIDS", "Grid", "GridError", "make_grid", "BHCurve", "LinearMaterial",
+    "MaterialError", "load_bh_curve", "PointResult", "coenergy", "evaluate_point", "flux_linkage", "maxwell_torque",
+    "maxwell_torque_forms", "virtual_work_torque", "StaticModel", "StaticSolution", "StrandedCoil", "build_model",
+    "VARIABLES", "build_dataset", "software_versions", "TransientResult", "run_transient",
+    "static_curve",
 ]

@@ -67,8 +67,10 @@ def solve_point(geom, gap_m, mmf_At, mesh, settings, materials, model=None, a0=N
 
 
 def secant_predictor(hist: list, m: float):
-    """Start for MMF ``m`` from the last two converged (mmf, a) pairs: linear extrapolation
-    (one pair: scaling; none: ``None``, i.e. a start from zero)."""
+    """Predict the start for MMF ``m`` from the last two converged (mmf, a) pairs.
+
+    Linear extrapolation (one pair: scaling; none: ``None``, i.e. a start from zero).
+    """
     if len(hist) >= 2:
         (m1, a1), (m2, a2) = hist[-2], hist[-1]
         return a2 + (a2 - a1) * (m - m2) / (m2 - m1)

@@ -44,7 +44,7 @@ def reluctivity_tangent(u, v, w):
 
 @LinearForm
 def reluctivity_residual(v, w):
-    """Internal 'force' nu grad A . grad v."""
+    """Assemble the internal 'force' nu grad A . grad v."""
     return w["nu"] * dot(grad(w["A"]), grad(v))
 
 

@@ -26,11 +26,11 @@ class P1Kernel:
         self.n_full = p.shape[1]
         self.nred = nred
         rows = red[t].T  # (m, 3)
-        I = np.repeat(rows, 3, axis=1)
-        J = np.tile(rows, (1, 3))
-        valid = (I >= 0) & (J >= 0)
+        row_dof = np.repeat(rows, 3, axis=1)
+        col_dof = np.tile(rows, (1, 3))
+        valid = (row_dof >= 0) & (col_dof >= 0)
         self.valid = valid
-        lin = I[valid].astype(np.int64) * nred + J[valid]
+        lin = row_dof[valid].astype(np.int64) * nred + col_dof[valid]
         uniq, inv = np.unique(lin, return_inverse=True)
         self.inv = inv
         self.nnz = len(uniq)

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from .constants import MU0, NU0
+from lpm.published import MU0, NU0
 
 __all__ = ["BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve", "default_materials_dir"]
 
@@ -141,7 +141,7 @@ class BHCurve:
         return np.where(b <= be, self._dh(np.minimum(b, be)), NU0)
 
     def energy_density(self, b):
-        r"""Stored energy density :math:`w(B) = \int_0^B H\,dB` [J/m^3]."""
+        r"""Return the stored energy density :math:`w(B) = \int_0^B H\,dB` [J/m^3]."""
         b = np.asarray(b, float)
         be, he = self._Bw[-1], self._Hw[-1]
         we = float(self._w(be))

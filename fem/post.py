@@ -29,12 +29,13 @@ import numpy as np
 from skfem import Basis, ElementTriP1, Functional
 
 from geometry import regions as R
+from lpm.published import NU0
 
 from . import forms
-from .constants import NU0
 from .static import StaticModel, StaticSolution, factorize
 
-__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "field_energy", "band_weight",
+__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "field_energy",
+           "band_weight",
            "element_B", "PointResult", "evaluate_point"]
 
 
@@ -117,7 +118,7 @@ def maxwell_torque(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float
 
 
 def maxwell_torque_forms(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
-    """The same torque assembled with the readable skfem form (any element order)."""
+    """Assemble the same torque with the readable skfem form (any element order)."""
     phi = band_weight(model)
     basis = model.basis or Basis(model.mesh, ElementTriP1(), intorder=2)
     b1 = Basis(model.mesh, ElementTriP1(), intorder=basis.intorder if hasattr(basis, "intorder") else 2)
@@ -138,7 +139,7 @@ def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
 
 
 def field_energy(model: StaticModel, a: np.ndarray) -> float:
-    """Stored field energy [J] of the 2-D field ``a`` over the stack depth (P1 kernel)."""
+    """Return the stored field energy [J] of the 2-D field ``a`` over the stack depth (P1 kernel)."""
     g = model.kernel.grad(a)
     b = np.sqrt((g * g).sum(axis=1))
     w = 0.5 * NU0 * b * b

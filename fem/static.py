@@ -24,17 +24,17 @@ from skfem import Basis, ElementTriP1, ElementTriP2, MeshTri
 
 from geometry import regions as R
 from geometry.builder import MeshData
+from lpm.published import NU0
 
 from . import forms
-from .constants import NU0
 from .kernel import P1Kernel
 from .materials import BHCurve
 
-__all__ = ["StaticModel", "StaticSolution", "Coil", "build_model"]
+__all__ = ["StaticModel", "StaticSolution", "StrandedCoil", "build_model"]
 
 
 @dataclass(frozen=True)
-class Coil:
+class StrandedCoil:
     """Stranded coil: ``turns`` in series, sides by region name, stack ``depth_m`` [m]."""
 
     turns: int
@@ -74,8 +74,8 @@ class StaticModel:
     #: A reused (chord) tangent is kept while each step cuts the residual by this factor.
     chord_rate = 0.2
 
-    def __init__(self, md: MeshData, materials: dict[str, BHCurve], coil: Coil,
-                 sense: Coil | None = None, order: int = 1, boundary: str = "kelvin"):
+    def __init__(self, md: MeshData, materials: dict[str, BHCurve], coil: StrandedCoil,
+                 sense: StrandedCoil | None = None, order: int = 1, boundary: str = "kelvin"):
         if order not in (1, 2):
             raise ValueError("element_order must be 1 or 2")
         if boundary not in ("kelvin", "dirichlet"):
@@ -104,7 +104,7 @@ class StaticModel:
         self.kernel = P1Kernel(self.mesh, self.red, self.nred) if order == 1 else None
 
     def moved(self, p_new: np.ndarray) -> "StaticModel":
-        """The same model on displaced node coordinates (same topology, DOFs and loads).
+        """Return the same model on displaced node coordinates (same topology, DOFs and loads).
 
         Used for virtual work: only elements whose nodes moved change.
         """
@@ -136,7 +136,8 @@ class StaticModel:
             dist, idx = tree.query(shifted)
             scale = np.ptp(loc[0])
             if np.max(dist) > 1e-6 * scale:  # gmsh periodic copies agree to ~1e-9 relative
-                raise RuntimeError(f"Kelvin image boundary nodes do not match the air-disc boundary ({np.max(dist):.3e} m)")
+                raise RuntimeError("Kelvin image boundary nodes do not match the air-disc boundary "
+                                   f"({np.max(dist):.3e} m)")
             red[image] = outer[idx]
             inf_dof = self.md.infinity_node  # P1 node index == dof index for vertices
             fixed[inf_dof] = True
@@ -162,7 +163,7 @@ class StaticModel:
         m = self.red >= 0
         return np.bincount(self.red[m], weights=r_full[m], minlength=self.nred)
 
-    def _coil_load(self, coil: Coil) -> np.ndarray:
+    def _coil_load(self, coil: StrandedCoil) -> np.ndarray:
         """Load vector per unit ampere-turn: int j v with j = +-1/A_side."""
         j = np.zeros(self.mesh.nelements)
         for sign, regs in ((1.0, coil.positive), (-1.0, coil.negative)):
@@ -174,7 +175,7 @@ class StaticModel:
 
     # -- material evaluation -------------------------------------------
     def nu_d_elements(self, b2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """nu and d per element (P1) or per element and quadrature point (b2 of shape (m, q))."""
+        """Nu and d per element (P1) or per element and quadrature point (b2 of shape (m, q))."""
         nu = np.full(b2.shape, NU0)
         d = np.zeros(b2.shape)
         for k, c in enumerate(self.curves):
@@ -184,7 +185,7 @@ class StaticModel:
 
     # -- assembly -------------------------------------------------------
     def residual_full(self, a: np.ndarray) -> np.ndarray:
-        """Internal force vector int nu grad A . grad v (full DOFs)."""
+        """Assemble the internal force vector int nu grad A . grad v (full DOFs)."""
         if self.kernel is not None:
             g = self.kernel.grad(a)
             nu, _ = self.nu_d_elements((g * g).sum(axis=1))
@@ -260,8 +261,11 @@ class StaticModel:
         return float(r @ f / (f @ f)) if np.any(x) else 0.0
 
     def _newton(self, x, f_full, tol, maxiter):
-        """Newton with backtracking; the factorised tangent is reused (chord step)
-        while it still contracts the residual by at least ``chord_rate``."""
+        """Solve by Newton with backtracking.
+
+        The factorised tangent is reused (chord step) while it still contracts the residual by at least
+        ``chord_rate``.
+        """
         f = self.restrict(f_full)
         fn = np.linalg.norm(f)
         if fn == 0.0:
@@ -330,6 +334,6 @@ def _facets_of(md: MeshData, bnd_nodes: dict) -> dict:
 def build_model(md: MeshData, geom, materials: dict[str, BHCurve], order: int = 1,
                 boundary: str = "kelvin") -> StaticModel:
     """Model of one magnet mesh with its coil and flux-sensing coil from ``geom``."""
-    coil = Coil(turns=geom.turns, depth_m=geom.depth_m)
-    sense = Coil(turns=geom.sense_turns, depth_m=geom.depth_m, positive=(R.SENSE_POS,), negative=(R.SENSE_NEG,))
+    coil = StrandedCoil(turns=geom.turns, depth_m=geom.depth_m)
+    sense = StrandedCoil(turns=geom.sense_turns, depth_m=geom.depth_m, positive=(R.SENSE_POS,), negative=(R.SENSE_NEG,))
     return StaticModel(md, materials, coil, sense, order=order, boundary=boundary)

@@ -1,4 +1,4 @@
-"""FEA tables as xarray Datasets: assembly from the sweep cache, netCDF/CSV files, plots.
+"""FEA tables as xarray Datasets, assembled from the swept points (files: :mod:`fem.io`).
 
 The Dataset of one magnet has the dimensions ``gap_mm`` (valve gap [mm]) and
 ``mmf_At`` (ampere-turns [A]) and the variables listed in :data:`VARIABLES`,
@@ -11,20 +11,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import platform
-import tempfile
 from datetime import datetime, timezone
 
 import numpy as np
 
 from geometry import MagnetGeometry, MeshSettings, as_dict, geometry_hash
 
+from .cache import materials_digest
 from .driver import SolverSettings
-from .sweep import Grid, SweepStats, _materials_digest, load_points, publish, solve_key
+from .grids import Grid
+from .sweep import SweepStats
 
-__all__ = ["VARIABLES", "build_dataset", "write_tables", "read_tables", "plot_force_vs_gap",
-           "plot_flux_vs_current", "software_versions"]
+__all__ = ["VARIABLES", "build_dataset", "software_versions"]
 
 #: variable -> (units, description)
 VARIABLES = {
@@ -43,6 +42,7 @@ VARIABLES = {
 
 
 def software_versions() -> dict:
+    """Versions of Python and of the numerical libraries (provenance attributes)."""
     import gmsh
     import scipy
     import skfem
@@ -53,12 +53,14 @@ def software_versions() -> dict:
 
 
 def build_dataset(magnet: str, geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings,
-                  materials: dict, grid: Grid, cache_root: str, stats: SweepStats | None = None):
-    """Assemble the table of ``grid`` from the cache (missing points are NaN, converged False)."""
+                  materials: dict, grid: Grid, points: dict, stats: SweepStats | None = None):
+    """Assemble the table of ``grid`` from the swept ``points`` (missing points are NaN, converged False).
+
+    ``points``: ``{(gap_mm, mmf_At): (raw, mesh_stats)}`` as :func:`fem.sweep.sweep` returns them.
+    """
     import xarray as xr
 
-    keys = {g: solve_key(geom, mesh, settings, materials, g) for g in grid.gap_mm}
-    pts = load_points(cache_root, keys, grid)
+    pts = points
     ng, nm = len(grid.gap_mm), len(grid.mmf_At)
     shape = (ng, nm)
     v = {k: np.full(shape, np.nan) for k in VARIABLES}
@@ -106,9 +108,9 @@ def build_dataset(magnet: str, geom: MagnetGeometry, mesh: MeshSettings, setting
         "mesh_settings_json": json.dumps(as_dict(mesh), sort_keys=True),
         "solver_json": json.dumps(dataclasses.asdict(settings), sort_keys=True),
         "materials_json": json.dumps({r: c.name for r, c in sorted(materials.items())}),
-        "materials_digest_json": json.dumps(_materials_digest(materials)),
+        "materials_digest_json": json.dumps(materials_digest(materials)),
         "geometry_hash": geometry_hash(geom, mesh, {"solver": dataclasses.asdict(settings),
-                                                    "materials": _materials_digest(materials)}),
+                                                    "materials": materials_digest(materials)}),
         "boundary": settings.boundary,
         "element_order": settings.element_order,
         "newton_tolerance": settings.tol,
@@ -121,92 +123,3 @@ def build_dataset(magnet: str, geom: MagnetGeometry, mesh: MeshSettings, setting
         ds.attrs.update({"wall_time_s": round(stats.wall_time_s, 3), "points_computed": stats.computed,
                          "points_reused": stats.reused, "points_failed": len(stats.failed)})
     return ds
-
-
-def _atomic(path: str, write):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_tables(ds, out_dir: str) -> dict:
-    """Write ``fea_<magnet>.nc`` and ``fea_<magnet>.csv`` atomically; returns the paths."""
-    magnet = ds.attrs["magnet"]
-    nc = os.path.join(out_dir, f"fea_{magnet}.nc")
-    csv = os.path.join(out_dir, f"fea_{magnet}.csv")
-    _atomic(nc, lambda p: ds.to_netcdf(p, engine="h5netcdf"))
-
-    def write_csv(p):
-        df = ds[list(VARIABLES)].to_dataframe().reset_index()
-        df.insert(0, "magnet", magnet)
-        with open(p, "w") as fh:
-            fh.write(f"# static FEA table of the {magnet}; geometry hash {ds.attrs['geometry_hash']}; "
-                     "units in the column names (gap in mm, MMF in A-turns, SI otherwise)\n")
-            df.to_csv(fh, index=False, float_format="%.10g")
-
-    _atomic(csv, write_csv)
-    return {"netcdf": nc, "csv": csv}
-
-
-def read_tables(path: str):
-    """Open a table written by :func:`write_tables` (loaded into memory)."""
-    import xarray as xr
-
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        return ds.load()
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_force_vs_gap(ds, path: str) -> None:
-    """Valve-equivalent force vs gap for each MMF, log axes (thesis Fig. 7.1, 7.3)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
-    cmap = plt.get_cmap("viridis")
-    mm = ds.mmf_At.values
-    for k, m in enumerate(mm):
-        f = ds.force_valve_N.sel(mmf_At=m).values
-        ax.loglog(ds.gap_mm.values, np.where(f > 0, f, np.nan), "o-", ms=2.5, lw=1,
-                  color=cmap(k / max(len(mm) - 1, 1)), label=f"{m:g} At")
-    ax.set_xlabel("valve gap [mm]")
-    ax.set_ylabel("valve-equivalent force T/l_v [N]")
-    ax.set_title(f"{ds.attrs['magnet']}: static FEA force")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def plot_flux_vs_current(ds, path: str) -> None:
-    """Flux linkage vs current for each gap (magnetisation curves)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
-    cmap = plt.get_cmap("plasma")
-    gg = ds.gap_mm.values
-    i = ds.mmf_At.values / json.loads(ds.attrs["geometry_json"])["turns"]
-    for k, g in enumerate(gg):
-        ax.plot(i, ds.flux_linkage_Wb.sel(gap_mm=g).values, "o-", ms=2.5, lw=1,
-                color=cmap(k / max(len(gg), 1)), label=f"{g:g} mm")
-    ax.set_xlabel("current [A]")
-    ax.set_ylabel("flux linkage [Wb]")
-    ax.set_title(f"{ds.attrs['magnet']}: static FEA flux linkage")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)

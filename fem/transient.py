@@ -26,83 +26,26 @@ Circuit modes (the H-bridge of SPEC §8): ``"voltage"`` (the coil sees v(t)),
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 from skfem import BilinearForm
 
-from .post import field_energy, maxwell_torque
+from geometry.regions import ARMATURE, CORE_LEGS, CORE_ROOT
+from lpm.circuit import Waveform
+from lpm.published import RESISTIVITY_OHM_M
+
+from .driver import secant_predictor
+from .post import field_energy, flux_linkage, maxwell_torque
 from .static import StaticModel, factorize
 
-__all__ = ["Waveform", "thesis_waveform", "constant_waveform", "read_waveform", "TransientResult", "run_transient",
-           "theta_integrate", "conductivity_mass", "static_curve", "compare_case", "WaveformError"]
+__all__ = ["TransientResult", "run_transient", "theta_integrate", "conductivity_mass", "static_curve",
+           "TABLE_B1_RESISTIVITY"]
 
-TABLE_B1_RESISTIVITY = {"ARMATURE": 5.0e-3, "CORE_LEGS": 2.0e-3, "CORE_ROOT": 2.0e-3}
-
-
-@dataclass
-class Waveform:
-    """Coil voltage v(t) [V]: piecewise linear points, optionally a diode reversal phase.
-
-    ``reverse_after_s``: from this time on the bridge applies ``reverse_V``
-    only while i > 0; when the current reaches zero the diodes block (open circuit).
-    """
-
-    t_s: np.ndarray
-    v_V: np.ndarray
-    reverse_after_s: float | None = None
-    reverse_V: float = 0.0
-    end_s: float = 3.5e-3
-    label: str = ""
-
-    def __call__(self, t: float) -> float:
-        if self.reverse_after_s is not None and t > self.reverse_after_s + 1e-15:
-            return self.reverse_V
-        return float(np.interp(t, self.t_s, self.v_V))
-
-
-def thesis_waveform(voltage_V=42.0, on_s=1.74e-3, end_s=3.5e-3) -> Waveform:
-    """+V held ``on_s``, then -V while i > 0, then open (thesis Sec. 4.3.2, 7.2.2)."""
-    return Waveform(np.array([0.0, on_s]), np.array([voltage_V, voltage_V]), reverse_after_s=on_s,
-                    reverse_V=-voltage_V, end_s=end_s, label=f"{voltage_V:g} V for {on_s * 1e3:g} ms, then reversal")
-
-
-def constant_waveform(voltage_V, end_s) -> Waveform:
-    return Waveform(np.array([0.0, end_s]), np.array([voltage_V, voltage_V]), end_s=end_s, label=f"{voltage_V:g} V")
-
-
-class WaveformError(ValueError):
-    pass
-
-
-def read_waveform(path) -> Waveform:
-    """Piecewise-linear v(t) from a CSV with columns t_s, v_V (time strictly increasing)."""
-    try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise WaveformError(f"{path}: cannot read ({exc.strerror})") from None
-    if not rows or [h.strip() for h in rows[0]] != ["t_s", "v_V"]:
-        raise WaveformError(f"{path}: row 1: expected the header 't_s,v_V'")
-    t, v = [], []
-    for n, r in enumerate(rows[1:], start=2):
-        try:
-            a, b = float(r[0]), float(r[1])
-        except (ValueError, IndexError):
-            raise WaveformError(f"{path}: row {n}: expected two numbers") from None
-        if not (np.isfinite(a) and np.isfinite(b)):
-            raise WaveformError(f"{path}: row {n}: not a finite number")
-        if t and a <= t[-1]:
-            raise WaveformError(f"{path}: row {n}: time {a:g} s is not increasing")
-        t.append(a)
-        v.append(b)
-    if len(t) < 2:
-        raise WaveformError(f"{path}: need at least two points")
-    if t[0] != 0.0:
-        raise WaveformError(f"{path}: row 2: the waveform must start at t_s = 0")
-    return Waveform(np.array(t), np.array(v), end_s=t[-1], label=path)
+#: Effective resistivities of the laminated iron regions [Ω m] (Table B.1, SPEC §3).
+TABLE_B1_RESISTIVITY = {ARMATURE: RESISTIVITY_OHM_M["armature"], CORE_LEGS: RESISTIVITY_OHM_M["core"],
+                        CORE_ROOT: RESISTIVITY_OHM_M["core"]}
 
 
 @BilinearForm
@@ -138,7 +81,7 @@ def theta_integrate(M, internal, tangent, load, x0, times, theta=1.0, tol=1e-10,
         x = theta_integrate(M, internal, tangent, load, x, sub, 1.0, tol, maxiter)[-1]
         out.append(x.copy())
         times = times[1:]
-    for t0, t1 in zip(times[:-1], times[1:]):
+    for t0, t1 in zip(times[:-1], times[1:], strict=True):
         dt = t1 - t0
         rhs0 = (1 - theta) * (load(t0) - internal(x))
         xn = x.copy()
@@ -157,6 +100,8 @@ def theta_integrate(M, internal, tangent, load, x0, times, theta=1.0, tol=1e-10,
 
 @dataclass
 class TransientResult:
+    """Time series of one transient run (SI units) and its energy balance."""
+
     t_s: np.ndarray
     v_V: np.ndarray
     i_A: np.ndarray
@@ -207,31 +152,10 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
         dt = min(dt_s, waveform.end_s - t)
         if waveform.reverse_after_s is not None and t < waveform.reverse_after_s - 1e-15:
             dt = min(dt, waveform.reverse_after_s - t)  # land exactly on the switching instant
-        while True:
-            v0, v1 = waveform(t), waveform(t + dt)
-            if mode == "open":
-                v0 = v1 = 0.0
-            sol = _step(M, f, N, d, R, L, internal, model, x, i, g_x, dt, theta, v0, v1, mode, tol, maxiter,
-                        lu if lu_dt == dt else None)
-            if sol is None:
-                retries += 1
-                dt *= 0.5
-                if dt < min_dt_s:
-                    raise RuntimeError(f"Newton failed at t = {t:.6g} s even with dt = {dt:.3g} s")
-                continue
-            x1, i1, g1, it, lu_new = sol
-            if mode == "voltage" and waveform.reverse_after_s is not None and t >= waveform.reverse_after_s - 1e-15 \
-                    and i1 < 0.0:
-                # the diodes block when the current reaches zero: shorten the step to that instant
-                frac = i / (i - i1)
-                if frac * dt > min_dt_s and frac < 1 - 1e-9:
-                    dt *= frac
-                    continue
-                i1 = 0.0
-                mode_next = "open"
-            else:
-                mode_next = mode
-            break
+        step = (M, f, N, d, R, L, internal, model, theta, tol, maxiter)
+        x1, i1, g1, it, lu_new, dt, v0, v1, mode_next, n_retry = _diode_aware_step(
+            step, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s)
+        retries += n_retry
         lu, lu_dt = lu_new, dt
         xdot = (x1 - x) / dt
         pe = float(d * xdot @ (M @ xdot))
@@ -252,6 +176,34 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
     return TransientResult(np.array(rec["t"]), np.array(rec["v"]), np.array(rec["i"]), np.array(rec["lam"]), T,
                            T / geom.lever_valve_m, np.array(rec["pe"]), rec["mode"], np.array(rec["it"]), energy,
                            retries)
+
+
+def _diode_aware_step(step, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s):
+    """One accepted step from t: halve dt while Newton fails; shorten it to the instant the diodes block."""
+    M, f, N, d, R, L, internal, model, theta, tol, maxiter = step
+    retries = 0
+    while True:
+        v0, v1 = waveform(t), waveform(t + dt)
+        if mode == "open":
+            v0 = v1 = 0.0
+        sol = _step(M, f, N, d, R, L, internal, model, x, i, g_x, dt, theta, v0, v1, mode, tol, maxiter,
+                    lu if lu_dt == dt else None)
+        if sol is None:
+            retries += 1
+            dt *= 0.5
+            if dt < min_dt_s:
+                raise RuntimeError(f"Newton failed at t = {t:.6g} s even with dt = {dt:.3g} s")
+            continue
+        x1, i1, g1, it, lu_new = sol
+        if mode == "voltage" and waveform.reverse_after_s is not None and t >= waveform.reverse_after_s - 1e-15 \
+                and i1 < 0.0:
+            # the diodes block when the current reaches zero: shorten the step to that instant
+            frac = i / (i - i1)
+            if frac * dt > min_dt_s and frac < 1 - 1e-9:
+                dt *= frac
+                continue
+            return x1, 0.0, g1, it, lu_new, dt, v0, v1, "open", retries
+        return x1, i1, g1, it, lu_new, dt, v0, v1, mode, retries
 
 
 def _stored_energy(model, a, i, L):
@@ -299,9 +251,6 @@ def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mo
 
 def static_curve(model: StaticModel, geom, currents_A=None):
     """lambda(i), F_valve(i) of the model's gap from static solves (continuation in current)."""
-    from .driver import secant_predictor
-    from .post import flux_linkage
-
     currents_A = np.geomspace(0.1, 60.0, 28) if currents_A is None else np.asarray(currents_A, float)
     lam, F, hist = [], [], []
     for c in currents_A:
@@ -312,41 +261,3 @@ def static_curve(model: StaticModel, geom, currents_A=None):
         lam.append(flux_linkage(model, sol, geom.end_winding_inductance_H))
         F.append(maxwell_torque(model, sol.a) / geom.lever_valve_m)
     return currents_A, np.array(lam), np.array(F)
-
-
-def compare_case(model: StaticModel, geom, magnet: str, waveform: Waveform, dt_s=10e-6, theta=0.5) -> dict:
-    """Transient FEA vs hybrid LPM-FEA vs analytic LPM, and the eddy-current LPM fitted to the FEA."""
-    import time
-
-    from lpm.hybrid import (CircuitCurve, eddy_resistance_from_loss, fit_eddy_resistance, lpm_curve, peaks,
-                            simulate_circuit)
-    from lpm.saturable import TABLE_B1
-
-    t0 = time.perf_counter()
-    fea = run_transient(model, geom, waveform, dt_s=dt_s, theta=theta)
-    t_fea = time.perf_counter() - t0
-    ci, cl, cF = static_curve(model, geom)
-    curve = CircuitCurve(ci, cl, cF)
-    gap = model.md.gap_m
-    hyb = simulate_circuit(curve, geom.resistance_ohm, waveform)
-    lpm = simulate_circuit(lpm_curve(TABLE_B1[magnet], gap), geom.resistance_ohm, waveform)
-    eddy = fit_eddy_resistance(curve, geom.resistance_ohm, waveform, fea.t_s, fea.i_A)
-    eddy["R_e_from_loss_ohm"] = eddy_resistance_from_loss(fea.t_s, fea.lambda_Wb, fea.energy["eddy_loss_J"])
-    eddy["identification"] = ("R_e_ohm: least-squares fit of the hybrid+eddy current trace to the FEA trace; "
-                              "R_e_from_loss_ohm: int(lambda'^2)dt / FEA eddy loss")
-    hyb_e = simulate_circuit(curve, geom.resistance_ohm, waveform, R_e_ohm=eddy["R_e_ohm"])
-    p_fea = peaks(fea.t_s, fea.i_A, fea.force_valve_N)
-    out = {"magnet": magnet, "gap_mm": gap * 1e3, "waveform": waveform.label, "dt_s": dt_s,
-           "scheme": "cn" if theta == 0.5 else ("be" if theta == 1.0 else f"theta={theta}"),
-           "fea": {**p_fea, "eddy_loss_J": fea.energy["eddy_loss_J"],
-                   "energy_balance_error": fea.energy["balance_error"], "energy": fea.energy,
-                   "newton_iterations": int(fea.newton_iterations.sum()), "steps": int(fea.t_s.size - 1),
-                   "step_retries": fea.retries, "wall_time_s": round(t_fea, 2)},
-           "hybrid": peaks(hyb["t"], hyb["i"], hyb["F"]),
-           "lpm": peaks(lpm["t"], lpm["i"], lpm["F"]),
-           "hybrid_with_eddy_lpm": peaks(hyb_e["t"], hyb_e["i"], hyb_e["F"]),
-           "eddy_lpm": eddy}
-    for k in ("hybrid", "lpm", "hybrid_with_eddy_lpm"):
-        out[k]["relative_to_fea"] = {q: out[k][q] / p_fea[q] - 1 for q in ("peak_current_A", "peak_force_valve_N")}
-    out["_traces"] = {"fea": fea, "hybrid": hyb, "lpm": lpm, "hybrid_eddy": hyb_e}
-    return out

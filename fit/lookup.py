@@ -31,13 +31,16 @@ the first gap the lookups clamp to it.
 
 from __future__ import annotations
 
-import os
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "bilinear", "linear", "relative_flux",
-           "log_axis", "write_lookup"]
+from lpm.numerics import bilinear, linear
+
+__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "relative_flux", "log_axis",
+           "invert_rows", "c_header_text", "axis_units"]
 
 
 class TableInterpolant:
@@ -56,7 +59,7 @@ class TableInterpolant:
                       for r in self.v]
 
     def column(self, current_A: float) -> PchipInterpolator:
-        """The 1-D monotone interpolant along the gap at one current."""
+        """Return the 1-D monotone interpolant along the gap at one current."""
         vals = np.array([r(float(current_A)) for r in self._rows])
         return PchipInterpolator(self.gap, vals, extrapolate=False)
 
@@ -78,20 +81,7 @@ class TableInterpolant:
         return PchipInterpolator(self.gap, rows, axis=0, extrapolate=False)(g)
 
 
-def bilinear(x0, dx, y0, dy, table, x, y):
-    """Bilinear lookup on a regular grid, clamped at its edges (the C header's function)."""
-    table = np.asarray(table, float)
-    nx, ny = table.shape
-    u = np.clip((np.asarray(x, float) - x0) / dx, 0.0, nx - 1.0)
-    w = np.clip((np.asarray(y, float) - y0) / dy, 0.0, ny - 1.0)
-    i = np.minimum(np.floor(u).astype(int), nx - 2)
-    j = np.minimum(np.floor(w).astype(int), ny - 2)
-    fu, fw = u - i, w - j
-    return ((1 - fu) * (1 - fw) * table[i, j] + fu * (1 - fw) * table[i + 1, j]
-            + (1 - fu) * fw * table[i, j + 1] + fu * fw * table[i + 1, j + 1])
-
-
-def _invert_rows(xs, values, targets, clamp):
+def invert_rows(xs, values, targets, clamp):
     """For each row of ``values`` (monotone in ``xs``), the ``xs`` where it equals each target."""
     out = np.empty((values.shape[0], targets.size))
     for k, row in enumerate(values):
@@ -127,20 +117,45 @@ def table_accuracy(lt: "LookupTables", L: "TableInterpolant", S: "TableInterpola
             "current_max_rel_error": float(np.max(np.abs(lt.lookup("current", X, lam) / C - 1)))}
 
 
+@dataclass(frozen=True)
 class LookupTables:
-    """The four regular tables of one magnet (SI; ``gap`` is the valve gap)."""
+    """The four regular tables of one magnet (SI; ``gap`` is the valve gap).
 
-    def __init__(self, magnet, gap, cur, lam_grid, pos_cur, pos_r, lam, force, current, position, source,
-                 pos_lam_lo=None, pos_lam_hi=None):
-        self.magnet = magnet
-        self.gap, self.cur, self.lam_grid = gap, cur, lam_grid
-        self.pos_cur, self.pos_r = pos_cur, pos_r
-        self.pos_lam_lo, self.pos_lam_hi = pos_lam_lo, pos_lam_hi
-        self.lam, self.force, self.current, self.position = lam, force, current, position
-        self.source = source
+    Attributes
+    ----------
+    magnet : str
+        ``"opener"`` or ``"closer"``.
+    gap, cur, lam_grid : ndarray
+        The logarithmic gap axis [m], the current axis [A] and the flux axis [Wb] (from 0).
+    pos_cur, pos_r : ndarray
+        Axes of the position table: current [A] and the per-row relative sensed flux [1].
+    lam, force, current, position : ndarray
+        lambda(gap, i) [Wb], F(gap, i) [N], i(gap, lambda) [A], gap(i, r) [m].
+    source : str
+        Where the tables come from.
+    pos_lam_lo, pos_lam_hi : ndarray
+        Sensed flux at the largest / smallest gap of each position-table row [Wb].
+    accuracy : dict
+        Bilinear errors against the monotone interpolant (:func:`table_accuracy`).
+    """
+
+    magnet: str
+    gap: np.ndarray
+    cur: np.ndarray
+    lam_grid: np.ndarray
+    pos_cur: np.ndarray
+    pos_r: np.ndarray
+    lam: np.ndarray
+    force: np.ndarray
+    current: np.ndarray
+    position: np.ndarray
+    source: str
+    pos_lam_lo: np.ndarray
+    pos_lam_hi: np.ndarray
+    accuracy: dict = field(default_factory=dict)
 
     def tables(self):
-        """name -> (axis0 name, axis0, axis1 name, axis1, values, units)."""
+        """Name -> (axis0 name, axis0, axis1 name, axis1, values, units)."""
         return {
             "flux_linkage": ("gap_m", self.gap, "current_A", self.cur, self.lam, "Wb"),
             "force_valve": ("gap_m", self.gap, "current_A", self.cur, self.force, "N"),
@@ -149,6 +164,7 @@ class LookupTables:
         }
 
     def lookup(self, name, a, b):
+        """Bilinear lookup of table ``name`` at (a, b), as the C header does it."""
         n0, ax0, _, ax1, v, _ = self.tables()[name]
         if name == "position_gap":
             b = relative_flux(self.pos_cur, self.pos_lam_lo, self.pos_lam_hi, a, b)
@@ -165,17 +181,8 @@ def log_axis(gap):
     return float(np.log(g[0])), float(np.log(g[-1] / g[0]) / (g.size - 1))
 
 
-def linear(x0, dx, table, x):
-    """Linear lookup on a regular 1-D grid, clamped at its edges (the C header's function)."""
-    table = np.asarray(table, float)
-    u = np.clip((np.asarray(x, float) - x0) / dx, 0.0, table.size - 1.0)
-    k = np.minimum(np.floor(u).astype(int), table.size - 2)
-    f = u - k
-    return (1 - f) * table[k] + f * table[k + 1]
-
-
 def relative_flux(pos_cur, lam_lo, lam_hi, current_A, lam):
-    """The position table's flux coordinate r in [0, 1] at (current, sensed flux)."""
+    """Return the position table's flux coordinate r in [0, 1] at (current, sensed flux)."""
     c0, dc = float(pos_cur[0]), float(pos_cur[1] - pos_cur[0])
     lo = linear(c0, dc, lam_lo, current_A)
     hi = linear(c0, dc, lam_hi, current_A)
@@ -203,25 +210,25 @@ def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, 
     lam_t = L.grid(gap, cur)
     F_t = Fi.grid(gap, cur)
     lam_grid = np.linspace(0.0, float(np.nanmax(lam_t)), n_lam)
-    cur_t = _invert_rows(cur, lam_t, lam_grid, clamp=False)
+    cur_t = invert_rows(cur, lam_t, lam_grid, clamp=False)
     pc = np.linspace(pos_cur[0], pos_cur[1], pos_n_cur)
     pg = np.linspace(gap_m.min(), min(pos_gap_max_m, gap_m.max()), 800)
     sl = S.grid(pg, pc).T  # (ncur, ngap), falls with the gap
     lam_hi, lam_lo = sl[:, 0].copy(), sl[:, -1].copy()
     pr = np.linspace(0.0, 1.0, pos_n_lam)
     targets = lam_lo[:, None] + pr[None, :] * (lam_hi - lam_lo)[:, None]
-    pos_t = np.vstack([_invert_rows(pg, sl[k:k + 1], targets[k], clamp=True) for k in range(pc.size)])
+    pos_t = np.vstack([invert_rows(pg, sl[k:k + 1], targets[k], clamp=True) for k in range(pc.size)])
     # the inverse of a PCHIP-on-a-sample is exact only at the samples: refine by Newton on the interpolant
     pos_t = _refine_position(S, pc, targets, pos_t, pg[0], pg[-1])
     lt = LookupTables(magnet, gap, cur, lam_grid, pc, pr, lam_t, F_t, cur_t, pos_t, source, lam_lo, lam_hi)
-    lt.accuracy = table_accuracy(lt, L, S, Fi)
-    lt.interpolants = {"flux_linkage": L, "force_valve": Fi, "sense_flux_linkage": S}
-    return lt
+    return dataclasses.replace(lt, accuracy=table_accuracy(lt, L, S, Fi))
 
 
 def _refine_position(S, pc, targets, pos, gmin, gmax, iters=8):
-    """Solve S(x, i) = lambda for x by Newton on the gap interpolant, from the tabulated inverse
-    (``targets[k]``: the flux values of current row k)."""
+    """Solve S(x, i) = lambda for x by Newton on the gap interpolant, from the tabulated inverse.
+
+    ``targets[k]``: the flux values of current row k.
+    """
     x = pos.copy()
     for k, c in enumerate(pc):
         P = S.column(c)
@@ -236,60 +243,14 @@ def _refine_position(S, pc, targets, pos, gmin, gmax, iters=8):
     return x
 
 
-def write_lookup(lt: LookupTables, out_dir: str) -> dict:
-    """``lookup_<magnet>.nc`` (units attributes), ``.csv`` and ``fluxdat_<magnet>.h``, atomically."""
-    import xarray as xr
-
-    from fem.sweep import publish
-
-    ds = xr.Dataset()
-    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
-        d0, d1 = f"{name}_{a0}", f"{name}_{a1}"
-        ds[name] = xr.DataArray(v, dims=(d0, d1), attrs={"units": units})
-        ds.coords[d0] = (d0, x0, {"units": _units(a0)})
-        ds.coords[d1] = (d1, x1, {"units": _units(a1)})
-    for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
-        ds[name] = xr.DataArray(vals, dims=("position_gap_current_A",), attrs={
-            "units": "Wb", "description": "sensed flux at the largest (lo) / smallest (hi) gap of the position table: "
-                                          "relative_sense_flux = (lambda - lo) / (hi - lo), lo/hi linear in current"})
-    ds.attrs.update({"magnet": lt.magnet, "source": lt.source, "interpolation":
-                     "monotone PCHIP (current, then gap) of the source table, sampled on regular grids; "
-                     "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles",
-                     "gap_spacing": "log"})
-    paths = {"netcdf": os.path.join(out_dir, f"lookup_{lt.magnet}.nc"),
-             "csv": os.path.join(out_dir, f"lookup_{lt.magnet}.csv"),
-             "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
-    tmp = {k: p + ".tmp" for k, p in paths.items()}
-    try:
-        ds.to_netcdf(tmp["netcdf"], engine="h5netcdf")
-        with open(tmp["csv"], "w") as fh:
-            fh.write(f"# lookup tables of the {lt.magnet} ({lt.source}); long format: table,axis0,axis1,value\n")
-            fh.write("table,axis0_name,axis0,axis1_name,axis1,value,units\n")
-            for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
-                for p in range(x0.size):
-                    for q in range(x1.size):
-                        fh.write(f"{name},{a0},{x0[p]:.10g},{a1},{x1[q]:.10g},{v[p, q]:.10g},{units}\n")
-            for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
-                for p, c in enumerate(lt.pos_cur):
-                    fh.write(f"{name},current_A,{c:.10g},,,{vals[p]:.10g},Wb\n")
-        with open(tmp["c_header"], "w") as fh:
-            fh.write(c_header_text(lt))
-        for k in paths:
-            publish(tmp[k], paths[k])
-    finally:
-        for p in tmp.values():
-            if os.path.exists(p):
-                os.unlink(p)
-    return paths
-
-
-def _units(axis_name):
+def axis_units(axis_name):
+    """Units of a lookup-table axis."""
     return {"gap_m": "m", "current_A": "A", "flux_linkage_Wb": "Wb", "sense_flux_linkage_Wb": "Wb",
             "relative_sense_flux": "1"}[axis_name]
 
 
 def c_header_text(lt: LookupTables) -> str:
-    """A self-contained C99 header: the four tables as static arrays and a bilinear lookup."""
+    """Write a self-contained C99 header: the tables as static arrays and bilinear lookups."""
     m = lt.magnet
     up = f"FLUXDAT_{m.upper()}_H"
     lines = [f"/* Lookup tables of the {m} magnet, generated by clapper-valve ({lt.source}).",

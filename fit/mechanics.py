@@ -16,53 +16,29 @@ held-out record (the last one; with a single record, its second half).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from scipy.optimize import least_squares
 
-from .validate import DataError, read_csv_columns
+from lpm.mechanics import TABLE_B2, free_response
+from lpm.published import HALF_STROKE_M
 
-__all__ = ["MechParams", "TABLE_B2", "free_response", "identify_mechanics", "read_release_csv", "fit_percent"]
+from .lsq import least_squares_fit
 
-STROKE_M = 8.0e-3
-
-
-@dataclass(frozen=True)
-class MechParams:
-    m_kg: float
-    k_N_per_m: float
-    b_N_s_per_m: float
-    F_v_N: float
+__all__ = ["identify_mechanics", "fit_percent", "IdentificationError"]
 
 
-TABLE_B2 = MechParams(m_kg=0.116, k_N_per_m=117.010e3, b_N_s_per_m=3.390, F_v_N=23.402)
-
-
-def free_response(k_m, b_m, fv_m, x0, v0, t):
-    """Position and velocity of x'' = -b_m x' - k_m x + fv_m from (x0, v0) at t = 0 (underdamped)."""
-    t = np.asarray(t, float)
-    wn2 = k_m
-    xe = fv_m / wn2
-    s = 0.5 * b_m
-    wd = np.sqrt(max(wn2 - s * s, 1e-12))
-    A = x0 - xe
-    B = (v0 + s * A) / wd
-    e = np.exp(-s * t)
-    c, sn = np.cos(wd * t), np.sin(wd * t)
-    x = xe + e * (A * c + B * sn)
-    v = e * ((-s * A + wd * B) * c + (-s * B - wd * A) * sn)
-    return x, v
+class IdentificationError(ValueError):
+    """Records from which the mechanics cannot be identified (one line)."""
 
 
 def fit_percent(y, yhat) -> float:
+    """Normalised-RMS fit [%]: 100 (1 - |y - yhat| / |y - mean(y)|)."""
     y, yhat = np.asarray(y, float), np.asarray(yhat, float)
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean())))
 
 
 def _free_part(t, x, v, tol=2e-6):
-    """Samples from release until the armature first reaches a stop again."""
-    at_stop = np.abs(x) >= STROKE_M / 2 - tol
+    """Select the samples from release until the armature first reaches a stop again."""
+    at_stop = np.abs(x) >= HALF_STROKE_M - tol
     free = np.nonzero(~at_stop)[0]
     if free.size == 0:
         return slice(0, 0)
@@ -87,14 +63,13 @@ def _residuals(theta, recs, scale_v):
 def _fit(recs, theta0, fixed_dyn=None):
     scale_v = 1.0 / np.sqrt(theta0[0])  # velocity residuals in metres: v / omega_n
     if fixed_dyn is None:
-        sol = least_squares(_residuals, theta0, args=(recs, scale_v), x_scale="jac", method="trf",
-                            xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
-        return sol
+        return least_squares_fit(lambda th: _residuals(th, recs, scale_v), theta0, n_stderr=3, x_scale="jac",
+                                 method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
 
     def r(ic):
         return _residuals(np.concatenate([fixed_dyn, ic]), recs, scale_v)
 
-    return least_squares(r, theta0[3:], x_scale="jac", method="trf", xtol=1e-14, ftol=1e-14, max_nfev=5000)
+    return least_squares_fit(r, theta0[3:], x_scale="jac", method="trf", xtol=1e-14, ftol=1e-14, max_nfev=5000)
 
 
 def _ic_guess(t, x, v):
@@ -114,7 +89,7 @@ def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
         t, x = t[sl], x[sl]
         v = None if v is None else v[sl]
         if t.size < 20:
-            raise DataError(f"a record has only {t.size} free-motion samples before a stop (need 20)")
+            raise IdentificationError(f"a record has only {t.size} free-motion samples before a stop (need 20)")
         used.append((t, x, v))
     if len(used) >= 2:
         fit_recs, held = used[:-1], [used[-1]]
@@ -132,22 +107,16 @@ def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
         theta0 += _ic_guess(t, x, v)
     sol = _fit(fit_recs, np.array(theta0, float))
     if not sol.success:
-        raise RuntimeError(f"mechanical identification did not converge: {sol.message}")
-    k_m, b_m, fv_m = sol.x[:3]
+        raise IdentificationError(f"mechanical identification did not converge: {sol.message}")
+    k_m, b_m, fv_m = sol.theta[:3]
     m = k_N_per_m / k_m
     # held-out: dynamics fixed, only the initial state of each held-out record estimated
     scores = []
     for t, x, v in held:
-        ic = _fit([(t, x, v)], np.array([*sol.x[:3], *_ic_guess(t, x, v)]), fixed_dyn=sol.x[:3])
-        xh, _ = free_response(k_m, b_m, fv_m, ic.x[0], ic.x[1], t - t[0])
+        ic = _fit([(t, x, v)], np.array([*sol.theta[:3], *_ic_guess(t, x, v)]), fixed_dyn=sol.theta[:3])
+        xh, _ = free_response(k_m, b_m, fv_m, ic.theta[0], ic.theta[1], t - t[0])
         scores.append(fit_percent(x, xh))
-    J = sol.jac
-    dof = max(sol.fun.size - sol.x.size, 1)
-    try:
-        cov = np.linalg.inv(J.T @ J) * (2 * sol.cost / dof)
-        se = np.sqrt(np.clip(np.diag(cov)[:3], 0, None))
-    except np.linalg.LinAlgError:
-        se = np.full(3, np.nan)
+    se = sol.stderr
     return {
         "parameters": {"m_kg": float(m), "k_N_per_m": float(k_N_per_m), "b_N_s_per_m": float(b_m * m),
                        "F_v_N": float(fv_m * m)},
@@ -164,38 +133,3 @@ def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
         "table_B2": {"m_kg": TABLE_B2.m_kg, "k_N_per_m": TABLE_B2.k_N_per_m, "b_N_s_per_m": TABLE_B2.b_N_s_per_m,
                      "F_v_N": TABLE_B2.F_v_N},
     }
-
-
-_UNITS = {"t": ("t_s", ("t", "t_ms", "t_us", "time", "time_s")), "x": ("x_m", ("x", "x_mm", "x_um", "position")),
-          "v": ("v_m_per_s", ("v", "v_mm_per_s", "velocity", "v_m_s"))}
-
-
-def read_release_csv(path):
-    """Records [(t, x, v or None)] from a CSV with t_s, x_m[, v_m_per_s][, record]."""
-    cols = read_csv_columns(path, ["t_s", "x_m"], optional=["v_m_per_s", "record"],
-                            numeric={"t_s", "x_m", "v_m_per_s"}, units=_UNITS)
-    rec = cols.get("record", ["1"] * len(cols["_row"]))
-    order = []
-    groups = {}
-    for k, r in enumerate(rec):
-        if r not in groups:
-            groups[r] = []
-            order.append(r)
-        groups[r].append(k)
-    out = []
-    for r in order:
-        idx = groups[r]
-        t = np.array([cols["t_s"][k] for k in idx])
-        x = np.array([cols["x_m"][k] for k in idx])
-        rows = [cols["_row"][k] for k in idx]
-        for a in range(1, t.size):
-            if t[a] == t[a - 1]:
-                raise DataError(f"{path}: row {rows[a]}: duplicate time {t[a]:g} s in record {r!r}")
-            if t[a] < t[a - 1]:
-                raise DataError(f"{path}: row {rows[a]}: time {t[a]:g} s is not increasing in record {r!r}")
-        bad = np.nonzero(np.abs(x) > STROKE_M / 2 * 1.01)[0]
-        if bad.size:
-            raise DataError(f"{path}: row {rows[bad[0]]}: x_m {x[bad[0]]:g} is beyond the stroke (|x| <= 0.004 m)")
-        v = np.array([cols["v_m_per_s"][k] for k in idx]) if "v_m_per_s" in cols else None
-        out.append((t, x, v))
-    return out

@@ -17,11 +17,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from lpm.saturable import STROKE_M, TABLE_B1, SaturableParams, flux_linkage, force
+from lpm.published import HALF_STROKE_M
+from lpm.saturable import TABLE_B1, SaturableParams, flux_linkage, force
 
-__all__ = ["FitResult", "FitError", "fit_saturable", "fit_force_at_flux", "force_at_flux", "PARAM_NAMES"]
+from .lsq import LsqResult, least_squares_fit
+
+__all__ = ["FitResult", "FitError", "fit_saturable", "PARAM_NAMES"]
 
 PARAM_NAMES = ("psi_Wb", "beta_m_per_A", "kappa_m", "alpha_per_A")
 
@@ -36,6 +38,7 @@ class FitResult:
 
     params: SaturableParams
     stderr: dict
+    lsq: LsqResult
     n_points: int
     max_gap_m: float | None
     joint_force: bool
@@ -44,22 +47,21 @@ class FitResult:
     lambda_rms_rel: float
     force_rms_N: float
     force_max_abs_N: float
-    optimizer_message: str
-    nfev: int
     residual_lambda_Wb: np.ndarray  # per data point (same order as the input)
     residual_force_N: np.ndarray
 
     def summary(self) -> dict:
+        """JSON-ready parameters, standard errors, residual statistics and optimiser outcome."""
         return {"parameters": asdict(self.params), "standard_errors": self.stderr, "n_points": self.n_points,
                 "fit_region": {"max_gap_m": self.max_gap_m, "joint_force": self.joint_force},
                 "residuals": {"lambda_rms_Wb": self.lambda_rms_Wb, "lambda_max_abs_Wb": self.lambda_max_abs_Wb,
                               "lambda_rms_relative": self.lambda_rms_rel, "force_rms_N": self.force_rms_N,
                               "force_max_abs_N": self.force_max_abs_N},
-                "optimizer": {"method": "lm", "message": self.optimizer_message, "nfev": self.nfev}}
+                "optimizer": {"method": "lm", "message": self.lsq.message, "nfev": self.lsq.nfev}}
 
 
-def _params(v, scale) -> SaturableParams:
-    return SaturableParams(*(float(a) for a in np.asarray(v) * scale))
+def _params(theta) -> SaturableParams:
+    return SaturableParams(*(float(a) for a in theta))
 
 
 def fit_saturable(gap_m, current_A, lambda_Wb, force_N=None, *, start: SaturableParams | None = None,
@@ -100,28 +102,20 @@ def fit_saturable(gap_m, current_A, lambda_Wb, force_N=None, *, start: Saturable
     F_s = float(np.sqrt(np.mean(F ** 2))) if F is not None else 1.0
     xmin = float(x.min())
 
-    def resid(v):
-        p = _params(v, scale)
-        if p.kappa_m - STROKE_M / 2 + xmin <= 0:  # the model's pole would sit inside the data
+    def resid(theta):
+        p = _params(theta)
+        if p.kappa_m - HALF_STROKE_M + xmin <= 0:  # the model's pole would sit inside the data
             return np.full(x.size * (2 if F is not None else 1), 1e3)
         r = flux_linkage(p, x, i) - lam
         if F is None:
             return r
         return np.concatenate([r / lam_s, force_weight * (force(p, x, i) - F) / F_s])
 
-    sol = least_squares(resid, np.ones(4), method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=4000)
+    sol = least_squares_fit(resid, scale, scale=scale, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12, max_nfev=4000)
     if not sol.success:
         raise FitError(f"Levenberg-Marquardt did not converge: {sol.message}")
-    p = _params(sol.x, scale)
-    n = sol.fun.size
-    J = sol.jac
-    s2 = 2 * sol.cost / max(n - 4, 1)
-    try:
-        cov = np.linalg.inv(J.T @ J) * s2
-        se = np.sqrt(np.clip(np.diag(cov), 0, None)) * scale
-    except np.linalg.LinAlgError:
-        se = np.full(4, np.nan)
+    p = _params(sol.theta)
     r_lam = flux_linkage(p, x, i) - lam
     r_F = force(p, x, i) - F if F is not None else np.array([])
     full_lam = np.full(np.asarray(lambda_Wb).size, np.nan)
@@ -130,87 +124,11 @@ def fit_saturable(gap_m, current_A, lambda_Wb, force_N=None, *, start: Saturable
     if F is not None:
         full_F[idx] = r_F
     return FitResult(
-        params=p, stderr={k: float(v) for k, v in zip(PARAM_NAMES, se)}, n_points=int(idx.size),
-        max_gap_m=max_gap_m, joint_force=F is not None,
+        params=p, stderr={k: float(v) for k, v in zip(PARAM_NAMES, sol.stderr, strict=True)}, lsq=sol,
+        n_points=int(idx.size), max_gap_m=max_gap_m, joint_force=F is not None,
         lambda_rms_Wb=float(np.sqrt(np.mean(r_lam ** 2))), lambda_max_abs_Wb=float(np.max(np.abs(r_lam))),
         lambda_rms_rel=float(np.sqrt(np.mean((r_lam / lam) ** 2))),
         force_rms_N=float(np.sqrt(np.mean(r_F ** 2))) if F is not None else float("nan"),
         force_max_abs_N=float(np.max(np.abs(r_F))) if F is not None else float("nan"),
-        optimizer_message=str(sol.message), nfev=int(sol.nfev),
-        residual_lambda_Wb=full_lam.reshape(np.shape(lambda_Wb)), residual_force_N=full_F.reshape(np.shape(lambda_Wb)),
-    )
-
-
-def force_at_flux(p: SaturableParams, gap_m, lambda_Wb):
-    """The LPM's force at given flux linkage, F(x, lambda) [N]: the map the flatness law uses."""
-    g = p.g(gap_m)
-    r = np.clip(np.asarray(lambda_Wb, float) / p.psi_Wb, 0.0, 1 - 1e-12)
-    u = -np.log1p(-r)
-    return p.psi_Wb * p.dg(gap_m) * (-np.expm1(-u) - u * np.exp(-u)) / g ** 2
-
-
-def fit_force_at_flux(gap_m, current_A, lambda_Wb, force_N, *, start: SaturableParams | None = None,
-                      magnet: str = "opener", max_gap_m: float = 1.5e-3, max_current_A: float = 20.0,
-                      force_floor_N: float = 20.0, current_weight: float = 0.3) -> FitResult:
-    """Control-oriented fit for the landing law: psi, beta, kappa, alpha such that the LPM's
-    force *at the measured flux*, F(x, lambda), matches the data over the landing region.
-
-    The flatness law of :mod:`lpm.flatness` works in (y, lambda): it predicts the acceleration from
-    F(y, lambda) and the voltage from its derivatives, so that is the map to get right; a fit to
-    lambda(x, i) leaves it tens of per cent off near the poles when the saturable form cannot follow
-    the FEA.  Residuals: (F_LPM(x, lambda) - F) / (|F| + ``force_floor_N``), and with
-    ``current_weight`` the current at that flux, (i_LPM(x, lambda) - i) / (i + 1 A), which the
-    law's R i term and the flat current map use.  Levenberg-Marquardt as :func:`fit_saturable`.
-    """
-    x = np.asarray(gap_m, float).ravel()
-    i = np.asarray(current_A, float).ravel()
-    lam = np.asarray(lambda_Wb, float).ravel()
-    F = np.asarray(force_N, float).ravel()
-    keep = (np.isfinite(x) & np.isfinite(i) & np.isfinite(lam) & np.isfinite(F) & (i > 0)
-            & (x <= max_gap_m * (1 + 1e-9)) & (i <= max_current_A * (1 + 1e-9)))
-    idx = np.nonzero(keep)[0]
-    if idx.size < 5:
-        raise FitError(f"only {idx.size} usable samples (need at least 5)")
-    x, i, lam, F = x[idx], i[idx], lam[idx], F[idx]
-    p0 = start or TABLE_B1[magnet]
-    scale = np.array([getattr(p0, k) for k in PARAM_NAMES])
-    xmin, lam_max = float(x.min()), float(lam.max())
-    wF = 1.0 / (np.abs(F) + force_floor_N)
-    wi = current_weight / (i + 1.0)
-
-    def resid(v):
-        p = _params(v, scale)
-        if p.kappa_m - STROKE_M / 2 + xmin <= 0 or p.psi_Wb <= lam_max * (1 + 1e-6):
-            return np.full(2 * x.size, 1e3)
-        u = -np.log1p(-lam / p.psi_Wb)
-        return np.concatenate([(force_at_flux(p, x, lam) - F) * wF, (u / p.g(x) - i) * wi])
-
-    start_v = np.ones(4)
-    if p0.psi_Wb <= lam_max:
-        start_v[0] = 1.05 * lam_max / p0.psi_Wb
-    sol = least_squares(resid, start_v, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=8000)
-    if not sol.success:
-        raise FitError(f"Levenberg-Marquardt did not converge: {sol.message}")
-    p = _params(sol.x, scale)
-    n = sol.fun.size
-    s2 = 2 * sol.cost / max(n - 4, 1)
-    try:
-        se = np.sqrt(np.clip(np.diag(np.linalg.inv(sol.jac.T @ sol.jac) * s2), 0, None)) * scale
-    except np.linalg.LinAlgError:
-        se = np.full(4, np.nan)
-    r_lam = flux_linkage(p, x, i) - lam
-    r_F = force_at_flux(p, x, lam) - F
-    full_lam = np.full(np.asarray(lambda_Wb).size, np.nan)
-    full_lam[idx] = r_lam
-    full_F = np.full(np.asarray(lambda_Wb).size, np.nan)
-    full_F[idx] = r_F
-    return FitResult(
-        params=p, stderr={k: float(v) for k, v in zip(PARAM_NAMES, se)}, n_points=int(idx.size),
-        max_gap_m=max_gap_m, joint_force=True,
-        lambda_rms_Wb=float(np.sqrt(np.mean(r_lam ** 2))), lambda_max_abs_Wb=float(np.max(np.abs(r_lam))),
-        lambda_rms_rel=float(np.sqrt(np.mean((r_lam / lam) ** 2))),
-        force_rms_N=float(np.sqrt(np.mean(r_F ** 2))), force_max_abs_N=float(np.max(np.abs(r_F))),
-        optimizer_message=str(sol.message), nfev=int(sol.nfev),
         residual_lambda_Wb=full_lam.reshape(np.shape(lambda_Wb)), residual_force_N=full_F.reshape(np.shape(lambda_Wb)),
     )

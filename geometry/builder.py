@@ -21,6 +21,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,7 +120,7 @@ class _Geo:
 
 
 def _gmsh():
-    """A fresh gmsh session with every option set before any entity exists.
+    """Start a fresh gmsh session with every option set before any entity exists.
 
     gmsh keeps internal state between the models of one session (the first
     mesh of a session was seen to differ from later ones in the gap band), and
@@ -173,44 +175,79 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
     gmsh.model.add(f"{geom.name}_{gap_m:.6e}")
     G = _Geo(gmsh)
     s = mesh.scale
-    lc_i, lc_c, lc_a, lc_f = (mesh.iron_size_m * s, mesh.coil_size_m * s,
-                              mesh.air_size_m * s, mesh.far_size_m * s)
-    lc_g = mesh.gap_spacing_m * s
-
+    sizes = {"iron": mesh.iron_size_m * s, "coil": mesh.coil_size_m * s, "far": mesh.far_size_m * s,
+             "gap": mesh.gap_spacing_m * s}
     th = geom.theta(gap_m)
+    P, L, A, band, n_layers, iron = _iron_and_gap(G, geom, mesh, th, sizes)
+    outline, copper, window = _coils_and_window(G, geom, P, L, sizes)
+    arcs, offset, air, kelvin_parts = _air(G, geom, P, L, A, outline, sizes, kelvin)
+    G.g.synchronize()
+    # the order of the groups fixes the element numbering: keep it
+    groups = {**iron, **copper, R.GAP: [b[0] for b in band], R.AIR: [air, window]}
+    if kelvin_parts:
+        groups[R.AIR_EXTERIOR] = [kelvin_parts[2]]
+    _mesh_controls(gmsh, band, n_layers, arcs, offset, kelvin_parts)
+    for name, tags in groups.items():
+        gmsh.model.addPhysicalGroup(2, tags, name=name)
+    gmsh.model.addPhysicalGroup(1, arcs, name=R.OUTER)
+    if kelvin_parts:
+        gmsh.model.addPhysicalGroup(1, kelvin_parts[1], name=R.KELVIN_OUTER)
+        gmsh.model.addPhysicalGroup(0, [kelvin_parts[0]], name=R.INFINITY)
+    gmsh.model.mesh.generate(2)
+    data = _extract(gmsh, groups, kelvin, band, n_layers)
+    with tempfile.TemporaryDirectory() as d:
+        fn = os.path.join(d, "mesh.msh")
+        gmsh.write(fn)
+        with open(fn, "rb") as fh:
+            msh = fh.read()
+    gmsh.clear()
+    return MeshData(p=data["p"], t=data["t"], subdomains=data["sub"], boundary_nodes=data["bnd"],
+                    infinity_node=data["inf"], kelvin_offset_m=offset if kelvin else 0.0,
+                    gap_layer_nodes=data["layers"], pivot_m=(0.0, 0.0), theta_rad=th, gap_m=gap_m,
+                    n_layers=n_layers, msh=msh)
+
+
+def _iron_and_gap(G, geom, mesh, th, sizes):
+    """Core (legs, root), armature and the structured wedge-gap band; returns their points and groups."""
+    lc_i, lc_g = sizes["iron"], sizes["gap"]
     tn = math.tan(th)
     c, sn = math.cos(th), math.sin(th)
     p1a, p1b, p2a, p2b = geom.pole_edges_m
     hl, tr = geom.leg_height_m, geom.root_thickness_m
-    cl, sh, ch = geom.clearance_m, geom.sense_height_m, geom.coil_height_m
-
-    # core
-    P = {k: G.pt(x, 0.0, lc_g) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
-    L = {k: G.pt(x, -hl, lc_i) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
-    R1 = G.pt(p1a, -hl - tr, lc_i)
-    R2 = G.pt(p2b, -hl - tr, lc_i)
+    x_of = {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}
+    P = {k: G.pt(x, 0.0, lc_g) for k, x in x_of.items()}
+    L = {k: G.pt(x, -hl, lc_i) for k, x in x_of.items()}
+    L["R1"] = G.pt(p1a, -hl - tr, lc_i)
+    L["R2"] = G.pt(p2b, -hl - tr, lc_i)
     # armature face points above the pole edges (on the line y = x tan(theta))
-    A = {k: G.pt(x, x * tn, lc_g) for k, x in (("1a", p1a), ("1b", p1b), ("2a", p2a), ("2b", p2b))}
+    A = {k: G.pt(x, x * tn, lc_g) for k, x in x_of.items()}
     r0, r1, ta = geom.armature_start_m, geom.armature_end_m, geom.armature_thickness_m
-    Ast = G.pt(r0 * c, r0 * sn, lc_i)
-    Aen = G.pt(r1 * c, r1 * sn, lc_i)
-    Aen_t = G.pt(r1 * c - ta * sn, r1 * sn + ta * c, lc_i)
-    Ast_t = G.pt(r0 * c - ta * sn, r0 * sn + ta * c, lc_i)
-
+    A["st"] = G.pt(r0 * c, r0 * sn, lc_i)
+    A["en"] = G.pt(r1 * c, r1 * sn, lc_i)
+    A["en_t"] = G.pt(r1 * c - ta * sn, r1 * sn + ta * c, lc_i)
+    A["st_t"] = G.pt(r0 * c - ta * sn, r0 * sn + ta * c, lc_i)
     # structured gap band: three quads (inner pole, window, outer pole)
     h_max = p2b * tn
-    n_layers = int(min(max(math.ceil(h_max / (mesh.layer_height_m * s)), mesh.min_layers), mesh.max_layers))
+    n_layers = int(min(max(math.ceil(h_max / (mesh.layer_height_m * mesh.scale)), mesh.min_layers),
+                       mesh.max_layers))
     band = []
     for a, b in (("1a", "1b"), ("1b", "2a"), ("2a", "2b")):
-        xa, xb = {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}[a], {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}[b]
-        n_r = max(2, math.ceil((xb - xa) / lc_g))
+        n_r = max(2, math.ceil((x_of[b] - x_of[a]) / lc_g))
         bottom, top = G.line(P[a], P[b]), G.line(A[a], A[b])
         left, right = G.line(P[a], A[a]), G.line(P[b], A[b])
         band.append((G.surface([P[a], P[b], A[b], A[a]]), (bottom, top, n_r), (left, right)))
-
     legs = [G.surface([P["1a"], L["1a"], L["1b"], P["1b"]]), G.surface([P["2a"], L["2a"], L["2b"], P["2b"]])]
-    root = G.surface([L["1a"], R1, R2, L["2b"], L["2a"], L["1b"]])
-    arm = G.surface([Ast, A["1a"], A["1b"], A["2a"], A["2b"], Aen, Aen_t, Ast_t])
+    root = G.surface([L["1a"], L["R1"], L["R2"], L["2b"], L["2a"], L["1b"]])
+    arm = G.surface([A["st"], A["1a"], A["1b"], A["2a"], A["2b"], A["en"], A["en_t"], A["st_t"]])
+    return P, L, A, band, n_layers, {R.ARMATURE: [arm], R.CORE_LEGS: legs, R.CORE_ROOT: [root]}
+
+
+def _coils_and_window(G, geom, P, L, sizes):
+    """Excitation and sensing coil sides and the window air: (outer sides' points, copper groups, window)."""
+    lc_c = sizes["coil"]
+    p1a, p1b, p2a, p2b = geom.pole_edges_m
+    hl, tr = geom.leg_height_m, geom.root_thickness_m
+    cl, sh, ch = geom.clearance_m, geom.sense_height_m, geom.coil_height_m
 
     def rect(x0, x1, y0, y1, size):
         pts = [G.pt(x0, y0, size), G.pt(x1, y0, size), G.pt(x1, y1, size), G.pt(x0, y1, size)]
@@ -222,10 +259,14 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
     yb = -hl - tr
     sense_neg_pts, sense_neg = rect(xw0, xw1, yb - cl - sh, yb - cl, lc_c)
     coil_neg_pts, coil_neg = rect(xw0, xw1, yb - 2 * cl - sh - ch, yb - 2 * cl - sh, lc_c)
+    window = G.surface([P["1b"], L["1b"], L["2a"], P["2a"]], holes=[G.loop(sense_pos_pts), G.loop(coil_pos_pts)])
+    copper = {R.COIL_POS: [coil_pos], R.COIL_NEG: [coil_neg], R.SENSE_POS: [sense_pos], R.SENSE_NEG: [sense_neg]}
+    return (sense_neg_pts, coil_neg_pts), copper, window
 
-    window = G.surface([P["1b"], L["1b"], L["2a"], P["2a"]],
-                       holes=[G.loop(sense_pos_pts), G.loop(coil_pos_pts)])
 
+def _air(G, geom, P, L, A, outline, sizes, kelvin):
+    """Add the air disc around the device and, with ``kelvin``, its Kelvin image disc."""
+    lc_f = sizes["far"]
     xmin, xmax, ymin, ymax = geom.box_m
     cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
     radius = geom.air_radius_factor * 0.5 * math.hypot(xmax - xmin, ymax - ymin)
@@ -238,56 +279,31 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
         return ctr, arcs, G.g.addCurveLoop(arcs)
 
     _, arcs, outer_loop = disc(cx)
-    cluster = G.loop([Ast, A["1a"], P["1a"], L["1a"], R1, R2, L["2b"], P["2b"], A["2b"], Aen, Aen_t, Ast_t])
+    cluster = G.loop([A["st"], A["1a"], P["1a"], L["1a"], L["R1"], L["R2"], L["2b"], P["2b"], A["2b"], A["en"],
+                      A["en_t"], A["st_t"]])
+    sense_neg_pts, coil_neg_pts = outline
     air = G.g.addPlaneSurface([outer_loop, cluster, G.loop(sense_neg_pts), G.loop(coil_neg_pts)])
-
     offset = 3.0 * radius
+    kelvin_parts = None
     if kelvin:
         inf_pt, k_arcs, k_loop = disc(cx + offset)
-        ext = G.g.addPlaneSurface([k_loop])
-    G.g.synchronize()
+        kelvin_parts = (inf_pt, k_arcs, G.g.addPlaneSurface([k_loop]))
+    return arcs, offset, air, kelvin_parts
 
+
+def _mesh_controls(gmsh, band, n_layers, arcs, offset, kelvin_parts):
+    """Transfinite gap band; the Kelvin disc's point at infinity and its periodic boundary."""
     for surf, (bottom, top, n_r), (left, right) in band:
         for cu in (bottom, top):
             gmsh.model.mesh.setTransfiniteCurve(abs(cu), n_r + 1)
         for cu in (left, right):
             gmsh.model.mesh.setTransfiniteCurve(abs(cu), n_layers + 1)
         gmsh.model.mesh.setTransfiniteSurface(surf, "Alternate")
-    if kelvin:
+    if kelvin_parts:
+        inf_pt, k_arcs, ext = kelvin_parts
         gmsh.model.mesh.embed(0, [inf_pt], 2, ext)
         T = [1, 0, 0, offset, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
         gmsh.model.mesh.setPeriodic(1, k_arcs, arcs, T)
-
-    groups = {
-        R.ARMATURE: [arm], R.CORE_LEGS: legs, R.CORE_ROOT: [root],
-        R.COIL_POS: [coil_pos], R.COIL_NEG: [coil_neg], R.SENSE_POS: [sense_pos], R.SENSE_NEG: [sense_neg],
-        R.GAP: [b[0] for b in band], R.AIR: [air, window],
-    }
-    if kelvin:
-        groups[R.AIR_EXTERIOR] = [ext]
-    for name, tags in groups.items():
-        gmsh.model.addPhysicalGroup(2, tags, name=name)
-    gmsh.model.addPhysicalGroup(1, arcs, name=R.OUTER)
-    if kelvin:
-        gmsh.model.addPhysicalGroup(1, k_arcs, name=R.KELVIN_OUTER)
-        gmsh.model.addPhysicalGroup(0, [inf_pt], name=R.INFINITY)
-
-    gmsh.model.mesh.generate(2)
-
-    data = _extract(gmsh, groups, kelvin, band, n_layers)
-    import os
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as d:
-        fn = os.path.join(d, "mesh.msh")
-        gmsh.write(fn)
-        with open(fn, "rb") as fh:
-            msh = fh.read()
-    gmsh.clear()
-    return MeshData(p=data["p"], t=data["t"], subdomains=data["sub"], boundary_nodes=data["bnd"],
-                    infinity_node=data["inf"], kelvin_offset_m=offset if kelvin else 0.0,
-                    gap_layer_nodes=data["layers"], pivot_m=(0.0, 0.0), theta_rad=th, gap_m=gap_m,
-                    n_layers=n_layers, msh=msh)
 
 
 def _extract(gmsh, groups, kelvin, band, n_layers):
@@ -301,7 +317,7 @@ def _extract(gmsh, groups, kelvin, band, n_layers):
         blocks = []
         for e in ents:
             etypes, _, enodes = gmsh.model.mesh.getElements(2, e)
-            for et, en in zip(etypes, enodes):
+            for et, en in zip(etypes, enodes, strict=True):
                 if et != 2:
                     raise GeometryError(f"unexpected gmsh element type {et} in {name}")
                 blocks.append(en.reshape(-1, 3))

@@ -27,10 +27,11 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
+from lpm.published import EXCITATION_TURNS, LEVER_MAGNET_M, LEVER_VALVE_M, MU0, RESISTANCE_OHM, SENSE_TURNS, STROKE_M
+
+#: The valve-gap range of the geometry [m]: the smallest FEA gap of Table 4.1 to the full stroke.
 GAP_MIN_M = 0.02e-3
-GAP_MAX_M = 8.00e-3
-STROKE_M = 8.00e-3
-LEVER_VALVE_M = 38.0e-3
+GAP_MAX_M = STROKE_M
 
 
 class GeometryError(ValueError):
@@ -137,11 +138,11 @@ class MagnetGeometry:
     sense_height_m: float = 0.8e-3
     clearance_m: float = 0.5e-3
     air_radius_factor: float = 1.6
-    turns: int = 50
-    sense_turns: int = 10
-    resistance_ohm: float = 0.51
+    turns: int = EXCITATION_TURNS
+    sense_turns: int = SENSE_TURNS
+    resistance_ohm: float = RESISTANCE_OHM["opener"]
     lever_valve_m: float = LEVER_VALVE_M
-    lever_magnet_m: float = 19.4e-3
+    lever_magnet_m: float = LEVER_MAGNET_M["opener"]
     legs_material: str = "M400-50A"
     root_material: str = "M400-50A"
     armature_material: str = "M400-50A"
@@ -224,7 +225,7 @@ def estimate_end_winding_inductance(geom: "MagnetGeometry") -> float:
     ``L_end = mu0 N^2 l_ew * END_WINDING_PERMEANCE``.
     """
     span = geom.root_thickness_m + 2 * (2 * geom.clearance_m + geom.sense_height_m) + geom.coil_height_m
-    return 4e-7 * math.pi * geom.turns ** 2 * math.pi * span * END_WINDING_PERMEANCE
+    return MU0 * geom.turns ** 2 * math.pi * span * END_WINDING_PERMEANCE
 
 
 def _calibrated(name: str) -> MagnetGeometry:
@@ -246,9 +247,9 @@ def default_closer() -> MagnetGeometry:
 #: ``python pipeline.py calibrate --fit`` (see docs/calibration.md); the
 #: rest are physical defaults of ``MagnetGeometry``.
 DEFAULTS: dict[str, dict] = {
-    "opener": dict(name="opener", resistance_ohm=0.51, lever_magnet_m=19.4e-3,
+    "opener": dict(name="opener", resistance_ohm=RESISTANCE_OHM["opener"], lever_magnet_m=LEVER_MAGNET_M["opener"],
                    depth_m=0.1325, pole_width_m=11.9e-3, pole_center_radius_m=17.93e-3),
-    "closer": dict(name="closer", resistance_ohm=0.46, lever_magnet_m=20.8e-3,
+    "closer": dict(name="closer", resistance_ohm=RESISTANCE_OHM["closer"], lever_magnet_m=LEVER_MAGNET_M["closer"],
                    depth_m=0.098, pole_width_m=12.06e-3, pole_center_radius_m=19.5e-3),
 }
 

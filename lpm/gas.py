@@ -30,20 +30,28 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["GasParams", "curtain_area", "mass_flow", "blowdown_opening", "fit_f1", "TABLE_B2_F1", "f1"]
+from .mechanics import TABLE_B2, MechParams
+from .published import (
+    BORE_M,
+    DISCHARGE_COEFFICIENT,
+    GAS_FORCE_COEFFICIENT,
+    HEAD_VOLUME_M3,
+    P_ATM,
+    STROKE_M,
+    VALVE_AREA_M2,
+)
 
-P_ATM = 101325.0
-TABLE_B2_F1 = (0.997, 31.875, -11437.5)  # c1 [1], c2 [1/m], c3 [1/m^2] as printed in Table B.2
+__all__ = ["GasParams", "curtain_area", "mass_flow", "cylinder_volume", "blowdown_opening", "f1"]
 
 
 @dataclass(frozen=True)
 class GasParams:
     """Cylinder, valve and gas (SI). Defaults: the testbench (sealed head volume, compressed air)."""
 
-    volume_m3: float = 60.2e-6
-    A_v_m2: float = 5.309e-4
-    C_d: float = 0.9
-    C_gf: float = 0.8
+    volume_m3: float = HEAD_VOLUME_M3
+    A_v_m2: float = VALVE_AREA_M2
+    C_d: float = DISCHARGE_COEFFICIENT
+    C_gf: float = GAS_FORCE_COEFFICIENT
     d_os_m: float = 26.0e-3
     d_is_m: float = 23.5e-3
     k_t: float = 1.4
@@ -52,7 +60,7 @@ class GasParams:
     p_atm_Pa: float = P_ATM
     # piston motion (4.26)-(4.29); rpm = 0 keeps the volume fixed
     rpm: float = 0.0
-    bore_m: float = 97.0e-3
+    bore_m: float = BORE_M
     piston_stroke_m: float = 90.0e-3
     rod_m: float = 150.0e-3
     theta0_rad: float = math.radians(130.0)
@@ -75,7 +83,12 @@ def mass_flow(p: GasParams, P, area):
     return p.C_d * area * M * P * np.sqrt(k / (p.R_g * p.T_K)) / (1 + (k - 1) * M * M / 2) ** ((k + 1) / (2 * (k - 1)))
 
 
-def _volume(p: GasParams, t):
+def cylinder_volume(p: GasParams, t):
+    r"""Cylinder volume [m^3] and its rate [m^3/s] at time ``t`` [s] after the exhaust valve opens.
+
+    Fixed head volume for ``rpm = 0``; else the piston motion (4.26)-(4.29) with
+    :math:`\theta_c = \pi N_e t/30 + \theta_o` (SPEC §12).
+    """
     if p.rpm == 0:
         return p.volume_m3, 0.0
     th = math.pi * p.rpm * t / 30 + p.theta0_rad
@@ -87,19 +100,20 @@ def _volume(p: GasParams, t):
     return V, dV
 
 
-def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech=None, stroke_m=8.0e-3, t_end_s=6e-3):
+def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_B2, stroke_m=STROKE_M,
+                     t_end_s=6e-3):
     """Free opening flight from closed (lift 0) against the gas force, with the blowdown.
 
     Returns (t, lift, gauge pressure) until the valve reaches full lift, turns back
     (no magnet catches it here) or ``t_end_s``.
-    ``mech``: (m, b, k, F_v) of SPEC §6 (default Table B.2); x = lift - S/2.
+    ``mech``: the mechanics of SPEC §6 (default Table B.2); x = lift - S/2.
     """
-    m, b, k, Fv = mech or (0.116, 3.390, 117.010e3, 23.402)
+    m, b, k, Fv = mech.m_kg, mech.b_N_s_per_m, mech.k_N_per_m, mech.F_v_N
 
     def rhs(t, y):
         P, x, v = y
         lift = x + stroke_m / 2
-        V, dV = _volume(p, t)
+        V, dV = cylinder_volume(p, t)
         mdot = mass_flow(p, P, curtain_area(p, lift))
         dP = (-mdot * p.R_g * p.T_K - P * dV) / V
         Fg = p.C_gf * max(P - p.p_atm_Pa, 0.0) * p.A_v_m2
@@ -126,36 +140,3 @@ def f1(c, lift_m):
     """Quadratic pressure shape f1 = c1 + c2 x_L + c3 x_L^2 (dimensionless)."""
     lift_m = np.asarray(lift_m, float)
     return c[0] + c[1] * lift_m + c[2] * lift_m ** 2
-
-
-def fit_f1(p: GasParams | None = None, pressures_bar=(1, 2, 3, 4, 5), max_lift_m=4.0e-3, mech=None) -> dict:
-    """Least-squares c1, c2, c3 of f1 = (P - P_atm)/P_o over lift 0..``max_lift_m``, pooled over pressures."""
-    p = p or GasParams()
-    L, Y = [], []
-    per = {}
-    grid = np.linspace(0, max_lift_m, 81)
-    for pb in pressures_bar:
-        t, lift, pg = blowdown_opening(p, pb * 1e5, mech)
-        y = np.interp(grid, lift, pg / (pb * 1e5), right=np.nan)
-        if np.isnan(y).any():
-            raise RuntimeError(f"at {pb} bar the valve did not reach {max_lift_m * 1e3:g} mm lift")
-        L.append(grid)
-        Y.append(y)
-        per[pb] = y
-    L, Y = np.concatenate(L), np.concatenate(Y)
-    A = np.vstack([np.ones_like(L), L, L * L]).T
-    c, *_ = np.linalg.lstsq(A, Y, rcond=None)
-    res = A @ c - Y
-    return {
-        "c1": float(c[0]), "c2_per_m": float(c[1]), "c3_per_m2": float(c[2]),
-        "rms_residual": float(np.sqrt(np.mean(res ** 2))), "max_abs_residual": float(np.max(np.abs(res))),
-        "fit_lift_range_m": [0.0, max_lift_m], "pressures_bar_gauge": list(pressures_bar),
-        "f1_at_4mm": float(f1(c, 4e-3)), "f1_at_8mm": float(f1(c, 8e-3)),
-        "table_B2": {"c1": TABLE_B2_F1[0], "c2_per_m": TABLE_B2_F1[1], "c3_per_m2": TABLE_B2_F1[2],
-                     "f1_at_4mm": float(f1(TABLE_B2_F1, 4e-3)), "f1_at_8mm": float(f1(TABLE_B2_F1, 8e-3))},
-        "note": ("SPEC §12: Table B.2's c-values give f1(8 mm) = 0.52 and f1(4 mm) = 0.94, contradicting Sec. 5.8 "
-                 "(f1(4 mm) = 0.01); these are refitted from the compressible-flow model (testbench volume "
-                 "60.2 cm^3, air at 293 K, assumed seat diameters 26.0/23.5 mm)."),
-        "simulated_shape": {f"{pb}bar": per[pb].tolist() for pb in pressures_bar}, "lift_grid_m": grid.tolist(),
-        "gas_parameters": {k: getattr(p, k) for k in p.__dataclass_fields__},
-    }

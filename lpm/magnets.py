@@ -5,131 +5,196 @@ poles, 0 = seated) and its coil flux linkage :math:`\lambda`:
 
 * ``current(g, lam)`` — the coil current :math:`i(g, \lambda)`,
 * ``force(g, i)`` — the valve-equivalent attraction toward the poles
-  :math:`F = \partial W'/\partial x` (SPEC §3),
-* ``flux(g, i)`` — :math:`\lambda(g, i)`.
+  :math:`F = \partial W'/\partial x` (SPEC §3), times ``lever`` (1, or the thesis'
+  l_m/l_v for the comparison convention of SPEC §6),
+* ``flux(g, i)`` — :math:`\lambda(g, i)`, ``coenergy(g, i)`` — :math:`W'(g, i)`.
 
 :class:`SaturableMagnet` is the analytic Ilić-Spong LPM (SPEC §6);
-:class:`TableMagnet` is the FEA table (bilinear on regular grids of the
-monotone interpolant, see ``fit.lookup``) — the hybrid LPM-FEA plant.
+:class:`TableMagnet` evaluates regular tables on a logarithmic gap axis
+(:class:`GapTables`, built by ``fit`` from the FEA) by bilinear lookup — the
+hybrid LPM-FEA plant, and the identified force table the observer uses.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-from .saturable import STROKE_M, SaturableParams
+import numpy as np
 
-__all__ = ["SaturableMagnet", "TableMagnet"]
+from .numerics import bilinear_cell
+from .published import HALF_STROKE_M
+from .saturable import SaturableParams
+
+__all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows"]
 
 
 class SaturableMagnet:
-    """The saturable LPM in gap coordinates."""
+    """The saturable LPM in gap coordinates.
 
-    def __init__(self, p: SaturableParams, R_ohm: float):
+    Parameters
+    ----------
+    p : SaturableParams
+        psi, beta, kappa, alpha.
+    R_ohm : float
+        Coil resistance [Ω].
+    lever : float
+        Factor on the force the mechanics sees: 1 (energy-consistent) or l_m/l_v (thesis (4.19)).
+    """
+
+    def __init__(self, p: SaturableParams, R_ohm: float, lever: float = 1.0):
         self.p = p
         self.psi, self.beta, self.kappa, self.alpha = p.psi_Wb, p.beta_m_per_A, p.kappa_m, p.alpha_per_A
         self.R = R_ohm
-        self.off = self.kappa - STROKE_M / 2  # kappa - x = off + gap
-        self.lever = 1.0  # force factor seen by the mechanics: 1 (energy-consistent), l_m/l_v (thesis (4.19))
+        self.off = self.kappa - HALF_STROKE_M  # kappa - x = off + gap
+        self.lever = lever
+        self.end_winding_H = 0.0
+
+    def with_lever(self, lever: float) -> SaturableMagnet:
+        """Return the same magnet with another force factor."""
+        return SaturableMagnet(self.p, self.R, lever)
 
     # gaps below zero do not exist (the armature is on the poles); estimates that stray there are clamped
     def g(self, gap):
+        """G = beta/(kappa - x) + alpha [1/A]."""
         return self.beta / (self.off + (gap if gap > 0.0 else 0.0)) + self.alpha
 
     def gp(self, gap):
+        """dg/dx = beta/(kappa - x)^2 [1/(A m)]."""
         d = self.off + (gap if gap > 0.0 else 0.0)
         return self.beta / (d * d)
 
     def flux(self, gap, i):
+        """lambda(gap, i) [Wb]."""
         return self.psi * (1.0 - math.exp(-i * self.g(gap)))
 
     def current(self, gap, lam):
+        """i(gap, lambda) [A]."""
         if lam <= 0.0:
             return 0.0
         r = min(lam / self.psi, 1.0 - 1e-15)
         return -math.log1p(-r) / self.g(gap)
 
     def force(self, gap, i):
+        """Valve-equivalent attraction [N] (times ``lever``)."""
         if i <= 0.0:
             return 0.0
         g = self.g(gap)
         u = i * g
         return self.lever * self.psi * self.gp(gap) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
 
-    def force_lam(self, gap, lam):
-        """F at (gap, lambda): with e^{-u} = 1 - lambda/psi."""
-        return self.force(gap, self.current(gap, lam))
-
     def coenergy(self, gap, i):
+        """W'(gap, i) [J]."""
         g = self.g(gap)
         return self.psi * (i + math.expm1(-i * g) / g)
 
 
-def _bilinear(x0, dx, nx, y0, dy, ny, t, x, y):
-    return _cell(t, (x - x0) / dx, (y - y0) / dy, nx, ny)
+def coenergy_rows(flux_rows: np.ndarray, current_step_A: float) -> np.ndarray:
+    """Coenergy W'(gap, i) = int_0^i lambda di [J] on the current axis of a flux table (trapezoid rule)."""
+    lam = np.asarray(flux_rows, float)
+    return np.concatenate([np.zeros((lam.shape[0], 1)),
+                           np.cumsum(0.5 * (lam[:, 1:] + lam[:, :-1]) * current_step_A, axis=1)], axis=1)
 
 
-def _cell(t, u, w, nx, ny):
-    """Bilinear value of the row-list table ``t`` at fractional indices (u, w), clamped to the table."""
-    u = 0.0 if u < 0.0 else (nx - 1.0 if u > nx - 1.0 else u)
-    w = 0.0 if w < 0.0 else (ny - 1.0 if w > ny - 1.0 else w)
-    i = int(u)
-    j = int(w)
-    if i > nx - 2:
-        i = nx - 2
-    if j > ny - 2:
-        j = ny - 2
-    fu, fw = u - i, w - j
-    r0, r1 = t[i], t[i + 1]
-    return (1 - fu) * (1 - fw) * r0[j] + fu * (1 - fw) * r1[j] + (1 - fu) * fw * r0[j + 1] + fu * fw * r1[j + 1]
+@dataclass(frozen=True)
+class GapTables:
+    """Regular tables of one magnet over (valve gap on a logarithmic axis) x (an axis from 0).
+
+    The gap axis is uniform in ln(gap) from ``gap0_m`` with step ``log_gap_step``; the
+    current axis of ``flux``, ``force`` and ``sense`` runs from 0 in steps ``current_step_A``,
+    the flux axis of ``current`` from 0 in steps ``flux_step_Wb``.  Below the first gap a
+    lookup clamps to it.
+
+    Parameters
+    ----------
+    gap0_m : float
+        First gap [m].
+    log_gap0, log_gap_step : float
+        ln(first gap) and the step of the logarithmic gap axis.
+    current_step_A, flux_step_Wb : float
+        Steps of the current [A] and flux-linkage [Wb] axes.
+    flux, force, current : ndarray
+        lambda(gap, i) [Wb], valve force F(gap, i) [N], i(gap, lambda) [A].
+    sense : ndarray or None
+        Flux linkage of the flux-sensing coil scaled to the excitation turns, (gap, i) [Wb].
+    """
+
+    gap0_m: float
+    log_gap0: float
+    log_gap_step: float
+    current_step_A: float
+    flux_step_Wb: float
+    flux: np.ndarray
+    force: np.ndarray
+    current: np.ndarray
+    sense: np.ndarray | None = None
+
+
+def _rows(a):
+    return [list(map(float, r)) for r in np.asarray(a, float)]
 
 
 class TableMagnet:
-    """FEA-table magnet: i(gap, lambda), F(gap, i), lambda(gap, i) by bilinear lookup."""
+    """Bilinear lookups of :class:`GapTables`: i(gap, lambda), F(gap, i), lambda(gap, i), W'(gap, i).
 
-    def __init__(self, lookup, R_ohm: float):
+    Parameters
+    ----------
+    tables : GapTables
+        The tables.
+    R_ohm : float
+        Coil resistance [Ω].
+    end_winding_H : float
+        End-winding leakage in the coil's flux linkage, not linked by the sensing coil [H].
+    lever : float
+        Force factor (see :class:`SaturableMagnet`).
+    """
+
+    def __init__(self, tables: GapTables, R_ohm: float, end_winding_H: float = 0.0, lever: float = 1.0):
+        self.tables = tables
         self.R = R_ohm
-        self.lever = 1.0
-        self.lt = lookup
-        self._t = {}
-        for name, (a0, x0, a1, x1, v, _) in lookup.tables().items():
-            if a0 == "gap_m":  # logarithmic gap axis (fit.lookup): the lookups take ln(gap)
-                lg0, dlg = math.log(float(x0[0])), math.log(float(x0[-1]) / float(x0[0])) / (len(x0) - 1)
-                self._t[name] = (lg0, dlg, len(x0), float(x1[0]), float(x1[1] - x1[0]), len(x1),
-                                 [list(map(float, row)) for row in v])
-                self.g0 = float(x0[0])
-            else:
-                self._t[name] = (float(x0[0]), float(x0[1] - x0[0]), len(x0), float(x1[0]), float(x1[1] - x1[0]),
-                                 len(x1), [list(map(float, row)) for row in v])
-        # coenergy W'(gap, i) = int_0^i lambda di (trapezoid along the current axis of the flux table)
-        g0, dg, ng, c0, dc, nc, lam = self._t["flux_linkage"]
-        W = []
-        for row in lam:
-            acc, out = 0.0, [0.0]
-            for a, b in zip(row[:-1], row[1:]):
-                acc += 0.5 * (a + b) * dc
-                out.append(acc)
-            W.append(out)
-        self._t["coenergy"] = (g0, dg, ng, c0, dc, nc, W)
+        self.end_winding_H = end_winding_H
+        self.lever = lever
+        self.g0, self.lg0, self.dlg = tables.gap0_m, tables.log_gap0, tables.log_gap_step
+        self.n_gap = tables.flux.shape[0]
+        self.di, self.dl = tables.current_step_A, tables.flux_step_Wb
+        self.n_cur, self.n_lam = tables.flux.shape[1], tables.current.shape[1]
+        self.lam_t, self.F_t, self.cur_t = _rows(tables.flux), _rows(tables.force), _rows(tables.current)
+        self.W_t = _rows(coenergy_rows(tables.flux, self.di))
+        self.S_t = _rows(tables.sense) if tables.sense is not None else None
 
-    def _lg(self, gap):
-        return math.log(gap if gap > self.g0 else self.g0)
+    @property
+    def has_sense(self) -> bool:
+        """Whether the tables carry the sensing coil's own flux."""
+        return self.S_t is not None
+
+    def with_lever(self, lever: float) -> TableMagnet:
+        """Return the same tables with another force factor."""
+        return TableMagnet(self.tables, self.R, self.end_winding_H, lever)
+
+    def _u(self, gap):
+        u = ((math.log(gap) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
+        return u if u < self.n_gap - 1.0 else self.n_gap - 1.0
 
     def current(self, gap, lam):
+        """i(gap, lambda) [A]."""
         if lam <= 0.0:
             return 0.0
-        return max(_bilinear(*self._t["current"], self._lg(gap), lam), 0.0)
+        return max(bilinear_cell(self.cur_t, self._u(gap), lam / self.dl, self.n_gap, self.n_lam), 0.0)
 
     def force(self, gap, i):
+        """Valve-equivalent attraction [N] (times ``lever``)."""
         if i <= 0.0:
             return 0.0
-        return self.lever * max(_bilinear(*self._t["force_valve"], self._lg(gap), i), 0.0)
+        return self.lever * max(bilinear_cell(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur), 0.0)
 
     def flux(self, gap, i):
-        return _bilinear(*self._t["flux_linkage"], self._lg(gap), i)
-
-    def force_lam(self, gap, lam):
-        return self.force(gap, self.current(gap, lam))
+        """lambda(gap, i) [Wb]."""
+        return bilinear_cell(self.lam_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
     def coenergy(self, gap, i):
-        return _bilinear(*self._t["coenergy"], self._lg(gap), i)
+        """W'(gap, i) [J]."""
+        return bilinear_cell(self.W_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
+
+    def sense(self, gap, i):
+        """Sensing-coil flux linkage times N_ec/N_fc [Wb] (what the flux-based position table inverts)."""
+        return bilinear_cell(self.S_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)

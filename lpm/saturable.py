@@ -1,9 +1,8 @@
-r"""Saturable (Ilić-Spong) and linear lumped-parameter magnet models (SPEC §6).
+r"""Saturable (Ilić-Spong) lumped-parameter magnet model (SPEC §6), vectorised.
 
 With :math:`g(s) = \beta/(\kappa - s) + \alpha` where :math:`s` is the
-magnet's own position coordinate (valve travel toward its poles, so the
-valve gap to the poles is :math:`S/2 - s`... written here directly with the
-gap :math:`h = \kappa_0 - s`):
+magnet's own position coordinate (valve travel toward its poles; the valve
+gap to the poles is :math:`S/2 - s`):
 
 .. math::
     \lambda = \psi\,(1 - e^{-i g}),\qquad
@@ -23,10 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di",
-           "dlambda_dx", "LinearParams", "linear_flux_linkage", "linear_force"]
+from .published import HALF_STROKE_M, TABLE_B1_VALUES
 
-STROKE_M = 8.0e-3
+__all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di", "dlambda_dx"]
 
 
 @dataclass(frozen=True)
@@ -51,20 +49,18 @@ class SaturableParams:
     alpha_per_A: float
 
     def g(self, gap_m):
-        """g = beta/(kappa - x) + alpha [1/A] at valve gap ``gap_m`` [m]."""
-        d = self.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+        """G = beta/(kappa - x) + alpha [1/A] at valve gap ``gap_m`` [m]."""
+        d = self.kappa_m - (HALF_STROKE_M - np.asarray(gap_m, float))
         return self.beta_m_per_A / d + self.alpha_per_A
 
     def dg(self, gap_m):
         """dg/dx = beta/(kappa - x)^2 [1/(A m)]."""
-        d = self.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
+        d = self.kappa_m - (HALF_STROKE_M - np.asarray(gap_m, float))
         return self.beta_m_per_A / d ** 2
 
 
-TABLE_B1 = {
-    "opener": SaturableParams(0.1354, 7.6801e-5, 4.1042e-3, 8.3263e-3),
-    "closer": SaturableParams(0.1184, 5.7479e-5, 4.0700e-3, 3.5562e-3),
-}
+#: Table B.1 (the numbers are defined in :mod:`lpm.published`).
+TABLE_B1 = {m: SaturableParams(**v) for m, v in TABLE_B1_VALUES.items()}
 
 
 def flux_linkage(p: SaturableParams, gap_m, i_A):
@@ -73,13 +69,13 @@ def flux_linkage(p: SaturableParams, gap_m, i_A):
 
 
 def dlambda_di(p: SaturableParams, gap_m, i_A):
-    """d lambda / d i [H]."""
+    """D lambda / d i [H]."""
     g = p.g(gap_m)
     return p.psi_Wb * g * np.exp(-np.asarray(i_A, float) * g)
 
 
 def dlambda_dx(p: SaturableParams, gap_m, i_A):
-    """d lambda / d x [Wb/m] (x toward the poles)."""
+    """D lambda / d x [Wb/m] (x toward the poles)."""
     i = np.asarray(i_A, float)
     return p.psi_Wb * i * p.dg(gap_m) * np.exp(-i * p.g(gap_m))
 
@@ -96,23 +92,3 @@ def force(p: SaturableParams, gap_m, i_A):
     i = np.asarray(i_A, float)
     g = p.g(gap_m)
     return p.psi_Wb * p.dg(gap_m) * (1 - (1 + i * g) * np.exp(-i * g)) / g ** 2
-
-
-@dataclass(frozen=True)
-class LinearParams:
-    """Linear induction model lambda = beta i / (kappa - x) (SPEC §6)."""
-
-    beta_m_per_A: float
-    kappa_m: float
-
-
-def linear_flux_linkage(p: LinearParams, gap_m, i_A):
-    """lambda [Wb] of the linear model."""
-    d = p.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
-    return p.beta_m_per_A * np.asarray(i_A, float) / d
-
-
-def linear_force(p: LinearParams, gap_m, i_A):
-    """F = beta i^2 / (2 (kappa - x)^2) [N] (with the 1/2 that (4.16) drops)."""
-    d = p.kappa_m - (STROKE_M / 2 - np.asarray(gap_m, float))
-    return p.beta_m_per_A * np.asarray(i_A, float) ** 2 / (2 * d * d)

@@ -1,20 +1,28 @@
 """Controller foundation (issue 6, partial): flat maps, the Lambert-W branch, the SLSQP
-reference trajectory's constraints, and the plant's energy and diode behaviour."""
+reference trajectory's constraints, and the plant's energy and diode behaviour.
+"""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lpm.cycle import Coil, _Plant
-from lpm.flatness import TABLE_B2_MECH, Mech, flat_current, flat_states, optimise_reference
+from control.config import SimConfig
+from control.cycle import simulate_cycles
+from control.flatness import flat_current, flat_states, optimise_reference
+from control.observer import Observer
+from control.plant import MagnetChannel, Plant
+from control.sensors import lpm_gap
+from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit
 from lpm.gas import GasParams
 from lpm.magnets import SaturableMagnet
-from lpm.saturable import STROKE_M, TABLE_B1
+from lpm.mechanics import TABLE_B2, MechParams
+from lpm.published import HALF_STROKE_M as S2
+from lpm.saturable import TABLE_B1
 
-S2 = STROKE_M / 2
-MECH = TABLE_B2_MECH
+MECH = TABLE_B2
 
 
 @pytest.fixture(scope="module", params=["opener", "closer"])
@@ -73,15 +81,15 @@ def test_flat_maps_fed_through_the_plant_reproduce_the_trajectory(landing):
     assert err < 1e-7  # 0.1 um over the 1.5 mm landing, open loop
 
 
-def _plant(mech):
-    mags = {m: SaturableMagnet(TABLE_B1[m], 0.5) for m in ("opener", "closer")}
-    o = Coil(mags["opener"], mags["opener"], +1)
-    c = Coil(mags["closer"], mags["closer"], -1)
-    return _Plant(mech, o, c, GasParams())
+def _plant(mech, mags=None, R_e_closer=0.0):
+    mags = mags or {m: SaturableMagnet(TABLE_B1[m], 0.5) for m in ("opener", "closer")}
+    o = MagnetChannel(mags["opener"], mags["opener"], +1)
+    c = MagnetChannel(mags["closer"], mags["closer"], -1, R_e=R_e_closer)
+    return Plant(mech, o, c, GasParams())
 
 
 def test_free_oscillation_without_damping_or_magnets_conserves_mechanical_energy():
-    mech = Mech(m_kg=0.116, b_N_s_per_m=0.0, k_N_per_m=117.010e3, F_v_N=0.0)
+    mech = MechParams(m_kg=0.116, b_N_s_per_m=0.0, k_N_per_m=117.010e3, F_v_N=0.0)
     p = _plant(mech)
     p.x, p.v = -3.0e-3, 0.0
     E0 = 0.5 * mech.k_N_per_m * p.x ** 2
@@ -95,7 +103,7 @@ def test_free_oscillation_without_damping_or_magnets_conserves_mechanical_energy
 
 
 def test_minus_42_volt_mode_stops_at_zero_current():
-    p = _plant(Mech())
+    p = _plant(MechParams())
     p.x, p.v = -S2, 0.0
     p.c.lam = p.c.mag.flux(0.0, 4.0)
     seen_zero = None
@@ -110,9 +118,8 @@ def test_minus_42_volt_mode_stops_at_zero_current():
 
 def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
     """Free release from the closed stop against a gas force of exactly the observer's form; the
-    observer starts at the 1 bar equivalent and must find the true 3.5 bar one."""
-    from lpm.cycle import Observer, SimConfig
-
+    observer starts at the 1 bar equivalent and must find the true 3.5 bar one.
+    """
     f1c = SimConfig().f1
     gas = GasParams()
     gam_true = 3.5e5 * gas.C_gf * gas.A_v_m2
@@ -139,8 +146,6 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
 
 
 def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing():
-    from lpm.cycle import SimConfig, simulate_cycles
-
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
     cfg = SimConfig(sensing="flux")
     cycles, _ = simulate_cycles(mags, mags, [1.0, 5.0, 2.5, 4.0], cfg)
@@ -157,12 +162,13 @@ def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing():
 
 def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
     """The check above can fail: with the landing coil's minimum current only (no energy
-    feedforward, no braking), 5 bar stalls the armature or slams it."""
-    from lpm.cycle import SimConfig, simulate_cycles
-
+    feedforward, no braking), 5 bar stalls the armature or slams it.
+    """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cfg = SimConfig(sensing="flux", brake=False, v_engage_vs_i=(((0.0, 50.0), (40.0, 50.0)),
-                                                                ((0.0, 50.0), (40.0, 50.0))))
+    cfg = SimConfig(sensing="flux", brake=False)
+    never = ((0.0, 50.0), (40.0, 50.0))  # a target engagement velocity no current can reach: minimum current
+    cfg = dataclasses.replace(cfg, opener=dataclasses.replace(cfg.opener, v_engage_vs_i=never),
+                              closer=dataclasses.replace(cfg.closer, v_engage_vs_i=never))
     cycles, _ = simulate_cycles(mags, mags, [5.0], cfg)
     r = cycles[0]["open"]
     assert not r["landed"] or r["impact_velocity_m_per_s"] > 0.1
@@ -170,9 +176,8 @@ def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
 
 def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
     """Fig. 5.2: alternate half-period pulses pump the spring-mass up in resonance; the closer
-    catches and holds it.  Then the first cycle runs from that hold."""
-    from lpm.cycle import SimConfig, simulate_cycles
-
+    catches and holds it.  Then the first cycle runs from that hold.
+    """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
     cycles, tr = simulate_cycles(mags, mags, [2.0], SimConfig(), initialise=True, trace=True)
     init = cycles[0]["initialisation"]
@@ -188,24 +193,26 @@ def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
 def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
     """Plant with psi 15 % above the controller's LPM (as an identified model's force table would
     show): the landing law predicting its acceleration from the table lands softly, the bare LPM
-    law does not."""
-    import dataclasses
-
-    from lpm.cycle import SimConfig, _lpm_gap, simulate_cycles
-
+    law does not.
+    """
     R = {"opener": 0.51, "closer": 0.46}
     plant = {m: SaturableMagnet(dataclasses.replace(TABLE_B1[m], psi_Wb=1.15 * TABLE_B1[m].psi_Wb), R[m]) for m in R}
     ctrl = {m: SaturableMagnet(TABLE_B1[m], R[m]) for m in R}
 
-    def sensor(m):  # the identified model: position from the plant's flux map, force table = the plant's
-        f = lambda i, lam, pm=plant[m]: _lpm_gap(pm, i, lam)  # noqa: E731
-        f.range, f.force_model = (0.0, math.inf, math.inf), plant[m]
-        return f
+    class Sensor:  # the identified model: position from the plant's flux map, force table = the plant's
+        range = (0.0, math.inf, math.inf)
 
-    pos = {m: sensor(m) for m in R}
+        def __init__(self, m):
+            self.pm = plant[m]
+
+        def __call__(self, i, lam):
+            return lpm_gap(self.pm, i, lam)
+
+    pos = {m: Sensor(m) for m in R}
     res = {}
     for fc in (True, False):
-        cycles, _ = simulate_cycles(plant, ctrl, [1.5, 4.5], SimConfig(force_correction=fc), positions=pos)
+        cycles, _ = simulate_cycles(plant, ctrl, [1.5, 4.5], SimConfig(force_correction=fc), positions=pos,
+                                    observer_forces=plant)
         res[fc] = [c[d]["impact_velocity_m_per_s"] for c in cycles for d in ("open", "close")]
         assert all(c[d]["landed"] for c in cycles for d in ("open", "close"))
     assert max(res[True]) < 0.1
@@ -214,22 +221,18 @@ def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
 
 def test_plant_eddy_branch_matches_the_issue_4_circuit_model():
     """Armature held on the closer's poles, +42 V on the closer for 1.5 ms: the cycle plant's terminal
-    current with an eddy branch R_e follows lpm.hybrid.simulate_circuit (the eddy-current LPM that was
-    identified against the transient FEA), and differs visibly from the plant without it."""
-    from fem.transient import constant_waveform
-    from lpm.hybrid import lpm_curve, simulate_circuit
-
+    current with an eddy branch R_e follows lpm.circuit.simulate_circuit (the eddy-current LPM that was
+    identified against the transient FEA), and differs visibly from the plant without it.
+    """
     R_e = 20.0
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.46) for m in ("opener", "closer")}
     traces = {}
     for re_ in (R_e, 0.0):
-        p = _plant(Mech(k_N_per_m=0.0, F_v_N=0.0))  # no spring: the closer's pull keeps it seated
-        p.o.mag, p.c.mag = mags["opener"], mags["closer"]
-        p.c.R_e = re_
+        p = _plant(MechParams(k_N_per_m=0.0, F_v_N=0.0), mags, re_)  # no spring: the closer's pull keeps it seated
         p.x, p.v = -S2, 0.0
         p.c.u = 42.0
         out = []
-        for k in range(150):
+        for _ in range(150):
             p.step(10e-6, 0.0, 42.0)
             assert p.x == -S2  # held on the poles
             out.append(p.c.terminal_current(p.x))

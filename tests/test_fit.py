@@ -1,5 +1,6 @@
 """Identification: LM parameter recovery, lookup and position tables, the C header,
-mechanical grey-box ID, gas model, validation statistics and their bad inputs."""
+mechanical grey-box ID, gas model, validation statistics and their bad inputs.
+"""
 
 import dataclasses
 import json
@@ -11,12 +12,18 @@ import numpy as np
 import pytest
 
 import pipeline
-from fem.sweep import GRIDS
-from fem.tables import VARIABLES, write_tables
-from fit.lookup import TableInterpolant, bilinear, build_lookup, write_lookup
-from fit.mechanics import TABLE_B2, free_response, identify_mechanics
+from fem.grids import GRIDS
+from fem.io import write_tables
+from fem.tables import VARIABLES
+from fit.gas_fit import fit_f1
+from fit.io import write_lookup
+from fit.lookup import TableInterpolant, build_lookup
+from fit.mechanics import identify_mechanics
 from fit.saturable_fit import PARAM_NAMES, fit_saturable
-from lpm.gas import GasParams, curtain_area, fit_f1, mass_flow
+from fit.validate import example_path
+from lpm.gas import GasParams, curtain_area, mass_flow
+from lpm.mechanics import TABLE_B2, free_response
+from lpm.numerics import bilinear
 from lpm.saturable import TABLE_B1, coenergy, flux_linkage, force
 
 THESIS = GRIDS["thesis"]
@@ -25,8 +32,8 @@ THESIS = GRIDS["thesis"]
 def _grid_arrays(grid=THESIS, turns=50):
     gap = np.array(grid.gap_mm) * 1e-3
     cur = np.array(grid.mmf_At) / turns
-    X, I = np.meshgrid(gap, cur, indexing="ij")
-    return gap, cur, X, I
+    X, Ic = np.meshgrid(gap, cur, indexing="ij")
+    return gap, cur, X, Ic
 
 
 def synthetic_table(magnet, grid=THESIS):
@@ -34,12 +41,12 @@ def synthetic_table(magnet, grid=THESIS):
     import xarray as xr
 
     p = TABLE_B1[magnet]
-    gap, cur, X, I = _grid_arrays(grid)
-    lam = flux_linkage(p, X, I)
-    F = force(p, X, I)
-    v = {"flux_linkage_Wb": lam, "sense_flux_linkage_Wb": lam / 5, "coenergy_J": coenergy(p, X, I),
+    gap, cur, X, Ic = _grid_arrays(grid)
+    lam = flux_linkage(p, X, Ic)
+    F = force(p, X, Ic)
+    v = {"flux_linkage_Wb": lam, "sense_flux_linkage_Wb": lam / 5, "coenergy_J": coenergy(p, X, Ic),
          "torque_Nm": F * 0.038, "torque_virtual_work_Nm": F * 0.038, "force_valve_N": F,
-         "force_magnet_N": F * 0.038 / 0.0194, "current_A": I, "newton_iterations": np.zeros(X.shape, np.int32),
+         "force_magnet_N": F * 0.038 / 0.0194, "current_A": Ic, "newton_iterations": np.zeros(X.shape, np.int32),
          "residual": np.zeros(X.shape), "converged": np.ones(X.shape, bool)}
     ds = xr.Dataset({k: (("gap_mm", "mmf_At"), a, {"units": VARIABLES[k][0]}) for k, a in v.items()},
                     coords={"gap_mm": ("gap_mm", np.array(grid.gap_mm), {"units": "mm"}),
@@ -53,13 +60,13 @@ def synthetic_table(magnet, grid=THESIS):
 @pytest.mark.parametrize("joint", [False, True])
 def test_lm_fit_recovers_table_b1_from_noisy_synthetic_data(magnet, joint):
     p = TABLE_B1[magnet]
-    gap, cur, X, I = _grid_arrays()
+    gap, cur, X, Ic = _grid_arrays()
     rng = np.random.default_rng(1)
-    lam = flux_linkage(p, X, I) * (1 + 1e-3 * rng.standard_normal(X.shape))
-    F = force(p, X, I) * (1 + 1e-3 * rng.standard_normal(X.shape)) if joint else None
+    lam = flux_linkage(p, X, Ic) * (1 + 1e-3 * rng.standard_normal(X.shape))
+    F = force(p, X, Ic) * (1 + 1e-3 * rng.standard_normal(X.shape)) if joint else None
     start = dataclasses.replace(p, psi_Wb=1.2 * p.psi_Wb, beta_m_per_A=0.8 * p.beta_m_per_A,
                                 kappa_m=1.05 * p.kappa_m, alpha_per_A=0.7 * p.alpha_per_A)
-    r = fit_saturable(X, I, lam, F, start=start)
+    r = fit_saturable(X, Ic, lam, F, start=start)
     for k in PARAM_NAMES:
         err = getattr(r.params, k) - getattr(p, k)
         assert abs(err / getattr(p, k)) < 0.01, k
@@ -69,8 +76,8 @@ def test_lm_fit_recovers_table_b1_from_noisy_synthetic_data(magnet, joint):
 
 def test_control_region_fit_uses_only_gaps_up_to_2mm():
     p = TABLE_B1["opener"]
-    gap, cur, X, I = _grid_arrays()
-    r = fit_saturable(X, I, flux_linkage(p, X, I), max_gap_m=2e-3)
+    gap, cur, X, Ic = _grid_arrays()
+    r = fit_saturable(X, Ic, flux_linkage(p, X, Ic), max_gap_m=2e-3)
     assert r.n_points == int(np.sum(gap <= 2e-3)) * cur.size
     assert np.all(np.isnan(r.residual_lambda_Wb[gap > 2e-3]))
 
@@ -78,9 +85,9 @@ def test_control_region_fit_uses_only_gaps_up_to_2mm():
 @pytest.fixture(scope="module")
 def opener_lookup():
     p = TABLE_B1["opener"]
-    gap, cur, X, I = _grid_arrays()
-    lam = flux_linkage(p, X, I)
-    return build_lookup("opener", gap, cur, lam, force(p, X, I)), TableInterpolant(gap, cur, lam)
+    gap, cur, X, Ic = _grid_arrays()
+    lam = flux_linkage(p, X, Ic)
+    return build_lookup("opener", gap, cur, lam, force(p, X, Ic)), TableInterpolant(gap, cur, lam)
 
 
 def test_position_table_round_trip_within_5_um(opener_lookup):
@@ -96,8 +103,8 @@ def test_position_table_round_trip_within_5_um(opener_lookup):
 def test_monotone_interpolant_reproduces_the_table_and_stays_monotone(opener_lookup):
     lt, S = opener_lookup
     p = TABLE_B1["opener"]
-    gap, cur, X, I = _grid_arrays()
-    np.testing.assert_allclose(S(X, I), flux_linkage(p, X, I), rtol=1e-12)
+    gap, cur, X, Ic = _grid_arrays()
+    np.testing.assert_allclose(S(X, Ic), flux_linkage(p, X, Ic), rtol=1e-12)
     eps = 1e-15  # round-off where the LPM is saturated flat (lambda = psi)
     assert np.all(np.diff(lt.lam, axis=1) >= -eps) and np.all(np.diff(lt.lam, axis=0) <= eps)
     assert np.all(np.diff(lt.current, axis=1) >= -eps)
@@ -108,8 +115,8 @@ def test_c_header_compiles_and_matches_python(tmp_path):
     if cc is None:
         pytest.skip("no C compiler on this machine (CI installs gcc)")
     p = TABLE_B1["closer"]
-    gap, cur, X, I = _grid_arrays()
-    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, I), force(p, X, I), n_gap=41, n_cur=31, n_lam=51,
+    gap, cur, X, Ic = _grid_arrays()
+    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=31, n_lam=51,
                       pos_n_cur=20, pos_n_lam=60)
     files = write_lookup(lt, str(tmp_path))
     rng = np.random.default_rng(3)
@@ -118,7 +125,7 @@ def test_c_header_compiles_and_matches_python(tmp_path):
          "position_gap": (rng.uniform(0, 12, 40), rng.uniform(0, 0.13, 40))}
     prog = ['#include <stdio.h>', f'#include "{os.path.basename(files["c_header"])}"', "int main(void) {"]
     for name, (a, b) in q.items():
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             prog.append(f'  printf("%.17g\\n", fluxdat_closer_{name}({float(x)!r}, {float(y)!r}));')
     prog += ["  return 0;", "}"]
     (tmp_path / "main.c").write_text("\n".join(prog) + "\n")
@@ -239,13 +246,11 @@ def test_validation_statistics_are_exact_on_a_three_point_file(table_dir, tmp_pa
         assert st["gap_below_0.5mm"]["n"] == 2 and st["gap_from_0.5mm"]["max_abs_N"] == pytest.approx(0, abs=1e-6)
     Fs = [float(force(p, g * 1e-3, i)) for g, i, _ in pts]
     assert s["statistics"]["fea"]["all"]["max_abs_N"] == pytest.approx(max(abs(F * (1 - sc)) for F, (_, _, sc)
-                                                                           in zip(Fs, pts)), rel=1e-9)
+                                                                           in zip(Fs, pts, strict=True)), rel=1e-9)
     assert (out / "validation_three.csv").exists() and (out / "validation_three.png").exists()
 
 
 def test_the_example_dataset_is_labelled_as_not_measured():
-    from fit.validate import example_path
-
     path = example_path()
     assert "NOT_MEASURED" in os.path.basename(path)
     with open(path) as fh:
@@ -305,7 +310,7 @@ def test_identify_mechanics_command(tmp_path, capsys):
     f = tmp_path / "release.csv"
     rows = ["record,t_s,x_m"]
     for n, (t, x, _) in enumerate(_release_records(seed=5)):
-        rows += [f"r{n},{float(a)!r},{float(b)!r}" for a, b in zip(t, x)]
+        rows += [f"r{n},{float(a)!r},{float(b)!r}" for a, b in zip(t, x, strict=True)]
     f.write_text("\n".join(rows) + "\n")
     rc = pipeline.main(["identify-mechanics", "--data", str(f), "--json"])
     r = json.loads(capsys.readouterr().out)

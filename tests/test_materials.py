@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from fem.constants import MU0, NU0
 from fem.materials import MaterialError, load_bh_curve
+from lpm.published import MU0, NU0
 
 
 def write(tmp_path, text, name="X.csv"):

@@ -55,7 +55,7 @@ def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_table
     capsys.readouterr()
     rc = pipeline.main(["run", "--quick", "--out", str(quick_run), "--json"])
     s = json.loads(capsys.readouterr().out)
-    assert rc == 0 and set(s["stages"].values()) == {"cached"} and s["wall_time_s"] < 10
+    assert rc == 0 and set(s["stages"].values()) == {"cached"}  # its speed is benchmarks/bench_run.py's business
     cfg = tmp_path / "edit.toml"
     cfg.write_text("[opener]\npole_width_m = 11.8e-3\n")
     rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(quick_run), "--json"])

@@ -8,12 +8,13 @@ import pytest
 from skfem import Functional, LinearForm, MeshTri
 from skfem.helpers import grad
 
-from fem import MU0, LinearMaterial, SolverSettings, build_model, materials_for, solve_point
+from fem import LinearMaterial, SolverSettings, build_model, materials_for, solve_point
 from fem.post import coenergy, flux_linkage, maxwell_torque, maxwell_torque_forms
-from fem.static import Coil, StaticModel
+from fem.static import StaticModel, StrandedCoil
 from geometry import MeshSettings, build_mesh, default_closer, default_opener
 from geometry import regions as R
 from geometry.builder import MeshData
+from lpm.published import MU0
 
 
 class QuadraticReluctivity:
@@ -34,7 +35,7 @@ def square_model(n, material, order):
                                             R.COIL_NEG: np.array([1])},
                   boundary_nodes={R.OUTER: m.boundary_nodes()}, infinity_node=None, kelvin_offset_m=0.0,
                   gap_layer_nodes={}, pivot_m=(0.0, 0.0), theta_rad=0.0, gap_m=0.0, n_layers=0, msh=b"")
-    return StaticModel(md, {"IRON": material}, Coil(1, 1.0), order=order, boundary="dirichlet")
+    return StaticModel(md, {"IRON": material}, StrandedCoil(1, 1.0), order=order, boundary="dirichlet")
 
 
 def manufactured_errors(order, levels, nonlinear):
@@ -112,7 +113,8 @@ def test_kernel_and_skfem_forms_assemble_the_same_tangent():
 def test_high_mu_wedge_gap_inductance_and_torque_match_the_analytic_permeance():
     """High-permeability U-core and armature with a thin wedge gap: the gap permeance
     of a pole spanning radii a..b with gap r*theta is mu0 d ln(b/a)/theta; the two poles
-    are in series.  W' = N^2 i^2 P/2 and T = -dW'/dtheta = W'/theta."""
+    are in series.  W' = N^2 i^2 P/2 and T = -dW'/dtheta = W'/theta.
+    """
     g = dataclasses.replace(default_opener(), end_winding_inductance_H=0.0)
     gap = 0.05e-3
     iron = LinearMaterial("iron", 1e6)
@@ -149,7 +151,8 @@ def test_maxwell_stress_and_virtual_work_torque_agree(gap_mm):
 def test_virtual_work_at_fixed_potential_equals_the_resolved_coenergy_derivative(gap_mm, mmf):
     """Envelope theorem: dW'/dtheta at constant current equals -dW/dtheta at fixed nodal A_z
     (the coil does not move), so differencing the field energy on rotated meshes needs no
-    re-solve.  Checked against two full nonlinear re-solves on the rotated meshes."""
+    re-solve.  Checked against two full nonlinear re-solves on the rotated meshes.
+    """
     from fem.post import virtual_work_torque
 
     g = default_opener()
@@ -198,7 +201,8 @@ def test_extreme_points_converge_from_zero(geom, gap_mm, mmf):
 
 def test_kelvin_boundary_is_insensitive_to_the_air_radius_and_dirichlet_is_not():
     """The Kelvin image makes the truncation radius irrelevant; A = 0 on the same disc
-    truncates the leakage field.  Measured at 8 mm, where the far field matters most."""
+    truncates the leakage field.  Measured at 8 mm, where the far field matters most.
+    """
     g = default_opener()
     mats = materials_for(g)
     s = SolverSettings(virtual_work=False)

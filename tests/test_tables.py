@@ -1,6 +1,7 @@
 """FEA tables: executors give identical tables, interrupted sweeps resume exactly,
 the cache is invalidated by exactly what changes a field, and the tables obey
-the physics expected of a clapper magnet."""
+the physics expected of a clapper magnet.
+"""
 
 import dataclasses
 import glob
@@ -14,22 +15,26 @@ import time
 import numpy as np
 import pytest
 
+from fem import figures as F
+from fem import io as IO
 from fem import sweep as S
 from fem import tables as T
 from fem.driver import SolverSettings, materials_for
+from fem.grids import GRIDS, Grid
 from fem.static import StaticModel
 from geometry import MeshSettings, default_closer, default_opener
+from lpm.atomic import save_figure
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMALL = S.Grid("small", (0.05, 1.0), (200.0, 1000.0, 3000.0))
+SMALL = Grid("small", (0.05, 1.0), (200.0, 1000.0, 3000.0))
 
 
 def _run(tmp, grid=SMALL, geom=None, **kw):
     geom = geom or default_opener()
     mats = materials_for(geom)
     cache = os.path.join(tmp, "cache")
-    stats = S.sweep(geom, MeshSettings(), SolverSettings(), mats, grid, cache, **kw)
-    return T.build_dataset("opener", geom, MeshSettings(), SolverSettings(), mats, grid, cache, stats), stats
+    stats, points = S.sweep(geom, MeshSettings(), SolverSettings(), mats, grid, cache, **kw)
+    return T.build_dataset("opener", geom, MeshSettings(), SolverSettings(), mats, grid, points, stats), stats
 
 
 def _assert_same_tables(a, b):
@@ -97,7 +102,7 @@ def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path):
     assert done.returncode == 0, done.stderr
     s = json.loads(done.stdout)["magnets"]["opener"]
     assert s["reused"] == len(kept) and s["computed"] == 12 - len(kept)
-    ds = T.read_tables(str(out / "fea_opener.nc"))
+    ds = IO.read_tables(str(out / "fea_opener.nc"))
     assert bool(ds.converged.all())
 
 
@@ -118,7 +123,7 @@ def test_cache_invalidation_follows_what_the_field_depends_on(tmp_path):
     ds, st = _run(d, geom=dataclasses.replace(g, lever_valve_m=0.99 * g.lever_valve_m))
     assert st.computed == SMALL.size
     # one more gap and one more MMF: only the new points are solved
-    bigger = S.Grid("bigger", (0.05, 0.3, 1.0), (200.0, 1000.0, 2000.0, 3000.0))
+    bigger = Grid("bigger", (0.05, 0.3, 1.0), (200.0, 1000.0, 2000.0, 3000.0))
     ds, st = _run(d, grid=bigger)
     assert (st.reused, st.computed) == (SMALL.size, bigger.size - SMALL.size)
     old = ds.sel(gap_mm=list(SMALL.gap_mm), mmf_At=list(SMALL.mmf_At))
@@ -163,8 +168,8 @@ def quick_tables(tmp_path_factory):
     out = {}
     for name, geom in (("opener", default_opener()), ("closer", default_closer())):
         mats = materials_for(geom)
-        S.sweep(geom, MeshSettings(), SolverSettings(), mats, S.GRIDS["quick"], d, workers=2)
-        out[name] = T.build_dataset(name, geom, MeshSettings(), SolverSettings(), mats, S.GRIDS["quick"], d)
+        _, points = S.sweep(geom, MeshSettings(), SolverSettings(), mats, GRIDS["quick"], d, workers=2)
+        out[name] = T.build_dataset(name, geom, MeshSettings(), SolverSettings(), mats, GRIDS["quick"], points)
     return out
 
 
@@ -187,8 +192,8 @@ def test_quick_tables_obey_the_physics_of_a_clapper_magnet(quick_tables, magnet)
 
 def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_path):
     ds = quick_tables["opener"]
-    files = T.write_tables(ds, str(tmp_path))
-    back = T.read_tables(files["netcdf"])
+    files = IO.write_tables(ds, str(tmp_path))
+    back = IO.read_tables(files["netcdf"])
     _assert_same_tables(ds, back)
     for k, (units, _) in T.VARIABLES.items():
         assert back[k].attrs["units"] == units
@@ -199,6 +204,6 @@ def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_p
         rows = fh.read().splitlines()
     assert rows[0].startswith("#") and rows[1].split(",")[:4] == ["magnet", "gap_mm", "mmf_At", "flux_linkage_Wb"]
     assert len(rows) == 2 + ds.gap_mm.size * ds.mmf_At.size
-    T.plot_force_vs_gap(ds, str(tmp_path / "f.png"))
-    T.plot_flux_vs_current(ds, str(tmp_path / "l.png"))
+    save_figure(F.force_vs_gap(ds), str(tmp_path / "f.png"))
+    save_figure(F.flux_vs_current(ds), str(tmp_path / "l.png"))
     assert os.path.getsize(tmp_path / "f.png") > 10_000

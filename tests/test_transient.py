@@ -1,5 +1,6 @@
 """Transient eddy-current FEA: time order of the theta-scheme against the analytic diffusion
-solution, the RL limit, the energy balance, and bad input."""
+solution, the RL limit, the energy balance, and bad input.
+"""
 
 import math
 
@@ -13,9 +14,12 @@ import pipeline
 from fem import LinearMaterial, SolverSettings
 from fem.driver import magnet_model, materials_for
 from fem.post import flux_linkage
-from fem.transient import constant_waveform, run_transient, theta_integrate, thesis_waveform
+from fem.transient import run_transient, theta_integrate
+from fit.eddy import fit_eddy_resistance
 from geometry import MeshSettings, default_opener
 from geometry import regions as R
+from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit, thesis_waveform
+from lpm.saturable import TABLE_B1
 
 SIGMA, NU = 1.0, 1.0  # D = nu / sigma = 1
 
@@ -25,7 +29,7 @@ def _ierfc(z):
 
 
 def _exact(x, t, H0=1.0):
-    """sigma A_t = nu A_xx on x > 0, -nu A_x(0) = H0 (a surface current sheet), A(x, 0) = 0."""
+    """Sigma A_t = nu A_xx on x > 0, -nu A_x(0) = H0 (a surface current sheet), A(x, 0) = 0."""
     D = NU / SIGMA
     return 2 * H0 / NU * np.sqrt(D * t) * _ierfc(x / (2 * np.sqrt(D * t)))
 
@@ -112,9 +116,6 @@ def test_transient_waveform_file_that_is_not_time_increasing(tmp_path, capsys):
 
 
 def test_eddy_resistance_is_recovered_from_a_synthetic_trace():
-    from lpm.hybrid import fit_eddy_resistance, lpm_curve, simulate_circuit
-    from lpm.saturable import TABLE_B1
-
     curve = lpm_curve(TABLE_B1["opener"], 0.5e-3)
     wf = thesis_waveform()
     ref = simulate_circuit(curve, 0.51, wf, dt_s=2e-6, R_e_ohm=8.0)

@@ -25,39 +25,29 @@ with the error poles of SPEC §10 (-10000, -10000, -1500 rad/s).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
 from scipy.optimize import minimize
 from scipy.special import lambertw
 
-from .magnets import SaturableMagnet
-from .saturable import STROKE_M
+from lpm.magnets import SaturableMagnet
+from lpm.mechanics import MechParams
+from lpm.published import FLATNESS_POLES_RAD_S, HALF_STROKE_M, SUPPLY_V
 
-__all__ = ["Mech", "TABLE_B2_MECH", "flat_current", "flat_states", "control_voltage", "gains", "quintic",
+__all__ = ["flat_current", "flat_states", "control_voltage", "force_derivatives", "gains", "quintic",
            "optimise_reference", "Reference"]
 
 
-@dataclass(frozen=True)
-class Mech:
-    m_kg: float = 0.116
-    b_N_s_per_m: float = 3.390
-    k_N_per_m: float = 117.010e3
-    F_v_N: float = 23.402
-
-
-TABLE_B2_MECH = Mech()
-
-
-def gains(poles=(-10000.0, -10000.0, -1500.0)):
+def gains(poles=FLATNESS_POLES_RAD_S):
+    """Coefficients (k2, k1, k0) of the error polynomial with the given poles [rad/s]."""
     p = [-q for q in poles]
     return (p[0] + p[1] + p[2], p[0] * p[1] + p[0] * p[2] + p[1] * p[2], p[0] * p[1] * p[2])
 
 
 def flat_current(mag: SaturableMagnet, y, F_req):
-    """Current [A] that makes the force F_req at position y (Lambert W_-1); NaN if unreachable."""
-    gap = STROKE_M / 2 - y
+    """Return the current [A] that makes the force F_req at position y (Lambert W_-1); NaN if unreachable."""
+    gap = HALF_STROKE_M - y
     g, gp = mag.g(gap), mag.gp(gap)
     phi = F_req * g * g / (mag.lever * mag.psi * gp)
     if F_req <= 0:
@@ -68,9 +58,9 @@ def flat_current(mag: SaturableMagnet, y, F_req):
     return u / g
 
 
-def _F_y_lam(mag: SaturableMagnet, y, lam):
-    """F, dF/dy at fixed lambda, dF/dlambda at fixed y (closed form), and i."""
-    gap = max(STROKE_M / 2 - y, 0.0)
+def force_derivatives(mag: SaturableMagnet, y, lam):
+    """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb] (closed form), and i [A]."""
+    gap = max(HALF_STROKE_M - y, 0.0)
     d = mag.off + gap
     g = mag.beta / d + mag.alpha
     gp = mag.beta / (d * d)
@@ -85,10 +75,10 @@ def _F_y_lam(mag: SaturableMagnet, y, lam):
     return s * F, s * F_y, s * F_lam, u / g
 
 
-def control_voltage(mag, mech: Mech, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.0, K=None):
+def control_voltage(mag, mech: MechParams, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.0, K=None):
     """Flatness-based voltage for the state (y, y', lambda) tracking ``ref`` = (y, y', y'', y''')_d."""
     K = K or gains()
-    F, F_y, F_lam, i = _F_y_lam(mag, y, lam)
+    F, F_y, F_lam, i = force_derivatives(mag, y, lam)
     ydd = (F - mech.b_N_s_per_m * yd - mech.k_N_per_m * y + F_pre - F_d) / mech.m_kg
     e0, e1, e2 = y - ref[0], yd - ref[1], ydd - ref[2]
     yddd = ref[3] - K[0] * e2 - K[1] * e1 - K[2] * e0
@@ -98,14 +88,14 @@ def control_voltage(mag, mech: Mech, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.
     return mag.R * i + num / F_lam, i
 
 
-def flat_states(mag, mech: Mech, F_pre, ref, F_d=0.0, F_d_dot=0.0):
+def flat_states(mag, mech: MechParams, F_pre, ref, F_d=0.0, F_d_dot=0.0):
     """(i, lambda, v) of the reference point ``ref`` = (y, y', y'', y''') through the flat maps."""
     y, yd, ydd, yddd = ref
     F_req = mech.m_kg * ydd + mech.b_N_s_per_m * yd + mech.k_N_per_m * y - F_pre + F_d
     if F_req <= 0:  # the magnet can only attract
         return 0.0, 0.0, float("nan")
     i = flat_current(mag, y, F_req)
-    lam = mag.flux(STROKE_M / 2 - y, i)
+    lam = mag.flux(HALF_STROKE_M - y, i)
     v, _ = control_voltage(mag, mech, F_pre, y, yd, lam, ref, F_d, F_d_dot)
     return i, lam, v
 
@@ -119,12 +109,13 @@ class Reference:
         self.tf = tf
 
     def __call__(self, t):
+        """(y, dy/dt, d2y/dt2, d3y/dt3) at time ``t`` [s], clamped to [0, tf]."""
         t = min(max(t, 0.0), self.tf)
         return (float(self.s(t)), float(self.d[0](t)), float(self.d[1](t)), float(self.d[2](t)))
 
 
 def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
-    """The quintic with the given end states (as a degree-5 Bezier spline)."""
+    """Build the quintic with the given end states (as a degree-5 Bezier spline)."""
     T = tf
     c = [y0, y0 + v0 * T / 5, y0 + 2 * v0 * T / 5 + a0 * T * T / 20,
          y1 - 2 * v1 * T / 5 + a1 * T * T / 20, y1 - v1 * T / 5, y1]
@@ -132,7 +123,7 @@ def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
     return Reference(BSpline(knots, np.array(c), 5), T)
 
 
-def optimise_reference(mag, mech: Mech, F_pre, y0, v0, i0, tf, v_final=0.05, v_supply=42.0, n_coef=11,
+def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.05, v_supply=SUPPLY_V, n_coef=11,
                        n_eval=160, F_d=0.0):
     """SLSQP B-spline landing trajectory under the Table 5.1 constraints (SPEC §10).
 
@@ -145,8 +136,8 @@ def optimise_reference(mag, mech: Mech, F_pre, y0, v0, i0, tf, v_final=0.05, v_s
     k = 5
     inner = np.linspace(0, tf, n_coef - k + 1)[1:-1]
     knots = np.r_[[0.0] * (k + 1), inner, [tf] * (k + 1)]
-    a0 = (mag.force(STROKE_M / 2 - y0, i0) - mech.b_N_s_per_m * v0 - mech.k_N_per_m * y0 + F_pre - F_d) / mech.m_kg
-    q = quintic(y0, v0, a0, STROKE_M / 2, v_final, 0.0, tf)
+    a0 = (mag.force(HALF_STROKE_M - y0, i0) - mech.b_N_s_per_m * v0 - mech.k_N_per_m * y0 + F_pre - F_d) / mech.m_kg
+    q = quintic(y0, v0, a0, HALF_STROKE_M, v_final, 0.0, tf)
     ts = np.linspace(0, tf, n_coef * 4)
     A = BSpline.design_matrix(ts, knots, k).toarray()
     c0, *_ = np.linalg.lstsq(A, np.array([q(t)[0] for t in ts]), rcond=None)
@@ -175,7 +166,7 @@ def optimise_reference(mag, mech: Mech, F_pre, y0, v0, i0, tf, v_final=0.05, v_s
 
     def ends(c):
         s = spl(c)
-        return np.array([s(0) - y0, s.derivative(1)(0) - v0, (s.derivative(2)(0) - a0) * 1e-3, s(tf) - STROKE_M / 2,
+        return np.array([s(0) - y0, s.derivative(1)(0) - v0, (s.derivative(2)(0) - a0) * 1e-3, s(tf) - HALF_STROKE_M,
                          s.derivative(1)(tf) - v_final, s.derivative(2)(tf) * 1e-3]) / np.array(
             [1e-3, 1, 1, 1e-3, 1, 1])
 

@@ -17,9 +17,9 @@ Fitted per magnet (bounded least squares on log(λ_FEA/λ_ref),
                               separates the saturated flux from the gap permeance.
 
 Everything else keeps its physical default (window, legs, root, armature,
-coil).  The end-winding inductance stays 0 (no free knob).  Run with
-``python pipeline.py calibrate [--write]``; ``--write`` stores the result in
-``geometry/params.py`` (``DEFAULTS``) and ``docs/calibration.md``.
+coil).  The end-winding inductance is estimated from the coil geometry, not fitted.
+Run with ``python pipeline.py calibrate [--fit]``; the defaults in ``geometry/params.py``
+(``DEFAULTS``) and ``docs/calibration.md`` record the result.
 """
 
 from __future__ import annotations
@@ -28,14 +28,15 @@ import dataclasses
 import json
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from fem.driver import SolverSettings, magnet_model, materials_for
 from fem.post import evaluate_point
 from geometry import MagnetGeometry, MeshSettings
-from lpm import TABLE_B1
-from lpm import flux_linkage as lpm_flux
-from lpm import force as lpm_force
+from lpm.saturable import TABLE_B1
+from lpm.saturable import flux_linkage as lpm_flux
+from lpm.saturable import force as lpm_force
+
+from .lsq import least_squares_fit
 
 __all__ = ["CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "FITTED", "BOUNDS", "evaluate", "calibrate_magnet",
            "report_rows"]
@@ -88,7 +89,7 @@ def calibrate_magnet(geom: MagnetGeometry, mesh: MeshSettings | None = None, ver
     hi = np.array([BOUNDS[k][1] for k in FITTED])
 
     def with_x(x):
-        return dataclasses.replace(geom, **{k: float(v) for k, v in zip(FITTED, x)})
+        return dataclasses.replace(geom, **{k: float(v) for k, v in zip(FITTED, x, strict=True)})
 
     def resid(x):
         g = with_x(x)
@@ -99,12 +100,13 @@ def calibrate_magnet(geom: MagnetGeometry, mesh: MeshSettings | None = None, ver
         rows = evaluate(g, CALIBRATION_POINTS, mesh)
         r = np.array([np.log1p(row["flux_error"]) for row in rows])
         if verbose:
-            print(json.dumps({k: float(v) for k, v in zip(FITTED, x)}), np.round(100 * r, 2).tolist(), flush=True)
+            print(json.dumps({k: float(v) for k, v in zip(FITTED, x, strict=True)}), np.round(100 * r, 2).tolist(),
+                  flush=True)
         return r
 
-    res = least_squares(resid, x0, bounds=(lo, hi), x_scale=x0, diff_step=2e-2, xtol=1e-3, ftol=1e-4,
-                        max_nfev=60)
-    return with_x(res.x), res
+    res = least_squares_fit(resid, x0, bounds=(lo, hi), x_scale=x0, diff_step=2e-2, xtol=1e-3, ftol=1e-4,
+                            max_nfev=60)
+    return with_x(res.theta), res
 
 
 def report_rows(rows: list[dict]) -> str:

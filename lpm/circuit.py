@@ -1,4 +1,4 @@
-r"""Circuit-level models of one magnet at a fixed gap, driven like the transient FEA.
+r"""Circuit-level models of one magnet at a fixed gap, and the coil voltage waveforms that drive them.
 
 * **hybrid LPM-FEA** (SPEC §8): :math:`\dot\lambda = v - R i`, the current from
   the static FEA curve :math:`i(\lambda)` at this gap, force from :math:`F(i)`;
@@ -14,17 +14,56 @@ r"""Circuit-level models of one magnet at a fixed gap, driven like the transient
 
 The H-bridge reversal of the thesis test is modelled as in the FEA: after
 ``reverse_after_s`` the supply is reversed while i > 0; at i = 0 the diodes block.
+:class:`Waveform` is the voltage input of both this circuit and the transient FEA
+(``fem.transient``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.interpolate import PchipInterpolator
-from scipy.optimize import minimize_scalar
 
+from .numerics import rk4_step
+from .published import THESIS_PULSE_ON_S, THESIS_PULSE_V
 from .saturable import SaturableParams, flux_linkage, force
 
-__all__ = ["CircuitCurve", "lpm_curve", "simulate_circuit", "fit_eddy_resistance", "eddy_resistance_from_loss", "peaks"]
+__all__ = ["Waveform", "thesis_waveform", "constant_waveform", "CircuitCurve", "lpm_curve", "simulate_circuit",
+           "peaks"]
+
+
+@dataclass(frozen=True)
+class Waveform:
+    """Coil voltage v(t) [V]: piecewise linear points, optionally a diode reversal phase.
+
+    ``reverse_after_s``: from this time on the bridge applies ``reverse_V``
+    only while i > 0; when the current reaches zero the diodes block (open circuit).
+    """
+
+    t_s: np.ndarray
+    v_V: np.ndarray
+    reverse_after_s: float | None = None
+    reverse_V: float = 0.0
+    end_s: float = 3.5e-3
+    label: str = ""
+
+    def __call__(self, t: float) -> float:
+        """Voltage [V] at time ``t`` [s]."""
+        if self.reverse_after_s is not None and t > self.reverse_after_s + 1e-15:
+            return self.reverse_V
+        return float(np.interp(t, self.t_s, self.v_V))
+
+
+def thesis_waveform(voltage_V=THESIS_PULSE_V, on_s=THESIS_PULSE_ON_S, end_s=3.5e-3) -> Waveform:
+    """+V held ``on_s`` [s], then -V while i > 0, then open (thesis Sec. 4.3.2, 7.2.2)."""
+    return Waveform(np.array([0.0, on_s]), np.array([voltage_V, voltage_V]), reverse_after_s=on_s,
+                    reverse_V=-voltage_V, end_s=end_s, label=f"{voltage_V:g} V for {on_s * 1e3:g} ms, then reversal")
+
+
+def constant_waveform(voltage_V, end_s) -> Waveform:
+    """Return a constant ``voltage_V`` [V] until ``end_s`` [s] (no reversal)."""
+    return Waveform(np.array([0.0, end_s]), np.array([voltage_V, voltage_V]), end_s=end_s, label=f"{voltage_V:g} V")
 
 
 class CircuitCurve:
@@ -40,16 +79,20 @@ class CircuitCurve:
         self._F = PchipInterpolator(i, F, extrapolate=True)
 
     def current(self, lam):
+        """i(lambda) [A]."""
         return float(self._inv(max(lam, 0.0)))
 
     def flux(self, i):
+        """lambda(i) [Wb]."""
         return float(self._lam(i))
 
     def force(self, i):
+        """Valve force F(i) [N]."""
         return float(self._F(max(i, 0.0)))
 
 
 def lpm_curve(p: SaturableParams, gap_m: float, i_max=100.0, n=400) -> CircuitCurve:
+    """Return the saturable LPM's curves at valve gap ``gap_m`` [m] up to ``i_max`` [A]."""
     i = np.linspace(i_max / n, i_max, n)
     return CircuitCurve(i, flux_linkage(p, gap_m, i), force(p, gap_m, i))
 
@@ -95,11 +138,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
             else:
                 lam = 0.0
             continue
-        k1 = rate(lam, tt, mode)
-        k2 = rate(lam + h / 2 * k1, tt + h / 2, mode)
-        k3 = rate(lam + h / 2 * k2, tt + h / 2, mode)
-        k4 = rate(lam + h * k3, tt + h, mode)
-        new = lam + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        new = rk4_step(lambda tq, y, mode=mode: (rate(y[0], tq, mode),), tt, (lam,), h)[0]
         if mode == "voltage" and waveform.reverse_after_s is not None and tt >= waveform.reverse_after_s:
             i_new, _ = terminal(new, tt + h, mode)
             if i_new <= 0.0:
@@ -112,25 +151,9 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
 
 
 def peaks(t, i, F) -> dict:
+    """Peak current [A], its time [s] and peak valve force [N] of a trace."""
     k = int(np.argmax(i))
     return {"peak_current_A": float(i[k]), "time_to_peak_current_s": float(t[k]),
             "peak_force_valve_N": float(np.max(F))}
 
 
-def eddy_resistance_from_loss(t_s, lambda_Wb, eddy_loss_J) -> float:
-    """R_e that dissipates the FEA's eddy loss for the FEA's flux trace: int(lambda'^2) dt / W_eddy."""
-    lam_dot = np.diff(lambda_Wb) / np.diff(t_s)
-    return float(np.sum(lam_dot ** 2 * np.diff(t_s)) / eddy_loss_J)
-
-
-def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform, t_ref, i_ref, dt_s=2e-6) -> dict:
-    """R_e minimising the RMS difference to a reference (FEA) current trace."""
-
-    def rms(R_e):
-        s = simulate_circuit(curve, R_ohm, waveform, dt_s, R_e_ohm=R_e)
-        return float(np.sqrt(np.mean((np.interp(t_ref, s["t"], s["i"]) - i_ref) ** 2)))
-
-    r = minimize_scalar(lambda q: rms(float(np.exp(q))), bounds=(np.log(0.05), np.log(1e5)), method="bounded",
-                        options={"xatol": 1e-3})
-    return {"R_e_ohm": float(np.exp(r.x)), "rms_current_error_A": float(r.fun),
-            "rms_current_error_without_A": rms(None), "converged": bool(r.success)}

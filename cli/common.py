@@ -1,0 +1,105 @@
+"""Helpers every command shares: argument checks, output directories, the JSON/text tail."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+
+from fem.io import read_tables
+from geometry import GAP_MAX_M, GAP_MIN_M
+
+from .errors import UsageError
+
+__all__ = ["Parser", "emit", "gap_m", "writable_dir", "connect", "parse_points", "positive", "non_negative",
+           "read_table"]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors as :class:`UsageError` (one line, exit 2)."""
+
+    def error(self, message):  # one line, exit 2
+        """Raise the argparse error as a :class:`UsageError`."""
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def emit(summary: dict, as_json: bool) -> bool:
+    """Print ``summary`` as JSON with ``--json``; True when the command should print its own text lines."""
+    if as_json:
+        print(json.dumps(summary, indent=1, default=float))
+        return False
+    return True
+
+
+def gap_m(gap_mm: float, flag: str = "--gap-mm") -> float:
+    """Check a valve gap [mm] against the model's range; return it in metres."""
+    if not (math.isfinite(gap_mm) and GAP_MIN_M * 1e3 - 1e-12 <= gap_mm <= GAP_MAX_M * 1e3 + 1e-12):
+        raise UsageError(f"{flag} {gap_mm:g}: the valve gap must lie in [{GAP_MIN_M * 1e3:.2f}, "
+                         f"{GAP_MAX_M * 1e3:.2f}] mm")
+    return gap_mm * 1e-3
+
+
+def positive(flag: str, value: float, what: str = "") -> float:
+    """Check that ``value`` is finite and > 0 (else a :class:`UsageError` naming ``flag`` and ``what``)."""
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{flag} {value:g}: {what + ' ' if what else ''}must be positive")
+    return value
+
+
+def non_negative(flag: str, value: float) -> float:
+    """``value`` if finite and >= 0, else a :class:`UsageError` naming ``flag``."""
+    if not (math.isfinite(value) and value >= 0):
+        raise UsageError(f"{flag} {value:g}: must be zero or positive")
+    return value
+
+
+def writable_dir(path: str, flag: str = "--out") -> str:
+    """Create ``path`` if needed and check that files can be written there."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".probe-", dir=path)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    return path
+
+
+def connect(address: str, timeout_s: float = 10.0):
+    """Connect a dask.distributed Client to ``address`` (a one-line UsageError if that fails)."""
+    positive("--connect-timeout-s", timeout_s)
+    try:
+        from dask.distributed import Client
+
+        return Client(address, timeout=f"{timeout_s}s")
+    except (OSError, ValueError, TypeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UsageError(f"--scheduler {address}: cannot connect ({msg})") from None
+
+
+def parse_points(text: str) -> list[tuple[float, float]]:
+    """``GAP_MM:MMF_AT[,GAP_MM:MMF_AT...]`` as a list of (gap_mm, mmf_At)."""
+    pts = []
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        try:
+            g, m = (float(x) for x in item.split(":"))
+        except ValueError:
+            raise UsageError(f"--field-points {text!r}: expected GAP_MM:MMF_AT[,GAP_MM:MMF_AT...]") from None
+        gap_m(g, "--field-points")
+        if not (math.isfinite(m) and m > 0):
+            raise UsageError(f"--field-points {item!r}: the MMF must be positive")
+        pts.append((g, m))
+    return pts
+
+
+def read_table(directory: str, magnet: str, flag: str = "--tables"):
+    """Read the FEA table ``fea_<magnet>.nc`` of ``directory`` (a Dataset), or raise a one-line UsageError."""
+    path = os.path.join(directory, f"fea_{magnet}.nc")
+    if not os.path.exists(path):
+        raise UsageError(f"{flag} {directory}: no fea_{magnet}.nc there (run 'python pipeline.py tables' first)")
+    try:
+        return read_tables(path)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{path}: not a readable FEA table ({exc})") from None

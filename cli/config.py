@@ -1,0 +1,158 @@
+"""The run's configuration: one TOML file, typed sections whose defaults come from the library dataclasses.
+
+Tables ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``), ``[mesh]`` (``geometry.MeshSettings``),
+``[solver]`` (``fem.SolverSettings``), ``[transient]`` (:class:`TransientSettings`), ``[simulate]``
+(:class:`SimulateSettings`) and the top-level key ``materials_dir``.  Every key is optional; an unknown
+key, a value of the wrong type or out of its range is a :class:`~cli.errors.UsageError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+
+from control.config import CONTROLLERS, SENSING, SimConfig
+from control.simulation import pressure_sequence
+from fem.driver import SolverSettings
+from fem.io import read_toml
+from geometry import Actuator, GeometryError, actuator_from_dict
+from lpm.published import THESIS_GAPS_MM, THESIS_PULSE_ON_S, THESIS_PULSE_V
+
+from .errors import UsageError
+
+__all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver"]
+
+
+@dataclass(frozen=True)
+class TransientSettings:
+    """The run's transient stage (``pipeline.py transient`` with these)."""
+
+    magnet: str = "opener"
+    gaps_mm: tuple = THESIS_GAPS_MM
+    voltage_V: float = THESIS_PULSE_V
+    on_ms: float = round(THESIS_PULSE_ON_S * 1e3, 9)
+    end_ms: float = 3.5
+    scheme: str = "cn"
+    dt_us: float = 10.0
+
+
+_SIM = SimConfig()
+
+
+@dataclass(frozen=True)
+class SimulateSettings:
+    """The run's two controller simulations (``pipeline.py simulate`` with these)."""
+
+    cycles: int = 200
+    evo_bar: str = "random:1:5"
+    seed: int = _SIM.seed
+    supply_V: float = _SIM.supply_V
+    sensing: str = _SIM.sensing
+    controller: str = _SIM.controller
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run depends on (loaded from TOML; every key has a default)."""
+
+    actuator: Actuator = field(default_factory=Actuator)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    materials_dir: str | None = None
+    transient: TransientSettings = field(default_factory=TransientSettings)
+    simulate: SimulateSettings = field(default_factory=SimulateSettings)
+
+
+def _typed(value, default, where):
+    """``value`` checked against the type of ``default`` (bool, int, float, str, tuple of numbers)."""
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif isinstance(default, tuple):
+        ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        kind = "list of numbers" if isinstance(default, tuple) else type(default).__name__
+        raise UsageError(f"{where} must be of type {kind}")
+    if isinstance(default, float):
+        return float(value)
+    if isinstance(default, tuple):
+        return tuple(float(v) for v in value)
+    return value
+
+
+def _section(raw: dict, name: str, cls, path: str):
+    """Merge the config table ``name`` over the defaults of dataclass ``cls``."""
+    sec = raw.get(name, {})
+    if not isinstance(sec, dict):
+        raise UsageError(f"config {path}: {name!r} must be a table")
+    base = cls()
+    names = {f.name for f in dataclasses.fields(cls)}
+    kw = {}
+    for k, v in sec.items():
+        if k not in names:
+            raise UsageError(f"config {path}: unknown key '{name}.{k}'")
+        kw[k] = _typed(v, getattr(base, k), f"config {path}: {name}.{k}")
+    return dataclasses.replace(base, **kw)
+
+
+def check_solver(s: SolverSettings, where: str) -> None:
+    """Raise :class:`UsageError` on a solver setting outside its range."""
+    if s.boundary not in ("kelvin", "dirichlet"):
+        raise UsageError(f"{where}: solver.boundary must be 'kelvin' or 'dirichlet', got {s.boundary!r}")
+    if s.element_order not in (1, 2) or isinstance(s.element_order, bool):
+        raise UsageError(f"{where}: solver.element_order must be 1 or 2, got {s.element_order!r}")
+    if not (isinstance(s.tol, float) and 0 < s.tol < 1e-3):
+        raise UsageError(f"{where}: solver.tol must be a float in (0, 1e-3)")
+
+
+def _check_downstream(tr: TransientSettings, sm: SimulateSettings, path: str) -> None:
+    if tr.magnet not in ("opener", "closer") or tr.scheme not in ("be", "cn"):
+        raise UsageError(f"config {path}: transient.magnet must be opener/closer and transient.scheme be/cn")
+    if not tr.gaps_mm:
+        raise UsageError(f"config {path}: transient.gaps_mm must be a non-empty list of numbers")
+    for k in ("voltage_V", "on_ms", "end_ms", "dt_us"):
+        if not getattr(tr, k) > 0:
+            raise UsageError(f"config {path}: transient.{k} must be positive")
+    if not sm.cycles > 0 or not sm.supply_V > 0:
+        raise UsageError(f"config {path}: simulate.cycles and simulate.supply_V must be positive")
+    if sm.sensing not in SENSING or sm.controller not in CONTROLLERS:
+        raise UsageError(f"config {path}: simulate.sensing must be flux/ideal and simulate.controller one of "
+                         f"{', '.join(CONTROLLERS)}")
+    try:
+        pressure_sequence(sm.evo_bar, 1, 0)
+    except ValueError as exc:
+        raise UsageError(f"config {path}: simulate.evo_bar: {exc}") from None
+
+
+def load_config(path: str | None) -> Config:
+    """Read a TOML config; unknown keys and bad values raise :class:`UsageError`."""
+    if path is None:
+        return Config()
+    raw = read_toml(path, "config", UsageError)
+    allowed = {"opener", "closer", "mesh", "solver", "materials_dir", "transient", "simulate"}
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise UsageError(f"config {path}: unknown key {unknown[0]!r}")
+    for k in ("opener", "closer", "mesh", "solver"):
+        if k in raw and not isinstance(raw[k], dict):
+            raise UsageError(f"config {path}: {k!r} must be a table")
+    try:
+        act = actuator_from_dict({k: raw[k] for k in ("opener", "closer", "mesh") if k in raw})
+    except GeometryError as exc:
+        raise UsageError(f"config {path}: {exc}") from None
+    solver = _section(raw, "solver", SolverSettings, path)
+    check_solver(solver, f"config {path}")
+    md = raw.get("materials_dir")
+    if md is not None:
+        if not isinstance(md, str):
+            raise UsageError(f"config {path}: materials_dir must be a string (a directory)")
+        md = os.path.join(os.path.dirname(os.path.abspath(path)), md)
+    tr = _section(raw, "transient", TransientSettings, path)
+    sm = _section(raw, "simulate", SimulateSettings, path)
+    _check_downstream(tr, sm, path)
+    return Config(actuator=act, solver=solver, materials_dir=md, transient=tr, simulate=sm)

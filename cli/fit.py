@@ -1,0 +1,68 @@
+"""``pipeline.py fit``: LM fits of the LPM to the FEA tables, lookup tables and C header, the gas-shape refit."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from fit.gas_fit import fit_f1
+from fit.identify import fea_table, identify_magnet
+from fit.io import write_identification
+from fit.saturable_fit import FitError
+from lpm.atomic import write_text_atomic
+from lpm.published import MAGNETS
+
+from .common import emit, read_table, writable_dir
+from .errors import UsageError
+
+__all__ = ["register", "command", "fit_stage"]
+
+
+def fit_stage(datasets: dict, out: str):
+    """Identify every magnet of ``datasets`` (magnet -> FEA Dataset) and refit the gas shape; write the files.
+
+    Returns (summary, {magnet: Identification}, {magnet: FeaTable}, gas-fit document).
+    """
+    summary = {"magnets": {}}
+    idents, tables = {}, {}
+    for m, ds in datasets.items():
+        tables[m] = fea_table(ds)
+        try:
+            idents[m] = identify_magnet(tables[m])
+        except FitError as exc:
+            raise UsageError(f"fit {m}: {exc}") from None
+        doc = write_identification(idents[m], tables[m], out)
+        summary["magnets"][m] = {k: doc[k] for k in ("published_table_B1", "recommended", "lookup")}
+        summary["magnets"][m]["fits"] = {k: {kk: v[kk] for kk in ("parameters", "standard_errors", "residuals",
+                                                                   "relative_to_published", "fit_region")}
+                                         for k, v in doc["fits"].items()}
+    gas = fit_f1()
+    write_text_atomic(os.path.join(out, "gas_f1.json"), json.dumps(gas, indent=1))
+    summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
+    return summary, idents, tables, gas
+
+
+def command(args) -> int:
+    """Run ``fit``."""
+    magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
+    datasets = {m: read_table(args.tables, m) for m in magnets}
+    out = writable_dir(args.out or args.tables)
+    summary, _, _, gas = fit_stage(datasets, out)
+    if emit(summary, args.json):
+        for m, v in summary["magnets"].items():
+            f = v["fits"]["control_region"]
+            print(f"{m}: control-region fit {json.dumps(f['parameters'])}; lambda rms "
+                  f"{f['residuals']['lambda_rms_Wb']:.2e} Wb; wrote {out}/lpm_{m}.json, lookup_{m}.nc, fluxdat_{m}.h")
+        print(f"gas f1: c = {gas['c1']:.4g}, {gas['c2_per_m']:.4g} 1/m, {gas['c3_per_m2']:.4g} 1/m^2 "
+              f"(Table B.2: 0.997, 31.875, -11437.5)")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``fit`` subcommand."""
+    f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
+    f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
+    f.add_argument("--out", help="output directory (default: the tables directory)")
+    f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=command)

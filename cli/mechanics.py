@@ -1,0 +1,42 @@
+"""``pipeline.py identify-mechanics``: grey-box m, b, F_v from free-release records (k given)."""
+
+from __future__ import annotations
+
+import json
+
+from fit.csvio import DataError, read_release_csv
+from fit.mechanics import IdentificationError, identify_mechanics
+from lpm.mechanics import TABLE_B2
+
+from .common import positive
+from .errors import UsageError
+
+__all__ = ["register", "command"]
+
+
+def command(args) -> int:
+    """Run ``identify-mechanics``."""
+    positive("--k-N-per-m", args.k_N_per_m)
+    try:
+        recs = read_release_csv(args.data)
+        r = identify_mechanics(recs, args.k_N_per_m)
+    except DataError as exc:
+        raise UsageError(str(exc) if str(exc).startswith(args.data) else f"{args.data}: {exc}") from None
+    except IdentificationError as exc:
+        raise UsageError(f"{args.data}: {exc}") from None
+    if args.json:
+        print(json.dumps(r, indent=1))
+    else:
+        p = r["parameters"]
+        print(f"m {p['m_kg']:.4f} kg, b {p['b_N_s_per_m']:.3f} N s/m, F_v {p['F_v_N']:.2f} N "
+              f"(k {p['k_N_per_m']:.0f} N/m given); fit {r['fit_percent']:.1f} % on the {r['held_out']}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``identify-mechanics`` subcommand."""
+    im = sub.add_parser("identify-mechanics", help="m, b, F_v from free-release records (k given)")
+    im.add_argument("--data", required=True, help="CSV: t_s, x_m[, v_m_per_s][, record]")
+    im.add_argument("--k-N-per-m", type=float, default=TABLE_B2.k_N_per_m, help="spring stiffness from a static test")
+    im.add_argument("--json", action="store_true")
+    im.set_defaults(func=command)

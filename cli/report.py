@@ -1,0 +1,162 @@
+"""The run's report: ``report.md`` and a self-contained ``report.html``, built from the stage records and the config."""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import html
+import json
+import os
+
+from fem.tables import software_versions
+from lpm.atomic import write_text_atomic
+from lpm.saturable import TABLE_B1
+
+__all__ = ["write_report", "markdown_to_html"]
+
+
+def _figures(out: str, rec_v: dict) -> list:
+    figs = []
+    for m in ("opener", "closer"):
+        figs += [(f"{m}: force vs gap (Fig. 7.1/7.3 style)", f"fea_{m}_force_vs_gap.png"),
+                 (f"{m}: flux linkage vs current", f"fea_{m}_flux_vs_current.png"),
+                 (f"{m}: LPM fit residuals", f"lpm_{m}_residuals.png")]
+    figs = [(f"geometry and mesh: {p[5:-4].replace('_', ' at ')}", p) for p in sorted(os.listdir(out))
+            if p.startswith("mesh_") and p.endswith(".png")] + figs
+    figs += [(os.path.basename(p), os.path.basename(p)) for p in sorted(os.listdir(out))
+             if p.startswith("field_") and p.endswith(".png")]
+    figs.append(("validation error map (Fig. 7.5 style) on the example dataset",
+                 os.path.basename(rec_v["info"]["files"]["error_map"])))
+    return figs
+
+
+def _fea_and_fit(recs: dict) -> list:
+    md = ["## FEA tables", ""]
+    for m, v in recs["tables"]["info"]["magnets"].items():
+        md.append(f"- {m}: {v['points']} points ({v['computed']} computed, {v['reused']} reused), "
+                  f"unconverged {len(v['unconverged'])}, mesh {v['mesh_nodes'][0]}-{v['mesh_nodes'][1]} nodes, "
+                  f"geometry hash `{v['geometry_hash']}`")
+    md += ["", "## Saturable LPM fit (control region, gap <= 2 mm) beside Table B.1", "",
+           "| magnet | parameter | fitted | std. error | Table B.1 | rel. to B.1 |", "|---|---|---|---|---|---|"]
+    for m, v in recs["fit"]["info"]["magnets"].items():
+        f = v["fits"]["control_region"]
+        for k, val in f["parameters"].items():
+            md.append(f"| {m} | {k} | {val:.5g} | {f['standard_errors'][k]:.2g} | {getattr(TABLE_B1[m], k):.5g} | "
+                      f"{f['relative_to_published'][k]:+.1%} |")
+        r = f["residuals"]
+        md.append(f"| {m} | lambda residual | RMS {r['lambda_rms_Wb']:.3g} Wb | max {r['lambda_max_abs_Wb']:.3g} Wb | "
+                  f"| RMS rel {r['lambda_rms_relative']:.1%} |")
+    g = recs["fit"]["info"]["gas_f1"]
+    md += ["", f"Gas f1 refit: c1 = {g['c1']:.4g}, c2 = {g['c2_per_m']:.4g} 1/m, c3 = {g['c3_per_m2']:.4g} 1/m^2 "
+           f"(Table B.2: 0.997, 31.875, -11437.5); f1(4 mm) = {g['f1_at_4mm']:.3f} "
+           f"(Table B.2's: {g['table_B2']['f1_at_4mm']:.3f}). {g['note']}", "",
+           "## Validation on the example dataset (published LPM on the Table 6.1 grid, NOT measurements)", "",
+           "| model | region | n | RMS [N] | max [N] | RMS rel | max rel |", "|---|---|---|---|---|---|---|"]
+    for w, st in recs["validate"]["info"]["statistics"].items():
+        for region, b in st.items():
+            if b["n"]:
+                md.append(f"| {w.upper()} | {region} | {b['n']} | {b['rms_abs_N']:.1f} | {b['max_abs_N']:.1f} | "
+                          f"{b['rms_rel']:.3f} | {b['max_rel']:.3f} |")
+    return md
+
+
+def _stats_row(name, s):
+    iv, t98, tc = s["impact_velocity_m_per_s"], s["transition_98_s"], s["transition_command_s"]
+
+    def f(d, k, scale=1.0, fmt=".3f"):
+        return "-" if d[k] is None else format(d[k] * scale, fmt)
+
+    return (f"| {name} | {s['landed_fraction']:.1%} | {f(iv, 'mean')} | {f(iv, 'std')} | {f(iv, 'max')} | "
+            f"{f(tc, 'mean', 1e3, '.2f')} | {f(t98, 'mean', 1e3, '.2f')} / {f(t98, 'max', 1e3, '.2f')} | "
+            f"{f(s['energy_J'], 'mean')} | {f(s['peak_current_A'], 'max', 1, '.1f')} |")
+
+
+def _downstream(out, recs, figs, tcfg, scfg) -> list:
+    """Report sections of the transient check and the controller simulation."""
+    md = ["", f"## Transient eddy-current FEA vs hybrid and LPM ({tcfg.magnet}, {tcfg.voltage_V:g} V for "
+              f"{tcfg.on_ms:g} ms with reversal)", "",
+          "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | LPM | eddy loss mJ | energy balance |",
+          "|---|---|---|---|---|---|---|---|"]
+    for c in recs["transient"]["info"]["cases"]:
+        md.append(f"| {c['gap_mm']:.2f} | {c['peak_current_A']:.3f} | {c['hybrid']['peak_current_A']:+.1%} | "
+                  f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
+                  f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
+                  f"{c['energy_balance_error']:.1e} |")
+    md += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force.",
+           "", f"## Controller simulation ({scfg.controller} landing, observer, energy feedforward, {scfg.sensing} "
+               f"sensing, {scfg.supply_V:g} V)",
+           "", f"EVO gauge pressure {scfg.evo_bar} bar, {scfg.cycles} cycles, seed {scfg.seed}. Thesis testbench "
+               "(Sec. 7.4): mean impact < 0.1 m/s, sigma 0.06 m/s over 200 cycles, worst 0.17 m/s (alternating "
+               "1/5 bar); command-to-impact 4.1-6.2 ms; 98 %-98 % 3.0-4.5 ms; energy not reported.", "",
+           "| plant / magnet | landed | impact mean m/s | std | max | command-impact ms | 98-98 mean / max ms "
+           "| energy J | peak i A |", "|---|---|---|---|---|---|---|---|---|"]
+    for k in ("simulate_identified", "simulate_published"):
+        rec = recs[k]
+        md.append(f"| **{rec['info']['model']}** | | | | | | | | |")
+        for m, s in rec["info"]["summary"].items():
+            md.append(_stats_row(m, s))
+        for name, key in (("traces", "traces"), ("phase plane", "phase_plane"), ("impact histograms", "histograms")):
+            p = rec["info"]["files"].get(key)
+            if p and os.path.exists(p):
+                figs.append((f"{k.replace('_', ' ')}: {name}", os.path.relpath(p, out)))
+    md += ["", "## Sec. 5.4.6 landing-law comparison (published model, full state, no gas)", "",
+           "| supply | case | controller | impact velocity m/s | thesis |", "|---|---|---|---|---|"]
+    for r in recs["comparison"]["info"]["rows"]:
+        iv = f"{r['impact_velocity_m_per_s']:.3f}" if r["landed"] else f"no landing ({r['stall_gap_mm']:.2f} mm short)"
+        md.append(f"| {r['supply_V']:g} V | {r['case']} | {r['controller']} | {iv} | {r['thesis']} |")
+    return md
+
+
+def markdown_to_html(md: list, out: str) -> str:
+    """Render the report's markdown lines as self-contained HTML (figures embedded as base64)."""
+    body, in_table = [], False
+    for line in md:
+        if in_table and not line.startswith("|"):
+            body.append("</table>")
+            in_table = False
+        if line.startswith("!["):
+            cap, fn = line[2:].split("](")
+            with open(os.path.join(out, fn.rstrip(")")), "rb") as fh:
+                b64 = base64.b64encode(fh.read()).decode()
+            body.append(f'<figure><img src="data:image/png;base64,{b64}" style="max-width:100%"><figcaption>'
+                        f"{html.escape(cap)}</figcaption></figure>")
+        elif line.startswith("#"):
+            lvl = len(line) - len(line.lstrip("#"))
+            body.append(f"<h{lvl}>{html.escape(line.lstrip('# '))}</h{lvl}>")
+        elif line.startswith("|"):
+            if set(line) <= set("|-"):
+                continue
+            if not in_table:
+                body.append("<table border=1 cellspacing=0 cellpadding=3>")
+                in_table = True
+            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+            body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        elif line.startswith("- "):
+            body.append(f"<li>{html.escape(line[2:])}</li>")
+        elif line:
+            body.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report</title></head><body>"
+            + "\n".join(body) + "</body></html>\n")
+
+
+def write_report(out, cfg, grid, stages, recs: dict, tcfg, scfg, wall_s: float) -> dict:
+    """Write report.md and report.html from the run's stage records; returns their paths."""
+    figs = _figures(out, recs["validate"])
+    times = ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())
+    md = ["# Hinged actuator: end-to-end run", "",
+          f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "
+          f"This run: {wall_s:.1f} s; stages " + ", ".join(f"{k} {v}" for k, v in stages.ran.items())
+          + f" (wall time when each last ran: {times}).", ""]
+    md += _fea_and_fit(recs)
+    md += _downstream(out, recs, figs, tcfg, scfg)
+    md += ["", "## Figures", ""]
+    md += [f"![{cap}]({fn})" for cap, fn in figs if os.path.exists(os.path.join(out, fn))]
+    md += ["", "## Provenance", "", f"- software: `{json.dumps(software_versions())}`",
+           f"- solver: `{json.dumps(dataclasses.asdict(cfg.solver))}`", f"- stage wall times: {times}"]
+    md_path = os.path.join(out, "report.md")
+    write_text_atomic(md_path, "\n".join(md) + "\n")
+    html_path = os.path.join(out, "report.html")
+    write_text_atomic(html_path, markdown_to_html(md, out))
+    return {"markdown": md_path, "html": html_path}

@@ -1,0 +1,198 @@
+"""``pipeline.py run``: the main job, composed of the stage functions with values passed in memory.
+
+geometry -> meshes -> FEA tables -> fits and lookup tables -> validation -> transient check ->
+controller simulations on the identified and the published model -> Sec. 5.4.6 comparison -> report.
+Each stage records the hash of its inputs (:class:`~cli.stages.Stages`) and is skipped when they are
+unchanged and its outputs exist — then its value is read back from its files; a failing stage stops
+the run and leaves the earlier stages' results in place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+
+from control.config import SimConfig
+from fem.cache import materials_digest
+from fem.driver import materials_for
+from fem.grids import GRIDS
+from fem.io import read_tables
+from fit.csvio import read_force_csv
+from fit.identify import fea_table
+from fit.io import load_identified, read_lookup, write_transient_summary
+from fit.model import IdentifiedModel, eddy_resistance_of, identified_magnet
+from fit.validate import example_path
+from geometry import as_dict
+from lpm.circuit import thesis_waveform
+from lpm.published import MAGNETS
+
+from .common import connect, writable_dir
+from .config import load_config
+from .errors import UsageError
+from .fit import fit_stage
+from .report import write_report
+from .simulate import comparison_stage, simulate_stage
+from .stages import Stages, file_digest, stage_hash
+from .tables import make_tables
+from .transient import transient_stage
+from .validate import validate_stage
+
+__all__ = ["register", "command", "run_all"]
+
+
+def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick):
+    inputs = stage_hash({m: as_dict(cfg.actuator.magnet(m)) for m in MAGNETS}, as_dict(cfg.actuator.mesh),
+                        dataclasses.asdict(cfg.solver), {m: materials_digest(mats[m]) for m in MAGNETS},
+                        dataclasses.asdict(grid))
+
+    def compute():
+        summary, datasets = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=scheduler,
+                                        field_points=[(0.5, 500.0)] if quick else [(0.49, 1000.0), (1.98, 1000.0)])
+        if any(v["unconverged"] or v["failed"] for v in summary["magnets"].values()):
+            raise UsageError("stage tables: some points did not converge (see the table's 'converged')")
+        files = [f for v in summary["magnets"].values() for f in v["files"].values()]
+        return files, summary, datasets
+
+    rec, datasets = stages.run("tables", inputs, compute,
+                               lambda: {m: read_tables(os.path.join(out, f"fea_{m}.nc")) for m in MAGNETS})
+    return inputs, rec, {m: fea_table(ds) for m, ds in datasets.items()}, datasets
+
+
+def _fit(out, stages, datasets):
+    fea_files = [os.path.join(out, f"fea_{m}.nc") for m in MAGNETS]
+
+    def compute():
+        summary, idents, _, gas = fit_stage(datasets, out)
+        files = [f for v in summary["magnets"].values() for f in v["lookup"]["files"].values()]
+        value = ({m: (idents[m].recommended.params, idents[m].lookup) for m in MAGNETS},
+                 (gas["c1"], gas["c2_per_m"], gas["c3_per_m2"]))
+        return files + [os.path.join(out, "gas_f1.json")], summary, value
+
+    def load():
+        with open(os.path.join(out, "gas_f1.json"), encoding="utf-8") as fh:
+            g = json.load(fh)
+        return ({m: (load_identified(out, m)[0], read_lookup(os.path.join(out, f"lookup_{m}.nc"))) for m in MAGNETS},
+                (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"])))
+
+    return stages.run("fit", stage_hash([file_digest(f) for f in fea_files]), compute, load)
+
+
+def _validate(cfg, out, stages, tables):
+    files = [os.path.join(out, f) for f in [f"fea_{m}.nc" for m in MAGNETS] + [f"lpm_{m}.json" for m in MAGNETS]]
+    inputs = stage_hash([file_digest(f) for f in files + [example_path()]])
+
+    def compute():
+        pts = read_force_csv(example_path(), None, {m: cfg.actuator.magnet(m).turns for m in MAGNETS})
+        name = os.path.splitext(os.path.basename(example_path()))[0]
+        lpm = {m: load_identified(out, m) for m in MAGNETS}
+        summary = {"measured": example_path(), **validate_stage(cfg, pts, name, out, tables=tables, lpm=lpm)}
+        return list(summary["files"].values()), summary, None
+
+    rec, _ = stages.run("validate", inputs, compute)
+    return rec
+
+
+def _transient(cfg, out, stages, fea_inputs, workers, quick):
+    tcfg = cfg.transient
+    if quick:
+        tcfg = dataclasses.replace(tcfg, gaps_mm=tcfg.gaps_mm[:1], dt_us=max(tcfg.dt_us, 20.0))
+    path = os.path.join(out, "transient_summary.json")
+
+    def compute():
+        wf = thesis_waveform(tcfg.voltage_V, tcfg.on_ms * 1e-3, tcfg.end_ms * 1e-3)
+        s = transient_stage(cfg, tcfg.magnet, list(tcfg.gaps_mm), wf, tcfg.dt_us * 1e-6,
+                            0.5 if tcfg.scheme == "cn" else 1.0, out, workers=workers)
+        cases = s["cases"] if "cases" in s else [s]
+        info = {"magnet": tcfg.magnet, "cases": [
+            {k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
+                               "energy_balance_error")} | {
+                "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"],
+                "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"]} for c in cases]}
+        write_transient_summary(path, info)
+        return [path] + ([s["table"]] if "table" in s else []), info, None
+
+    rec, _ = stages.run("transient", stage_hash(fea_inputs, dataclasses.asdict(tcfg)), compute)
+    return rec, tcfg
+
+
+def _simulations(cfg, out, stages, model, quick):
+    s = cfg.simulate
+    if quick:
+        s = dataclasses.replace(s, cycles=min(s.cycles, 10))
+    sim = SimConfig(supply_V=s.supply_V, controller=s.controller, sensing=s.sensing, seed=s.seed)
+    model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
+                                                   "lpm_closer.json", "gas_f1.json", "transient_summary.json")]
+    recs = {}
+    for tag, m, inputs in (("identified", model, stage_hash([file_digest(f) for f in model_files],
+                                                            dataclasses.asdict(s))),
+                           ("published", None, stage_hash("table_B1", dataclasses.asdict(s)))):
+        def compute(tag=tag, m=m):
+            sub = writable_dir(os.path.join(out, f"simulate_{tag}"))
+            doc = simulate_stage(sim, s.cycles, s.evo_bar, sub, model=m)
+            return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
+                                                 "wall_time_s": doc["config"]["wall_time_s"],
+                                                 "files": doc["files"]}, None
+
+        recs[f"simulate_{tag}"] = stages.run(f"simulate_{tag}", inputs, compute)[0]
+
+    def comparison():
+        res = comparison_stage(out)
+        return [res["files"]["table"]], {"rows": res["rows"]}, None
+
+    recs["comparison"] = stages.run("thesis_comparison", stage_hash("table_B1", "5.4.6"), comparison)[0]
+    return recs, s
+
+
+def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict:
+    """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time)."""
+    t_start = time.perf_counter()
+    grid = GRIDS["quick" if quick else "thesis"]
+    mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in MAGNETS}
+    workers = workers or os.cpu_count() or 1
+    client = connect(scheduler) if scheduler else None
+    stages = Stages(out)
+    try:
+        fea_inputs, rec_t, tables, datasets = _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick)
+    finally:
+        if client is not None:
+            client.close()
+    rec_f, (fitted, f1) = _fit(out, stages, datasets)
+    rec_v = _validate(cfg, out, stages, tables)
+    rec_tr, tcfg = _transient(cfg, out, stages, fea_inputs, workers, quick)
+    model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
+                            eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out)
+    sims, scfg = _simulations(cfg, out, stages, model, quick)
+    report = write_report(out, cfg, grid, stages, {"tables": rec_t, "fit": rec_f, "validate": rec_v,
+                                                   "transient": rec_tr, **sims}, tcfg, scfg,
+                          time.perf_counter() - t_start)
+    return {"out": out, "stages": stages.ran, "report": report, "wall_time_s": round(time.perf_counter() - t_start, 2)}
+
+
+def command(args) -> int:
+    """Run ``run``."""
+    cfg = load_config(args.config)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    out = writable_dir(args.out)
+    summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler)
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(" ".join(f"{k}: {v};" for k, v in summary["stages"].items()) + f" wrote {summary['report']['markdown']} "
+              f"and {summary['report']['html']} in {summary['wall_time_s']:.1f} s")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``run`` subcommand."""
+    r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
+                                   "controller simulations -> report")
+    r.add_argument("--config")
+    r.add_argument("--quick", action="store_true", help="the quick grid (CI, a few minutes at most)")
+    r.add_argument("--out", default="out")
+    r.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=command)

@@ -1,0 +1,150 @@
+"""``pipeline.py simulate``: the controller simulation on the identified (or published) model."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+
+from tqdm import tqdm
+
+from control.config import CONTROLLERS, SENSING, SimConfig
+from control.figures import simulation_figures
+from control.models import LEVER_CONVENTIONS
+from control.simulation import pressure_sequence, run_simulation
+from control.study import thesis_comparison
+from fit.io import ModelError, load_model
+from lpm.atomic import save_figure, write_text_atomic
+
+from .common import emit, non_negative, positive, writable_dir
+from .config import SimulateSettings
+from .errors import UsageError
+
+__all__ = ["register", "command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
+
+FIGURE_FILES = {"traces": "simulate_traces.png", "phase_plane": "simulate_phase_plane.png",
+                "histograms": "simulate_impact_histograms.png"}
+_DEFAULTS = SimulateSettings()
+
+
+def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, model=None, progress=False,
+                   **options) -> dict:
+    """Run the cycles on ``model`` (None: the published LPM), write ``simulate.json`` and the figures.
+
+    ``options`` go to :func:`control.simulation.run_simulation`.  Returns the JSON document.
+    """
+    bar = tqdm(total=n_cycles, unit="cycle", desc="simulate") if progress else None
+    t0 = time.perf_counter()
+    try:
+        doc, tr = run_simulation(cfg, n_cycles, evo_spec, model=model, trace=True,
+                                 progress=(lambda n: bar.update(1)) if bar else None, **options)
+    finally:
+        if bar:
+            bar.close()
+    files = {}
+    for key, fig in simulation_figures(tr, doc["cycles"]).items():
+        files[key] = os.path.join(out, FIGURE_FILES[key])
+        save_figure(fig, files[key])
+    doc["files"] = files
+    doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
+    path = os.path.join(out, "simulate.json")
+    write_text_atomic(path, json.dumps(doc, indent=1, default=float))
+    doc["files"]["json"] = path
+    return doc
+
+
+def comparison_stage(out: str, model=None) -> dict:
+    """Run the Sec. 5.4.6 study; write ``simulate_thesis_comparison.md`` and return the result."""
+    res = thesis_comparison(model)
+    path = os.path.join(out, "simulate_thesis_comparison.md")
+    write_text_atomic(path, res["markdown"])
+    res["files"] = {"table": path}
+    return res
+
+
+def _sim_config(args) -> SimConfig:
+    if not (isinstance(args.cycles, int) and args.cycles > 0):
+        raise UsageError(f"--cycles {args.cycles}: must be a positive integer")
+    for flag, val in (("--supply-V", args.supply_V), ("--stiffness-scale", args.stiffness_scale),
+                      ("--damping-scale", args.damping_scale)):
+        positive(flag, val)
+    if not (math.isfinite(args.rpm) and args.rpm >= 0):
+        raise UsageError(f"--rpm {args.rpm:g}: must be zero (fixed volume) or positive")
+    try:
+        pressure_sequence(args.evo_bar, 1, 0)
+    except ValueError as exc:
+        raise UsageError(f"--evo-bar: {exc}") from None
+    for flag, val in (("--current-noise-A", args.current_noise_A), ("--flux-noise-Wb", args.flux_noise_Wb),
+                      ("--flux-drift-Wb-per-s", args.flux_drift_Wb_per_s)):
+        non_negative(flag, val)
+    if args.eddy_R_ohm is not None:
+        positive("--eddy-R-ohm", args.eddy_R_ohm)
+    if not 0 <= args.adc_bits <= 24:
+        raise UsageError(f"--adc-bits {args.adc_bits}: use 0 (none) to 24")
+    return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
+                     current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
+                     flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits)
+
+
+def command(args) -> int:
+    """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study)."""
+    cfg = _sim_config(args)
+    try:
+        model = load_model(args.model) if args.model is not None else None
+    except ModelError as exc:
+        raise UsageError(f"--model {exc}") from None
+    out = writable_dir(args.out)
+    if args.thesis_comparison:
+        res = comparison_stage(out, model)
+        if emit(res, args.json):
+            print(res["markdown"])
+        return 0
+    doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model, progress=not args.json,
+                         rpm=args.rpm, stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale,
+                         initialise=args.initialise, lever_convention=args.lever_convention,
+                         eddy_R_ohm=args.eddy_R_ohm)
+    if emit(doc, args.json):
+        for m, s in doc["summary"].items():
+            iv = s["impact_velocity_m_per_s"]
+            t98 = s["transition_98_s"]
+            print(f"{m}: landed {s['landed_fraction']:.1%}, impact velocity mean {iv['mean']:.3f} / max "
+                  f"{iv['max']:.3f} m/s, 98-98 transition mean {t98['mean'] * 1e3:.2f} ms, peak current max "
+                  f"{s['peak_current_A']['max']:.1f} A")
+        print(f"wrote {doc['files']['json']} in {doc['config']['wall_time_s']:.1f} s")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``simulate`` subcommand (defaults from :class:`~cli.config.SimulateSettings` and ``SimConfig``)."""
+    d, c = _DEFAULTS, SimConfig()
+    sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
+    sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
+                                    "default: the published Table B.1 LPM for both")
+    sm.add_argument("--cycles", type=int, default=d.cycles)
+    sm.add_argument("--evo-bar", default=d.evo_bar, help="P, random:LO:HI or alternate:LO:HI [bar gauge]")
+    sm.add_argument("--rpm", type=float, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
+    sm.add_argument("--seed", type=int, default=d.seed)
+    sm.add_argument("--controller", choices=list(CONTROLLERS), default=d.controller)
+    sm.add_argument("--supply-V", type=float, default=d.supply_V)
+    sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
+    sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
+    sm.add_argument("--sensing", choices=list(SENSING), default=d.sensing)
+    sm.add_argument("--lever-convention", choices=list(LEVER_CONVENTIONS), default="energy",
+                    help="'thesis' multiplies the magnet forces by l_m/l_v as (4.19)-(4.20) do (not energy-consistent)")
+    sm.add_argument("--current-noise-A", type=float, default=c.current_noise_A,
+                    help="Hall sensor noise (standard deviation)")
+    sm.add_argument("--flux-noise-Wb", type=float, default=c.flux_noise_Wb,
+                    help="flux integrator noise (standard deviation)")
+    sm.add_argument("--flux-drift-Wb-per-s", type=float, default=c.flux_drift_Wb_per_s,
+                    help="flux integrator drift c_fd")
+    sm.add_argument("--adc-bits", type=int, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
+    sm.add_argument("--eddy-R-ohm", type=float,
+                    help="eddy-current LPM in the plant: parallel resistance [ohm] "
+                         "(default: from DIR/transient_summary.json with --model, else none)")
+    sm.add_argument("--initialise", action="store_true",
+                    help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
+    sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")
+    sm.add_argument("--out", default="out")
+    sm.add_argument("--json", action="store_true")
+    sm.set_defaults(func=command)

@@ -1,0 +1,64 @@
+"""The stage cache of ``pipeline.py run``: one record per stage in ``OUT/.stages.json``."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+
+from lpm.atomic import write_text_atomic
+
+__all__ = ["Stages", "stage_hash", "file_digest"]
+
+
+def stage_hash(*parts) -> str:
+    """Hash (16 hex digits) of a stage's inputs (any JSON-able values)."""
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def file_digest(path: str) -> str:
+    """Hash (16 hex digits) of a file's content."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+class Stages:
+    """Stage records in ``OUT/.stages.json``: inputs hash, outputs, info, wall time.
+
+    A stage whose inputs hash is unchanged and whose outputs all exist is not run again.
+    """
+
+    def __init__(self, out: str):
+        self.path = os.path.join(out, ".stages.json")
+        try:
+            with open(self.path, encoding="utf-8") as fh:
+                self.done = json.load(fh)
+        except (OSError, ValueError):
+            self.done = {}
+        self.ran: dict[str, str] = {}
+
+    def is_current(self, name: str, inputs: str) -> bool:
+        """Whether stage ``name`` last ran on ``inputs`` and its outputs all exist."""
+        rec = self.done.get(name)
+        return bool(rec and rec["inputs"] == inputs and all(os.path.exists(p) for p in rec["outputs"]))
+
+    def run(self, name: str, inputs: str, compute, load=None):
+        """Return (record, value) of stage ``name``.
+
+        ``compute()`` -> (outputs, info, value) unless the stage is current, in which case the value is
+        ``load()`` (or None) and the record the stored one.
+        """
+        if self.is_current(name, inputs):
+            self.ran[name] = "cached"
+            return self.done[name], (load() if load else None)
+        t0 = time.perf_counter()
+        outputs, info, value = compute()
+        rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(time.perf_counter() - t0, 2)}
+        self.done[name] = rec
+        self.ran[name] = "ran"
+        write_text_atomic(self.path, json.dumps(self.done, indent=1, default=float))
+        return rec, value

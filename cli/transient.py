@@ -1,0 +1,140 @@
+"""``pipeline.py transient``: transient eddy-current FEA at fixed gaps vs the hybrid and analytic LPMs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+from fem.driver import magnet_model, materials_for
+from fem.io import WaveformError, read_waveform, write_trace
+from fem.sweep import process_pool
+from fit.eddy import compare_case
+from fit.figures import transient_comparison
+from lpm.atomic import save_figure, write_text_atomic
+from lpm.circuit import constant_waveform, thesis_waveform
+from lpm.published import THESIS_GAPS_MM
+
+from .common import emit, gap_m, positive, writable_dir
+from .config import TransientSettings, load_config
+from .errors import UsageError
+
+__all__ = ["register", "command", "transient_stage", "transient_case"]
+
+_DEFAULTS = TransientSettings()
+
+
+def transient_case(job) -> dict:
+    """One transient comparison (a picklable job for the process pool); writes its netCDF trace and PNG."""
+    cfg, magnet, gap_mm, waveform, dt_s, theta, out = job
+    geom = cfg.actuator.magnet(magnet)
+    settings = dataclasses.replace(cfg.solver, element_order=1)
+    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
+    r, tr = compare_case(model, geom, magnet, waveform, dt_s=dt_s, theta=theta)
+    fea = tr["fea"]
+    stem = os.path.join(out, f"transient_{magnet}_{gap_mm:.2f}mm")
+    write_trace(stem + ".nc", {"t_s": (fea.t_s, "s"), "voltage_V": (fea.v_V, "V"), "current_A": (fea.i_A, "A"),
+                               "flux_linkage_Wb": (fea.lambda_Wb, "Wb"), "torque_Nm": (fea.torque_Nm, "N m"),
+                               "force_valve_N": (fea.force_valve_N, "N"), "eddy_power_W": (fea.eddy_power_W, "W")},
+                attrs={"magnet": magnet, "gap_mm": gap_mm, "waveform": waveform.label, "scheme": r["scheme"],
+                       "dt_s": dt_s, "summary_json": json.dumps(r)})
+    save_figure(transient_comparison(tr, f"{magnet}, gap {gap_mm:g} mm: {waveform.label}"), stem + ".png")
+    r["files"] = {"netcdf": stem + ".nc", "png": stem + ".png"}
+    flat = {"peak_current_A": r["fea"]["peak_current_A"], "peak_force_valve_N": r["fea"]["peak_force_valve_N"],
+            "time_to_peak_current_s": r["fea"]["time_to_peak_current_s"], "eddy_loss_J": r["fea"]["eddy_loss_J"],
+            "energy_balance_error": r["fea"]["energy_balance_error"]}
+    return {**flat, **r}
+
+
+def _table(results) -> str:
+    lines = ["| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['gap_mm']:.2f} | {r['peak_current_A']:.3f} | "
+                     f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%} | "
+                     f"{r['lpm']['relative_to_fea']['peak_current_A']:+.1%} | {r['peak_force_valve_N']:.1f} | "
+                     f"{r['hybrid']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
+                     f"{r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
+                     f"{r['eddy_loss_J'] * 1e3:.2f} | {r['energy_balance_error']:.1e} |")
+    lines += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force."]
+    return "\n".join(lines) + "\n"
+
+
+def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str, workers: int = 1,
+                    table: bool = False) -> dict:
+    """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return the JSON summary.
+
+    With several gaps (or ``table``) also the markdown table ``transient_<magnet>_thesis_gaps.md``.
+    """
+    jobs = [(cfg, magnet, g, waveform, dt_s, theta, out) for g in gaps_mm]
+    if len(jobs) > 1 and workers > 1:
+        with process_pool(min(workers, len(jobs))) as pool:
+            results = list(pool.map(transient_case, jobs))
+    else:
+        results = [transient_case(j) for j in jobs]
+    summary = results[0] if len(results) == 1 else {"magnet": magnet, "cases": results}
+    if table or len(results) > 1:
+        tp = os.path.join(out, f"transient_{magnet}_thesis_gaps.md")
+        write_text_atomic(tp, _table(results))
+        summary["table"] = tp
+    return summary
+
+
+def command(args) -> int:
+    """Run ``transient``."""
+    cfg = load_config(args.config)
+    positive("--dt-us", args.dt_us, "the time step")
+    positive("--on-ms", args.on_ms)
+    if args.waveform:
+        try:
+            wf = read_waveform(args.waveform)
+        except WaveformError as exc:
+            raise UsageError(str(exc)) from None
+    elif args.constant:
+        wf = constant_waveform(args.voltage_V, args.end_ms * 1e-3)
+    else:
+        wf = thesis_waveform(args.voltage_V, args.on_ms * 1e-3, args.end_ms * 1e-3)
+    theta = 0.5 if args.scheme == "cn" else 1.0
+    magnet = args.magnet or "opener"
+    if args.thesis_gaps:
+        gaps = list(THESIS_GAPS_MM)
+    elif args.gap_mm is None:
+        raise UsageError("transient: give --gap-mm G or --thesis-gaps")
+    else:
+        gaps = [args.gap_mm]
+    for g in gaps:
+        gap_m(g)
+    out = writable_dir(args.out)
+    summary = transient_stage(cfg, magnet, gaps, wf, args.dt_us * 1e-6, theta, out,
+                              workers=args.workers or os.cpu_count() or 1, table=args.thesis_gaps)
+    results = summary["cases"] if "cases" in summary else [summary]
+    if emit(summary, args.json):
+        for r in results:
+            print(f"{magnet} {r['gap_mm']:.2f} mm: peak i {r['peak_current_A']:.3f} A (hybrid "
+                  f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%}, LPM "
+                  f"{r['lpm']['relative_to_fea']['peak_current_A']:+.1%}), peak F {r['peak_force_valve_N']:.1f} N "
+                  f"(LPM {r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%}), eddy loss "
+                  f"{r['eddy_loss_J'] * 1e3:.2f} mJ, energy balance {r['energy_balance_error']:.1e}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``transient`` subcommand."""
+    d = _DEFAULTS
+    tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
+    tr.add_argument("--magnet", choices=["opener", "closer"])
+    tr.add_argument("--gap-mm", type=float)
+    tr.add_argument("--thesis-gaps", action="store_true",
+                    help=f"the thesis gaps {', '.join(f'{g:.2f}' for g in THESIS_GAPS_MM)} mm")
+    tr.add_argument("--voltage-V", type=float, default=d.voltage_V)
+    tr.add_argument("--on-ms", type=float, default=d.on_ms, help="time at +V before the reversal")
+    tr.add_argument("--end-ms", type=float, default=d.end_ms, help="simulated time")
+    tr.add_argument("--constant", action="store_true", help="hold the voltage (no reversal)")
+    tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
+    tr.add_argument("--scheme", choices=["be", "cn"], default=d.scheme)
+    tr.add_argument("--dt-us", type=float, default=d.dt_us)
+    tr.add_argument("--workers", type=int)
+    tr.add_argument("--config")
+    tr.add_argument("--out", default="out")
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(func=command)

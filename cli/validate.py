@@ -1,0 +1,101 @@
+"""``pipeline.py validate``: force data against the FEA tables (or new solves) and the LPM."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+
+import numpy as np
+
+from fem.driver import materials_for, solve_point
+from fit.csvio import DataError, read_force_csv
+from fit.figures import error_map
+from fit.identify import fea_force_interpolant, fea_table
+from fit.io import load_identified
+from fit.validate import compare, example_path
+from lpm.atomic import atomic_path, save_figure
+from lpm.saturable import force as lpm_force
+
+from .common import emit, read_table, writable_dir
+from .config import load_config
+from .errors import UsageError
+
+__all__ = ["register", "command", "validate_stage"]
+
+
+def _solved_forces(cfg, magnet, gap_mm, current_A):
+    geom = cfg.actuator.magnet(magnet)
+    mats = materials_for(geom, cfg.materials_dir)
+    settings = dataclasses.replace(cfg.solver, virtual_work=False)
+    out = np.full(gap_mm.size, np.nan)
+    for k in range(gap_mm.size):
+        res, _, _ = solve_point(geom, gap_mm[k] * 1e-3, current_A[k] * geom.turns, cfg.actuator.mesh, settings, mats)
+        out[k] = res.force_valve_N if res.converged else np.nan
+    return out
+
+
+def validate_stage(cfg, points: dict, name: str, out: str, *, tables: dict | None = None, lpm: dict | None = None):
+    """Compare ``points`` (``fit.csvio.read_force_csv``) with the FEA and the LPM; write the CSV and error map.
+
+    ``tables``: magnet -> FeaTable (None: new static solves); ``lpm``: magnet -> (parameters, source).
+    """
+    mags = sorted(set(points["magnet"].tolist()))
+    fea = np.full(points["force_N"].size, np.nan)
+    lpm_F = np.full(points["force_N"].size, np.nan)
+    lpm_source = {}
+    for m in mags:
+        sel = points["magnet"] == m
+        p, lpm_source[m] = lpm[m]
+        g, i = points["gap_mm"][sel], points["current_A"][sel]
+        lpm_F[sel] = lpm_force(p, g * 1e-3, i)
+        fea[sel] = _solved_forces(cfg, m, g, i) if tables is None else fea_force_interpolant(tables[m])(g * 1e-3, i)
+    rows, stats = compare(points, fea, lpm_F)
+    csv_path = os.path.join(out, f"validation_{name}.csv")
+    png_path = os.path.join(out, f"validation_{name}.png")
+    with atomic_path(csv_path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    save_figure(error_map(rows), png_path)
+    return {"points": len(rows), "magnets": mags,
+            "fea_source": "new static solves (--solve)" if tables is None else "FEA tables, monotone interpolation",
+            "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
+
+
+def command(args) -> int:
+    """Run ``validate``."""
+    cfg = load_config(args.config)
+    measured = args.measured or example_path()
+    turns = {m: cfg.actuator.magnet(m).turns for m in ("opener", "closer")}
+    try:
+        pts = read_force_csv(measured, args.magnet, turns)
+    except DataError as exc:
+        raise UsageError(str(exc)) from None
+    mags = sorted(set(pts["magnet"].tolist()))
+    tables = None if args.solve else {m: fea_table(read_table(args.tables, m)) for m in mags}
+    out = writable_dir(args.out or args.tables)
+    lpm = {m: load_identified(args.tables, m) for m in mags}
+    summary = {"measured": measured, **validate_stage(cfg, pts, os.path.splitext(os.path.basename(measured))[0], out,
+                                                      tables=tables, lpm=lpm)}
+    if emit(summary, args.json):
+        for w in ("fea", "lpm"):
+            a = summary["statistics"][w]["all"]
+            print(f"{w.upper()}: {a['n']} points, RMS {a['rms_abs_N']:.1f} N, max {a['max_abs_N']:.1f} N, "
+                  f"RMS rel {a['rms_rel']:.3f}")
+        print(f"wrote {summary['files']['csv']} and {summary['files']['error_map']}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``validate`` subcommand."""
+    v = sub.add_parser("validate", help="force data vs FEA tables and LPM")
+    v.add_argument("--measured", help="CSV: gap_mm, current_A or mmf_At, force_N[, magnet] "
+                                      "(default: the example generated from the published LPM, NOT measured)")
+    v.add_argument("--magnet", choices=["opener", "closer"])
+    v.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc (and lpm_<magnet>.json)")
+    v.add_argument("--config")
+    v.add_argument("--solve", action="store_true", help="new static solves instead of table interpolation")
+    v.add_argument("--out", help="output directory (default: the tables directory)")
+    v.add_argument("--json", action="store_true")
+    v.set_defaults(func=command)

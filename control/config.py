@@ -1,0 +1,94 @@
+"""Settings of the controller simulation (frozen), with per-magnet settings as a small dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lpm.published import (
+    CONTROL_PERIOD_S,
+    CURRENT_LIMIT_A,
+    ENGAGE_CURRENT_A,
+    FLATNESS_POLES_RAD_S,
+    HOLD_BAND_A,
+    HOLD_CURRENT_A,
+    LANDING_TIME_S,
+    SUPPLY_V,
+)
+
+__all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
+
+CONTROLLERS = ("flatness", "pi", "lti-linear", "lti-saturable")
+SENSING = ("flux", "ideal")
+
+
+@dataclass(frozen=True)
+class MagnetSettings:
+    """Landing settings of one magnet.
+
+    Parameters
+    ----------
+    i_engage_A : float
+        Minimum landing-coil current before engagement [A] (Sec. 5.5: 5.5 A opener, 7.0 A closer).
+    t_land_s : float
+        Nominal landing duration t_f of the reference [s] (Sec. 5.5).
+    v_engage_m_per_s : float
+        Nominal engagement velocity [m/s]: the start of the SLSQP reference.
+    v_engage_vs_i : tuple of (current [A], velocity [m/s])
+        Engagement velocity the feedforward targets as a function of the engagement current (the landing
+        law's capture band: the more current at engagement, the slower the armature must come in).
+    """
+
+    i_engage_A: float
+    t_land_s: float
+    v_engage_m_per_s: float
+    v_engage_vs_i: tuple
+
+
+OPENER_SETTINGS = MagnetSettings(ENGAGE_CURRENT_A["opener"], LANDING_TIME_S["opener"], 2.2,
+                                 ((5.5, 2.3), (11.0, 2.1), (15.0, 1.9), (20.0, 1.6)))
+CLOSER_SETTINGS = MagnetSettings(ENGAGE_CURRENT_A["closer"], LANDING_TIME_S["closer"], 2.2,
+                                 ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Controller and sensor settings of the cycle simulation (SI units).
+
+    The defaults are the thesis' where it gives them (SPEC §8, §10) and the project's tuning
+    otherwise (see the README's controller design notes).
+    """
+
+    supply_V: float = SUPPLY_V
+    dt_control_s: float = CONTROL_PERIOD_S
+    substeps: int = 2
+    i_hold_A: float = HOLD_CURRENT_A
+    hold_band_A: float = HOLD_BAND_A
+    hold_s: float = 2e-3
+    settle_s: float = 0.3e-3           # after first contact: seated this long counts as landed
+    i_limit_A: float = CURRENT_LIMIT_A
+    controller: str = "flatness"
+    sensing: str = "flux"
+    v_final_m_per_s: float = 0.03      # the reference's seating velocity
+    opener: MagnetSettings = field(default=OPENER_SETTINGS)
+    closer: MagnetSettings = field(default=CLOSER_SETTINGS)
+    brake_after_s: float = 0.1e-3      # braking only once the observer has watched the armature this long
+    brake: bool = True                 # releasing coil brakes while the energy is in excess
+    brake_range_m: float = 3e-3        # ... spreading the excess over its gap up to this
+    i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
+    flux_drift_Wb_per_s: float = 2e-4
+    current_noise_A: float = 0.0
+    flux_noise_Wb: float = 0.0
+    adc_bits: int = 0                  # 0: no quantisation
+    current_range_A: float = 50.0
+    flux_range_Wb: float = 0.2
+    observer_pole_rad_s: float = 3000.0
+    gamma0_bar: float = 1.0
+    timeout_s: float = 12e-3
+    poles: tuple = FLATNESS_POLES_RAD_S
+    f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])
+    seed: int = 0
+    force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
+
+    def magnet(self, name: str) -> MagnetSettings:
+        """Return the settings of ``"opener"`` or ``"closer"``."""
+        return self.opener if name == "opener" else self.closer

@@ -1,0 +1,434 @@
+r"""Multi-cycle simulation of the valve actuator under the thesis' control strategy (SPEC §8, §10).
+
+One cycle = hold closed (on-off 4.0 ± 0.1 A) → release → energy-based feedforward + observer →
+landing control from 1.5 mm gap → hold open → release → feedforward → landing on the closer →
+hold closed (Fig. 5.2), at the 50 kHz control rate.  The pieces live in their own modules:
+the plant (``control.plant``), the H-bridge (``control.hbridge``), the sensors
+(``control.sensors``), the observer (``control.observer``), the feedforward
+(``control.feedforward``) and the landing laws (``control.landing``).  This module is the mode
+machine: one small method per mode of a stroke.
+
+* **Energy-based feedforward** (5.55)–(5.67), the same energy balance for both strokes; the landing
+  coil's current never below the engagement current (5.5 A opener, 7.0 A closer: the coil must carry
+  flux at engagement, and the flux gives the position).
+* **Addition to the thesis — braking by the releasing coil.** When even the minimum landing current
+  predicts *too much* energy (low EVO pressure: in this model the spring preload alone brings the
+  armature to 1.5 mm gap at ~2.7–3.0 m/s, outside the landing law's capture region), the releasing
+  coil free-wheels (0 V, keeping its flux and its pull) instead of discharging at −V while its current
+  is below the one whose pull would take the predicted excess out over its first 3 mm of gap.  Magnets
+  only attract, so this is the only actuator that can take energy out of the stroke.
+* **Observer** (5.68)–(5.77) with, beyond the thesis, the magnets' stiffness in its second gain; its
+  force model is the identified lookup table when the model has one, else the controller's LPM.
+* **Landing** from 1.5 mm gap with the selected law; hold once seated by the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lpm.gas import GasParams
+from lpm.mechanics import TABLE_B2, MechParams
+from lpm.published import HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
+
+from .config import CONTROLLERS, SENSING, SimConfig
+from .feedforward import current_for_force, feedforward_current
+from .flatness import force_derivatives
+from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
+from .landing import landing_law, nominal_references
+from .observer import Observer
+from .plant import MagnetChannel, Plant
+from .sensors import Sensors
+
+__all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
+
+TRACE_KEYS = ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est")
+
+
+@dataclass(slots=True)
+class _Stroke:
+    """The controller's and the bookkeeping's state during one stroke (opening or closing)."""
+
+    land: MagnetChannel
+    other: MagnetChannel
+    name: str
+    sign: int
+    t_cmd: float
+    observer: Observer
+    law: object
+    v_target: object
+    mode: str = "release"
+    i_ff: float = 0.0
+    brake: bool = False
+    i_brake: float = 0.0
+    moved: bool = False
+    t_moved: float | None = None
+    t_land0: float | None = None
+    n: int = 0
+    impacts: list = field(default_factory=list)
+    t_first: float | None = None
+    t98a: float | None = None
+    t98b: float | None = None
+    peak: float = 0.0
+    energy: float = 0.0
+    landed: bool = False
+
+    @property
+    def opening(self) -> bool:
+        return self.sign > 0
+
+
+@dataclass(slots=True)
+class _Sample:
+    """What the controller knows at one control instant."""
+
+    i_l: float
+    lam_l: float
+    i_o: float
+    y_meas: float | None
+    y: float
+    yd: float
+    gamma: float
+    F_gas: float
+
+
+class CycleSimulation:
+    """The closed loop of plant, sensors and controller over cycles (see the module docstring).
+
+    Parameters
+    ----------
+    plant_magnets, ctrl_magnets : dict
+        Per magnet the plant's model and the controller's LPM (``lpm.magnets``).
+    cfg : SimConfig
+    mech, plant_mech : MechParams
+        The controller's and the plant's mechanics.
+    gas : GasParams
+    positions, observer_forces : dict
+        Per magnet the position table and the observer's force model (absent: the LPM's).
+    trace : bool
+        Record the time series (for the figures).
+    nominal : dict
+        Per magnet the nominal SLSQP reference.
+    eddy_R_ohm : dict or None
+        Per magnet the plant's eddy-current branch [Ω].
+    """
+
+    def __init__(self, plant_magnets, ctrl_magnets, cfg: SimConfig, mech, plant_mech, gas, positions,
+                 observer_forces, trace, nominal, eddy_R_ohm=None):
+        self.cfg, self.mech, self.gas = cfg, mech, gas
+        eddy = eddy_R_ohm or {}
+        self.o = MagnetChannel(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"),
+                               observer_forces.get("opener"), float(eddy.get("opener") or 0.0))
+        self.c = MagnetChannel(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"),
+                               observer_forces.get("closer"), float(eddy.get("closer") or 0.0))
+        self.plant = Plant(plant_mech or mech, self.o, self.c, gas)
+        self.t = 0.0
+        self.sensors = Sensors(cfg, self.plant, lambda: self.t)
+        self.tr = {k: [] for k in TRACE_KEYS} if trace else None
+        self.laws = {s: landing_law(cfg.controller, coil.ctrl, mech, s * mech.F_v_N, cfg, nominal.get(name),
+                                    cfg.magnet(name).t_land_s)
+                     for s, coil, name in ((1, self.o, "opener"), (-1, self.c, "closer"))}
+        # start seated on the closer, holding at 4 A, integrators reset there
+        self.plant.x = -HALF_STROKE_M
+        self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
+        self.sensors.reset(self.c, self.sensors.seated_flux(self.c, cfg.i_hold_A))
+        self.sensors.reset(self.o, 0.0)
+
+    # time stepping and records ------------------------------------------------------------------------------
+    def _record(self, mode, y_est=None, sign=1, v_est=None):
+        tr = self.tr
+        if tr is None:
+            return
+        p = self.plant
+        for k, v in (("t", self.t), ("x", p.x), ("v", p.v), ("io", self.o.current(p.x)),
+                     ("ic", self.c.current(p.x)), ("uo", self.o.u), ("uc", self.c.u), ("P", p.P), ("mode", mode),
+                     ("x_est", np.nan if y_est is None else sign * y_est),
+                     ("v_est", np.nan if v_est is None else sign * v_est)):
+            tr[k].append(v)
+
+    def _advance(self):
+        """One control period: current limits, ``substeps`` plant steps; (impact velocity or None, energy [J])."""
+        cfg, p = self.cfg, self.plant
+        h = cfg.dt_control_s / cfg.substeps
+        impact = None
+        for coil in (self.o, self.c):
+            coil.u = current_limit(coil.u, coil.current(p.x), cfg.i_limit_A, cfg.supply_V)
+        e = 0.0
+        for _ in range(cfg.substeps):
+            e += h * (self.o.u * self.o.terminal_current(p.x) + self.c.u * self.c.terminal_current(p.x))
+            r = p.step(h, self.o.u, self.c.u)
+            if r is not None:
+                impact = r if impact is None else max(impact, r)
+        self.t += cfg.dt_control_s
+        return impact, e
+
+    # holds and the initialisation ---------------------------------------------------------------------------
+    def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
+        """Hold ``coil`` at the hold current for ``duration`` [s]; ``other`` free-wheels."""
+        cfg = self.cfg
+        t_end = self.t + duration
+        other.u = 0.0
+        while self.t < t_end - 1e-12:
+            i, _ = self.sensors.measure(coil)
+            coil.u = hold_voltage(i, coil.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
+            self._advance()
+            self._record("hold")
+
+    def initialise(self, i_pulse_A=10.0, max_s=0.15) -> dict:
+        """Swing the armature from rest onto the closer (initialisation, Fig. 5.2).
+
+        From rest at the spring equilibrium, alternate closer and
+        opener pulses, each half a natural period long and current-regulated at ``i_pulse_A``, so the
+        armature swings up in resonance; once the closer senses it within the landing gap the closer
+        keeps pulling until it is seated, then holds (4 A).  Returns a record of the swing.
+        """
+        cfg, p, m, sens = self.cfg, self.plant, self.mech, self.sensors
+        V = cfg.supply_V
+        p.x, p.v = m.F_v_N / m.k_N_per_m, 0.0
+        self.o.lam = self.c.lam = 0.0
+        sens.reset(self.o, 0.0)
+        sens.reset(self.c, 0.0)
+        half = math.pi * math.sqrt(m.m_kg / m.k_N_per_m)
+        t0, catching, t_seat, impact = self.t, False, None, None
+        while self.t - t0 < max_s:
+            n_half = int((self.t - t0) / half)
+            on, off = (self.c, self.o) if (catching or n_half % 2 == 0) else (self.o, self.c)
+            i_on, lam_on = sens.measure(on)
+            on.u = V if i_on < i_pulse_A else 0.0
+            off.u = -V if off.lam > 0.0 else 0.0
+            if off.lam <= 0.0:
+                sens.reset(off, 0.0)
+            if on is self.c and not catching and i_on >= cfg.i_sense_min_A:
+                gap = (HALF_STROKE_M + p.x) if cfg.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
+                catching = gap is not None and gap <= LANDING_GAP_M
+            imp, _ = self._advance()
+            if imp is not None and p.x <= -HALF_STROKE_M:
+                impact = imp if impact is None else max(impact, imp)
+                catching = True
+            seated = p.x <= -HALF_STROKE_M and p.v == 0.0
+            t_seat = (t_seat if t_seat is not None else self.t) if (catching and seated) else None
+            self._record("init")
+            if t_seat is not None and self.t - t_seat >= cfg.settle_s:
+                break
+        done = t_seat is not None and p.x <= -HALF_STROKE_M
+        if done:
+            sens.reset(self.c, sens.seated_flux(self.c, sens.measure(self.c)[0]))
+        return {"initialised": bool(done), "time_s": self.t - t0, "half_periods": int((self.t - t0) / half) + 1,
+                "impact_velocity_m_per_s": impact}
+
+    # one stroke -----------------------------------------------------------------------------------------------
+    def transition(self, land: MagnetChannel, other: MagnetChannel, p_bar: float) -> dict:
+        """One stroke toward ``land``'s poles against EVO gauge pressure ``p_bar`` [bar] (opening only)."""
+        st = self._start_stroke(land, other, p_bar)
+        while self.t - st.t_cmd < self.cfg.timeout_s:
+            if self._stroke_step(st):
+                break
+        return self._finish_stroke(st)
+
+    def _start_stroke(self, land, other, p_bar) -> _Stroke:
+        cfg, mech, gas = self.cfg, self.mech, self.gas
+        sign = land.sign
+        name = "opener" if sign > 0 else "closer"
+        F_pre = sign * mech.F_v_N
+        if sign > 0:
+            self.plant.start_blowdown(p_bar * 1e5)
+        gamma_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
+        obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gamma_unit, gas=sign > 0,
+                       gamma_max=10 * gamma_unit)
+        obs.pin(-HALF_STROKE_M)
+        self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
+        other.u = -cfg.supply_V
+        land.u = 0.0
+        ms = cfg.magnet(name)
+        vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
+        return _Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
+                       v_target=lambda i: float(np.interp(i, vt_i, vt_v)), i_ff=ms.i_engage_A)
+
+    def _measured_position(self, st: _Stroke, i_l, lam_l, i_o, lam_o):
+        """Measure the landing coordinate from the coil nearest the armature among those with enough current."""
+        cfg = self.cfg
+        if cfg.sensing == "ideal":
+            return st.sign * self.plant.x
+        y_meas, best = None, math.inf
+        for coil, i_m, lam_m, s_ in ((st.land, i_l, lam_l, 1), (st.other, i_o, lam_o, -1)):
+            if i_m >= cfg.i_sense_min_A:
+                g_est = self.sensors.gap_from(coil, i_m, lam_m)
+                if g_est is not None and g_est < best:
+                    best, y_meas = g_est, s_ * (HALF_STROKE_M - g_est)
+        return y_meas
+
+    def _observe(self, st: _Stroke, y_meas, i_l, i_o):
+        """Update the observer; returns the controller's (y, y')."""
+        obs = st.observer
+        lc, oc = st.land.force_model(), st.other.force_model()
+        Fm = lambda yy: lc.force(HALF_STROKE_M - yy, i_l) - oc.force(HALF_STROKE_M + yy, i_o)  # noqa: E731
+        if not st.moved and (y_meas is None or y_meas <= -HALF_STROKE_M + 50e-6):
+            obs.pin(-HALF_STROKE_M)  # still on the starting stop (or not yet measurable there)
+        else:
+            if not st.moved:
+                st.moved, st.t_moved = True, self.t
+            obs.update(self.cfg.dt_control_s, y_meas, Fm)
+        if self.cfg.sensing == "ideal":
+            return st.sign * self.plant.x, st.sign * self.plant.v
+        return obs.z[0], obs.z[1]
+
+    def _force_error(self, st: _Stroke, y, lam, i_l, i_o):
+        """Return the force the landing law treats as a known disturbance.
+
+        The releasing coil's pull and, when the model has identified force tables, how much the law's
+        LPM force F(y, lambda) exceeds the table's F(y, i) at the measured current — so the acceleration
+        the law predicts is the table's, while its flat maps and derivatives stay the LPM's.
+        """
+        land, other = st.land, st.other
+        F = other.force_model().force(HALF_STROKE_M + y, i_o)
+        if land.obs_model is not None and self.cfg.force_correction:
+            F += force_derivatives(land.ctrl, y, lam)[0] - land.obs_model.force(HALF_STROKE_M - y, i_l)
+        return F
+
+    def _releasing_coil(self, st: _Stroke, s: _Sample) -> None:
+        """Discharge the releasing coil at -V, or free-wheel it to brake while the energy is in excess."""
+        other, cfg = st.other, self.cfg
+        if (st.mode == "feedforward" and st.brake and st.moved and s.i_o < st.i_brake
+                and HALF_STROKE_M + s.y < cfg.brake_range_m):
+            other.u = 0.0
+        else:
+            other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
+
+    def _mode_feedforward(self, st: _Stroke, s: _Sample) -> None:
+        """Energy-based feedforward of the landing coil (every 5th sample), braking, engagement at x_lc."""
+        cfg, mech = self.cfg, self.mech
+        st.mode = "feedforward"
+        ms = cfg.magnet(st.name)
+        if st.n % 5 == 0:
+            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd,
+                                                  s.gamma if st.opening else 0.0, cfg.f1, ms.i_engage_A,
+                                                  cfg.i_limit_A, st.v_target)
+            st.brake = (cfg.brake and excess > 0.0 and st.t_moved is not None
+                        and self.t - st.t_moved >= cfg.brake_after_s)
+            if st.brake:
+                # the pull that takes the excess out before the releasing coil is 3 mm away
+                gap_o = HALF_STROKE_M + s.y
+                F_brake = excess / max(cfg.brake_range_m - gap_o, 0.2e-3)
+                st.i_brake = current_for_force(st.other.force_model(), gap_o, F_brake, cfg.i_limit_A)
+        st.land.u = cfg.supply_V if s.i_l < st.i_ff else 0.0
+        if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or cfg.sensing == "ideal"):
+            st.mode = "landing"
+            st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
+            st.t_land0 = self.t
+
+    def _mode_landing(self, st: _Stroke, s: _Sample) -> None:
+        """Apply the landing law; hold once seated by the estimate (within 5 um) after the reference, or late."""
+        F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
+        tl = self.t - st.t_land0
+        st.land.u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d), self.cfg.supply_V)
+        # until then the law keeps tracking the reference's end point (y = S/2 at the seating velocity)
+        if (tl > st.law.tf and s.y >= HALF_STROKE_M - 5e-6) or tl > st.law.tf + 2e-3:
+            st.mode = "hold"
+
+    def _book(self, st: _Stroke, imp, e) -> None:
+        """Energy, peak current, the 98 % crossings and the impacts of one control period."""
+        p = self.plant
+        st.energy += e
+        st.n += 1
+        st.peak = max(st.peak, st.land.current(p.x), st.other.current(p.x))
+        yy = st.sign * p.x
+        if st.t98a is None and yy > -POSITION_98_M:
+            st.t98a = self.t
+        if st.t98b is None and yy >= POSITION_98_M:
+            st.t98b = self.t
+        if imp is not None and yy >= HALF_STROKE_M:
+            st.impacts.append(imp)
+            if st.t_first is None:
+                st.t_first = self.t
+
+    def _stroke_step(self, st: _Stroke) -> bool:
+        """One control period of a stroke; True when the stroke is over."""
+        cfg, sens = self.cfg, self.sensors
+        i_l, lam_l = sens.measure(st.land)
+        i_o, lam_o = sens.measure(st.other)
+        y_meas = self._measured_position(st, i_l, lam_l, i_o, lam_o)
+        if st.other.u < 0 and i_o <= 0.0:
+            sens.reset(st.other, 0.0)
+        y, yd = self._observe(st, y_meas, i_l, i_o)
+        gamma = st.observer.z[2]
+        s = _Sample(i_l, lam_l, i_o, y_meas, y, yd, gamma, gamma * st.observer.f1(y))
+        self._releasing_coil(st, s)
+        if st.mode in ("release", "feedforward"):
+            self._mode_feedforward(st, s)
+        if st.mode == "landing":
+            self._mode_landing(st, s)
+        elif st.mode == "hold":
+            st.land.u = hold_voltage(i_l, st.land.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
+        st.land.u = diode_block(st.land.u, st.land.lam)
+        imp, e = self._advance()
+        self._book(st, imp, e)
+        ideal = cfg.sensing == "ideal"
+        self._record(st.mode, None if ideal else y, st.sign, None if ideal else yd)
+        if st.t_first is not None and self.t - st.t_first >= cfg.settle_s:
+            st.landed = st.sign * self.plant.x >= HALF_STROKE_M and self.plant.v == 0.0
+            return True
+        return False
+
+    def _finish_stroke(self, st: _Stroke) -> dict:
+        cfg, p, sens = self.cfg, self.plant, self.sensors
+        gamma_unit = self.gas.C_gf * 1e5 * self.gas.A_v_m2
+        rec = {
+            "impact_velocity_m_per_s": float(max(st.impacts)) if st.impacts else None,
+            "first_impact_velocity_m_per_s": float(st.impacts[0]) if st.impacts else None,
+            "impacts": len(st.impacts),
+            "transition_command_s": (st.t_first - st.t_cmd) if st.t_first is not None else None,
+            "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
+            "energy_J": float(st.energy), "peak_current_A": float(st.peak), "landed": bool(st.landed),
+            "gas_estimate_bar": st.observer.z[2] / gamma_unit if st.opening else None,
+        }
+        land, other = st.land, st.other
+        if not st.landed:
+            # a failed stroke is recorded as such; put the armature on the target side so the next stroke runs
+            p.x, p.v = st.sign * HALF_STROKE_M, 0.0
+            land.lam = land.mag.flux(0.0, cfg.i_hold_A)
+            other.lam = 0.0
+            sens.reset(land, sens.seated_flux(land, cfg.i_hold_A))
+        p.end_blowdown()
+        # hold from here: the controller's integrator reset at the hold (the thesis resets at holds)
+        sens.reset(land, sens.seated_flux(land, sens.measure(land)[0]))
+        return rec
+
+
+def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
+                    mech: MechParams = TABLE_B2, plant_mech: MechParams | None = None, gas: GasParams | None = None,
+                    positions: dict | None = None, observer_forces: dict | None = None, nominal: dict | None = None,
+                    trace=False, progress=None, initialise=False, eddy_R_ohm: dict | None = None):
+    """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
+
+    ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
+    (its record is the first cycle's ``initialisation``).  ``eddy_R_ohm``: per magnet the eddy-current
+    LPM's parallel resistance in the plant, or None.  ``nominal``: the SLSQP references from
+    :func:`control.landing.nominal_references` (computed here if None); ``positions``: per magnet the
+    position table, else the LPM inverse; ``observer_forces``: per magnet the observer's force table.
+    Returns (per-cycle records, trace dict or None).
+    """
+    cfg = cfg or SimConfig()
+    if cfg.controller not in CONTROLLERS:
+        raise ValueError(f"controller {cfg.controller!r}: choose one of {', '.join(CONTROLLERS)}")
+    if cfg.sensing not in SENSING:
+        raise ValueError(f"sensing {cfg.sensing!r}: choose one of {', '.join(SENSING)}")
+    if nominal is None:
+        nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
+    sim = CycleSimulation(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {},
+                          observer_forces or {}, trace, nominal, eddy_R_ohm)
+    cycles = []
+    init = sim.initialise() if initialise else None
+    for n, p_bar in enumerate(pressures_bar):
+        rec = {"cycle": n, "evo_bar": float(p_bar)}
+        if n == 0 and init is not None:
+            rec["initialisation"] = init
+        sim.hold(sim.c, sim.o, cfg.hold_s)
+        rec["open"] = sim.transition(sim.o, sim.c, p_bar)
+        sim.hold(sim.o, sim.c, cfg.hold_s)
+        rec["close"] = sim.transition(sim.c, sim.o, 0.0)
+        cycles.append(rec)
+        if progress is not None:
+            progress(n)
+    return cycles, sim.tr

@@ -1,0 +1,63 @@
+"""Energy-based feedforward of the landing coil and the releasing coil's braking (thesis (5.55)-(5.67)).
+
+The kinetic energy predicted at the landing point (spring, preload, friction, the observer's gas
+work, and the landing coil's coenergy work at constant current) is set to the target engagement
+energy ½ m v_e(i)².  Magnets only attract: when even the minimum landing current predicts *too
+much* energy, the releasing coil must take the excess out (an addition to the thesis, see
+``control.cycle``), at the current :func:`current_for_force` gives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lpm.mechanics import MechParams
+from lpm.numerics import bisect
+from lpm.published import HALF_STROKE_M, LANDING_GAP_M
+
+__all__ = ["energy_excess", "feedforward_current", "current_for_force"]
+
+
+def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
+    """Predicted kinetic energy at the landing point minus ½ m v_target(i)² [J], constant landing current i.
+
+    ``ctrl``: the landing coil's model (``coenergy(gap, i)``); ``y``, ``yd``: the landing coordinate [m]
+    and its rate [m/s]; ``gamma`` [N] with the gas shape ``f1`` (c1, c2, c3); ``v_target(i)`` [m/s].
+    """
+    ke_target = 0.5 * mech.m_kg * v_target(i) ** 2
+    y_lc = HALF_STROKE_M - LANDING_GAP_M
+    F_pre = sign * mech.F_v_N
+    W = -0.5 * mech.k_N_per_m * (y_lc * y_lc - y * y) + F_pre * (y_lc - y)
+    W -= mech.b_N_s_per_m * max(abs(yd), 1.0) * (y_lc - y)
+    if gamma > 0.0:
+        # gas work: gamma * int f1(x_L) dy, x_L = y + S/2 (opener only), trapezoid on 9 points
+        ys = np.linspace(y, y_lc, 9)
+        L = ys + HALF_STROKE_M
+        W -= gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * L + f1[2] * L * L, 0.0, None), ys))
+    W += getattr(ctrl, "lever", 1.0) * (ctrl.coenergy(LANDING_GAP_M, i) - ctrl.coenergy(HALF_STROKE_M - y, i))
+    return 0.5 * mech.m_kg * yd * yd + W - ke_target
+
+
+def feedforward_current(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i_min, i_max, v_target):
+    """Energy-based feedforward (5.55)–(5.67): (landing-coil current [A], predicted excess at ``i_min`` [J]).
+
+    The current solves the energy balance to the landing point (bisection on the
+    coenergy; ``v_target`` a number or a non-increasing function of the current,
+    so the balance stays monotone); if even ``i_min`` predicts too much energy it returns ``i_min``
+    and the positive excess, which the releasing coil must take out.
+    """
+    ke = v_target if callable(v_target) else (lambda i, v=v_target: v)
+    ex = energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_min, ke)
+    if ex >= 0.0:
+        return i_min, ex
+    if energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_max, ke) < 0.0:
+        return i_max, ex
+    _, hi = bisect(lambda i: energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i, ke), 0.0, i_min, i_max, 30)
+    return hi, ex
+
+
+def current_for_force(model, gap, F, i_max):
+    """Find the current [A] at which ``model`` pulls with ``F`` [N] at ``gap`` [m] (bisection; i_max if unreachable)."""
+    if model.force(gap, i_max) <= F:
+        return i_max
+    return bisect(lambda i: model.force(gap, i), F, 0.0, i_max, 30)[1]

@@ -1,0 +1,109 @@
+"""Figures of the controller simulation, built without pyplot (save with :func:`lpm.atomic.save_figure`).
+
+Traces with the control modes (Fig. 5.3), the phase plane (Fig. 7.23), impact histograms (Fig. 7.26-7.28).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lpm.published import HALF_STROKE_M, LANDING_GAP_M, P_ATM
+
+__all__ = ["traces", "phase_plane", "impact_histograms", "simulation_figures"]
+
+MODE_COLOURS = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0", "init": "#e4f5dc"}
+
+
+def _figure(**kw):
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def _end_of_cycles(tr, n_show):
+    """Return the time at which ``n_show`` cycles of the trace are over (counting the hold phases)."""
+    modes = tr["mode"]
+    holds, k_end = 0, len(modes) - 1
+    for k in range(1, len(modes)):
+        if modes[k] == "hold" and modes[k - 1] != "hold":
+            holds += 1
+            if holds > 2 * n_show:
+                k_end = k
+                break
+    return tr["t"][k_end]
+
+
+def traces(tr, cycles):
+    """Position, velocity, currents and cylinder pressure of the first two cycles, modes shaded (Fig. 5.3)."""
+    t = np.asarray(tr["t"])
+    n_show = min(2, len(cycles))
+    t_end = t[-1] if len(cycles) <= n_show else _end_of_cycles(tr, n_show)
+    sel = t <= t_end
+    ts = t[sel] * 1e3
+    fig = _figure(figsize=(9, 9), dpi=110)
+    ax = fig.subplots(4, 1, sharex=True)
+    ax[0].plot(ts, np.asarray(tr["x"])[sel] * 1e3, label="plant")
+    ax[0].plot(ts, np.asarray(tr["x_est"])[sel] * 1e3, "--", lw=0.8, label="estimate")
+    ax[0].set_ylabel("x [mm]")
+    ax[0].legend(fontsize=8)
+    ax[1].plot(ts, np.asarray(tr["v"])[sel], label="plant")
+    ax[1].plot(ts, np.asarray(tr["v_est"])[sel], "--", lw=0.8, label="estimate")
+    ax[1].set_ylabel("v [m/s]")
+    ax[2].plot(ts, np.asarray(tr["io"])[sel], label="opener")
+    ax[2].plot(ts, np.asarray(tr["ic"])[sel], label="closer")
+    ax[2].set_ylabel("i [A]")
+    ax[2].legend(fontsize=8)
+    ax[3].plot(ts, (np.asarray(tr["P"])[sel] - P_ATM) / 1e5)
+    ax[3].set_ylabel("cylinder gauge P [bar]")
+    ax[3].set_xlabel("t [ms]")
+    modes = np.asarray(tr["mode"])[sel]
+    start = 0
+    for k in range(1, len(modes) + 1):
+        if k == len(modes) or modes[k] != modes[start]:
+            c = MODE_COLOURS.get(modes[start])
+            if c:
+                for a in ax:
+                    a.axvspan(ts[start], ts[k - 1], color=c, lw=0)
+            start = k
+    ax[0].set_title("control modes: green initialisation, grey hold, blue release + feedforward, orange landing "
+                    "(Fig. 5.3)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def phase_plane(tr, cycles):
+    """Velocity over position of every stroke outside the holds (Fig. 7.23)."""
+    fig = _figure(figsize=(6, 4.5), dpi=110)
+    ax = fig.subplots()
+    x = np.asarray(tr["x"]) * 1e3
+    v = np.asarray(tr["v"])
+    m = np.asarray(tr["mode"]) != "hold"
+    ax.plot(np.where(m, x, np.nan), np.where(m, v, np.nan), lw=0.3, alpha=0.6)
+    ax.axvline((HALF_STROKE_M - LANDING_GAP_M) * 1e3, ls=":", c="k", lw=0.8)
+    ax.axvline((-HALF_STROKE_M + LANDING_GAP_M) * 1e3, ls=":", c="k", lw=0.8)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("v [m/s]")
+    ax.set_title(f"phase plane, {len(cycles)} cycles (dotted: landing engagement)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def impact_histograms(cycles):
+    """Impact-velocity histograms per magnet (Fig. 7.26-7.28); ``cycles`` as in the simulate JSON."""
+    fig = _figure(figsize=(9, 3.6), dpi=110)
+    ax = fig.subplots(1, 2, sharey=True)
+    for a, name in zip(ax, ("opener", "closer"), strict=True):
+        vals = [c[name]["impact_velocity_m_per_s"] for c in cycles if c[name]["impact_velocity_m_per_s"] is not None]
+        a.hist(vals, bins=np.linspace(0, max(0.2, max(vals, default=0.2)), 41))
+        a.axvline(0.1, c="r", ls="--", lw=0.8)
+        a.set_xlabel(f"{name} impact velocity [m/s]")
+        a.set_title(f"{name}: mean {np.mean(vals):.3f}, max {np.max(vals):.3f} m/s" if vals else name, fontsize=9)
+    ax[0].set_ylabel("cycles")
+    fig.tight_layout()
+    return fig
+
+
+def simulation_figures(tr, cycles) -> dict:
+    """{file key: Figure} of one simulation: ``traces``, ``phase_plane``, ``histograms``."""
+    return {"traces": traces(tr, cycles), "phase_plane": phase_plane(tr, cycles),
+            "histograms": impact_histograms(cycles)}

@@ -1,0 +1,191 @@
+"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
+
+``flatness`` (``control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
+quintic correction that matches the engagement state and vanishes at the seat), ``pi`` (position
+PI on the flat-map current with a proportional current loop, Sec. 5.4.4) and ``lti-linear`` /
+``lti-saturable`` (state feedback about the reference on the model linearised at x_e = 3.25 mm,
+same poles, Sec. 5.4.2-5.4.3).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lpm.mechanics import TABLE_B2, MechParams
+from lpm.numerics import bisect
+from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
+
+from .config import CONTROLLERS, SimConfig
+from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
+
+__all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "PILanding", "LTILanding", "landing_law"]
+
+
+def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig | None = None) -> dict:
+    """SLSQP reference per magnet from the nominal engagement state (Table 5.1 constraints)."""
+    cfg = cfg or SimConfig()
+    out = {}
+    for name in MAGNETS:
+        F_pre = (1 if name == "opener" else -1) * mech.F_v_N
+        ms = cfg.magnet(name)
+        ref, info = optimise_reference(ctrl_magnets[name], mech, F_pre, HALF_STROKE_M - LANDING_GAP_M,
+                                       ms.v_engage_m_per_s, ms.i_engage_A, ms.t_land_s, v_final=cfg.v_final_m_per_s,
+                                       v_supply=cfg.supply_V, n_eval=80)
+        out[name] = (ref, info)
+    return out
+
+
+class CorrectedReference:
+    """Nominal optimised reference plus a quintic that removes the engagement-state mismatch by the seat."""
+
+    def __init__(self, nominal: Reference, y0, v0, a0):
+        self.n = nominal
+        self.tf = nominal.tf
+        r0 = nominal(0.0)
+        self.d = quintic(y0 - r0[0], v0 - r0[1], a0 - r0[2], 0.0, 0.0, 0.0, self.tf)
+
+    def __call__(self, t):
+        """(y, dy/dt, d2y/dt2, d3y/dt3) of the corrected reference at ``t`` [s]."""
+        a, b = self.n(t), self.d(t)
+        return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3])
+
+
+class FlatnessLanding:
+    """Flatness-based landing law (5.23)-(5.32), re-derived energy-consistently (``control.flatness``).
+
+    ``start`` at engagement builds the reference (the nominal SLSQP trajectory plus a quintic
+    correction that matches the engagement state); ``voltage`` is the exact-linearising law.
+    """
+
+    name = "flatness"
+
+    def __init__(self, ctrl, mech, F_pre, cfg: SimConfig, nominal: Reference | None, t_land_s: float):
+        self.ctrl, self.mech, self.F_pre, self.cfg = ctrl, mech, F_pre, cfg
+        self.K = gains(cfg.poles)
+        self.nominal = nominal
+        self.t_land_s = t_land_s
+
+    def start(self, y, yd, lam, F_d):
+        """Engage at y [m], dy/dt [m/s], lambda [Wb] with the known disturbance ``F_d`` [N]."""
+        m = self.mech
+        F, _, _, _ = force_derivatives(self.ctrl, y, lam)
+        a0 = (F - m.b_N_s_per_m * yd - m.k_N_per_m * y + self.F_pre - F_d) / m.m_kg
+        if self.nominal is not None:
+            self.ref = CorrectedReference(self.nominal, y, yd, a0)
+        else:
+            self.ref = quintic(y, yd, a0, HALF_STROKE_M, self.cfg.v_final_m_per_s, 0.0, self.t_land_s)
+        self.tf = self.ref.tf
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        """Coil voltage command [V] at time ``t`` [s] after engagement."""
+        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d, 0.0, self.K)
+        return 0.0 if math.isnan(u) else u
+
+
+class PILanding(FlatnessLanding):
+    """Position PI on top of the flat-map current of the reference (Sec. 5.4.4).
+
+    A proportional current loop (bandwidth ``w_c``) acts through the controller model's incremental inductance.
+    """
+
+    name = "pi"
+
+    def __init__(self, *a, kp_A_per_m=4000.0, ki_A_per_m_s=2.0e6, w_c=8000.0, **k):
+        super().__init__(*a, **k)
+        self.kp, self.ki, self.wc = kp_A_per_m, ki_A_per_m_s, w_c
+
+    def start(self, *a):
+        """Engage (see :meth:`FlatnessLanding.start`) and reset the integrator."""
+        super().start(*a)
+        self.integ, self.t_prev = 0.0, 0.0
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        """PI voltage [V]: flat-map current plus position PI, through a proportional current loop."""
+        r = self.ref(t)
+        i_ref, _, v_ref = flat_states(self.ctrl, self.mech, self.F_pre, r, F_d)
+        e = r[0] - y
+        self.integ += e * (t - self.t_prev)
+        self.t_prev = t
+        i_cmd = max(i_ref + self.kp * e + self.ki * self.integ, 0.0)
+        c = self.ctrl
+        gap = HALF_STROKE_M - y
+        g = c.g(gap)
+        L = c.psi * g * math.exp(-i * g)
+        v_ff = v_ref if math.isfinite(v_ref) else 0.0
+        return v_ff + c.R * (i - i_ref) + L * self.wc * (i_cmd - i)
+
+
+class LTILanding(FlatnessLanding):
+    """State feedback on (y, y', i) about the reference's flat states (Sec. 5.4.2–5.4.3).
+
+    The gain is placed on the model linearised at x_e = 3.25 mm (gap 0.75 mm) at its equilibrium current.
+    ``linear=True`` uses the unsaturated limit of the LPM, lambda = psi (beta/(kappa - x) + alpha) i.
+    """
+
+    def __init__(self, *a, linear=False, **k):
+        super().__init__(*a, **k)
+        self.linear = linear
+        self.name = "lti-linear" if linear else "lti-saturable"
+        self.Kx = self._gain()
+
+    def _model(self, gap, i):
+        c = self.ctrl
+        if self.linear:
+            g, gp = c.g(gap), c.gp(gap)
+            # lambda = psi g i: F = psi gp i^2 / 2, dlam/di = psi g, dlam/dy = psi gp i
+            return 0.5 * c.psi * gp * i * i, c.psi * g, c.psi * gp * i
+        g, gp = c.g(gap), c.gp(gap)
+        e = math.exp(-i * g)
+        return c.force(gap, i), c.psi * g * e, c.psi * i * gp * e
+
+    def _current_for(self, gap, F, iters):
+        lo, hi = bisect(lambda i: self._model(gap, i)[0], F, 0.0, 60.0, iters)
+        return 0.5 * (lo + hi)
+
+    def _gain(self):
+        m = self.mech
+        gap_e = HALF_STROKE_M - 3.25e-3
+        y_e = 3.25e-3
+        F_need = m.k_N_per_m * y_e - self.F_pre
+        i_e = self._current_for(gap_e, F_need, 60)
+        h = 1e-7
+        F0, Li, Ly = self._model(gap_e, i_e)
+        F_y = (self._model(gap_e - h, i_e)[0] - self._model(gap_e + h, i_e)[0]) / (2 * h)
+        F_i = (self._model(gap_e, i_e + 1e-5)[0] - self._model(gap_e, i_e - 1e-5)[0]) / 2e-5
+        A = np.array([[0, 1, 0], [(-m.k_N_per_m + F_y) / m.m_kg, -m.b_N_s_per_m / m.m_kg, F_i / m.m_kg],
+                      [0, -Ly / Li, -self.ctrl.R / Li]])
+        B = np.array([0.0, 0.0, 1.0 / Li])
+        # Ackermann (single input; repeated poles are fine)
+        Cm = np.column_stack([B, A @ B, A @ A @ B])
+        coeffs = np.poly(np.array(self.cfg.poles))
+        phi = A @ A @ A + coeffs[1] * A @ A + coeffs[2] * A + coeffs[3] * np.eye(3)
+        return np.array([0.0, 0.0, 1.0]) @ np.linalg.solve(Cm, phi)
+
+    def voltage(self, t, y, yd, lam, i, F_d):
+        """State-feedback voltage [V] about the reference's flat states."""
+        r = self.ref(t)
+        gap = HALF_STROKE_M - r[0]
+        m = self.mech
+        F_req = m.m_kg * r[2] + m.b_N_s_per_m * r[1] + m.k_N_per_m * r[0] - self.F_pre + F_d
+        i_ref = self._current_for(gap, F_req, 40) if F_req > 0 else 0.0
+        _, Li, Ly = self._model(gap, max(i_ref, 1e-6))
+        # feedforward voltage of the model along the reference (di/dt by a small difference)
+        r2 = self.ref(t + 1e-6)
+        F2 = m.m_kg * r2[2] + m.b_N_s_per_m * r2[1] + m.k_N_per_m * r2[0] - self.F_pre + F_d
+        i2 = self._current_for(HALF_STROKE_M - r2[0], F2, 40) if F2 > 0 else 0.0
+        v_ff = self.ctrl.R * i_ref + Li * (i2 - i_ref) / 1e-6 + Ly * r[1]
+        dx = np.array([y - r[0], yd - r[1], i - i_ref])
+        return v_ff - float(self.Kx @ dx)
+
+
+def landing_law(kind, ctrl, mech, F_pre, cfg, nominal, t_land_s):
+    """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
+    if kind == "flatness":
+        return FlatnessLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+    if kind == "pi":
+        return PILanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+    if kind in ("lti-linear", "lti-saturable"):
+        return LTILanding(ctrl, mech, F_pre, cfg, nominal, t_land_s, linear=(kind == "lti-linear"))
+    raise ValueError(f"controller {kind!r}: choose one of {', '.join(CONTROLLERS)}")

@@ -1,0 +1,81 @@
+"""The magnet models of a simulation: plant, controller, position sensor and observer force, per magnet.
+
+Without an identified model, plant and controller are the published saturable LPM (Table B.1) and
+the position comes from its closed-form inverse.  With one (``fit.model.IdentifiedModel``), the
+plant is the FEA tables (hybrid LPM-FEA plant), the controller the identified LPM, the position
+the exported position table, the observer's force the identified lookup table — model-plant
+mismatch as in the thesis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fit.model import IdentifiedModel, lookup_gap_tables
+from lpm.magnets import SaturableMagnet, TableMagnet
+from lpm.published import LEVER_MAGNET_M, LEVER_VALVE_M, MAGNETS, RESISTANCE_OHM
+from lpm.saturable import TABLE_B1
+
+from .sensors import PositionTable
+
+__all__ = ["ControlMagnets", "control_magnets", "LEVER_CONVENTIONS"]
+
+LEVER_CONVENTIONS = ("energy", "thesis")
+
+
+@dataclass(frozen=True)
+class ControlMagnets:
+    """Per magnet (dicts keyed by name) what the simulation's plant and controller use.
+
+    Attributes
+    ----------
+    plant, ctrl : dict
+        The plant's magnet models and the controller's LPMs.
+    positions, observer_forces : dict
+        The position tables and the observer's force tables (empty: the LPM's).
+    f1 : tuple or None
+        The observer's gas shape from the identification (None: the controller's default).
+    eddy_R_ohm : dict or None
+        The identified eddy-current branch.
+    description : str
+        What plant and controller are (recorded in ``config.model``).
+    """
+
+    plant: dict
+    ctrl: dict
+    positions: dict
+    observer_forces: dict
+    f1: tuple | None
+    eddy_R_ohm: dict | None
+    description: str
+
+
+def _lever(name: str, convention: str) -> float:
+    if convention not in LEVER_CONVENTIONS:
+        raise ValueError(f"lever convention {convention!r}: choose 'energy' or 'thesis'")
+    return LEVER_MAGNET_M[name] / LEVER_VALVE_M if convention == "thesis" else 1.0
+
+
+def control_magnets(model: IdentifiedModel | None, lever_convention: str = "energy") -> ControlMagnets:
+    """Build the simulation's magnets for ``model`` (None: the published LPM).
+
+    ``lever_convention="thesis"`` multiplies every magnet force the mechanics sees by l_m/l_v as the
+    thesis' (4.19)-(4.20) do; SPEC §3/§12: energy-inconsistent by that factor, offered only to reproduce
+    the thesis.
+    """
+    levers = {m: _lever(m, lever_convention) for m in MAGNETS}
+    suffix = "; thesis lever convention (magnet forces x l_m/l_v)" if lever_convention == "thesis" else ""
+    if model is None:
+        mags = {m: SaturableMagnet(TABLE_B1[m], RESISTANCE_OHM[m], levers[m]) for m in MAGNETS}
+        return ControlMagnets(mags, mags, {}, {}, None, None,
+                              "published Table B.1 LPM as plant and controller model" + suffix)
+    plant, ctrl, pos, obs = {}, {}, {}, {}
+    for m in MAGNETS:
+        mm = model.magnet(m)
+        R = mm.resistance_ohm
+        plant[m] = TableMagnet(mm.plant, R, mm.end_winding_H, levers[m])
+        ctrl[m] = SaturableMagnet(mm.params, R, levers[m])
+        pos[m] = PositionTable(mm.lookup)
+        obs[m] = TableMagnet(lookup_gap_tables(mm.lookup), R, 0.0, levers[m])
+    return ControlMagnets(plant, ctrl, pos, obs, model.f1, model.eddy_R_ohm,
+                          f"FEA tables of {model.source} as plant, identified LPM as controller model" + suffix)

@@ -1,0 +1,64 @@
+"""Nonlinear disturbance observer of the landing stroke (thesis (5.68)-(5.77), SPEC §10)."""
+
+from __future__ import annotations
+
+import math
+
+from lpm.mechanics import MechParams
+from lpm.published import HALF_STROKE_M
+
+__all__ = ["Observer"]
+
+
+class Observer:
+    r"""Nonlinear disturbance observer (5.68)–(5.77) in the landing coil's coordinate y.
+
+    ``z = (ŷ, ŷ', γ̂)``; :math:`m\ddot y = -b\dot y - ky + F_{pre} + F_m - \gamma f_1(y)`.
+    Gains place the three error poles at ``-w0`` (``l3 = -w0^3 m / f1(ŷ)``); with
+    ``gas=False`` (closing) γ is held at zero and the observer is of order 2.
+    Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
+    """
+
+    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf):
+        self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
+        self.z = [0.0, 0.0, gamma0 if gas else 0.0]
+        self.gamma_max = gamma_max
+
+    def f1(self, y):
+        """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""
+        if not self.gas:
+            return 0.0
+        L = y + HALF_STROKE_M
+        c = self.f1c
+        return max(c[0] + c[1] * L + c[2] * L * L, 0.0)
+
+    def _rate(self, z, y_meas, Fm, Fm_y):
+        m = self.m
+        y, v, gamma = z
+        f1 = self.f1(y)
+        acc = (-m.b_N_s_per_m * v - m.k_N_per_m * y + self.F_pre + Fm(y) - gamma * f1) / m.m_kg
+        if y_meas is None:
+            return [v, acc, 0.0]
+        e = y_meas - y
+        w = self.w0
+        l1 = 3 * w - m.b_N_s_per_m / m.m_kg
+        # the magnets' stiffness at fixed current enters the error dynamics: compensated in l2
+        l2 = 3 * w * w - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
+        l3 = -(w ** 3) * m.m_kg / f1 if (self.gas and f1 > 0.05) else 0.0
+        return [v + l1 * e, acc + l2 * e, l3 * e]
+
+    def update(self, dt, y_meas, Fm):
+        """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held)."""
+        z0 = self.z
+        h = 1e-6
+        Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
+        r0 = self._rate(z0, y_meas, Fm, Fm_y)
+        zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
+        r1 = self._rate(zp, y_meas, Fm, Fm_y)
+        z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
+        z[2] = min(max(z[2], 0.0), self.gamma_max) if self.gas else 0.0
+        self.z = z
+
+    def pin(self, y):
+        """On the starting stop: the observer's model has no contact force, so hold it at rest there."""
+        self.z[0], self.z[1] = y, 0.0

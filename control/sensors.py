@@ -1,0 +1,140 @@
+"""The controller's sensors: Hall current, flux-coil integrators, flux-based position (SPEC §7, §8).
+
+* Hall current sensor: the coil's terminal current, optional Gaussian noise and ADC quantisation
+  (±50 A full scale); with an identified eddy branch the controller removes it from the reading.
+* Flux-coil integrator: what the sensing coil links (scaled to the excitation turns; the plant's own
+  sensing-coil table when it has one, else λ − L_ew i), with linear drift ``c_fd t`` from its last
+  reset, reset to the controller's belief whenever the coil current is zero or the coil starts
+  holding; optional noise and quantisation (±0.2 Wb full scale).
+* Flux-based position: a coil's (current, sensed flux) through the position table of thesis Fig. 5.15
+  (:class:`PositionTable`, the exported ``fluxdat.h`` lookup), or the controller LPM's closed-form
+  inverse (5.54) (:func:`lpm_gap`).
+* ``sensing="ideal"``: the plant's own current and sensed flux (the laser reference — comparison only).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lpm.magnets import SaturableMagnet
+from lpm.numerics import bilinear_cell, linear_cell
+from lpm.published import STROKE_M
+
+from .config import SimConfig
+from .plant import MagnetChannel
+
+__all__ = ["quantise", "lpm_gap", "PositionTable", "Sensors"]
+
+
+def quantise(val: float, full_scale: float, bits: int) -> float:
+    """``val`` rounded to an ADC of ``bits`` bits over ±``full_scale`` (0 bits: unchanged)."""
+    if bits <= 0:
+        return val
+    q = 2.0 * full_scale / (1 << bits)
+    return round(val / q) * q
+
+
+def lpm_gap(ctrl: SaturableMagnet, i: float, lam: float) -> float:
+    """Closed-form position (5.54) from the controller's LPM [m]: g = -ln(1 - lam/psi)/i."""
+    g = -math.log1p(-min(max(lam, 0.0) / ctrl.psi, 1 - 1e-12)) / i
+    return ctrl.beta / max(g - ctrl.alpha, 1e-9) - ctrl.off
+
+
+class PositionTable:
+    """The exported position table gap(i, lambda_sense), as ``fluxdat.h`` evaluates it.
+
+    Its flux axis is normalised per current row, r = (lambda - lo(i)) / (hi(i) - lo(i)), lo/hi linear in
+    the current.
+
+    Parameters
+    ----------
+    lookup : fit.lookup.LookupTables
+        The magnet's lookup tables (only the position table and its row bounds are used).
+    """
+
+    def __init__(self, lookup):
+        ax0, ax1, v = lookup.pos_cur, lookup.pos_r, lookup.position
+        self.c0, self.dc, self.n = float(ax0[0]), float(ax0[1] - ax0[0]), len(ax0)
+        self.r0, self.dr, self.nr = float(ax1[0]), float(ax1[1] - ax1[0]), len(ax1)
+        self.rows = [list(map(float, row)) for row in v]
+        self.lo, self.hi = list(map(float, lookup.pos_lam_lo)), list(map(float, lookup.pos_lam_hi))
+        #: (smallest current, largest current, largest gap) of the table
+        self.range = (self.c0, float(ax0[-1]), float(np.nanmax(v)))
+
+    def __call__(self, i, lam):
+        """Gap [m] at coil current ``i`` [A] and sensed flux ``lam`` [Wb] (clamped to the table)."""
+        u = min(max((i - self.c0) / self.dc, 0.0), self.n - 1.0)
+        a = linear_cell(self.lo, u, self.n)
+        b = linear_cell(self.hi, u, self.n)
+        w = min(max(((lam - a) / (b - a) - self.r0) / self.dr, 0.0), self.nr - 1.0)
+        return bilinear_cell(self.rows, u, w, self.n, self.nr)
+
+
+class Sensors:
+    """The sensor readings of the two coils, with the flux integrators' state in the channels.
+
+    Parameters
+    ----------
+    cfg : SimConfig
+        Noise, drift, ADC and sensing settings.
+    plant : control.plant.Plant
+        The plant whose position the sensors see.
+    clock : callable
+        Returns the simulation time [s].
+    """
+
+    def __init__(self, cfg: SimConfig, plant, clock):
+        self.cfg, self.plant, self.clock = cfg, plant, clock
+        self.rng = np.random.default_rng(cfg.seed)
+
+    def sensed(self, coil: MagnetChannel, i: float) -> float:
+        """Return the flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
+        if getattr(coil.mag, "has_sense", False):
+            return coil.mag.sense(coil.gap(self.plant.x), i)
+        return coil.lam - coil.L_ew * i
+
+    def seated_flux(self, coil: MagnetChannel, i: float) -> float:
+        """Return the controller's belief of the sensed flux when seated at current i.
+
+        The lookup table when the model has one (the same tables that give the position), else its LPM.
+        """
+        if coil.position is not None:
+            if getattr(coil.mag, "has_sense", False):
+                return coil.mag.sense(0.0, i)
+            return coil.mag.flux(0.0, i) - coil.L_ew * i
+        return coil.ctrl.flux(0.0, i)
+
+    def reset(self, coil: MagnetChannel, believed: float) -> None:
+        """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux."""
+        coil.integ_offset = believed - self.sensed(coil, coil.current(self.plant.x))
+        coil.integ_t0 = self.clock()
+
+    def measure(self, coil: MagnetChannel) -> tuple[float, float]:
+        """(Hall current [A], integrated sensed flux [Wb]) of ``coil`` as the controller reads them."""
+        cfg = self.cfg
+        i_m = coil.current(self.plant.x)
+        lam_s = self.sensed(coil, i_m)
+        i = coil.terminal_current(self.plant.x, i_m)  # what the Hall sensor sees
+        if cfg.sensing == "ideal":
+            return i_m, lam_s
+        i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
+        lam_m = lam_s + coil.integ_offset + cfg.flux_drift_Wb_per_s * (self.clock() - coil.integ_t0)
+        if cfg.flux_noise_Wb:
+            lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
+        i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
+        if coil.R_e:  # the identified eddy-current LPM: magnetising current from the terminal one and the command
+            R = coil.ctrl.R
+            i_q = max((i_q * (R + coil.R_e) - coil.u) / coil.R_e, 0.0)
+        return i_q, quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)
+
+    def gap_from(self, coil: MagnetChannel, i: float, lam: float):
+        """Flux-based gap [m] of one coil, or None outside the position table (current range, far edge)."""
+        if coil.position is not None:
+            g = coil.position(i, lam)
+            lo, hi, g_max = coil.position.range
+            if not (lo <= i <= hi) or g >= 0.98 * g_max:
+                return None
+            return min(max(g, 0.0), STROKE_M)
+        return min(max(lpm_gap(coil.ctrl, i, lam), 0.0), STROKE_M)

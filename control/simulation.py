@@ -1,0 +1,89 @@
+"""The controller-simulation stage as a function of values: pressures, cycles, statistics (no files)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from fit.model import IdentifiedModel
+from lpm.gas import GasParams
+from lpm.mechanics import TABLE_B2
+
+from .config import SimConfig
+from .cycle import simulate_cycles
+from .landing import nominal_references
+from .models import control_magnets
+from .stats import summarise
+
+__all__ = ["pressure_sequence", "run_simulation"]
+
+
+def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
+    """EVO gauge pressures [bar] per cycle: 'P', 'random:LO:HI' or 'alternate:LO:HI'."""
+    rng = np.random.default_rng(seed)
+    parts = str(spec).split(":")
+    try:
+        if parts[0] == "random" and len(parts) == 3:
+            lo, hi = float(parts[1]), float(parts[2])
+            if hi < lo:
+                raise ValueError
+            vals = list(rng.uniform(lo, hi, n))
+        elif parts[0] == "alternate" and len(parts) == 3:
+            lo, hi = float(parts[1]), float(parts[2])
+            vals = [lo if k % 2 == 0 else hi for k in range(n)]
+        elif len(parts) == 1:
+            vals = [float(parts[0])] * n
+        else:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"pressure spec {spec!r}: use P, random:LO:HI or alternate:LO:HI (bar)") from None
+    if any(not math.isfinite(v) or v < 0 or v > 10 for v in vals):
+        raise ValueError(f"pressure spec {spec!r}: pressures must lie in [0, 10] bar")
+    return vals
+
+
+def _rename(rec):
+    return {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
+
+
+def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None, rpm=0.0,
+                   stiffness_scale=1.0, damping_scale=1.0, progress=None, trace=False, initialise=False,
+                   lever_convention="energy", eddy_R_ohm=None):
+    """Run the cycles; returns (the JSON document, the time series for the figures or None).
+
+    ``model``: the identified model (plant from its FEA tables, the identified LPM in the controller), or
+    None for the published LPM as both.  ``eddy_R_ohm``: a resistance [Ω] for both magnets, a dict per
+    magnet, or None for the model's own (none for the published LPM).  ``progress(n)`` after each cycle.
+    """
+    pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
+    mags = control_magnets(model, lever_convention)
+    if eddy_R_ohm is None:
+        eddy_R_ohm = mags.eddy_R_ohm
+    eddy = {m: eddy_R_ohm for m in ("opener", "closer")} if isinstance(eddy_R_ohm, (int, float)) else eddy_R_ohm
+    if mags.f1 is not None:
+        cfg = dataclasses.replace(cfg, f1=mags.f1)
+    mech = TABLE_B2
+    plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * stiffness_scale,
+                                     b_N_s_per_m=mech.b_N_s_per_m * damping_scale)
+    gas = GasParams(rpm=rpm)
+    nominal = nominal_references(mags.ctrl, mech, cfg)
+    cycles, tr = simulate_cycles(mags.plant, mags.ctrl, pressures, cfg, mech, plant_mech, gas, mags.positions,
+                                 mags.observer_forces, {k: v[0] for k, v in nominal.items()}, trace=trace,
+                                 progress=progress, initialise=initialise, eddy_R_ohm=eddy)
+    summary = summarise(cycles)
+    config = {"model": mags.description, "model_dir": model.source if model is not None else None,
+              "cycles": n_cycles, "evo_bar": evo_spec, "rpm": rpm,
+              "initialisation": cycles[0].get("initialisation") if cycles else None,
+              "eddy_current_lpm_R_ohm": eddy,
+              "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
+              dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
+              "controller_model": {m: dataclasses.asdict(mags.ctrl[m].p) for m in mags.ctrl},
+              "sim": dataclasses.asdict(cfg),
+              "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
+                                     for m in nominal},
+              "pwm": "H-bridge averaged over the 50 kHz PWM period",
+              "force_convention": "energy-consistent (SPEC 3)" if lever_convention == "energy" else
+              "thesis (4.19)-(4.20): magnet forces x l_m/l_v (energy-inconsistent, for comparison only)"}
+    return {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary}, tr

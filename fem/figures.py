@@ -1,0 +1,137 @@
+"""Figures of the FEA stage, built without pyplot (save with :func:`lpm.atomic.save_figure`)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from geometry import regions as R
+
+from .post import element_B
+from .static import StaticModel, StaticSolution
+
+__all__ = ["force_vs_gap", "flux_vs_current", "field", "geometry_mesh"]
+
+
+def _figure(**kw):
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def force_vs_gap(ds):
+    """Valve-equivalent force vs gap for each MMF, log axes (thesis Fig. 7.1, 7.3)."""
+    import matplotlib
+
+    fig = _figure(figsize=(7, 5), dpi=120)
+    ax = fig.subplots()
+    cmap = matplotlib.colormaps["viridis"]
+    mm = ds.mmf_At.values
+    for k, m in enumerate(mm):
+        f = ds.force_valve_N.sel(mmf_At=m).values
+        ax.loglog(ds.gap_mm.values, np.where(f > 0, f, np.nan), "o-", ms=2.5, lw=1,
+                  color=cmap(k / max(len(mm) - 1, 1)), label=f"{m:g} At")
+    ax.set_xlabel("valve gap [mm]")
+    ax.set_ylabel("valve-equivalent force T/l_v [N]")
+    ax.set_title(f"{ds.attrs['magnet']}: static FEA force")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def flux_vs_current(ds):
+    """Flux linkage vs current for each gap (magnetisation curves)."""
+    import matplotlib
+
+    fig = _figure(figsize=(7, 5), dpi=120)
+    ax = fig.subplots()
+    cmap = matplotlib.colormaps["plasma"]
+    gg = ds.gap_mm.values
+    i = ds.mmf_At.values / json.loads(ds.attrs["geometry_json"])["turns"]
+    for k, g in enumerate(gg):
+        ax.plot(i, ds.flux_linkage_Wb.sel(gap_mm=g).values, "o-", ms=2.5, lw=1,
+                color=cmap(k / max(len(gg), 1)), label=f"{g:g} mm")
+    ax.set_xlabel("current [A]")
+    ax.set_ylabel("flux linkage [Wb]")
+    ax.set_title(f"{ds.attrs['magnet']}: static FEA flux linkage")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def field(model: StaticModel, sol: StaticSolution, zoom: bool = True):
+    """Flux lines (contours of A_z) over |B| (thesis Fig. 7.11/7.12)."""
+    from matplotlib.tri import Triangulation
+
+    keep = np.ones(model.mesh.nelements, bool)
+    if R.AIR_EXTERIOR in model.mesh.subdomains:
+        keep[model.mesh.subdomains[R.AIR_EXTERIOR]] = False
+    B = element_B(model, sol.a)
+    if B.ndim == 3:
+        B = B.mean(axis=2)
+    babs = np.hypot(B[0], B[1])
+    p = model.mesh.p * 1e3
+    tri = Triangulation(p[0], p[1], model.mesh.t.T[keep])
+    fig = _figure(figsize=(8, 5.5), dpi=120)
+    ax = fig.subplots()
+    tp = ax.tripcolor(tri, facecolors=babs[keep], cmap="viridis", shading="flat", vmin=0, vmax=max(2.2, babs.max()))
+    a = sol.a[: model.mesh.p.shape[1]]
+    ax.tricontour(tri, a, levels=25, colors="w", linewidths=0.5)
+    for name in (R.ARMATURE, R.CORE_LEGS, R.CORE_ROOT, R.COIL_POS, R.COIL_NEG):
+        els = model.mesh.subdomains[name]
+        ax.triplot(Triangulation(p[0], p[1], model.mesh.t.T[els]), lw=0.05, color="k", alpha=0.3)
+    fig.colorbar(tp, ax=ax, label="|B| [T]")
+    if zoom:
+        xs = p[0, np.unique(model.mesh.t[:, model.mesh.subdomains[R.ARMATURE]])]
+        ax.set_xlim(-3, xs.max() + 5)
+        ax.set_ylim(-45, 20)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title(f"gap {model.md.gap_m*1e3:.2f} mm, {sol.mmf_At:g} A-turns: flux lines and |B|")
+    fig.tight_layout()
+    return fig
+
+
+def geometry_mesh(model: StaticModel):
+    """Draw the cross-section's regions and the mesh: the whole magnet, and the wedge gap band at the poles."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    from matplotlib.tri import Triangulation
+
+    colours = {R.ARMATURE: "#8fa8c8", R.CORE_LEGS: "#9a9a9a", R.CORE_ROOT: "#6f6f6f", R.COIL_POS: "#d9853b",
+               R.COIL_NEG: "#b8652a", R.SENSE_POS: "#d9c83b", R.SENSE_NEG: "#b8a82a", R.GAP: "#c8e6f5",
+               R.AIR: "#f3f8fb"}
+    m = model.mesh
+    p = m.p * 1e3
+    fig = _figure(figsize=(12, 5.2), dpi=120)
+    axes = fig.subplots(1, 2)
+    arm = p[:, np.unique(m.t[:, m.subdomains[R.ARMATURE]])]
+    for ax, zoom in zip(axes, (False, True), strict=True):
+        for name, col in colours.items():
+            if name in m.subdomains:
+                tri = Triangulation(p[0], p[1], m.t.T[m.subdomains[name]])
+                ax.tripcolor(tri, facecolors=np.zeros(tri.triangles.shape[0]), cmap=ListedColormap([col]),
+                             shading="flat")
+                ax.triplot(tri, lw=0.15 if not zoom else 0.4, color="k", alpha=0.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        if zoom:  # the gap band at the outer edge of the outer pole, where the wedge is widest
+            legs = p[:, np.unique(m.t[:, m.subdomains[R.CORE_LEGS]])]
+            x1 = float(legs[0].max())
+            ax.set_xlim(x1 - 4.0, x1 + 1.0)
+            ax.set_ylim(-0.6, 1.4)
+            ax.set_title("wedge gap band at the outer pole (structured layers)", fontsize=9)
+        else:
+            ax.set_xlim(-3, float(arm[0].max()) + 5)
+            ax.set_ylim(-45, 20)
+            ax.set_title(f"regions and mesh, gap {model.md.gap_m * 1e3:.2f} mm: {m.p.shape[1]} nodes, "
+                         f"{m.t.shape[1]} triangles (air disc clipped)", fontsize=9)
+    axes[0].legend(handles=[Patch(color=c, label=n.lower()) for n, c in colours.items() if n in m.subdomains],
+                   fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,61 @@
+"""Air-gap x MMF grids of the FEA tables (SPEC §4): the thesis and measurement grids, the quick grid."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from geometry import GAP_MAX_M, GAP_MIN_M
+from lpm.published import TABLE_4_1_GAPS_MM, TABLE_4_1_MMF_AT, TABLE_6_1_GAPS_MM, TABLE_6_1_MMF_AT
+
+__all__ = ["Grid", "GRIDS", "GridError", "make_grid"]
+
+
+class GridError(ValueError):
+    """A grid that cannot be swept (one line, for the command line)."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    """An air-gap x MMF grid (valve gap in mm, MMF in ampere-turns), sorted ascending."""
+
+    name: str
+    gap_mm: tuple[float, ...]
+    mmf_At: tuple[float, ...]
+
+    @property
+    def size(self) -> int:
+        """Number of points."""
+        return len(self.gap_mm) * len(self.mmf_At)
+
+
+def make_grid(name, gaps, mmfs, where=None) -> Grid:
+    """Build a validated :class:`Grid`; ``where`` names the source in error messages."""
+    where = where or f"grid {name!r}"
+    for label, vals in (("gap_mm", gaps), ("mmf_At", mmfs)):
+        if not isinstance(vals, (list, tuple)) or not vals:
+            raise GridError(f"{where}: {label} must be a non-empty array of numbers")
+        for v in vals:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise GridError(f"{where}: {label} value {v!r} is not a finite number")
+        dup = sorted({v for v in vals if list(vals).count(v) > 1})
+        if dup:
+            raise GridError(f"{where}: duplicate {label} value {dup[0]:g}")
+    lo, hi = GAP_MIN_M * 1e3, GAP_MAX_M * 1e3
+    for g in gaps:
+        if not (lo - 1e-12 <= g <= hi + 1e-12):
+            raise GridError(f"{where}: gap_mm value {g:g} outside [{lo:.2f}, {hi:.2f}] mm")
+    for m in mmfs:
+        if m <= 0:
+            raise GridError(f"{where}: mmf_At value {m:g} must be positive")
+    return Grid(name, tuple(sorted(float(g) for g in gaps)), tuple(sorted(float(m) for m in mmfs)))
+
+
+GRIDS = {
+    # Table 4.1 (SPEC §4): 20 x 20
+    "thesis": make_grid("thesis", list(TABLE_4_1_GAPS_MM), list(TABLE_4_1_MMF_AT)),
+    # Table 6.1 (SPEC §4): 45 x 19
+    "measurement": make_grid("measurement", list(TABLE_6_1_GAPS_MM), list(TABLE_6_1_MMF_AT)),
+    # a few gaps x a few MMFs spanning the saturated small gaps to the open armature
+    "quick": make_grid("quick", [0.02, 0.10, 0.50, 2.00, 8.00], [50, 500, 2000, 5000]),
+}

@@ -1,0 +1,77 @@
+"""Figures of the identification stage, built without pyplot (save with :func:`lpm.atomic.save_figure`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .identify import FeaTable
+
+__all__ = ["fit_residuals", "error_map", "transient_comparison"]
+
+
+def _figure(**kw):
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def fit_residuals(table: FeaTable, fits: dict):
+    """Relative flux-linkage residual maps of the fits over (gap, current)."""
+    g = table.gap_m * 1e3
+    i = table.current_A
+    lam = table.flux_linkage_Wb
+    fig = _figure(figsize=(5 * len(fits), 4.2), dpi=110)
+    axes = np.atleast_1d(fig.subplots(1, len(fits), sharey=True))
+    for ax, (name, f) in zip(axes, fits.items(), strict=True):
+        rel = 100 * f.residual_lambda_Wb / lam
+        lim = max(1.0, float(np.nanpercentile(np.abs(rel), 98)))
+        m = ax.pcolormesh(g, i, rel.T, cmap="coolwarm", vmin=-lim, vmax=lim, shading="nearest")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("valve gap [mm]")
+        ax.set_title(f"{name}: (LPM - FEA)/FEA lambda [%]", fontsize=9)
+        fig.colorbar(m, ax=ax)
+    axes[0].set_ylabel("current [A]")
+    fig.suptitle(f"{table.magnet}: saturable LPM fit residuals")
+    fig.tight_layout()
+    return fig
+
+
+def error_map(rows):
+    """Relative force error of the FEA and the LPM over (gap, current), thesis Fig. 7.5 style."""
+    fig = _figure(figsize=(11, 4.5), dpi=110)
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, w in zip(axes, ("fea", "lpm"), strict=True):
+        g = np.array([r["gap_mm"] for r in rows])
+        i = np.array([r["current_A"] for r in rows])
+        e = np.array([r[f"{w}_rel_error"] for r in rows]) * 100
+        lim = max(5.0, float(np.nanpercentile(np.abs(e), 98))) if e.size else 5.0
+        sc = ax.scatter(g, i, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=22, edgecolors="k", linewidths=0.2)
+        ax.set_xscale("log")
+        ax.set_xlabel("valve gap [mm]")
+        ax.set_title(f"{w.upper()} - data, relative force error [%]")
+        fig.colorbar(sc, ax=ax)
+    axes[0].set_ylabel("current [A]")
+    fig.tight_layout()
+    return fig
+
+
+def transient_comparison(traces: dict, title: str):
+    """Plot current and valve force of the transient FEA beside the hybrid, LPM and hybrid+eddy models."""
+    fea = traces["fea"]
+    fig = _figure(figsize=(11, 4), dpi=110)
+    ax = fig.subplots(1, 2)
+    ax[0].plot(fea.t_s * 1e3, fea.i_A, "k", label="transient FEA")
+    for k, st in (("hybrid", "--"), ("lpm", ":"), ("hybrid_eddy", "-.")):
+        ax[0].plot(traces[k]["t"] * 1e3, traces[k]["i"], st, label=k)
+        ax[1].plot(traces[k]["t"] * 1e3, traces[k]["F"], st, label=k)
+    ax[1].plot(fea.t_s * 1e3, fea.force_valve_N, "k", label="transient FEA")
+    ax[0].set_ylabel("current [A]")
+    ax[1].set_ylabel("valve force [N]")
+    for a in ax:
+        a.set_xlabel("t [ms]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

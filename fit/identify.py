@@ -1,0 +1,144 @@
+"""The identification of one magnet from its FEA table: LPM fits and lookup tables, as values.
+
+:func:`fea_table` decodes an FEA table (``fem.tables.build_dataset``) into arrays in SI units;
+:func:`identify_magnet` fits the saturable LPM three ways and builds the regular lookup tables;
+the files (``lpm_<magnet>.json``, ``lookup_<magnet>.*``, the C header, the residual map) are
+written by :mod:`fit.io`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from lpm.published import RESISTANCE_OHM
+from lpm.saturable import TABLE_B1
+
+from .lookup import LookupTables, TableInterpolant, build_lookup
+from .saturable_fit import FitResult, fit_saturable
+
+__all__ = ["FeaTable", "fea_table", "Identification", "identify_magnet", "fea_force_interpolant",
+           "CONTROL_REGION_M", "RECOMMENDED_FIT"]
+
+#: The control region: gaps up to this [m] (SPEC §3, §7).
+CONTROL_REGION_M = 2.0e-3
+RECOMMENDED_FIT = "control_region"
+
+
+@dataclass(frozen=True)
+class FeaTable:
+    """One magnet's static FEA table in SI arrays (NaN where a point did not converge).
+
+    Attributes
+    ----------
+    magnet : str
+        ``"opener"`` or ``"closer"``.
+    gap_m, current_A : ndarray
+        Valve gaps [m] and coil currents [A] of the grid.
+    flux_linkage_Wb, force_N : ndarray, shape (gaps, currents)
+        Coil flux linkage (end winding included) [Wb] and valve-equivalent force T/l_v [N].
+    sense_Wb : ndarray, shape (gaps, currents)
+        Flux linkage of the flux-sensing coil scaled to the excitation turns, N_ec/N_fc lambda_fc [Wb].
+    turns, sense_turns : int
+        Excitation and sensing turns.
+    resistance_ohm, end_winding_H : float
+        Coil resistance [Ω] and end-winding inductance [H] of the geometry.
+    geometry_hash, grid : str
+        Provenance.
+    """
+
+    magnet: str
+    gap_m: np.ndarray
+    current_A: np.ndarray
+    flux_linkage_Wb: np.ndarray
+    force_N: np.ndarray
+    sense_Wb: np.ndarray
+    turns: int
+    sense_turns: int
+    resistance_ohm: float
+    end_winding_H: float
+    geometry_hash: str
+    grid: str
+
+    def converged_block(self):
+        """(gap, current, lambda, F, sense) restricted to the gaps and currents where every point converged."""
+        ok = np.isfinite(self.flux_linkage_Wb)
+        g, c = np.all(ok, axis=1), np.all(ok, axis=0)
+        sub = np.ix_(g, c)
+        return (self.gap_m[g], self.current_A[c], self.flux_linkage_Wb[sub], self.force_N[sub],
+                self.sense_Wb[sub])
+
+
+def fea_table(ds) -> FeaTable:
+    """Decode the FEA Dataset of one magnet into a :class:`FeaTable`.
+
+    A geometry without a resistance or an end-winding inductance (a synthetic table) gets Table B.1's R
+    and no end winding.
+    """
+    geom = json.loads(ds.attrs["geometry_json"])
+    gap = ds.gap_mm.values * 1e-3
+    cur = ds.mmf_At.values / geom["turns"]
+    ok = ds.converged.values.astype(bool)
+    lam = np.where(ok, ds.flux_linkage_Wb.values, np.nan)
+    F = np.where(ok, ds.force_valve_N.values, np.nan)
+    sense = np.where(ok, ds.sense_flux_linkage_Wb.values, np.nan) * geom["turns"] / geom["sense_turns"]
+    return FeaTable(magnet=ds.attrs["magnet"], gap_m=gap, current_A=cur, flux_linkage_Wb=lam, force_N=F,
+                    sense_Wb=sense, turns=int(geom["turns"]), sense_turns=int(geom["sense_turns"]),
+                    resistance_ohm=float(geom.get("resistance_ohm", RESISTANCE_OHM[ds.attrs["magnet"]])),
+                    end_winding_H=float(geom.get("end_winding_inductance_H", 0.0)),
+                    geometry_hash=str(ds.attrs["geometry_hash"]), grid=str(ds.attrs["grid"]))
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The fits and lookup tables of one magnet, and their JSON document (``lpm_<magnet>.json``)."""
+
+    magnet: str
+    fits: dict
+    lookup: LookupTables
+    document: dict
+
+    @property
+    def recommended(self) -> FitResult:
+        """The fit the controller uses."""
+        return self.fits[self.document["recommended"]]
+
+
+def identify_magnet(table: FeaTable) -> Identification:
+    """Fit the full grid, the control region and the control region jointly with force; build the lookup tables."""
+    magnet = table.magnet
+    X, Ic = np.meshgrid(table.gap_m, table.current_A, indexing="ij")
+    lam, F = table.flux_linkage_Wb, table.force_N
+    fits = {
+        "full": fit_saturable(X, Ic, lam, magnet=magnet),
+        "control_region": fit_saturable(X, Ic, lam, magnet=magnet, max_gap_m=CONTROL_REGION_M),
+        "control_region_joint_force": fit_saturable(X, Ic, lam, F, magnet=magnet, max_gap_m=CONTROL_REGION_M),
+    }
+    pub = TABLE_B1[magnet]
+    doc = {
+        "magnet": magnet,
+        "source": {"table": f"fea_{magnet}.nc", "geometry_hash": table.geometry_hash, "grid": table.grid},
+        "published_table_B1": dataclasses.asdict(pub),
+        "fits": {k: v.summary() for k, v in fits.items()},
+        "recommended": RECOMMENDED_FIT,
+        "convention": "valve gap to the poles; F = dW'/dx (energy-consistent, SPEC 3)",
+    }
+    for k, v in fits.items():
+        doc["fits"][k]["relative_to_published"] = {n: getattr(v.params, n) / getattr(pub, n) - 1
+                                                   for n in dataclasses.asdict(pub)}
+    gap, cur, lam_b, F_b, sense_b = table.converged_block()
+    lt = build_lookup(magnet, gap, cur, lam_b, F_b, sense_b, source=f"fea_{magnet}.nc {table.geometry_hash}")
+    doc["lookup"] = {"accuracy": lt.accuracy,
+                     "grids": {k: [int(v[4].shape[0]), int(v[4].shape[1])] for k, v in lt.tables().items()}}
+    return Identification(magnet, fits, lt, doc)
+
+
+def fea_force_interpolant(table: FeaTable) -> TableInterpolant:
+    """Monotone interpolant of the FEA valve force over (gap [m], current [A])."""
+    F = table.force_N
+    good_g = np.all(np.isfinite(F), axis=1)
+    good_c = np.all(np.isfinite(F), axis=0)
+    return TableInterpolant(table.gap_m[good_g], table.current_A[good_c], F[np.ix_(good_g, good_c)])

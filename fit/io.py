@@ -1,0 +1,198 @@
+"""Files at the edges of the identification stage.
+
+* :func:`write_identification`: ``lpm_<magnet>.json``, ``lookup_<magnet>.nc``/``.csv``,
+  ``fluxdat_<magnet>.h`` and the residual map of one magnet;
+* :func:`read_lookup`: the lookup tables back from ``lookup_<magnet>.nc``;
+* :func:`save_model` / :func:`load_model`: the :class:`~fit.model.IdentifiedModel` of a
+  directory (``lookup_*.nc``, ``lpm_*.json``, optional ``fea_*.nc``, ``gas_f1.json`` and
+  ``transient_summary.json``);
+* :func:`load_identified`: the recommended LPM parameters of a directory, or Table B.1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+from lpm.atomic import atomic_path, save_figure, write_text_atomic
+from lpm.published import MAGNETS
+from lpm.saturable import TABLE_B1, SaturableParams
+
+from .figures import fit_residuals
+from .identify import FeaTable, Identification, fea_table
+from .lookup import LookupTables, axis_units, c_header_text
+from .model import IdentifiedModel, eddy_resistance_of, identified_magnet
+
+__all__ = ["ModelError", "write_identification", "write_lookup", "read_lookup", "save_model", "load_model",
+           "load_identified", "write_transient_summary", "read_eddy_resistance", "MODEL_FILES"]
+
+#: The files a model directory must have (``fea_*.nc``, ``gas_f1.json``, ``transient_summary.json`` are optional).
+MODEL_FILES = ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json", "lpm_closer.json")
+
+
+class ModelError(ValueError):
+    """A model directory that cannot be used (one line)."""
+
+
+def write_lookup(lt: LookupTables, out_dir: str) -> dict:
+    """``lookup_<magnet>.nc`` (units attributes), ``.csv`` and ``fluxdat_<magnet>.h``, each atomically."""
+    import xarray as xr
+
+    ds = xr.Dataset()
+    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+        d0, d1 = f"{name}_{a0}", f"{name}_{a1}"
+        ds[name] = xr.DataArray(v, dims=(d0, d1), attrs={"units": units})
+        ds.coords[d0] = (d0, x0, {"units": axis_units(a0)})
+        ds.coords[d1] = (d1, x1, {"units": axis_units(a1)})
+    for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
+        ds[name] = xr.DataArray(vals, dims=("position_gap_current_A",), attrs={
+            "units": "Wb", "description": "sensed flux at the largest (lo) / smallest (hi) gap of the position table: "
+                                          "relative_sense_flux = (lambda - lo) / (hi - lo), lo/hi linear in current"})
+    ds.attrs.update({"magnet": lt.magnet, "source": lt.source, "interpolation":
+                     "monotone PCHIP (current, then gap) of the source table, sampled on regular grids; "
+                     "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles",
+                     "gap_spacing": "log"})
+    paths = {"netcdf": os.path.join(out_dir, f"lookup_{lt.magnet}.nc"),
+             "csv": os.path.join(out_dir, f"lookup_{lt.magnet}.csv"),
+             "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
+    with atomic_path(paths["netcdf"]) as tmp:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+    with atomic_path(paths["csv"]) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(f"# lookup tables of the {lt.magnet} ({lt.source}); long format: table,axis0,axis1,value\n")
+        fh.write("table,axis0_name,axis0,axis1_name,axis1,value,units\n")
+        for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+            for p in range(x0.size):
+                for q in range(x1.size):
+                    fh.write(f"{name},{a0},{x0[p]:.10g},{a1},{x1[q]:.10g},{v[p, q]:.10g},{units}\n")
+        for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
+            for p, c in enumerate(lt.pos_cur):
+                fh.write(f"{name},current_A,{c:.10g},,,{vals[p]:.10g},Wb\n")
+    write_text_atomic(paths["c_header"], c_header_text(lt))
+    return paths
+
+
+def write_identification(ident: Identification, table: FeaTable, out_dir: str) -> dict:
+    """All files of one magnet's identification; returns the document with its ``lookup.files``."""
+    files = write_lookup(ident.lookup, out_dir)
+    png = os.path.join(out_dir, f"lpm_{ident.magnet}_residuals.png")
+    save_figure(fit_residuals(table, ident.fits), png)
+    files["residual_plot"] = png
+    doc = json.loads(json.dumps(ident.document))
+    doc["lookup"] = {"files": dict(files), **doc["lookup"]}
+    path = os.path.join(out_dir, f"lpm_{ident.magnet}.json")
+    write_text_atomic(path, json.dumps(doc, indent=1))
+    doc["lookup"]["files"]["lpm_json"] = path
+    return doc
+
+
+def read_lookup(path: str) -> LookupTables:
+    """Read the :class:`~fit.lookup.LookupTables` of a ``lookup_<magnet>.nc`` (as :func:`write_lookup` wrote it)."""
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        if "position_lam_lo" not in ds:
+            raise ValueError(f"{os.path.basename(path)} has the old position table; rerun pipeline.py fit")
+        if ds.attrs.get("gap_spacing") != "log":
+            raise ValueError(f"{os.path.basename(path)} has the old uniform gap axis; rerun pipeline.py fit")
+
+        def v(name):
+            return ds[name].values.copy()
+
+        return LookupTables(
+            magnet=str(ds.attrs["magnet"]), gap=v("flux_linkage_gap_m"), cur=v("flux_linkage_current_A"),
+            lam_grid=v("current_flux_linkage_Wb"), pos_cur=v("position_gap_current_A"),
+            pos_r=v("position_gap_relative_sense_flux"), lam=v("flux_linkage"), force=v("force_valve"),
+            current=v("current"), position=v("position_gap"), source=str(ds.attrs.get("source", path)),
+            pos_lam_lo=v("position_lam_lo"), pos_lam_hi=v("position_lam_hi"))
+
+
+def write_transient_summary(path: str, info: dict) -> None:
+    """Write the run's transient-stage summary (its eddy-current branch is read back by :func:`load_model`)."""
+    write_text_atomic(path, json.dumps(info, indent=1, default=float))
+
+
+def read_eddy_resistance(directory: str) -> dict | None:
+    """Per magnet the R_e identified from the FEA eddy loss at its smallest gap (``transient_summary.json``)."""
+    p = os.path.join(directory, "transient_summary.json")
+    if not os.path.exists(p):
+        return None
+    with open(p, encoding="utf-8") as fh:
+        return eddy_resistance_of(json.load(fh))
+
+
+def _read_fit_params(path: str, fit: str | None) -> SaturableParams:
+    with open(path, encoding="utf-8") as fh:
+        d = json.load(fh)
+    return SaturableParams(**d["fits"][fit or d["recommended"]]["parameters"])
+
+
+def load_model(directory: str, fit: str | None = None) -> IdentifiedModel:
+    """Load the :class:`~fit.model.IdentifiedModel` of a ``fit`` output directory; :class:`ModelError` if unusable."""
+    if not os.path.isdir(directory):
+        raise ModelError(f"{directory}: not a directory")
+    missing = [f for f in MODEL_FILES if not os.path.exists(os.path.join(directory, f))]
+    if missing:
+        raise ModelError(f"{directory}: missing {', '.join(missing)} (run pipeline.py fit first)")
+    mags = {}
+    for m in MAGNETS:
+        try:
+            fea = os.path.join(directory, f"fea_{m}.nc")
+            table = None
+            if os.path.exists(fea):
+                import xarray as xr
+
+                with xr.open_dataset(fea, engine="h5netcdf") as ds:
+                    table = fea_table(ds.load())
+            lookup = read_lookup(os.path.join(directory, f"lookup_{m}.nc"))
+            params = _read_fit_params(os.path.join(directory, f"lpm_{m}.json"), fit)
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise ModelError(f"{directory}: cannot read the {m} model ({exc})") from None
+        if lookup.magnet != m:
+            raise ModelError(f"{directory}: lookup_{m}.nc holds the tables of the {lookup.magnet}")
+        mags[m] = identified_magnet(params, lookup, table)
+    f1 = None
+    gp = os.path.join(directory, "gas_f1.json")
+    if os.path.exists(gp):
+        with open(gp, encoding="utf-8") as fh:
+            g = json.load(fh)
+        f1 = (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"]))
+    return IdentifiedModel(mags["opener"], mags["closer"], f1, read_eddy_resistance(directory), directory)
+
+
+def save_model(model: IdentifiedModel, directory: str) -> list[str]:
+    """Write the files :func:`load_model` reads, except the FEA tables.
+
+    The lookup tables, the controller's parameters (a minimal ``lpm_<magnet>.json``), the gas shape and
+    the eddy branch.  ``pipeline.py fit`` writes richer versions of the same files
+    (:func:`write_identification`).
+    """
+    out = []
+    for m in MAGNETS:
+        mm = model.magnet(m)
+        out += list(write_lookup(mm.lookup, directory).values())
+        p = os.path.join(directory, f"lpm_{m}.json")
+        doc = {"magnet": m, "fits": {"controller": {"parameters": dataclasses.asdict(mm.params)}},
+               "recommended": "controller"}
+        write_text_atomic(p, json.dumps(doc, indent=1))
+        out.append(p)
+    if model.f1 is not None:
+        p = os.path.join(directory, "gas_f1.json")
+        c1, c2, c3 = model.f1
+        write_text_atomic(p, json.dumps({"c1": c1, "c2_per_m": c2, "c3_per_m2": c3}, indent=1))
+        out.append(p)
+    if model.eddy_R_ohm:
+        p = os.path.join(directory, "transient_summary.json")
+        write_transient_summary(p, {"cases": [{"magnet": m, "gap_mm": 0.0, "R_e_from_loss_ohm": r}
+                                              for m, r in model.eddy_R_ohm.items()]})
+        out.append(p)
+    return out
+
+
+def load_identified(directory: str | None, magnet: str) -> tuple[SaturableParams, str]:
+    """Return the recommended fitted parameters from ``lpm_<magnet>.json`` or Table B.1, and their source."""
+    if directory:
+        p = os.path.join(directory, f"lpm_{magnet}.json")
+        if os.path.exists(p):
+            return _read_fit_params(p, None), f"identified ({p})"
+    return TABLE_B1[magnet], "published Table B.1"
