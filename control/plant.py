@@ -167,9 +167,9 @@ class Plant:
         s = (self.x, self.v, self.o.lam, self.c.lam, self.P)
         u, params = (u_o, u_c), self.params
         tg = self.t_gas
-        x, v, lo, lc, P = rk4_step(lambda t, y: rhs(t, y, u, params), tg, s, h)
+        x, v, lam_o, lam_c, P = rk4_step(lambda t, y: rhs(t, y, u, params), tg, s, h)
         self.t_gas = tg + h
-        self.o.lam, self.c.lam = max(lo, 0.0), max(lc, 0.0)  # diodes: no negative flux / current
+        self.o.lam, self.c.lam = max(lam_o, 0.0), max(lam_c, 0.0)  # diodes: no negative flux / current
         self.P = max(P, self.gas.p_atm_Pa)
         impact = None
         if x >= HALF_STROKE_M:
