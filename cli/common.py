@@ -12,9 +12,9 @@ from fem.io import read_tables
 from geometry import GAP_MAX_M, GAP_MIN_M
 
 from .errors import UsageError
+from .ranges import check
 
-__all__ = ["Parser", "emit", "gap_m", "writable_dir", "connect", "parse_points", "positive", "non_negative",
-           "read_table"]
+__all__ = ["Parser", "emit", "gap_m", "writable_dir", "connect", "parse_points", "read_table"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -41,20 +41,6 @@ def gap_m(gap_mm: float, flag: str = "--gap-mm") -> float:
     return gap_mm * 1e-3
 
 
-def positive(flag: str, value: float, what: str = "") -> float:
-    """Check that ``value`` is finite and > 0 (else a :class:`UsageError` naming ``flag`` and ``what``)."""
-    if not (math.isfinite(value) and value > 0):
-        raise UsageError(f"{flag} {value:g}: {what + ' ' if what else ''}must be positive")
-    return value
-
-
-def non_negative(flag: str, value: float) -> float:
-    """``value`` if finite and >= 0, else a :class:`UsageError` naming ``flag``."""
-    if not (math.isfinite(value) and value >= 0):
-        raise UsageError(f"{flag} {value:g}: must be zero or positive")
-    return value
-
-
 def writable_dir(path: str, flag: str = "--out") -> str:
     """Create ``path`` if needed and check that files can be written there."""
     try:
@@ -69,7 +55,7 @@ def writable_dir(path: str, flag: str = "--out") -> str:
 
 def connect(address: str, timeout_s: float = 10.0):
     """Connect a dask.distributed Client to ``address`` (a one-line UsageError if that fails)."""
-    positive("--connect-timeout-s", timeout_s)
+    check("--connect-timeout-s", timeout_s)
     try:
         from dask.distributed import Client
 
@@ -88,8 +74,8 @@ def parse_points(text: str) -> list[tuple[float, float]]:
         except ValueError:
             raise UsageError(f"--field-points {text!r}: expected GAP_MM:MMF_AT[,GAP_MM:MMF_AT...]") from None
         gap_m(g, "--field-points")
-        if not (math.isfinite(m) and m > 0):
-            raise UsageError(f"--field-points {item!r}: the MMF must be positive")
+        if not (math.isfinite(m) and 0 < m <= 20000):
+            raise UsageError(f"--field-points {item!r}: the MMF must lie in (0, 20000] A-turns")
         pts.append((g, m))
     return pts
 

@@ -20,6 +20,7 @@ from geometry import Actuator, GeometryError, actuator_from_dict
 from lpm.published import THESIS_GAPS_MM, THESIS_PULSE_ON_S, THESIS_PULSE_V
 
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver"]
 
@@ -115,11 +116,17 @@ def _check_downstream(tr: TransientSettings, sm: SimulateSettings, path: str) ->
         raise UsageError(f"config {path}: transient.magnet must be opener/closer and transient.scheme be/cn")
     if not tr.gaps_mm:
         raise UsageError(f"config {path}: transient.gaps_mm must be a non-empty list of numbers")
-    for k in ("voltage_V", "on_ms", "end_ms", "dt_us"):
-        if not getattr(tr, k) > 0:
-            raise UsageError(f"config {path}: transient.{k} must be positive")
-    if not sm.cycles > 0 or not sm.supply_V > 0:
-        raise UsageError(f"config {path}: simulate.cycles and simulate.supply_V must be positive")
+    for sec, obj, keys in (("transient", tr, ("voltage_V", "on_ms", "end_ms", "dt_us")),
+                           ("simulate", sm, ("cycles", "seed", "supply_V"))):
+        for k in keys:
+            flag = "--" + k.replace("_", "-")
+            try:
+                check(flag, getattr(obj, k), integer=isinstance(getattr(obj, k), int))
+            except UsageError as exc:
+                raise UsageError(f"config {path}: {sec}.{k}{str(exc)[len(flag):]}") from None
+    for g in tr.gaps_mm:
+        if not 0.0 <= g <= 8.0:
+            raise UsageError(f"config {path}: transient.gaps_mm value {g:g} outside [0, 8] mm")
     if sm.sensing not in SENSING or sm.controller not in CONTROLLERS:
         raise UsageError(f"config {path}: simulate.sensing must be flux/ideal and simulate.controller one of "
                          f"{', '.join(CONTROLLERS)}")

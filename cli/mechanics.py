@@ -8,15 +8,15 @@ from fit.csvio import DataError, read_release_csv
 from fit.mechanics import IdentificationError, identify_mechanics
 from lpm.mechanics import TABLE_B2
 
-from .common import positive
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command"]
 
 
 def command(args) -> int:
     """Run ``identify-mechanics``."""
-    positive("--k-N-per-m", args.k_N_per_m)
+    check("--k-N-per-m", args.k_N_per_m)
     try:
         recs = read_release_csv(args.data)
         r = identify_mechanics(recs, args.k_N_per_m)

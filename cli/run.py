@@ -32,6 +32,7 @@ from .common import connect, writable_dir
 from .config import load_config
 from .errors import UsageError
 from .fit import fit_stage
+from .ranges import check
 from .report import write_report
 from .simulate import comparison_stage, simulate_stage
 from .stages import Stages, file_digest, stage_hash
@@ -66,7 +67,7 @@ def _fit(out, stages, datasets):
     def compute():
         summary, idents, _, gas = fit_stage(datasets, out)
         files = [f for v in summary["magnets"].values() for f in v["lookup"]["files"].values()]
-        value = ({m: (idents[m].recommended.params, idents[m].lookup) for m in MAGNETS},
+        value = ({m: (idents[m].controller_params, idents[m].lookup) for m in MAGNETS},
                  (gas["c1"], gas["c2_per_m"], gas["c3_per_m2"]))
         return files + [os.path.join(out, "gas_f1.json")], summary, value
 
@@ -109,7 +110,8 @@ def _transient(cfg, out, stages, fea_inputs, workers, quick):
             {k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
                                "energy_balance_error")} | {
                 "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"],
-                "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"]} for c in cases]}
+                "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"], "R_e_trace_ohm": c["eddy_lpm"]["R_e_ohm"],
+                "R_e_trace_note": c["eddy_lpm"]["identification_note"]} for c in cases]}
         write_transient_summary(path, info)
         return [path] + ([s["table"]] if "table" in s else []), info, None
 
@@ -172,9 +174,9 @@ def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict
 
 def command(args) -> int:
     """Run ``run``."""
+    if args.workers is not None:
+        check("--workers", args.workers, integer=True)
     cfg = load_config(args.config)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be at least 1")
     out = writable_dir(args.out)
     summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler)
     if args.json:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 
@@ -17,9 +16,10 @@ from control.study import thesis_comparison
 from fit.io import ModelError, load_model
 from lpm.atomic import save_figure, write_text_atomic
 
-from .common import emit, non_negative, positive, writable_dir
+from .common import emit, writable_dir
 from .config import SimulateSettings
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
 
@@ -64,24 +64,18 @@ def comparison_stage(out: str, model=None) -> dict:
 
 
 def _sim_config(args) -> SimConfig:
-    if not (isinstance(args.cycles, int) and args.cycles > 0):
-        raise UsageError(f"--cycles {args.cycles}: must be a positive integer")
-    for flag, val in (("--supply-V", args.supply_V), ("--stiffness-scale", args.stiffness_scale),
-                      ("--damping-scale", args.damping_scale)):
-        positive(flag, val)
-    if not (math.isfinite(args.rpm) and args.rpm >= 0):
-        raise UsageError(f"--rpm {args.rpm:g}: must be zero (fixed volume) or positive")
+    check("--cycles", args.cycles, integer=True)
+    check("--seed", args.seed, integer=True)
+    for flag in ("--supply-V", "--stiffness-scale", "--damping-scale", "--rpm", "--current-noise-A", "--flux-noise-Wb",
+                 "--flux-drift-Wb-per-s"):
+        check(flag, getattr(args, flag[2:].replace("-", "_")))
+    check("--adc-bits", args.adc_bits, integer=True)
+    if args.eddy_R_ohm is not None:
+        check("--eddy-R-ohm", args.eddy_R_ohm)
     try:
         pressure_sequence(args.evo_bar, 1, 0)
     except ValueError as exc:
         raise UsageError(f"--evo-bar: {exc}") from None
-    for flag, val in (("--current-noise-A", args.current_noise_A), ("--flux-noise-Wb", args.flux_noise_Wb),
-                      ("--flux-drift-Wb-per-s", args.flux_drift_Wb_per_s)):
-        non_negative(flag, val)
-    if args.eddy_R_ohm is not None:
-        positive("--eddy-R-ohm", args.eddy_R_ohm)
-    if not 0 <= args.adc_bits <= 24:
-        raise UsageError(f"--adc-bits {args.adc_bits}: use 0 (none) to 24")
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
                      current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
                      flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits)

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 
-from .common import gap_m, positive
+from .common import gap_m
 from .config import load_config
-from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command", "solve_static"]
 
@@ -42,11 +41,10 @@ def solve_static(cfg, magnet: str, gap_mm: float, mmf_At: float, *, mesh_scale=1
 
 def command(args) -> int:
     """Run ``static``; exit status 1 if Newton did not converge."""
-    cfg = load_config(args.config)
-    if not (math.isfinite(args.mmf_At) and args.mmf_At >= 0):
-        raise UsageError(f"--mmf-At {args.mmf_At:g}: the MMF must be a non-negative number")
     gap_m(args.gap_mm)
-    positive("--mesh-scale", args.mesh_scale)
+    check("--mmf-At", args.mmf_At)
+    check("--mesh-scale", args.mesh_scale)
+    cfg = load_config(args.config)
     out = solve_static(cfg, args.magnet, args.gap_mm, args.mmf_At, mesh_scale=args.mesh_scale, boundary=args.boundary,
                        element_order=args.element_order, export=args.export)
     if args.json:

@@ -21,6 +21,7 @@ from lpm.published import MAGNETS
 from .common import connect, emit, parse_points, writable_dir
 from .config import load_config
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command", "make_tables", "Interrupted"]
 
@@ -73,6 +74,8 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
                 stats, points = sweep(geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, workers=workers,
                                       client=client, progress=bar.update, pool=pool)
                 bar.update(grid.size - bar.n)
+            for msg in stats.discarded:
+                print(f"warning: {msg}; recomputed", file=sys.stderr)
             ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, points, stats)
             datasets[name] = ds
             files = write_tables(ds, out)
@@ -83,6 +86,7 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
             files.update(_field_files(name, geom, cfg, mats[name], list(field_points), out, vtu))
             summary["magnets"][name] = {
                 "points": stats.points, "computed": stats.computed, "reused": stats.reused,
+                "discarded_cache_entries": len(stats.discarded),
                 "unconverged": [list(p) for p in stats.unconverged],
                 "failed": [list(p) for p in stats.failed], "wall_time_s": round(stats.wall_time_s, 3),
                 "solve_time_s": round(stats.solve_time_s, 3),
@@ -105,8 +109,9 @@ def command(args) -> int:
     except GridError as exc:
         raise UsageError(str(exc)) from None
     points = parse_points(args.field_points)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    if args.workers is not None:
+        check("--workers", args.workers, integer=True)
+    check("--connect-timeout-s", args.connect_timeout_s)
     workers = args.workers or os.cpu_count() or 1
     magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in magnets}

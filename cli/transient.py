@@ -15,9 +15,10 @@ from lpm.atomic import save_figure, write_text_atomic
 from lpm.circuit import constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
-from .common import emit, gap_m, positive, writable_dir
+from .common import emit, gap_m, writable_dir
 from .config import TransientSettings, load_config
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command", "transient_stage", "transient_case"]
 
@@ -82,9 +83,12 @@ def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: flo
 
 def command(args) -> int:
     """Run ``transient``."""
+    for flag, val in (("--dt-us", args.dt_us), ("--on-ms", args.on_ms), ("--end-ms", args.end_ms),
+                      ("--voltage-V", args.voltage_V)):
+        check(flag, val)
+    if args.workers is not None:
+        check("--workers", args.workers, integer=True)
     cfg = load_config(args.config)
-    positive("--dt-us", args.dt_us, "the time step")
-    positive("--on-ms", args.on_ms)
     if args.waveform:
         try:
             wf = read_waveform(args.waveform)

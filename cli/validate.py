@@ -15,7 +15,7 @@ from fit.identify import fea_force_interpolant, fea_table
 from fit.io import load_identified
 from fit.validate import compare, example_path
 from lpm.atomic import atomic_path, save_figure
-from lpm.saturable import force as lpm_force
+from lpm.forms import form_force as lpm_force
 
 from .common import emit, read_table, writable_dir
 from .config import load_config

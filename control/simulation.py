@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from fit.model import IdentifiedModel
+from lpm.forms import form_of
 from lpm.gas import GasParams
 from lpm.mechanics import TABLE_B2
 
@@ -17,31 +18,42 @@ from .landing import nominal_references
 from .models import control_magnets
 from .stats import summarise
 
-__all__ = ["pressure_sequence", "run_simulation"]
+__all__ = ["pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
 
 
-def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
-    """EVO gauge pressures [bar] per cycle: 'P', 'random:LO:HI' or 'alternate:LO:HI'."""
-    rng = np.random.default_rng(seed)
+#: EVO gauge pressures of the study: 1-5 bar (Sec. 7.4); a spec may span 0-10 bar.
+PRESSURE_RANGE_BAR = (0.0, 10.0)
+
+
+def parse_pressure_spec(spec: str) -> tuple[str, float, float]:
+    """(kind, low, high) of 'P', 'random:LO:HI' or 'alternate:LO:HI' [bar gauge]; ValueError if malformed."""
     parts = str(spec).split(":")
     try:
-        if parts[0] == "random" and len(parts) == 3:
-            lo, hi = float(parts[1]), float(parts[2])
-            if hi < lo:
-                raise ValueError
-            vals = list(rng.uniform(lo, hi, n))
-        elif parts[0] == "alternate" and len(parts) == 3:
-            lo, hi = float(parts[1]), float(parts[2])
-            vals = [lo if k % 2 == 0 else hi for k in range(n)]
+        if parts[0] in ("random", "alternate") and len(parts) == 3:
+            kind, lo, hi = parts[0], float(parts[1]), float(parts[2])
         elif len(parts) == 1:
-            vals = [float(parts[0])] * n
+            kind, lo = "constant", float(parts[0])
+            hi = lo
         else:
             raise ValueError
     except ValueError:
         raise ValueError(f"pressure spec {spec!r}: use P, random:LO:HI or alternate:LO:HI (bar)") from None
-    if any(not math.isfinite(v) or v < 0 or v > 10 for v in vals):
-        raise ValueError(f"pressure spec {spec!r}: pressures must lie in [0, 10] bar")
-    return vals
+    a, b = PRESSURE_RANGE_BAR
+    if not (math.isfinite(lo) and math.isfinite(hi) and a <= lo <= b and a <= hi <= b):
+        raise ValueError(f"pressure spec {spec!r}: pressures must lie in [{a:g}, {b:g}] bar")
+    if kind == "random" and hi < lo:
+        raise ValueError(f"pressure spec {spec!r}: random:LO:HI needs LO <= HI")
+    return kind, lo, hi
+
+
+def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
+    """EVO gauge pressures [bar] per cycle: 'P', 'random:LO:HI' or 'alternate:LO:HI'."""
+    kind, lo, hi = parse_pressure_spec(spec)
+    if kind == "random":
+        return list(np.random.default_rng(seed).uniform(lo, hi, n))
+    if kind == "alternate":
+        return [lo if k % 2 == 0 else hi for k in range(n)]
+    return [lo] * n
 
 
 def _rename(rec):
@@ -79,7 +91,8 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "eddy_current_lpm_R_ohm": eddy,
               "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
               dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
-              "controller_model": {m: dataclasses.asdict(mags.ctrl[m].p) for m in mags.ctrl},
+              "controller_model": {m: {"form": form_of(mags.ctrl[m].p), **dataclasses.asdict(mags.ctrl[m].p)}
+                                   for m in mags.ctrl},
               "sim": dataclasses.asdict(cfg),
               "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
                                      for m in nominal},

@@ -5,6 +5,10 @@ Every finished point is stored at once in a file of its own
 vector.  A resumed sweep reloads those vectors as the predictors of the
 missing points, so it repeats the uninterrupted run's arithmetic exactly.
 
+Each entry carries its own key and MMF and a SHA-256 checksum of its content.  An entry that is
+truncated, corrupted or foreign (another point's file) is reported (:class:`CorruptEntry`), removed
+and recomputed like a missing point — so the tables still equal an uninterrupted run's bit for bit.
+
 The cache key of a point is a hash of everything its field solution depends
 on: the geometry values that shape the mesh and the field, the mesh
 settings, the solver settings, the B-H tables as interpolated, the gap and
@@ -29,10 +33,11 @@ from lpm.atomic import atomic_path
 from .driver import SolverSettings
 
 __all__ = ["CACHE_VERSION", "POST_ONLY_FIELDS", "RAW_FIELDS", "MESH_FIELDS", "materials_digest", "solve_key",
-           "point_file", "write_point", "read_point", "load_points", "remove_stale_temporaries"]
+           "point_file", "write_point", "read_point", "load_points", "remove_stale_temporaries", "CorruptEntry",
+           "checked_point"]
 
 #: Bump when the meaning of a cached point changes (invalidates every cache).
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 #: Geometry values that only scale a solved field into table values.  (The
 #: valve lever is not one: it sets the armature angle gap/l_v of a valve gap.)
@@ -69,13 +74,27 @@ def point_file(cache_root: str, key: str, mmf: float) -> str:
     return os.path.join(cache_root, key, f"{float(mmf)!r}.npz")
 
 
+class CorruptEntry(ValueError):
+    """A cache entry that cannot be trusted (truncated, corrupted, foreign); its message says which and why."""
+
+
+def _checksum(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        v = np.ascontiguousarray(arrays[k])
+        h.update(k.encode() + str(v.dtype).encode() + str(v.shape).encode() + v.tobytes())
+    return h.hexdigest()
+
+
 def write_point(cache_root: str, key: str, mmf: float, raw: dict, mesh_stats: dict, a, digest: str) -> None:
-    """Store one finished point (atomically)."""
+    """Store one finished point (atomically), with its key, MMF and a checksum of the content."""
     path = point_file(cache_root, key, mmf)
     os.makedirs(os.path.dirname(path), exist_ok=True)
+    arrays = {"a": np.zeros(0) if a is None else np.asarray(a), "mesh_digest": np.array(digest),
+              "key": np.array(key), "mmf_At": np.array(float(mmf)),
+              **{k: np.array(raw[k]) for k in RAW_FIELDS}, **{k: np.array(mesh_stats[k]) for k in MESH_FIELDS}}
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, a=np.zeros(0) if a is None else a, mesh_digest=np.array(digest),
-                 **{k: np.array(raw[k]) for k in RAW_FIELDS}, **{k: np.array(mesh_stats[k]) for k in MESH_FIELDS})
+        np.savez(fh, checksum=np.array(_checksum(arrays)), **arrays)
 
 
 def remove_stale_temporaries(cache_root: str, keys, age_s: float = 60.0) -> None:
@@ -95,20 +114,47 @@ def remove_stale_temporaries(cache_root: str, keys, age_s: float = 60.0) -> None
                     pass
 
 
-def read_point(cache_root: str, key: str, mmf: float):
-    """(raw, mesh_stats, a, digest) of a cached point, or None if absent or unreadable."""
+def checked_point(cache_root: str, key: str, mmf: float):
+    """(raw, mesh_stats, a, digest) of a cached point; None if absent, :class:`CorruptEntry` if untrustworthy."""
     path = point_file(cache_root, key, mmf)
-    try:
-        with np.load(path) as z:
-            raw = {k: z[k].item() for k in RAW_FIELDS}
-            stats = {k: int(z[k]) for k in MESH_FIELDS}
-            a = z["a"].copy()
-            digest = str(z["mesh_digest"])
-    except (OSError, KeyError, ValueError, EOFError):
+    if not os.path.exists(path):
         return None
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # our handle: closed on any error
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # a damaged zip raises BadZipFile, zlib.error, EOFError, OSError, ValueError...
+        raise CorruptEntry(f"cache entry {path}: unreadable ({type(exc).__name__}: {exc})") from None
+    stored = arrays.pop("checksum", None)
+    if stored is None or str(stored) != _checksum(arrays):
+        raise CorruptEntry(f"cache entry {path}: checksum mismatch (damaged or not written by this version)")
+    if str(arrays.get("key")) != key or float(arrays.get("mmf_At", np.nan)) != float(mmf):
+        raise CorruptEntry(f"cache entry {path}: belongs to another point (foreign entry)")
+    try:
+        raw = {k: arrays[k].item() for k in RAW_FIELDS}
+        stats = {k: int(arrays[k]) for k in MESH_FIELDS}
+    except (KeyError, ValueError, TypeError) as exc:
+        raise CorruptEntry(f"cache entry {path}: incomplete ({exc})") from None
     raw["newton_iterations"] = int(raw["newton_iterations"])
     raw["converged"] = bool(raw["converged"])
-    return raw, stats, (a if a.size else None), digest
+    a = arrays["a"]
+    return raw, stats, (a if a.size else None), str(arrays["mesh_digest"])
+
+
+def read_point(cache_root: str, key: str, mmf: float, on_corrupt=None):
+    """(raw, mesh_stats, a, digest) of a cached point, or None if absent or untrustworthy.
+
+    An untrustworthy entry is removed (so that it is recomputed) and reported to ``on_corrupt(message)``.
+    """
+    try:
+        return checked_point(cache_root, key, mmf)
+    except CorruptEntry as exc:
+        try:
+            os.unlink(point_file(cache_root, key, mmf))
+        except OSError:
+            pass
+        if on_corrupt is not None:
+            on_corrupt(str(exc))
+        return None
 
 
 def load_points(cache_root: str, keys: dict, gaps_mm, mmfs_At) -> dict:

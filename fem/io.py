@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
+import tomllib
 
 import numpy as np
-import tomllib
 
 from lpm.atomic import atomic_path
 from lpm.circuit import Waveform
+from lpm.textfiles import TextFileError, read_text
 
 from .grids import Grid, GridError, make_grid
 from .tables import VARIABLES
@@ -19,12 +21,15 @@ __all__ = ["read_toml", "load_grid_file", "write_tables", "read_tables", "read_w
 
 
 def read_toml(path: str, label: str, error=ValueError) -> dict:
-    """Read the TOML file ``path``; a file that cannot be read or parsed raises ``error`` (one line, ``label``)."""
+    """Read the TOML file ``path`` (UTF-8, BOM stripped).
+
+    A file that cannot be read, is not UTF-8 or does not parse raises ``error`` with one line naming
+    ``label`` and the path.
+    """
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as exc:
-        raise error(f"{label} {path}: cannot read ({exc.strerror})") from None
+        return tomllib.loads(read_text(path, label))
+    except TextFileError as exc:
+        raise error(str(exc)) from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{label} {path}: not valid TOML ({exc})") from None
 
@@ -70,13 +75,19 @@ class WaveformError(ValueError):
     """A waveform file that cannot be used (one line: file, row, problem)."""
 
 
+#: The physical range of a waveform file: the thesis drives at most 500 V (Sec. 5.4.6), a stroke lasts
+#: milliseconds.
+WAVEFORM_MAX_V = 500.0
+WAVEFORM_MAX_S = 0.1
+
+
 def read_waveform(path) -> Waveform:
     """Piecewise-linear v(t) from a CSV with columns t_s, v_V (time strictly increasing)."""
     try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise WaveformError(f"{path}: cannot read ({exc.strerror})") from None
+        text = read_text(path, "waveform")
+    except TextFileError as exc:
+        raise WaveformError(str(exc)) from None
+    rows = [r for r in csv.reader(io.StringIO(text, newline="")) if r and not r[0].lstrip().startswith("#")]
     if not rows or [h.strip() for h in rows[0]] != ["t_s", "v_V"]:
         raise WaveformError(f"{path}: row 1: expected the header 't_s,v_V'")
     t, v = [], []
@@ -87,6 +98,10 @@ def read_waveform(path) -> Waveform:
             raise WaveformError(f"{path}: row {n}: expected two numbers") from None
         if not (np.isfinite(a) and np.isfinite(b)):
             raise WaveformError(f"{path}: row {n}: not a finite number")
+        if not (0.0 <= a <= WAVEFORM_MAX_S):
+            raise WaveformError(f"{path}: row {n}: time {a:g} s outside [0, {WAVEFORM_MAX_S:g}] s")
+        if abs(b) > WAVEFORM_MAX_V:
+            raise WaveformError(f"{path}: row {n}: voltage {b:g} V beyond +-{WAVEFORM_MAX_V:g} V")
         if t and a <= t[-1]:
             raise WaveformError(f"{path}: row {n}: time {a:g} s is not increasing")
         t.append(a)

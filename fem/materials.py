@@ -25,14 +25,17 @@ so that the tangent reluctivity tensor is :math:`\nu I + d\,B B^T`.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from lpm.published import MU0, NU0
+from lpm.textfiles import TextFileError, read_text
 
 __all__ = ["BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve", "default_materials_dir"]
 
@@ -52,6 +55,16 @@ def default_materials_dir() -> str:
     return os.path.join(here, "data")
 
 
+#: Physical range of a soft-magnetic B-H curve: saturation below 3 T (the best FeCo alloys reach 2.4 T),
+#: fields below 10 MA/m, and a last segment already close to saturation (relative slope <= 100: the
+#: tail continues at slope mu0, and a curve that stops on its steep part would jump there).
+B_MAX_T = 3.0
+H_MAX_A_PER_M = 1e7
+LAST_SLOPE_MU_R_MAX = 100.0
+#: A material name: letters, digits, '-', '_', '.' (no path; a directory is given with ``materials_dir``).
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
 def _check(name, H, B):
     if len(H) < 5:
         raise MaterialError(f"B-H curve {name}: needs at least 5 points, has {len(H)}")
@@ -67,6 +80,14 @@ def _check(name, H, B):
         raise MaterialError(f"B-H curve {name}: B is not strictly increasing at point {i + 1}")
     if np.any(B[1:] / H[1:] < MU0 * (1 - 1e-9)):
         raise MaterialError(f"B-H curve {name}: permeability below mu0 (not a ferromagnetic curve)")
+    if B[-1] > B_MAX_T or H[-1] > H_MAX_A_PER_M:
+        raise MaterialError(f"B-H curve {name}: last point ({H[-1]:g} A/m, {B[-1]:g} T) beyond a soft magnetic "
+                            f"material's range (B <= {B_MAX_T:g} T, H <= {H_MAX_A_PER_M:g} A/m): wrong units?")
+    mu_r_last = (B[-1] - B[-2]) / (H[-1] - H[-2]) / MU0
+    if mu_r_last > LAST_SLOPE_MU_R_MAX:
+        raise MaterialError(f"B-H curve {name}: the last segment still has relative slope {mu_r_last:.0f} "
+                            f"(> {LAST_SLOPE_MU_R_MAX:g}): the curve must reach saturation, where the slope approaches "
+                            "mu0")
 
 
 @dataclass(frozen=True)
@@ -165,29 +186,32 @@ class BHCurve:
         return nu, d
 
 
-def load_bh_curve(path_or_name: str, materials_dir: str | None = None) -> BHCurve:
-    """Load a B-H curve by file path or by name (``NAME.csv`` in ``materials_dir``, then the shipped curves).
+def load_bh_curve(name: str, materials_dir: str | None = None) -> BHCurve:
+    """Load the B-H curve ``NAME.csv`` from ``materials_dir`` (first) or the shipped curves.
+
+    ``name`` is a name, not a path (letters, digits, ``-``, ``_``, ``.``): a directory of one's own
+    curves is given with ``materials_dir``.
 
     Raises
     ------
     MaterialError
         With one line naming the file and the problem.
     """
-    path = path_or_name
+    if not (isinstance(name, str) and NAME_PATTERN.fullmatch(name)):
+        raise MaterialError(f"material name {name!r}: use letters, digits, '-', '_', '.' (no path; put your curves "
+                            "in a directory given by materials_dir)")
+    path = ""
+    for d in ([materials_dir] if materials_dir else []) + [default_materials_dir()]:
+        path = os.path.join(d, f"{name}.csv")
+        if os.path.isfile(path):
+            break
     if not os.path.isfile(path):
-        for d in ([materials_dir] if materials_dir else []) + [default_materials_dir()]:
-            path = os.path.join(d, f"{path_or_name}.csv")
-            if os.path.isfile(path):
-                break
-    if not os.path.isfile(path):
-        raise MaterialError(f"B-H curve {path_or_name!r}: no such file ({path})")
-    name = os.path.splitext(os.path.basename(path))[0]
+        raise MaterialError(f"B-H curve {name!r}: no such file ({path})")
     H, B = [], []
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MaterialError(f"B-H curve {path}: cannot read ({exc})") from None
+        rows = list(csv.reader(io.StringIO(read_text(path, "B-H curve"), newline="")))
+    except TextFileError as exc:
+        raise MaterialError(str(exc)) from None
     if not rows or [c.strip() for c in rows[0]] != ["H_A_per_m", "B_T"]:
         raise MaterialError(f"B-H curve {path}: header must be 'H_A_per_m,B_T'")
     for i, row in enumerate(rows[1:], start=2):

@@ -132,6 +132,7 @@ class SweepStats:
     computed: int = 0
     failed: list = field(default_factory=list)       # (gap_mm, mmf_At, message): not cached, retried next run
     unconverged: list = field(default_factory=list)  # (gap_mm, mmf_At)
+    discarded: list = field(default_factory=list)    # messages of damaged cache entries (removed, recomputed)
     wall_time_s: float = 0.0
     solve_time_s: float = 0.0
 
@@ -234,7 +235,7 @@ def _pending_tasks(geom, mesh, settings, materials, grid, cache_root, keys, stat
     for g in grid.gap_mm:
         seeds, todo, digest = {}, [], ""
         for m in grid.mmf_At:
-            r = read_point(cache_root, keys[g], m)
+            r = read_point(cache_root, keys[g], m, on_corrupt=stats.discarded.append)
             if r is None:
                 todo.append(m)
             else:

@@ -9,15 +9,20 @@ line naming the file, the row and the problem.
 from __future__ import annotations
 
 import csv
+import io
 import math
 
 import numpy as np
 
 from lpm.published import HALF_STROKE_M, STROKE_M
+from lpm.textfiles import TextFileError, read_text
 
 __all__ = ["DataError", "read_csv_columns", "read_force_csv", "read_release_csv"]
 
 STROKE_MM = STROKE_M * 1e3
+#: Physical range of a force data point: the tables' currents (up to 100 A), attractive forces up to 100 kN.
+CURRENT_MAX_A = 100.0
+FORCE_MAX_N = 1e5
 
 
 class DataError(ValueError):
@@ -34,13 +39,11 @@ _UNIT_ALTERNATIVES = {
 
 def _rows(path):
     try:
-        with open(path, newline="") as fh:
-            lines = [(n, line) for n, line in enumerate(fh, start=1)
-                     if line.strip() and not line.lstrip().startswith("#")]
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text CSV file") from None
+        text = read_text(path, "data file")
+    except TextFileError as exc:
+        raise DataError(str(exc).replace("data file ", "", 1)) from None
+    lines = [(n, line) for n, line in enumerate(io.StringIO(text, newline=""), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise DataError(f"{path}: empty file (no header row)")
     reader = csv.reader([line for _, line in lines])
@@ -124,10 +127,16 @@ def read_force_csv(path, magnet=None, turns=None):
             raise DataError(f"{path}: row {row}: negative gap_mm {g:g}")
         if g > STROKE_MM:
             raise DataError(f"{path}: row {row}: gap_mm {g:g} is beyond the stroke ({STROKE_MM:g} mm)")
-        if g < 0.02:
-            raise DataError(f"{path}: row {row}: gap_mm {g:g} is below the smallest FEA gap (0.02 mm)")
         if cur[k] < 0:
             raise DataError(f"{path}: row {row}: negative current {cur[k]:g} A")
+        if cur[k] > CURRENT_MAX_A:
+            raise DataError(f"{path}: row {row}: current {cur[k]:g} A beyond the tables' {CURRENT_MAX_A:g} A")
+        F = cols["force_N"][k]
+        if F < 0:
+            raise DataError(f"{path}: row {row}: negative force_N {F:g} (the magnet only attracts; the valve-"
+                            "equivalent force of SPEC 3 is >= 0)")
+        if F > FORCE_MAX_N:
+            raise DataError(f"{path}: row {row}: force_N {F:g} beyond {FORCE_MAX_N:g} N (wrong units?)")
         key = (mags[k], g, cur[k])
         if key in seen:
             raise DataError(f"{path}: row {row}: duplicate point ({mags[k]}, {g:g} mm, {cur[k]:g} A) "

@@ -11,7 +11,14 @@ its own initial position and velocity; samples after the armature first
 reaches a stroke stop are not used (the stop is not part of the model).
 Fit quality is the normalised-RMS "fit percent"
 :math:`100\,(1 - \lVert y - \hat y\rVert / \lVert y - \bar y\rVert)` on a
-held-out record (the last one; with a single record, its second half).
+held-out record (the last one; with a single record, its second half), predicted by the identified
+dynamics from an initial state estimated on its first samples only (:data:`HELD_OUT_IC_FRACTION`):
+the score is computed on samples the fit did not see.
+
+Identifiability is checked before anything is reported: every record must move (peak to peak at least
+:data:`MIN_MOTION_M`) for at least :data:`MIN_FREE_TIME_S`, and the identified ratios must have finite
+standard errors below :data:`MAX_REL_STDERR` of their value; otherwise :class:`IdentificationError`
+says which condition failed.
 """
 
 from __future__ import annotations
@@ -28,6 +35,16 @@ __all__ = ["identify_mechanics", "fit_percent", "IdentificationError"]
 
 class IdentificationError(ValueError):
     """Records from which the mechanics cannot be identified (one line)."""
+
+
+#: A record must move at least this much peak to peak [m] (5 % of the half stroke) ...
+MIN_MOTION_M = 0.2e-3
+#: ... for at least this long [s] (a quarter of Table B.2's natural period is 1.6 ms).
+MIN_FREE_TIME_S = 1.0e-3
+#: The identified ratios k/m, b/m, F_v/m must be determined to this relative standard error.
+MAX_REL_STDERR = 0.25
+#: The held-out record's initial state is estimated on this fraction of its samples (at least 10).
+HELD_OUT_IC_FRACTION = 0.1
 
 
 def fit_percent(y, yhat) -> float:
@@ -90,6 +107,10 @@ def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
         v = None if v is None else v[sl]
         if t.size < 20:
             raise IdentificationError(f"a record has only {t.size} free-motion samples before a stop (need 20)")
+        if np.ptp(x) < MIN_MOTION_M or t[-1] - t[0] < MIN_FREE_TIME_S:
+            raise IdentificationError(
+                f"a record moves {np.ptp(x) * 1e3:.3f} mm over {(t[-1] - t[0]) * 1e3:.2f} ms of free motion: too "
+                f"little to identify the dynamics (need {MIN_MOTION_M * 1e3:g} mm over {MIN_FREE_TIME_S * 1e3:g} ms)")
         used.append((t, x, v))
     if len(used) >= 2:
         fit_recs, held = used[:-1], [used[-1]]
@@ -110,13 +131,23 @@ def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
         raise IdentificationError(f"mechanical identification did not converge: {sol.message}")
     k_m, b_m, fv_m = sol.theta[:3]
     m = k_N_per_m / k_m
-    # held-out: dynamics fixed, only the initial state of each held-out record estimated
+    se = sol.stderr
+    rel = np.abs(se / sol.theta[:3])
+    if not np.all(np.isfinite(se)) or np.any(rel > MAX_REL_STDERR):
+        names = ("k/m", "b/m", "F_v/m")
+        worst = int(np.nanargmax(np.where(np.isfinite(rel), rel, np.inf)))
+        raise IdentificationError(f"the records do not determine {names[worst]} (relative standard error "
+                                  f"{rel[worst]:.0%}, at most {MAX_REL_STDERR:.0%}): more motion or more records")
+    # held-out: dynamics fixed, the initial state estimated on the first samples, the score on the rest
     scores = []
     for t, x, v in held:
-        ic = _fit([(t, x, v)], np.array([*sol.theta[:3], *_ic_guess(t, x, v)]), fixed_dyn=sol.theta[:3])
+        n0 = max(10, int(HELD_OUT_IC_FRACTION * t.size))
+        head = (t[:n0], x[:n0], None if v is None else v[:n0])
+        ic = _fit([head], np.array([*sol.theta[:3], *_ic_guess(*head)]), fixed_dyn=sol.theta[:3])
         xh, _ = free_response(k_m, b_m, fv_m, ic.theta[0], ic.theta[1], t - t[0])
-        scores.append(fit_percent(x, xh))
-    se = sol.stderr
+        if np.linalg.norm(x[n0:] - x[n0:].mean()) == 0.0:
+            raise IdentificationError("the held-out record does not move after its first samples: no fit to score")
+        scores.append(fit_percent(x[n0:], xh[n0:]))
     return {
         "parameters": {"m_kg": float(m), "k_N_per_m": float(k_N_per_m), "b_N_s_per_m": float(b_m * m),
                        "F_v_N": float(fv_m * m)},

@@ -75,7 +75,9 @@ class CircuitCurve:
         F = np.concatenate([[0.0], np.asarray(force_N, float)])
         self.i_max = float(i[-1])
         self._lam = PchipInterpolator(i, lam, extrapolate=True)
-        self._inv = PchipInterpolator(lam, i, extrapolate=True)
+        # the inverse on the strictly increasing part: a saturating model's lambda(i) turns flat to round-off
+        rising = np.concatenate([[True], np.diff(lam) > 1e-12 * max(lam.max(), 1e-300)])
+        self._inv = PchipInterpolator(lam[rising], i[rising], extrapolate=True)
         self._F = PchipInterpolator(i, F, extrapolate=True)
 
     def current(self, lam):

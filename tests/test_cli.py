@@ -38,7 +38,7 @@ def test_static_json_contract_and_export(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["static", "--magnet", "opener", "--gap-mm", "0.01", "--mmf-At", "100"], "--gap-mm"),
+    (["static", "--magnet", "opener", "--gap-mm", "-0.01", "--mmf-At", "100"], "--gap-mm"),
     (["static", "--magnet", "opener", "--gap-mm", "9", "--mmf-At", "100"], "--gap-mm"),
     (["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "-5"], "--mmf-At"),
     (["static", "--magnet", "middle", "--gap-mm", "1", "--mmf-At", "5"], "--magnet"),
@@ -53,7 +53,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, argv, ms
 
 @pytest.mark.parametrize("text,msg", [
     ("[opener]\ndepht_m = 0.1\n", "unknown config key opener.depht_m"),
-    ("[opener]\npole_center_radius_m = 0.008\n", "does not clear"),
+    ("[opener]\npole_center_radius_m = 0.008\n", "closer to the pivot than the clearance"),
     ("[wrong]\nx = 1\n", "unknown key 'wrong'"),
     ("[opener\n", "not valid TOML"),
     ("[solver]\nboundary = 'open'\n", "solver.boundary"),
@@ -78,7 +78,7 @@ def test_bad_bh_file_in_config_is_one_line_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize("grid_text,msg", [
     ("gap_mm = [0.1, 1.0]\nmmf_At = [100, 200\n", "not valid TOML"),
-    ("gap_mm = [0.01, 1.0]\nmmf_At = [100]\n", "gap_mm value 0.01 outside [0.02, 8.00] mm"),
+    ("gap_mm = [-0.01, 1.0]\nmmf_At = [100]\n", "gap_mm value -0.01 outside [0.00, 8.00] mm"),
     ("gap_mm = [0.1, 9.0]\nmmf_At = [100]\n", "gap_mm value 9 outside"),
     ("gap_mm = [0.1, 0.1]\nmmf_At = [100]\n", "duplicate gap_mm value 0.1"),
     ("gap_mm = [0.1]\nmmf_At = [100, 50, 100]\n", "duplicate mmf_At value 100"),

@@ -18,7 +18,7 @@ from fem.tables import VARIABLES
 from fit.gas_fit import fit_f1
 from fit.io import write_lookup
 from fit.lookup import TableInterpolant, build_lookup
-from fit.mechanics import identify_mechanics
+from fit.mechanics import IdentificationError, identify_mechanics
 from fit.saturable_fit import PARAM_NAMES, fit_saturable
 from fit.validate import example_path
 from lpm.gas import GasParams, curtain_area, mass_flow
@@ -27,6 +27,8 @@ from lpm.numerics import bilinear
 from lpm.saturable import TABLE_B1, coenergy, flux_linkage, force
 
 THESIS = GRIDS["thesis"]
+#: The log-gap axis offset for tables that reach the seat (gap 0): a residual gap of 0.1 mm.
+SEAT_OFFSET_M = 1e-4
 
 
 def _grid_arrays(grid=THESIS, turns=50):
@@ -36,11 +38,19 @@ def _grid_arrays(grid=THESIS, turns=50):
     return gap, cur, X, Ic
 
 
-def synthetic_table(magnet, grid=THESIS):
-    """An FEA-table-shaped Dataset generated from the published LPM (for stage tests)."""
+#: The truth of the synthetic data for the fit commands: 20-30 % away from Table B.1, where the fits start,
+#: so that a fit returning its start fails (see the no-op controls below).
+def shifted_b1(magnet):
+    p = TABLE_B1[magnet]
+    return dataclasses.replace(p, psi_Wb=0.78 * p.psi_Wb, beta_m_per_A=1.25 * p.beta_m_per_A,
+                               kappa_m=1.22 * p.kappa_m, alpha_per_A=0.72 * p.alpha_per_A)
+
+
+def synthetic_table(magnet, grid=THESIS, params=None):
+    """An FEA-table-shaped Dataset generated from a saturable LPM (default: :func:`shifted_b1`)."""
     import xarray as xr
 
-    p = TABLE_B1[magnet]
+    p = shifted_b1(magnet) if params is None else params
     gap, cur, X, Ic = _grid_arrays(grid)
     lam = flux_linkage(p, X, Ic)
     F = force(p, X, Ic)
@@ -51,9 +61,26 @@ def synthetic_table(magnet, grid=THESIS):
     ds = xr.Dataset({k: (("gap_mm", "mmf_At"), a, {"units": VARIABLES[k][0]}) for k, a in v.items()},
                     coords={"gap_mm": ("gap_mm", np.array(grid.gap_mm), {"units": "mm"}),
                             "mmf_At": ("mmf_At", np.array(grid.mmf_At), {"units": "A"})})
-    ds.attrs.update(magnet=magnet, grid=grid.name, geometry_hash="synthetic-published-lpm",
+    ds.attrs.update(magnet=magnet, grid=grid.name, geometry_hash="synthetic-lpm",
                     geometry_json=json.dumps({"turns": 50, "sense_turns": 10}))
     return ds
+
+
+@pytest.fixture
+def no_op_optimiser(monkeypatch):
+    """Replace scipy's least_squares (behind every fit) by one that returns its start unchanged."""
+    import scipy.optimize
+
+    import fit.lsq
+
+    def still(fun, x0, **_):
+        x0 = np.asarray(x0, float)
+        f0 = np.asarray(fun(x0), float)
+        jac = scipy.optimize.approx_fprime(x0, fun, 1e-8 * np.maximum(np.abs(x0), 1.0)) if f0.size else None
+        return scipy.optimize.OptimizeResult(x=x0, fun=f0, jac=np.atleast_2d(jac), cost=0.5 * float(f0 @ f0),
+                                             success=True, message="no-op", nfev=1)
+
+    monkeypatch.setattr(fit.lsq, "least_squares", still)
 
 
 @pytest.mark.parametrize("magnet", ["opener", "closer"])
@@ -87,7 +114,8 @@ def opener_lookup():
     p = TABLE_B1["opener"]
     gap, cur, X, Ic = _grid_arrays()
     lam = flux_linkage(p, X, Ic)
-    return build_lookup("opener", gap, cur, lam, force(p, X, Ic)), TableInterpolant(gap, cur, lam)
+    return (build_lookup("opener", gap, cur, lam, force(p, X, Ic), gap_offset_m=SEAT_OFFSET_M),
+            TableInterpolant(gap, cur, lam))
 
 
 def test_position_table_round_trip_within_5_um(opener_lookup):
@@ -117,7 +145,7 @@ def test_c_header_compiles_and_matches_python(tmp_path):
     p = TABLE_B1["closer"]
     gap, cur, X, Ic = _grid_arrays()
     lt = build_lookup("closer", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=31, n_lam=51,
-                      pos_n_cur=20, pos_n_lam=60)
+                      pos_n_cur=20, pos_n_lam=60, gap_offset_m=SEAT_OFFSET_M)
     files = write_lookup(lt, str(tmp_path))
     rng = np.random.default_rng(3)
     q = {"flux_linkage": (rng.uniform(0, 9e-3, 40), rng.uniform(-1, 110, 40)),
@@ -151,8 +179,13 @@ def test_bilinear_is_exact_on_bilinear_functions():
     np.testing.assert_allclose(bilinear(x0, dx, y0, dy, T, x, y), 3 + 2 * x - y + 0.5 * x * y, rtol=1e-14)
 
 
-def _release_records(noise=1e-6, seed=0, x0s=(-3.0e-3, 2.5e-3, -2.0e-3), dt=5e-5, T=0.02):
-    p = TABLE_B2
+#: The truth of the synthetic release records: 20-30 % away from Table B.2, where the identification starts
+#: (k is given, as in the thesis).
+MECH_TRUTH = dataclasses.replace(TABLE_B2, m_kg=1.25 * TABLE_B2.m_kg, b_N_s_per_m=0.75 * TABLE_B2.b_N_s_per_m,
+                                 F_v_N=1.28 * TABLE_B2.F_v_N)
+
+
+def _release_records(noise=1e-6, seed=0, x0s=(-3.0e-3, 2.5e-3, -2.0e-3), dt=5e-5, T=0.02, p=MECH_TRUTH):
     rng = np.random.default_rng(seed)
     t = np.arange(0, T, dt)
     recs = []
@@ -162,15 +195,19 @@ def _release_records(noise=1e-6, seed=0, x0s=(-3.0e-3, 2.5e-3, -2.0e-3), dt=5e-5
     return recs
 
 
-def test_mechanical_id_recovers_table_b2_with_k_given():
+def _check_mechanical_id_recovers_the_truth():
     r = identify_mechanics(_release_records())
     for k in ("m_kg", "b_N_s_per_m", "F_v_N"):
-        assert abs(r["parameters"][k] / getattr(TABLE_B2, k) - 1) < 0.02, k
+        assert abs(r["parameters"][k] / getattr(MECH_TRUTH, k) - 1) < 0.02, k
     assert r["given"] == ["k_N_per_m"] and r["fit_percent"] >= 97
 
 
-def test_mechanical_id_ignores_samples_after_a_stop_contact():
-    p = TABLE_B2
+def test_mechanical_id_recovers_parameters_20_to_30_percent_from_table_b2():
+    _check_mechanical_id_recovers_the_truth()
+
+
+def _check_stop_contact_is_ignored():
+    p = MECH_TRUTH
     t = np.arange(0, 0.02, 5e-5)
     recs = []
     for x0 in (-4.0e-3, -3.0e-3):  # from the closed stop the first swing reaches the open stop
@@ -181,6 +218,16 @@ def test_mechanical_id_ignores_samples_after_a_stop_contact():
         recs.append((t, x, None))
     r = identify_mechanics(recs)
     assert abs(r["parameters"]["m_kg"] / p.m_kg - 1) < 1e-3
+
+
+def test_mechanical_id_ignores_samples_after_a_stop_contact():
+    _check_stop_contact_is_ignored()
+
+
+@pytest.mark.parametrize("check", [_check_mechanical_id_recovers_the_truth, _check_stop_contact_is_ignored])
+def test_mechanical_id_checks_fail_with_the_optimiser_switched_off(no_op_optimiser, check):
+    with pytest.raises((AssertionError, IdentificationError)):  # wrong values, or refused as undetermined
+        check()
 
 
 def test_gas_model_curtain_area_and_choking():
@@ -213,21 +260,32 @@ def table_dir(tmp_path):
     return d
 
 
-def test_fit_command_on_tables_made_from_the_published_lpm_returns_it(table_dir, capsys):
+def _check_fit_command_recovers_the_truth(table_dir, capsys):
     rc = pipeline.main(["fit", "--tables", str(table_dir), "--json"])
     s = json.loads(capsys.readouterr().out)
     assert rc == 0
     for m in ("opener", "closer"):
+        truth = shifted_b1(m)
         for k in ("full", "control_region", "control_region_joint_force"):
-            rel = s["magnets"][m]["fits"][k]["relative_to_published"]
+            got = s["magnets"][m]["fits"][k]["parameters"]
+            rel = {n: got[n] / getattr(truth, n) - 1 for n in PARAM_NAMES}
             assert max(abs(v) for v in rel.values()) < 1e-6, (m, k, rel)
         for f in (f"lpm_{m}.json", f"lookup_{m}.nc", f"lookup_{m}.csv", f"fluxdat_{m}.h", f"lpm_{m}_residuals.png"):
             assert (table_dir / f).exists(), f
     assert (table_dir / "gas_f1.json").exists()
 
 
+def test_fit_command_recovers_an_lpm_20_to_30_percent_from_its_start(table_dir, capsys):
+    _check_fit_command_recovers_the_truth(table_dir, capsys)
+
+
+def test_fit_command_check_fails_with_the_optimiser_switched_off(table_dir, capsys, no_op_optimiser):
+    with pytest.raises(AssertionError):
+        _check_fit_command_recovers_the_truth(table_dir, capsys)
+
+
 def test_validation_statistics_are_exact_on_a_three_point_file(table_dir, tmp_path, capsys):
-    p = TABLE_B1["opener"]
+    p = shifted_b1("opener")  # the LPM that made the tables
     pts = [(0.10, 10.0, 1.25), (0.49, 20.0, 0.8), (1.98, 30.0, 1.0)]  # on the table grid: no interpolation error
     f = tmp_path / "three.csv"
     f.write_text("gap_mm,current_A,force_N\n" + "".join(
@@ -237,13 +295,17 @@ def test_validation_statistics_are_exact_on_a_three_point_file(table_dir, tmp_pa
                         "--out", str(out), "--json"])
     s = json.loads(capsys.readouterr().out)
     assert rc == 0 and s["points"] == 3
-    # predicted = F, measured = s F: relative errors 1/s - 1 = -0.2, +0.25, 0
+    # FEA tables: predicted = F, measured = s F, relative errors 1/s - 1 = -0.2, +0.25, 0
     rel = np.array([1 / 1.25 - 1, 1 / 0.8 - 1, 0.0])
-    for w in ("fea", "lpm"):
-        st = s["statistics"][w]
-        assert st["all"]["rms_rel"] == pytest.approx(np.sqrt(np.mean(rel ** 2)), rel=1e-9)
-        assert st["all"]["max_rel"] == pytest.approx(0.25, rel=1e-9)
-        assert st["gap_below_0.5mm"]["n"] == 2 and st["gap_from_0.5mm"]["max_abs_N"] == pytest.approx(0, abs=1e-6)
+    st = s["statistics"]["fea"]
+    assert st["all"]["rms_rel"] == pytest.approx(np.sqrt(np.mean(rel ** 2)), rel=1e-9)
+    assert st["all"]["max_rel"] == pytest.approx(0.25, rel=1e-9)
+    assert st["gap_below_0.5mm"]["n"] == 2 and st["gap_from_0.5mm"]["max_abs_N"] == pytest.approx(0, abs=1e-6)
+    # no fit in the directory: the LPM column is the published Table B.1, and says so
+    assert s["lpm_source"]["opener"] == "published Table B.1"
+    pub = TABLE_B1["opener"]
+    rel_lpm = np.array([float(force(pub, g * 1e-3, i)) / (float(force(p, g * 1e-3, i)) * sc) - 1 for g, i, sc in pts])
+    assert s["statistics"]["lpm"]["all"]["rms_rel"] == pytest.approx(np.sqrt(np.mean(rel_lpm ** 2)), rel=1e-9)
     Fs = [float(force(p, g * 1e-3, i)) for g, i, _ in pts]
     assert s["statistics"]["fea"]["all"]["max_abs_N"] == pytest.approx(max(abs(F * (1 - sc)) for F, (_, _, sc)
                                                                            in zip(Fs, pts, strict=True)), rel=1e-9)
@@ -306,14 +368,26 @@ def test_identify_mechanics_bad_input_is_one_line_exit_2(tmp_path, capsys, text,
     assert cap.out == ""
 
 
-def test_identify_mechanics_command(tmp_path, capsys):
+def _check_identify_mechanics_command(tmp_path, capsys):
     f = tmp_path / "release.csv"
     rows = ["record,t_s,x_m"]
     for n, (t, x, _) in enumerate(_release_records(seed=5)):
         rows += [f"r{n},{float(a)!r},{float(b)!r}" for a, b in zip(t, x, strict=True)]
     f.write_text("\n".join(rows) + "\n")
     rc = pipeline.main(["identify-mechanics", "--data", str(f), "--json"])
-    r = json.loads(capsys.readouterr().out)
-    assert rc == 0 and set(r["parameters"]) == {"m_kg", "k_N_per_m", "b_N_s_per_m", "F_v_N"}
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    r = json.loads(cap.out)
+    assert set(r["parameters"]) == {"m_kg", "k_N_per_m", "b_N_s_per_m", "F_v_N"}
     assert r["given"] == ["k_N_per_m"] and r["fit_percent"] >= 97
-    assert abs(r["parameters"]["b_N_s_per_m"] / TABLE_B2.b_N_s_per_m - 1) < 0.02
+    for k in ("m_kg", "b_N_s_per_m", "F_v_N"):
+        assert abs(r["parameters"][k] / getattr(MECH_TRUTH, k) - 1) < 0.02, k
+
+
+def test_identify_mechanics_command(tmp_path, capsys):
+    _check_identify_mechanics_command(tmp_path, capsys)
+
+
+def test_identify_mechanics_command_check_fails_with_the_optimiser_switched_off(tmp_path, capsys, no_op_optimiser):
+    with pytest.raises(AssertionError):
+        _check_identify_mechanics_command(tmp_path, capsys)

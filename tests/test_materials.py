@@ -1,7 +1,9 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from fem.materials import MaterialError, load_bh_curve
+from fem.materials import MaterialError, default_materials_dir, load_bh_curve
 from lpm.published import MU0, NU0
 
 
@@ -51,8 +53,47 @@ def test_tangent_coefficient_matches_finite_difference():
     ("H_A_per_m,B_T\n1,0\n10,0.5\n20,1.0\n30,1.2\n40,1.3\n", "first point"),
 ])
 def test_bad_curves_are_rejected_with_a_reason(tmp_path, text, msg):
+    write(tmp_path, text)
     with pytest.raises(MaterialError, match=msg):
-        load_bh_curve(write(tmp_path, text))
+        load_bh_curve("X", str(tmp_path))
+
+
+def _scaled_curve(tmp_path, b_scale=1.0, h_scale=1.0, name="S"):
+    lines = Path(default_materials_dir(), "M400-50A.csv").read_text(encoding="utf-8").splitlines()
+    out = [lines[0]] + [f"{float(h) * h_scale!r},{float(b) * b_scale!r}" for h, b in (r.split(",") for r in lines[1:])]
+    write(tmp_path, "\n".join(out) + "\n", f"{name}.csv")
+    return name
+
+
+def test_a_curve_scaled_to_kilotesla_is_refused(tmp_path):
+    """Issue 15: a curve in mT read as T (or B x 1000) passed; now its last point is out of range."""
+    with pytest.raises(MaterialError, match="beyond a soft magnetic material"):
+        load_bh_curve(_scaled_curve(tmp_path, b_scale=1000.0), str(tmp_path))
+
+
+def test_a_curve_that_stops_before_saturating_is_refused(tmp_path):
+    write(tmp_path, "H_A_per_m,B_T\n0,0\n10,0.5\n20,1.0\n30,1.2\n40,1.3\n", "steep.csv")
+    with pytest.raises(MaterialError, match="must reach saturation"):
+        load_bh_curve("steep", str(tmp_path))
+    load_bh_curve(_scaled_curve(tmp_path), str(tmp_path))  # the shipped curve itself passes
+
+
+@pytest.mark.parametrize("name", ["../M400-50A", "/etc/passwd", "a/b", "", ".hidden"])
+def test_material_names_are_names_not_paths(name):
+    with pytest.raises(MaterialError, match="material name"):
+        load_bh_curve(name)
+
+
+def test_a_curve_that_is_not_utf8_is_one_clear_error(tmp_path):
+    (tmp_path / "L1.csv").write_bytes("H_A_per_m,B_T\n0,0\n".encode() + "\xb5".encode("latin-1") + b"\n")
+    with pytest.raises(MaterialError, match="not UTF-8"):
+        load_bh_curve("L1", str(tmp_path))
+
+
+def test_a_utf8_bom_is_accepted(tmp_path):
+    text = Path(default_materials_dir(), "M400-50A.csv").read_text(encoding="utf-8")
+    (tmp_path / "BOM.csv").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert load_bh_curve("BOM", str(tmp_path)).b_end > 2.0
 
 
 def test_mu0_constant_is_the_si_value():

@@ -96,8 +96,8 @@ def test_energy_balance_on_the_thesis_test_within_1_percent():
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["--gap-mm", "0.01"], "--gap-mm"),
-    (["--gap-mm", "0.5", "--dt-us", "0"], "--dt-us 0: the time step must be positive"),
+    (["--gap-mm", "-0.01"], "--gap-mm"),
+    (["--gap-mm", "0.5", "--dt-us", "0"], "--dt-us 0: must lie in"),
     (["--gap-mm", "0.5", "--dt-us", "-3"], "--dt-us -3"),
 ])
 def test_transient_bad_input(tmp_path, capsys, argv, msg):
@@ -120,5 +120,17 @@ def test_eddy_resistance_is_recovered_from_a_synthetic_trace():
     wf = thesis_waveform()
     ref = simulate_circuit(curve, 0.51, wf, dt_s=2e-6, R_e_ohm=8.0)
     r = fit_eddy_resistance(curve, 0.51, wf, ref["t"][::5], ref["i"][::5])
-    assert r["R_e_ohm"] == pytest.approx(8.0, rel=1e-2)
+    assert r["R_e_ohm"] == pytest.approx(8.0, rel=1e-2) and r["identified"]
     assert r["rms_current_error_A"] < 1e-3 < r["rms_current_error_without_A"]
+
+
+def test_a_trace_without_eddy_currents_does_not_identify_an_eddy_resistance():
+    """The negative control of the check above: the trace of the model without the eddy branch (plus
+    the FEA-like noise of a different time step) pushes the optimum to the open-circuit end of the range,
+    which is reported as not identified instead of a resistance at the bound."""
+    curve = lpm_curve(TABLE_B1["opener"], 0.5e-3)
+    wf = thesis_waveform()
+    ref = simulate_circuit(curve, 0.51, wf, dt_s=5e-6)
+    r = fit_eddy_resistance(curve, 0.51, wf, ref["t"][::5], ref["i"][::5])
+    assert not r["identified"] and r["R_e_ohm"] is None
+    assert "not identified" in r["identification_note"]
