@@ -2,45 +2,72 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 
-from fit.calibration import CALIBRATION_POINTS, FITTED, INFORMATIONAL_POINTS, calibrate_magnet, evaluate, report_rows
+from fit.calibration import (
+    CALIBRATION_POINTS,
+    FITTED,
+    INFORMATIONAL_POINTS,
+    RADIUS_TOLERANCE,
+    SHARED,
+    calibrate,
+    evaluate,
+    report_rows,
+)
 from lpm.published import MAGNETS
 
 from .config import load_config
+from .ranges import check
 
 __all__ = ["register", "command", "calibration_report"]
 
 
-def calibration_report(cfg, refit: bool = False, verbose: bool = False) -> dict:
-    """Every calibration and informational point (FEA vs the published LPM) and the target summary."""
-    rows = []
-    for name in MAGNETS:
-        geom = cfg.actuator.magnet(name)
-        if refit:
-            geom, _ = calibrate_magnet(geom, cfg.actuator.mesh, verbose=verbose)
-            print(f"# {name}: " + json.dumps({k: getattr(geom, k) for k in FITTED}), file=sys.stderr)
-        rows += evaluate(geom, CALIBRATION_POINTS + INFORMATIONAL_POINTS, cfg.actuator.mesh,
-                         dataclasses.replace(cfg.solver, virtual_work=False))
+def _summary(rows: list[dict]) -> dict:
     cal = [r for r in rows if (r["magnet"], r["gap_mm"], r["current_A"]) in set(CALIBRATION_POINTS)]
-    summary = {
+    return {
         "max_abs_flux_error": max(abs(r["flux_error"]) for r in cal),
         "max_abs_force_error": max(abs(r["force_error"]) for r in cal),
+        "max_abs_radius_error": max(abs(r["radius_error"]) for r in cal),
         "flux_within_20pct": all(abs(r["flux_error"]) <= 0.20 for r in cal),
         "force_within_35pct": all(abs(r["force_error"]) <= 0.35 for r in cal),
+        "radius_within_15pct": all(abs(r["radius_error"]) <= RADIUS_TOLERANCE for r in cal),
     }
-    return {"points": rows, "summary": summary}
+
+
+def calibration_report(cfg, refit: bool = False, verbose: bool = False, max_evaluations: int = 450) -> dict:
+    """Every calibration and informational point (FEA vs the published LPM) and the target summary.
+
+    With ``refit`` the calibration runs first (from its documented start) and its values are reported.
+    """
+    out = {}
+    if refit:
+        res = calibrate(cfg.actuator, max_evaluations=max_evaluations, verbose=verbose,
+                        log=lambda s: print(s, file=sys.stderr, flush=True))
+        rows = res.rows
+        out["calibrated"] = {"values": res.values, "evaluations": res.evaluations, "objective": res.objective,
+                             "optimizer": res.message,
+                             "geometry": {m: {k: getattr(res.actuator.magnet(m), k) for k in
+                                              ("depth_m", "pole_center_radius_m", "pole_width_m", "window_width_m",
+                                               "root_thickness_m", "pole_shoe_m", "armature_thickness_m",
+                                               "armature_end_m")} for m in MAGNETS}}
+    else:
+        rows = [r for m in MAGNETS for r in evaluate(cfg.actuator.magnet(m), CALIBRATION_POINTS + INFORMATIONAL_POINTS,
+                                                     cfg.actuator.mesh)]
+    return {"points": rows, "summary": _summary(rows), **out}
 
 
 def command(args) -> int:
     """Run ``calibrate``."""
     cfg = load_config(args.config)
-    rep = calibration_report(cfg, refit=args.fit, verbose=args.fit and not args.json)
+    check("--max-evaluations", args.max_evaluations, integer=True)
+    rep = calibration_report(cfg, refit=args.fit, verbose=args.fit and not args.json,
+                             max_evaluations=args.max_evaluations)
     if args.json:
         print(json.dumps(rep, indent=1))
     else:
+        if "calibrated" in rep:
+            print(json.dumps(rep["calibrated"]["geometry"], indent=1))
         print(report_rows(rep["points"]))
         print(json.dumps(rep["summary"]))
     return 0
@@ -50,7 +77,10 @@ def register(sub) -> None:
     """Add the ``calibrate`` subcommand."""
     c = sub.add_parser("calibrate", help="default geometry vs the published LPM (SPEC §3)")
     c.add_argument("--config")
-    c.add_argument("--fit", action="store_true", help="refit the calibrated dimensions per magnet "
-                                                      f"({', '.join(FITTED)})")
+    c.add_argument("--fit", action="store_true",
+                   help=f"refit the shared {', '.join(SHARED)} and per magnet {', '.join(FITTED)} under the "
+                        "pivot-clearance, resultant-radius and one-plate constraints (docs/calibration.md)")
+    c.add_argument("--max-evaluations", type=int, default=450,
+                   help="FEA evaluations the --fit optimiser may use (the default run converged in 220)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=command)

@@ -32,7 +32,8 @@ def fit_stage(datasets: dict, out: str):
         except FitError as exc:
             raise UsageError(f"fit {m}: {exc}") from None
         doc = write_identification(idents[m], tables[m], out)
-        summary["magnets"][m] = {k: doc[k] for k in ("published_table_B1", "recommended", "lookup")}
+        summary["magnets"][m] = {k: doc[k] for k in ("published_table_B1", "recommended", "lookup", "forms",
+                                                     "selected")}
         summary["magnets"][m]["fits"] = {k: {kk: v[kk] for kk in ("parameters", "standard_errors", "residuals",
                                                                    "relative_to_published", "fit_region")}
                                          for k, v in doc["fits"].items()}
@@ -53,6 +54,10 @@ def command(args) -> int:
             f = v["fits"]["control_region"]
             print(f"{m}: control-region fit {json.dumps(f['parameters'])}; lambda rms "
                   f"{f['residuals']['lambda_rms_Wb']:.2e} Wb; wrote {out}/lpm_{m}.json, lookup_{m}.nc, fluxdat_{m}.h")
+            for name, fm in v["forms"].items():
+                print(f"  form {name:18s} lambda rel RMS {fm['lambda_rel_rms']:.1%} max {fm['lambda_rel_max']:.1%}, "
+                      f"force rel RMS {fm['force_rel_rms']:.1%} max {fm['force_rel_max']:.1%}, BIC {fm['bic']:.0f}"
+                      + ("  <- selected" if name == v["selected"] else ""))
         print(f"gas f1: c = {gas['c1']:.4g}, {gas['c2_per_m']:.4g} 1/m, {gas['c3_per_m2']:.4g} 1/m^2 "
               f"(Table B.2: 0.997, 31.875, -11437.5)")
     return 0

@@ -46,6 +46,14 @@ def _fea_and_fit(recs: dict) -> list:
         r = f["residuals"]
         md.append(f"| {m} | lambda residual | RMS {r['lambda_rms_Wb']:.3g} Wb | max {r['lambda_max_abs_Wb']:.3g} Wb | "
                   f"| RMS rel {r['lambda_rms_relative']:.1%} |")
+    md += ["", "## LPM family over the control region (gap <= 2 mm, 0.5-40 A)", "",
+           "| magnet | form | lambda rel RMS | lambda rel max | force rel RMS (F > 20 N) | force rel max | AIC | BIC |",
+           "|---|---|---|---|---|---|---|---|"]
+    for m, v in recs["fit"]["info"]["magnets"].items():
+        for name, f in v.get("forms", {}).items():
+            mark = " (selected)" if name == v.get("selected") else ""
+            md.append(f"| {m} | {name}{mark} | {f['lambda_rel_rms']:.1%} | {f['lambda_rel_max']:.1%} | "
+                      f"{f['force_rel_rms']:.1%} | {f['force_rel_max']:.1%} | {f['aic']:.0f} | {f['bic']:.0f} |")
     g = recs["fit"]["info"]["gas_f1"]
     md += ["", f"Gas f1 refit: c1 = {g['c1']:.4g}, c2 = {g['c2_per_m']:.4g} 1/m, c3 = {g['c3_per_m2']:.4g} 1/m^2 "
            f"(Table B.2: 0.997, 31.875, -11437.5); f1(4 mm) = {g['f1_at_4mm']:.3f} "

@@ -29,9 +29,7 @@ import math
 import numpy as np
 from scipy.interpolate import BSpline
 from scipy.optimize import minimize
-from scipy.special import lambertw
 
-from lpm.magnets import SaturableMagnet
 from lpm.mechanics import MechParams
 from lpm.published import FLATNESS_POLES_RAD_S, HALF_STROKE_M, SUPPLY_V
 
@@ -45,34 +43,17 @@ def gains(poles=FLATNESS_POLES_RAD_S):
     return (p[0] + p[1] + p[2], p[0] * p[1] + p[0] * p[2] + p[1] * p[2], p[0] * p[1] * p[2])
 
 
-def flat_current(mag: SaturableMagnet, y, F_req):
-    """Return the current [A] that makes the force F_req at position y (Lambert W_-1); NaN if unreachable."""
-    gap = HALF_STROKE_M - y
-    g, gp = mag.g(gap), mag.gp(gap)
-    phi = F_req * g * g / (mag.lever * mag.psi * gp)
-    if F_req <= 0:
-        return 0.0
-    if phi >= 1.0:
-        return float("nan")
-    u = -1.0 - lambertw(-(1.0 - phi) / math.e, -1).real
-    return u / g
+def flat_current(mag, y, F_req):
+    """Return the current [A] that makes the force F_req at position y (the magnet's flat map); NaN if unreachable.
+
+    The saturable form inverts in closed form by Lambert W_-1, the two-reluctance form explicitly.
+    """
+    return mag.current_for_force(HALF_STROKE_M - y, F_req)
 
 
-def force_derivatives(mag: SaturableMagnet, y, lam):
-    """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb] (closed form), and i [A]."""
-    gap = max(HALF_STROKE_M - y, 0.0)
-    d = mag.off + gap
-    g = mag.beta / d + mag.alpha
-    gp = mag.beta / (d * d)
-    r = min(max(lam, 0.0) / mag.psi, 1 - 1e-15)
-    u = -math.log1p(-r)
-    phi = -math.expm1(-u) - u * math.exp(-u)
-    F = mag.psi * gp * phi / (g * g)
-    dgp_dy = 2 * mag.beta / d ** 3  # d(gap)/dy = -1, d(d)/dy = -1
-    F_y = mag.psi * phi * (dgp_dy / (g * g) - 2 * gp * gp / g ** 3)
-    F_lam = gp * u / (g * g)
-    s = mag.lever
-    return s * F, s * F_y, s * F_lam, u / g
+def force_derivatives(mag, y, lam):
+    """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb], and i [A] of the magnet's LPM."""
+    return mag.force_flux_derivatives(y, lam)
 
 
 def control_voltage(mag, mech: MechParams, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.0, K=None):

@@ -111,8 +111,7 @@ class PILanding(FlatnessLanding):
         i_cmd = max(i_ref + self.kp * e + self.ki * self.integ, 0.0)
         c = self.ctrl
         gap = HALF_STROKE_M - y
-        g = c.g(gap)
-        L = c.psi * g * math.exp(-i * g)
+        L = c.dflux_di(gap, i)
         v_ff = v_ref if math.isfinite(v_ref) else 0.0
         return v_ff + c.R * (i - i_ref) + L * self.wc * (i_cmd - i)
 
@@ -131,14 +130,19 @@ class LTILanding(FlatnessLanding):
         self.Kx = self._gain()
 
     def _model(self, gap, i):
+        """(F, dlambda/di, dlambda/dy) of the law's model at (gap, i)."""
         c = self.ctrl
         if self.linear:
-            g, gp = c.g(gap), c.gp(gap)
-            # lambda = psi g i: F = psi gp i^2 / 2, dlam/di = psi g, dlam/dy = psi gp i
-            return 0.5 * c.psi * gp * i * i, c.psi * g, c.psi * gp * i
-        g, gp = c.g(gap), c.gp(gap)
-        e = math.exp(-i * g)
-        return c.force(gap, i), c.psi * g * e, c.psi * i * gp * e
+            if hasattr(c, "g"):  # the saturable form's unsaturated limit, lambda = psi g i
+                g, gp = c.g(gap), c.gp(gap)
+                # F = psi gp i^2 / 2, dlam/di = psi g, dlam/dy = psi gp i
+                return 0.5 * c.psi * gp * i * i, c.psi * g, c.psi * gp * i
+            # any other form: its small-current inductance L0(gap), lambda = L0 i
+            h = 1e-7
+            L0 = c.dflux_di(gap, 0.0)
+            dL0 = (c.dflux_di(gap - h, 0.0) - c.dflux_di(gap + h, 0.0)) / (2 * h)
+            return 0.5 * dL0 * i * i, L0, dL0 * i
+        return c.force(gap, i), c.dflux_di(gap, i), c.dflux_dy(gap, i)
 
     def _current_for(self, gap, F, iters):
         lo, hi = bisect(lambda i: self._model(gap, i)[0], F, 0.0, 60.0, iters)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fit.model import IdentifiedModel, lookup_gap_tables
+from lpm.forms import magnet_for
 from lpm.magnets import SaturableMagnet, TableMagnet
 from lpm.published import LEVER_MAGNET_M, LEVER_VALVE_M, MAGNETS, RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
@@ -74,7 +75,7 @@ def control_magnets(model: IdentifiedModel | None, lever_convention: str = "ener
         mm = model.magnet(m)
         R = mm.resistance_ohm
         plant[m] = TableMagnet(mm.plant, R, mm.end_winding_H, levers[m])
-        ctrl[m] = SaturableMagnet(mm.params, R, levers[m])
+        ctrl[m] = magnet_for(mm.params, R, levers[m])
         pos[m] = PositionTable(mm.lookup)
         obs[m] = TableMagnet(lookup_gap_tables(mm.lookup), R, 0.0, levers[m])
     return ControlMagnets(plant, ctrl, pos, obs, model.f1, model.eddy_R_ohm,

@@ -14,11 +14,8 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from lpm.magnets import SaturableMagnet
 from lpm.numerics import bilinear_cell, linear_cell
 from lpm.published import STROKE_M
 
@@ -36,10 +33,9 @@ def quantise(val: float, full_scale: float, bits: int) -> float:
     return round(val / q) * q
 
 
-def lpm_gap(ctrl: SaturableMagnet, i: float, lam: float) -> float:
-    """Closed-form position (5.54) from the controller's LPM [m]: g = -ln(1 - lam/psi)/i."""
-    g = -math.log1p(-min(max(lam, 0.0) / ctrl.psi, 1 - 1e-12)) / i
-    return ctrl.beta / max(g - ctrl.alpha, 1e-9) - ctrl.off
+def lpm_gap(ctrl, i: float, lam: float) -> float:
+    """Position from the controller's LPM inverse [m] ((5.54) for the saturable form: g = -ln(1 - lam/psi)/i)."""
+    return ctrl.gap_from(i, lam)
 
 
 class PositionTable:

@@ -26,7 +26,7 @@ from skfem import BilinearForm, Functional, LinearForm
 from skfem.helpers import dot, grad
 
 __all__ = ["reluctivity_stiffness", "reluctivity_tangent", "coil_current_load", "reluctivity_residual",
-           "maxwell_torque_density"]
+           "maxwell_torque_density", "maxwell_traction_x", "maxwell_traction_y"]
 
 
 @BilinearForm
@@ -70,3 +70,24 @@ def maxwell_torque_density(w):
     sy = nu0 * (bx * by * gp[0] + (by * by - half) * gp[1])
     x, y = w.x[0] - w["xp"], w.x[1] - w["yp"]
     return -y * sx + x * sy
+
+
+def _traction(w):
+    gA = grad(w["A"])
+    bx, by = gA[1], -gA[0]
+    gp = grad(w["phi"])
+    half = 0.5 * (bx * bx + by * by)
+    return (w["nu0"] * ((bx * bx - half) * gp[0] + bx * by * gp[1]),
+            w["nu0"] * (bx * by * gp[0] + (by * by - half) * gp[1]))
+
+
+@Functional
+def maxwell_traction_x(w):
+    r"""x-component of :math:`\sigma\nabla\phi`: its integral is the band force on the armature (sign of the torque)."""
+    return _traction(w)[0]
+
+
+@Functional
+def maxwell_traction_y(w):
+    r"""y-component of :math:`\sigma\nabla\phi` (see :func:`maxwell_traction_x`)."""
+    return _traction(w)[1]

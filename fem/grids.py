@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from geometry import GAP_MAX_M, GAP_MIN_M
 from lpm.published import TABLE_4_1_GAPS_MM, TABLE_4_1_MMF_AT, TABLE_6_1_GAPS_MM, TABLE_6_1_MMF_AT
 
-__all__ = ["Grid", "GRIDS", "GridError", "make_grid"]
+__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM"]
 
 
 class GridError(ValueError):
@@ -51,11 +51,14 @@ def make_grid(name, gaps, mmfs, where=None) -> Grid:
     return Grid(name, tuple(sorted(float(g) for g in gaps)), tuple(sorted(float(m) for m in mmfs)))
 
 
+#: The seat (valve gap 0, the armature on its stops at the residual magnetic gap) is the first gap of every grid.
+SEAT_GAP_MM = 0.0
+
 GRIDS = {
-    # Table 4.1 (SPEC §4): 20 x 20
-    "thesis": make_grid("thesis", list(TABLE_4_1_GAPS_MM), list(TABLE_4_1_MMF_AT)),
-    # Table 6.1 (SPEC §4): 45 x 19
-    "measurement": make_grid("measurement", list(TABLE_6_1_GAPS_MM), list(TABLE_6_1_MMF_AT)),
-    # a few gaps x a few MMFs spanning the saturated small gaps to the open armature
-    "quick": make_grid("quick", [0.02, 0.10, 0.50, 2.00, 8.00], [50, 500, 2000, 5000]),
+    # Table 4.1 (SPEC §4): 20 x 20, and the seat
+    "thesis": make_grid("thesis", [SEAT_GAP_MM, *TABLE_4_1_GAPS_MM], list(TABLE_4_1_MMF_AT)),
+    # Table 6.1 (SPEC §4): 45 x 19, and the seat
+    "measurement": make_grid("measurement", [SEAT_GAP_MM, *TABLE_6_1_GAPS_MM], list(TABLE_6_1_MMF_AT)),
+    # a few gaps x a few MMFs spanning the seat and the saturated small gaps to the open armature
+    "quick": make_grid("quick", [SEAT_GAP_MM, 0.02, 0.10, 0.50, 2.00, 8.00], [50, 500, 2000, 5000]),
 }

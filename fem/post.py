@@ -34,8 +34,8 @@ from lpm.published import NU0
 from . import forms
 from .static import StaticModel, StaticSolution, factorize
 
-__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "virtual_work_torque", "field_energy",
-           "band_weight",
+__all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "maxwell_band", "normal_force",
+           "virtual_work_torque", "field_energy", "band_weight",
            "element_B", "PointResult", "evaluate_point"]
 
 
@@ -98,34 +98,67 @@ def band_weight(model: StaticModel) -> np.ndarray:
     return phi
 
 
+def _band_kernel(model: StaticModel, a: np.ndarray, pivot):
+    """(T, Gx, Gy) of the weighted band with the P1 kernel (one value per element)."""
+    phi = band_weight(model)
+    k = model.kernel
+    gphi = np.einsum("mkd,mk->md", k.G, phi[k.t.T])
+    sel = np.any(gphi != 0, axis=1)
+    g = k.grad(a)[sel]
+    bx, by = g[:, 1], -g[:, 0]
+    half = 0.5 * (bx * bx + by * by)
+    gp = gphi[sel]
+    sx = NU0 * ((bx * bx - half) * gp[:, 0] + bx * by * gp[:, 1])
+    sy = NU0 * (bx * by * gp[:, 0] + (by * by - half) * gp[:, 1])
+    x = k.centroid[sel, 0] - pivot[0]
+    y = k.centroid[sel, 1] - pivot[1]
+    d, w = model.coil.depth_m, k.area[sel]
+    return float(d * np.sum(w * (-y * sx + x * sy))), float(d * np.sum(w * sx)), float(d * np.sum(w * sy))
+
+
 def maxwell_torque(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
     """Weighted-band Maxwell-stress torque about ``pivot`` [N m], positive closing the gap."""
-    phi = band_weight(model)
     if model.kernel is not None:
-        k = model.kernel
-        gphi = np.einsum("mkd,mk->md", k.G, phi[k.t.T])
-        sel = np.any(gphi != 0, axis=1)
-        g = k.grad(a)[sel]
-        bx, by = g[:, 1], -g[:, 0]
-        half = 0.5 * (bx * bx + by * by)
-        gp = gphi[sel]
-        sx = NU0 * ((bx * bx - half) * gp[:, 0] + bx * by * gp[:, 1])
-        sy = NU0 * (bx * by * gp[:, 0] + (by * by - half) * gp[:, 1])
-        x = k.centroid[sel, 0] - pivot[0]
-        y = k.centroid[sel, 1] - pivot[1]
-        return float(model.coil.depth_m * np.sum(k.area[sel] * (-y * sx + x * sy)))
+        return _band_kernel(model, a, pivot)[0]
     return maxwell_torque_forms(model, a, pivot)
+
+
+def _band_bases(model: StaticModel, a: np.ndarray):
+    # the weight phi is P1; its basis must use the solution basis' quadrature (P2 integrates at order 4)
+    basis = model.basis
+    b1 = Basis(model.mesh, ElementTriP1(), quadrature=basis.quadrature)
+    return basis, basis.interpolate(a), b1.interpolate(band_weight(model))
 
 
 def maxwell_torque_forms(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
     """Assemble the same torque with the readable skfem form (any element order)."""
-    phi = band_weight(model)
-    basis = model.basis or Basis(model.mesh, ElementTriP1(), intorder=2)
-    b1 = Basis(model.mesh, ElementTriP1(), intorder=basis.intorder if hasattr(basis, "intorder") else 2)
-    A = basis.interpolate(a)
-    ph = b1.interpolate(phi)
+    basis, A, ph = _band_bases(model, a)
     val = forms.maxwell_torque_density.assemble(basis, A=A, phi=ph, nu0=NU0, xp=pivot[0], yp=pivot[1])
     return float(model.coil.depth_m * val)
+
+
+def maxwell_band(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> tuple[float, float, float]:
+    """Weighted-band torque [N m] and the band force vector (Gx, Gy) [N] on the armature.
+
+    (Gx, Gy) carries the sign convention of the torque: a force G at radius r, normal to the armature,
+    gives T = r G.n with n = (-sin theta, cos theta); :func:`normal_force` is that component.
+    """
+    if model.kernel is not None:
+        return _band_kernel(model, a, pivot)
+    basis, A, ph = _band_bases(model, a)
+    kw = dict(A=A, phi=ph, nu0=NU0)
+    T = forms.maxwell_torque_density.assemble(basis, xp=pivot[0], yp=pivot[1], **kw)
+    gx = forms.maxwell_traction_x.assemble(basis, **kw)
+    gy = forms.maxwell_traction_y.assemble(basis, **kw)
+    d = model.coil.depth_m
+    return float(d * T), float(d * gx), float(d * gy)
+
+
+def normal_force(model: StaticModel, a: np.ndarray) -> float:
+    """Total force on the armature normal to its face [N], positive closing the gap (band Maxwell stress)."""
+    _, gx, gy = maxwell_band(model, a)
+    th = model.md.theta_rad
+    return float(-np.sin(th) * gx + np.cos(th) * gy)
 
 
 def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
@@ -206,14 +239,22 @@ class PointResult:
     torque_virtual_work_Nm: float
     force_valve_N: float
     force_magnet_N: float
+    force_normal_N: float
+    resultant_radius_m: float
     newton_iterations: int
     residual: float
     converged: bool
 
 
 def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> PointResult:
-    """Post-process one solution into a :class:`PointResult`."""
-    T = maxwell_torque(model, sol.a)
+    """Post-process one solution into a :class:`PointResult`.
+
+    ``force_normal_N`` is the total normal force on the armature and ``resultant_radius_m`` = T / F_n the
+    radius at which it acts, both from the same weighted Maxwell-stress band as the torque.
+    """
+    T, gx, gy = maxwell_band(model, sol.a)
+    th = model.md.theta_rad
+    F_n = float(-np.sin(th) * gx + np.cos(th) * gy)
     Tvw, _ = virtual_work_torque(model, sol) if virtual_work else (float("nan"), 0)
     i = sol.mmf_At / geom.turns
     return PointResult(
@@ -223,5 +264,6 @@ def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: 
         coenergy_J=coenergy(model, sol.a, sol.mmf_At, geom.end_winding_inductance_H),
         torque_Nm=T, torque_virtual_work_Nm=Tvw,
         force_valve_N=T / geom.lever_valve_m, force_magnet_N=T / geom.lever_magnet_m,
+        force_normal_N=F_n, resultant_radius_m=T / F_n if F_n > 0 else float("nan"),
         newton_iterations=sol.newton_iterations, residual=sol.residual, converged=sol.converged,
     )

@@ -5,7 +5,7 @@ gas-shape refit, the eddy-current branch, mechanical grey-box identification, va
 data, the geometry calibration.
 """
 
-from .calibration import CALIBRATION_POINTS, INFORMATIONAL_POINTS, calibrate_magnet, evaluate, report_rows
+from .calibration import CALIBRATION_POINTS, INFORMATIONAL_POINTS, CalibrationResult, calibrate, evaluate, report_rows
 from .csvio import DataError, read_csv_columns, read_force_csv, read_release_csv
 from .eddy import compare_case, eddy_resistance_from_loss, fit_eddy_resistance
 from .gas_fit import fit_f1
@@ -36,7 +36,7 @@ from .saturable_fit import PARAM_NAMES, FitError, FitResult, fit_saturable
 from .validate import EXAMPLE_NAME, compare, error_statistics, example_path
 
 __all__ = [
-    "CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "calibrate_magnet", "evaluate", "report_rows",
+    "CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "CalibrationResult", "calibrate", "evaluate", "report_rows",
     "DataError", "read_csv_columns", "read_force_csv", "read_release_csv",
     "compare_case", "eddy_resistance_from_loss", "fit_eddy_resistance", "fit_f1",
     "CONTROL_REGION_M", "FeaTable", "Identification", "fea_force_interpolant", "fea_table", "identify_magnet",

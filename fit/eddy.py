@@ -26,17 +26,39 @@ def eddy_resistance_from_loss(t_s, lambda_Wb, eddy_loss_J) -> float:
     return float(np.sum(lam_dot ** 2 * np.diff(t_s)) / eddy_loss_J)
 
 
+#: Search range of the trace fit [Ω] and what makes it count as identified.
+R_E_RANGE_OHM = (0.05, 1e5)
+MIN_IMPROVEMENT = 0.05  # the eddy branch must cut the RMS current error by at least 5 %
+EDGE_MARGIN = 0.02      # ... with the optimum at least 2 % (in ln R_e) inside the search range
+
+
 def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform, t_ref, i_ref, dt_s=2e-6) -> dict:
-    """R_e minimising the RMS difference to a reference (FEA) current trace."""
+    """R_e minimising the RMS difference to a reference (FEA) current trace, and whether the trace identifies it.
+
+    The trace identifies R_e only if the eddy branch explains part of the difference between the
+    quasi-static hybrid model and the reference: the optimum must lie inside the search range (not at
+    its open-circuit end, where R_e -> infinity is the model without eddy currents) and cut the RMS
+    error by :data:`MIN_IMPROVEMENT`.  Otherwise ``R_e_ohm`` is None and ``identified`` false; the
+    loss-based estimate (:func:`eddy_resistance_from_loss`) stands on its own.
+    """
 
     def rms(R_e):
         s = simulate_circuit(curve, R_ohm, waveform, dt_s, R_e_ohm=R_e)
         return float(np.sqrt(np.mean((np.interp(t_ref, s["t"], s["i"]) - i_ref) ** 2)))
 
-    r = minimize_scalar(lambda q: rms(float(np.exp(q))), bounds=(np.log(0.05), np.log(1e5)), method="bounded",
-                        options={"xatol": 1e-3})
-    return {"R_e_ohm": float(np.exp(r.x)), "rms_current_error_A": float(r.fun),
-            "rms_current_error_without_A": rms(None), "converged": bool(r.success)}
+    lo, hi = np.log(R_E_RANGE_OHM[0]), np.log(R_E_RANGE_OHM[1])
+    r = minimize_scalar(lambda q: rms(float(np.exp(q))), bounds=(lo, hi), method="bounded", options={"xatol": 1e-3})
+    without = rms(None)
+    inside = lo + EDGE_MARGIN * (hi - lo) < r.x < hi - EDGE_MARGIN * (hi - lo)
+    improvement = 1.0 - float(r.fun) / without if without > 0 else 0.0
+    identified = bool(r.success and inside and improvement >= MIN_IMPROVEMENT)
+    reason = ("identified" if identified else
+              "not identified: the optimum lies at the edge of the search range" if not inside else
+              f"not identified: the eddy branch cuts the RMS current error by only {improvement:.1%}")
+    return {"R_e_ohm": float(np.exp(r.x)) if identified else None, "R_e_trace_optimum_ohm": float(np.exp(r.x)),
+            "rms_current_error_A": float(r.fun), "rms_current_error_without_A": without,
+            "improvement": improvement, "identified": identified, "identification_note": reason,
+            "converged": bool(r.success)}
 
 
 def compare_case(model, geom, magnet: str, waveform: Waveform, dt_s=10e-6, theta=0.5) -> tuple[dict, dict]:
@@ -55,9 +77,11 @@ def compare_case(model, geom, magnet: str, waveform: Waveform, dt_s=10e-6, theta
     lpm = simulate_circuit(lpm_curve(TABLE_B1[magnet], gap), geom.resistance_ohm, waveform)
     eddy = fit_eddy_resistance(curve, geom.resistance_ohm, waveform, fea.t_s, fea.i_A)
     eddy["R_e_from_loss_ohm"] = eddy_resistance_from_loss(fea.t_s, fea.lambda_Wb, fea.energy["eddy_loss_J"])
-    eddy["identification"] = ("R_e_ohm: least-squares fit of the hybrid+eddy current trace to the FEA trace; "
-                              "R_e_from_loss_ohm: int(lambda'^2)dt / FEA eddy loss")
-    hyb_e = simulate_circuit(curve, geom.resistance_ohm, waveform, R_e_ohm=eddy["R_e_ohm"])
+    eddy["identification"] = ("R_e_ohm: least-squares fit of the hybrid+eddy current trace to the FEA trace "
+                              "(None when the trace does not identify it); R_e_from_loss_ohm: int(lambda'^2)dt / "
+                              "FEA eddy loss (what the controller simulation's plant uses)")
+    R_e = eddy["R_e_ohm"] if eddy["R_e_ohm"] is not None else eddy["R_e_from_loss_ohm"]
+    hyb_e = simulate_circuit(curve, geom.resistance_ohm, waveform, R_e_ohm=R_e)
     p_fea = peaks(fea.t_s, fea.i_A, fea.force_valve_N)
     out = {"magnet": magnet, "gap_mm": gap * 1e3, "waveform": waveform.label, "dt_s": dt_s,
            "scheme": "cn" if theta == 0.5 else ("be" if theta == 1.0 else f"theta={theta}"),

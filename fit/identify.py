@@ -1,7 +1,9 @@
 """The identification of one magnet from its FEA table: LPM fits and lookup tables, as values.
 
 :func:`fea_table` decodes an FEA table (``fem.tables.build_dataset``) into arrays in SI units;
-:func:`identify_magnet` fits the saturable LPM three ways and builds the regular lookup tables;
+:func:`identify_magnet` fits the published saturable LPM three ways (beside Table B.1), fits the whole
+LPM family of ``lpm.forms`` and selects one for the controller (``fit.forms_fit``), and builds the
+regular lookup tables;
 the files (``lpm_<magnet>.json``, ``lookup_<magnet>.*``, the C header, the residual map) are
 written by :mod:`fit.io`.
 """
@@ -14,9 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geometry.params import SEAT_RESIDUAL_GAP_M
 from lpm.published import RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
 
+from .forms_fit import fit_forms
 from .lookup import LookupTables, TableInterpolant, build_lookup
 from .saturable_fit import FitResult, fit_saturable
 
@@ -46,6 +50,8 @@ class FeaTable:
         Excitation and sensing turns.
     resistance_ohm, end_winding_H : float
         Coil resistance [Ω] and end-winding inductance [H] of the geometry.
+    seat_residual_gap_m : float
+        The geometry's residual magnetic gap at the seat, in valve travel [m].
     geometry_hash, grid : str
         Provenance.
     """
@@ -60,6 +66,7 @@ class FeaTable:
     sense_turns: int
     resistance_ohm: float
     end_winding_H: float
+    seat_residual_gap_m: float
     geometry_hash: str
     grid: str
 
@@ -75,8 +82,8 @@ class FeaTable:
 def fea_table(ds) -> FeaTable:
     """Decode the FEA Dataset of one magnet into a :class:`FeaTable`.
 
-    A geometry without a resistance or an end-winding inductance (a synthetic table) gets Table B.1's R
-    and no end winding.
+    A geometry without a resistance, an end-winding inductance or a seat residual (a synthetic table) gets
+    Table B.1's R, no end winding and the published LPM's residual (kappa - S/2).
     """
     geom = json.loads(ds.attrs["geometry_json"])
     gap = ds.gap_mm.values * 1e-3
@@ -89,22 +96,34 @@ def fea_table(ds) -> FeaTable:
                     sense_Wb=sense, turns=int(geom["turns"]), sense_turns=int(geom["sense_turns"]),
                     resistance_ohm=float(geom.get("resistance_ohm", RESISTANCE_OHM[ds.attrs["magnet"]])),
                     end_winding_H=float(geom.get("end_winding_inductance_H", 0.0)),
+                    seat_residual_gap_m=float(geom.get("seat_residual_gap_m", SEAT_RESIDUAL_GAP_M[ds.attrs["magnet"]])),
                     geometry_hash=str(ds.attrs["geometry_hash"]), grid=str(ds.attrs["grid"]))
 
 
 @dataclass(frozen=True)
 class Identification:
-    """The fits and lookup tables of one magnet, and their JSON document (``lpm_<magnet>.json``)."""
+    """The fits and lookup tables of one magnet, and their JSON document (``lpm_<magnet>.json``).
+
+    ``fits``: the saturable fits beside Table B.1; ``forms``: every LPM form fitted to the control region,
+    ``selected`` the one the controller uses.
+    """
 
     magnet: str
     fits: dict
+    forms: dict
+    selected: str
     lookup: LookupTables
     document: dict
 
     @property
     def recommended(self) -> FitResult:
-        """The fit the controller uses."""
+        """The recommended saturable fit (the one compared with Table B.1)."""
         return self.fits[self.document["recommended"]]
+
+    @property
+    def controller_params(self):
+        """The selected form's parameters: the controller's model."""
+        return self.forms[self.selected].params
 
 
 def identify_magnet(table: FeaTable) -> Identification:
@@ -129,11 +148,18 @@ def identify_magnet(table: FeaTable) -> Identification:
     for k, v in fits.items():
         doc["fits"][k]["relative_to_published"] = {n: getattr(v.params, n) / getattr(pub, n) - 1
                                                    for n in dataclasses.asdict(pub)}
+    forms, selected = fit_forms(magnet, X, Ic, lam, F, max_gap_m=CONTROL_REGION_M,
+                                seat_residual_gap_m=table.seat_residual_gap_m)
+    doc["forms"] = {k: v.summary() for k, v in forms.items()}
+    doc["selected"] = selected
+    doc["form_selection"] = ("lowest BIC of the joint relative residuals (flux linkage at every control-region "
+                             "point, force where above 20 N), gap <= 2 mm, 0.5-40 A")
     gap, cur, lam_b, F_b, sense_b = table.converged_block()
-    lt = build_lookup(magnet, gap, cur, lam_b, F_b, sense_b, source=f"fea_{magnet}.nc {table.geometry_hash}")
+    lt = build_lookup(magnet, gap, cur, lam_b, F_b, sense_b, source=f"fea_{magnet}.nc {table.geometry_hash}",
+                      gap_offset_m=table.seat_residual_gap_m)
     doc["lookup"] = {"accuracy": lt.accuracy,
                      "grids": {k: [int(v[4].shape[0]), int(v[4].shape[1])] for k, v in lt.tables().items()}}
-    return Identification(magnet, fits, lt, doc)
+    return Identification(magnet, fits, forms, selected, lt, doc)
 
 
 def fea_force_interpolant(table: FeaTable) -> TableInterpolant:

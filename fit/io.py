@@ -16,6 +16,7 @@ import json
 import os
 
 from lpm.atomic import atomic_path, save_figure, write_text_atomic
+from lpm.forms import form_of, params_from
 from lpm.published import MAGNETS
 from lpm.saturable import TABLE_B1, SaturableParams
 
@@ -52,7 +53,8 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
     ds.attrs.update({"magnet": lt.magnet, "source": lt.source, "interpolation":
                      "monotone PCHIP (current, then gap) of the source table, sampled on regular grids; "
                      "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles",
-                     "gap_spacing": "log"})
+                     "gap_spacing": "log", "gap_offset_m": lt.gap_offset_m,
+                     "gap_axis": "uniform in ln(gap + gap_offset_m); gap_offset_m is the seat's residual gap"})
     paths = {"netcdf": os.path.join(out_dir, f"lookup_{lt.magnet}.nc"),
              "csv": os.path.join(out_dir, f"lookup_{lt.magnet}.csv"),
              "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
@@ -104,7 +106,8 @@ def read_lookup(path: str) -> LookupTables:
             lam_grid=v("current_flux_linkage_Wb"), pos_cur=v("position_gap_current_A"),
             pos_r=v("position_gap_relative_sense_flux"), lam=v("flux_linkage"), force=v("force_valve"),
             current=v("current"), position=v("position_gap"), source=str(ds.attrs.get("source", path)),
-            pos_lam_lo=v("position_lam_lo"), pos_lam_hi=v("position_lam_hi"))
+            pos_lam_lo=v("position_lam_lo"), pos_lam_hi=v("position_lam_hi"),
+            gap_offset_m=float(ds.attrs.get("gap_offset_m", 0.0)))
 
 
 def write_transient_summary(path: str, info: dict) -> None:
@@ -121,9 +124,15 @@ def read_eddy_resistance(directory: str) -> dict | None:
         return eddy_resistance_of(json.load(fh))
 
 
-def _read_fit_params(path: str, fit: str | None) -> SaturableParams:
+def _read_fit_params(path: str, fit: str | None):
+    """Return the controller's parameters of an ``lpm_<magnet>.json``.
+
+    The selected form, a named saturable fit (``fit``), or the recommended saturable fit of a file without forms.
+    """
     with open(path, encoding="utf-8") as fh:
         d = json.load(fh)
+    if fit is None and "selected" in d:
+        return params_from(d["selected"], d["forms"][d["selected"]]["parameters"])
     return SaturableParams(**d["fits"][fit or d["recommended"]]["parameters"])
 
 
@@ -172,8 +181,8 @@ def save_model(model: IdentifiedModel, directory: str) -> list[str]:
         mm = model.magnet(m)
         out += list(write_lookup(mm.lookup, directory).values())
         p = os.path.join(directory, f"lpm_{m}.json")
-        doc = {"magnet": m, "fits": {"controller": {"parameters": dataclasses.asdict(mm.params)}},
-               "recommended": "controller"}
+        form = form_of(mm.params)
+        doc = {"magnet": m, "forms": {form: {"parameters": dataclasses.asdict(mm.params)}}, "selected": form}
         write_text_atomic(p, json.dumps(doc, indent=1))
         out.append(p)
     if model.f1 is not None:
@@ -189,8 +198,8 @@ def save_model(model: IdentifiedModel, directory: str) -> list[str]:
     return out
 
 
-def load_identified(directory: str | None, magnet: str) -> tuple[SaturableParams, str]:
-    """Return the recommended fitted parameters from ``lpm_<magnet>.json`` or Table B.1, and their source."""
+def load_identified(directory: str | None, magnet: str) -> tuple[object, str]:
+    """Return the controller's LPM parameters from ``lpm_<magnet>.json`` (any form) or Table B.1, and their source."""
     if directory:
         p = os.path.join(directory, f"lpm_{magnet}.json")
         if os.path.exists(p):

@@ -63,15 +63,31 @@ class TableInterpolant:
         vals = np.array([r(float(current_A)) for r in self._rows])
         return PchipInterpolator(self.gap, vals, extrapolate=False)
 
-    def __call__(self, gap_m, current_A):
-        """Values at scattered points (NaN outside the table's gap range)."""
+    def __call__(self, gap_m, current_A, chunk: int = 65536):
+        """Values at scattered points (NaN outside the table's gap range), vectorised over the points.
+
+        Each gap row's PCHIP is evaluated at all the points' currents, then one PCHIP along the gap is
+        built for all points at once (``axis=0``) and evaluated on each point's own interval — the
+        same separable interpolant as :meth:`column`, in chunks of ``chunk`` points to bound memory.
+        """
         g, c = np.broadcast_arrays(np.atleast_1d(np.asarray(gap_m, float)),
                                    np.atleast_1d(np.asarray(current_A, float)))
-        out = np.empty(g.shape)
-        for cu in np.unique(c):
-            sel = c == cu
-            out[sel] = self.column(cu)(g[sel])
-        return out
+        shape = g.shape
+        g, c = g.ravel(), c.ravel()
+        out = np.full(g.size, np.nan)
+        x = self.gap
+        for s in range(0, g.size, chunk):
+            gs, cs = g[s:s + chunk], c[s:s + chunk]
+            vals = np.array([r(cs) for r in self._rows])  # (n_gap, n) along the current
+            spl = PchipInterpolator(x, vals, axis=0, extrapolate=False)
+            k = np.clip(np.searchsorted(x, gs, side="right") - 1, 0, x.size - 2)
+            dx = gs - x[k]
+            cols = np.arange(gs.size)
+            coef = spl.c[:, k, cols]  # (4, n): the cubic of each point's interval
+            v = ((coef[0] * dx + coef[1]) * dx + coef[2]) * dx + coef[3]
+            inside = (gs >= x[0]) & (gs <= x[-1])
+            out[s:s + chunk] = np.where(inside, v, np.nan)
+        return out.reshape(shape)
 
     def grid(self, gap_m, current_A):
         """Values on the tensor grid ``gap_m`` x ``current_A`` (fast path)."""
@@ -135,6 +151,9 @@ class LookupTables:
         Where the tables come from.
     pos_lam_lo, pos_lam_hi : ndarray
         Sensed flux at the largest / smallest gap of each position-table row [Wb].
+    gap_offset_m : float
+        The gap axis is uniform in ln(gap + gap_offset_m): the seat's residual magnetic gap, so that
+        the seat (gap 0) is on the axis and the steps are finest there.
     accuracy : dict
         Bilinear errors against the monotone interpolant (:func:`table_accuracy`).
     """
@@ -152,6 +171,7 @@ class LookupTables:
     source: str
     pos_lam_lo: np.ndarray
     pos_lam_hi: np.ndarray
+    gap_offset_m: float = 0.0
     accuracy: dict = field(default_factory=dict)
 
     def tables(self):
@@ -169,15 +189,15 @@ class LookupTables:
         if name == "position_gap":
             b = relative_flux(self.pos_cur, self.pos_lam_lo, self.pos_lam_hi, a, b)
         if n0 == "gap_m":  # logarithmic gap axis
-            lg0, dlg = log_axis(ax0)
-            a = np.log(np.maximum(np.asarray(a, float), ax0[0]))
+            lg0, dlg = log_axis(ax0, self.gap_offset_m)
+            a = np.log(np.maximum(np.asarray(a, float), ax0[0]) + self.gap_offset_m)
             return bilinear(lg0, dlg, ax1[0], ax1[1] - ax1[0], v, a, b)
         return bilinear(ax0[0], ax0[1] - ax0[0], ax1[0], ax1[1] - ax1[0], v, a, b)
 
 
-def log_axis(gap):
-    """(ln gap[0], ln step) of a logarithmic gap axis."""
-    g = np.asarray(gap, float)
+def log_axis(gap, offset: float = 0.0):
+    """(ln(gap[0] + offset), step) of an axis uniform in ln(gap + offset)."""
+    g = np.asarray(gap, float) + offset
     return float(np.log(g[0])), float(np.log(g[-1] / g[0]) / (g.size - 1))
 
 
@@ -191,12 +211,14 @@ def relative_flux(pos_cur, lam_lo, lam_hi, current_A, lam):
 
 def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, n_gap=201, n_cur=201,
                  n_lam=801, gap_max_m=8e-3, cur_max_A=40.0, pos_cur=(0.5, 40.0), pos_n_cur=313, pos_n_lam=800,
-                 pos_gap_max_m=8e-3, source=""):
+                 pos_gap_max_m=8e-3, source="", gap_offset_m: float = 0.0):
     """Regular lookup tables from a table on (gap_m x current_A).
 
     ``sense_equiv_lam`` is the sensing-coil flux linkage scaled to the
     excitation turns (defaults to ``lam``).  The position table covers
     currents ``pos_cur`` and gaps up to ``pos_gap_max_m`` (clamped at its ends).
+    The (gap, ·) tables are uniform in ln(gap + ``gap_offset_m``) (the seat's residual gap: it may be 0
+    only if the smallest gap is positive).
     """
     gap_m = np.asarray(gap_m, float)
     current_A = np.asarray(current_A, float)
@@ -204,8 +226,12 @@ def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, 
     L = TableInterpolant(gap_m, current_A, lam)
     Fi = TableInterpolant(gap_m, current_A, force)
     S = TableInterpolant(gap_m, current_A, lam if sense_equiv_lam is None else sense_equiv_lam)
-    gap = np.geomspace(gap_m.min(), min(gap_max_m, gap_m.max()), n_gap)
-    gap[0], gap[-1] = gap_m.min(), min(gap_max_m, gap_m.max())  # exact ends (the interpolant's range)
+    g_lo, g_hi = gap_m.min(), min(gap_max_m, gap_m.max())
+    if not g_lo + gap_offset_m > 0:
+        raise ValueError(f"the table reaches gap {g_lo:g} m: a logarithmic gap axis needs gap_offset_m > 0 "
+                         f"(the seat's residual gap), got {gap_offset_m:g}")
+    gap = np.geomspace(g_lo + gap_offset_m, g_hi + gap_offset_m, n_gap) - gap_offset_m
+    gap[0], gap[-1] = g_lo, g_hi  # exact ends (the interpolant's range)
     cur = np.linspace(0.0, cur_max_A, n_cur)
     lam_t = L.grid(gap, cur)
     F_t = Fi.grid(gap, cur)
@@ -220,7 +246,8 @@ def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, 
     pos_t = np.vstack([invert_rows(pg, sl[k:k + 1], targets[k], clamp=True) for k in range(pc.size)])
     # the inverse of a PCHIP-on-a-sample is exact only at the samples: refine by Newton on the interpolant
     pos_t = _refine_position(S, pc, targets, pos_t, pg[0], pg[-1])
-    lt = LookupTables(magnet, gap, cur, lam_grid, pc, pr, lam_t, F_t, cur_t, pos_t, source, lam_lo, lam_hi)
+    lt = LookupTables(magnet, gap, cur, lam_grid, pc, pr, lam_t, F_t, cur_t, pos_t, source, lam_lo, lam_hi,
+                      float(gap_offset_m))
     return dataclasses.replace(lt, accuracy=table_accuracy(lt, L, S, Fi))
 
 
@@ -259,7 +286,7 @@ def c_header_text(lt: LookupTables) -> str:
              " * Tables: flux_linkage(gap, i) [Wb], force_valve(gap, i) [N],",
              " *         position_gap(i, lambda_sense) [m] (flux-based position sensing). */",
              f"#ifndef {up}", f"#define {up}", "", "#include <math.h>", "",
-             "static double fluxdat_bilinear(double x0, double dx, int nx, double y0, double dy, int ny,",
+             "static inline double fluxdat_bilinear(double x0, double dx, int nx, double y0, double dy, int ny,",
              "                               const double *t, double x, double y)",
              "{",
              "    double u = (x - x0) / dx, w = (y - y0) / dy;",
@@ -275,7 +302,7 @@ def c_header_text(lt: LookupTables) -> str:
              "    return (1.0 - fu) * (1.0 - fw) * t[i * ny + j] + fu * (1.0 - fw) * t[(i + 1) * ny + j]",
              "         + (1.0 - fu) * fw * t[i * ny + j + 1] + fu * fw * t[(i + 1) * ny + j + 1];",
              "}", "",
-             "static double fluxdat_linear(double x0, double dx, int n, const double *t, double x)",
+             "static inline double fluxdat_linear(double x0, double dx, int n, const double *t, double x)",
              "{",
              "    double u = (x - x0) / dx, f;",
              "    int k;",
@@ -305,7 +332,7 @@ def c_header_text(lt: LookupTables) -> str:
                     lines.append("    " + ", ".join(flat[k:k + 6]) + ",")
                 lines.append("};")
             lines.append(f"/* {base}(current_A, sense_flux_linkage_Wb): the flux normalised per current row */")
-            lines.append(f"static double {base}(double a, double b)")
+            lines.append(f"static inline double {base}(double a, double b)")
             lines.append("{")
             lines.append(f"    double lo = fluxdat_linear({c0:.17g}, {dc:.17g}, {nx}, {base}_lam_lo, a);")
             lines.append(f"    double hi = fluxdat_linear({c0:.17g}, {dc:.17g}, {nx}, {base}_lam_hi, a);")
@@ -315,13 +342,13 @@ def c_header_text(lt: LookupTables) -> str:
             lines.append("")
             continue
         lines.append(f"/* {base}({a0}, {a1}) */")
-        lines.append(f"static double {base}(double a, double b)")
+        lines.append(f"static inline double {base}(double a, double b)")
         lines.append("{")
         if a0 == "gap_m":
-            lg0, dlg = log_axis(x0)
+            lg0, dlg = log_axis(x0, lt.gap_offset_m)
             lines.append(f"    if (a < {x0[0]:.17g}) a = {x0[0]:.17g};")
-            lines.append(f"    return fluxdat_bilinear({lg0:.17g}, {dlg:.17g}, {nx}, "
-                         f"{x1[0]:.17g}, {x1[1] - x1[0]:.17g}, {ny}, {base}_table, log(a), b);")
+            lines.append(f"    return fluxdat_bilinear({lg0:.17g}, {dlg:.17g}, {nx}, {x1[0]:.17g}, "
+                         f"{x1[1] - x1[0]:.17g}, {ny}, {base}_table, log(a + {lt.gap_offset_m:.17g}), b);")
         else:
             lines.append(f"    return fluxdat_bilinear({x0[0]:.17g}, {x0[1] - x0[0]:.17g}, {nx}, "
                          f"{x1[0]:.17g}, {x1[1] - x1[0]:.17g}, {ny}, {base}_table, a, b);")

@@ -16,7 +16,6 @@ import numpy as np
 
 from lpm.magnets import GapTables
 from lpm.published import RESISTANCE_OHM
-from lpm.saturable import SaturableParams
 
 from .identify import FeaTable
 from .lookup import LookupTables, TableInterpolant, invert_rows
@@ -31,8 +30,8 @@ class MagnetModel:
 
     Attributes
     ----------
-    params : SaturableParams
-        The controller's LPM.
+    params : SaturableParams, LeakageParams or TwoReluctanceParams
+        The controller's LPM (the selected form, ``lpm.forms``).
     resistance_ohm, end_winding_H : float
         Coil resistance [Ω] and end-winding inductance [H].
     plant : GapTables
@@ -43,7 +42,7 @@ class MagnetModel:
         The exported tables: the observer's force model and the position table.
     """
 
-    params: SaturableParams
+    params: object
     resistance_ohm: float
     end_winding_H: float
     plant: GapTables
@@ -89,10 +88,11 @@ def plant_tables(table: FeaTable, n_gap=321, n_cur=401, n_lam=1601, i_max=40.0) 
     gap, cur, lam, F, sense = table.converged_block()
     L = TableInterpolant(gap, cur, lam)
     Fi = TableInterpolant(gap, cur, F)
+    off = table.seat_residual_gap_m
     g0 = float(gap.min())
-    lg0 = math.log(g0)
-    lg = np.linspace(lg0, math.log(min(float(gap.max()), 8e-3)), n_gap)
-    g = np.clip(np.exp(lg), float(gap.min()), float(gap.max()))
+    lg0 = math.log(g0 + off)
+    lg = np.linspace(lg0, math.log(min(float(gap.max()), 8e-3) + off), n_gap)
+    g = np.clip(np.exp(lg) - off, float(gap.min()), float(gap.max()))
     di = i_max / (n_cur - 1)
     ci = np.linspace(0.0, i_max, n_cur)
     lam_t = L.grid(g, ci)
@@ -101,21 +101,22 @@ def plant_tables(table: FeaTable, n_gap=321, n_cur=401, n_lam=1601, i_max=40.0) 
     lam_max = float(np.nanmax(lam_t))
     cur_t = invert_rows(ci, lam_t, np.linspace(0, lam_max, n_lam), clamp=False)
     return GapTables(gap0_m=g0, log_gap0=lg0, log_gap_step=float(lg[1] - lg[0]), current_step_A=di,
-                     flux_step_Wb=lam_max / (n_lam - 1), flux=lam_t, force=F_t, current=cur_t, sense=S_t)
+                     flux_step_Wb=lam_max / (n_lam - 1), flux=lam_t, force=F_t, current=cur_t, sense=S_t,
+                     gap_offset_m=off)
 
 
 def lookup_gap_tables(lt: LookupTables) -> GapTables:
     """Return the exported lookup tables as :class:`~lpm.magnets.GapTables` (no sensing-coil table)."""
     if lt.cur[0] != 0.0 or lt.lam_grid[0] != 0.0:
         raise ValueError("lookup tables: the current and flux axes must start at 0")
-    g0 = float(lt.gap[0])
-    return GapTables(gap0_m=g0, log_gap0=math.log(g0),
-                     log_gap_step=math.log(float(lt.gap[-1]) / g0) / (len(lt.gap) - 1),
+    g0, off = float(lt.gap[0]), lt.gap_offset_m
+    return GapTables(gap0_m=g0, log_gap0=math.log(g0 + off),
+                     log_gap_step=math.log((float(lt.gap[-1]) + off) / (g0 + off)) / (len(lt.gap) - 1),
                      current_step_A=float(lt.cur[1] - lt.cur[0]), flux_step_Wb=float(lt.lam_grid[1] - lt.lam_grid[0]),
-                     flux=lt.lam, force=lt.force, current=lt.current)
+                     flux=lt.lam, force=lt.force, current=lt.current, gap_offset_m=off)
 
 
-def identified_magnet(params: SaturableParams, lookup: LookupTables, table: FeaTable | None) -> MagnetModel:
+def identified_magnet(params, lookup: LookupTables, table: FeaTable | None) -> MagnetModel:
     """Build the controller simulation's view of one magnet: plant from the FEA table, else the lookup tables."""
     if table is not None:
         return MagnetModel(params, table.resistance_ohm, table.end_winding_H, plant_tables(table), True, lookup)

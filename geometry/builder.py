@@ -169,7 +169,10 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
     geom.validate()
     mesh.validate()
     if not (GAP_MIN_M * (1 - 1e-9) <= gap_m <= GAP_MAX_M * (1 + 1e-9)):
-        raise GeometryError(f"gap {gap_m*1e3:g} mm is outside [0.02, 8.00] mm")
+        raise GeometryError(f"gap {gap_m * 1e3:g} mm is outside [{GAP_MIN_M * 1e3:.2f}, {GAP_MAX_M * 1e3:.2f}] mm")
+    if gap_m + geom.seat_residual_gap_m < 1e-6:
+        raise GeometryError(f"gap {gap_m * 1e3:g} mm with seat_residual_gap_m = {geom.seat_residual_gap_m * 1e3:g} mm: "
+                            "the magnetic gap must be at least 1 um")
     gmsh = _gmsh()
     gmsh.clear()
     gmsh.model.add(f"{geom.name}_{gap_m:.6e}")
@@ -213,12 +216,19 @@ def _iron_and_gap(G, geom, mesh, th, sizes):
     tn = math.tan(th)
     c, sn = math.cos(th), math.sin(th)
     p1a, p1b, p2a, p2b = geom.pole_edges_m
-    hl, tr = geom.leg_height_m, geom.root_thickness_m
+    hl, tr, s = geom.leg_height_m, geom.root_thickness_m, geom.pole_shoe_m
     x_of = {"1a": p1a, "1b": p1b, "2a": p2a, "2b": p2b}
+    leg_of = dict(zip(x_of, geom.leg_edges_m, strict=True))
     P = {k: G.pt(x, 0.0, lc_g) for k, x in x_of.items()}
-    L = {k: G.pt(x, -hl, lc_i) for k, x in x_of.items()}
-    L["R1"] = G.pt(p1a, -hl - tr, lc_i)
-    L["R2"] = G.pt(p2b, -hl - tr, lc_i)
+    L = {k: G.pt(x, -hl, lc_i) for k, x in leg_of.items()}
+    L["R1"] = G.pt(leg_of["1a"], -hl - tr, lc_i)
+    L["R2"] = G.pt(leg_of["2b"], -hl - tr, lc_i)
+    # pole shoes: the face overhangs the leg by s on both sides over the shoe height hs (T-shaped poles)
+    hs = geom.pole_shoe_height_m
+    S = {}
+    if s > 0:
+        for k in x_of:
+            S[k] = (G.pt(x_of[k], -hs, lc_g), G.pt(leg_of[k], -hs, lc_i))  # (under the face edge, at the leg)
     # armature face points above the pole edges (on the line y = x tan(theta))
     A = {k: G.pt(x, x * tn, lc_g) for k, x in x_of.items()}
     r0, r1, ta = geom.armature_start_m, geom.armature_end_m, geom.armature_thickness_m
@@ -236,16 +246,25 @@ def _iron_and_gap(G, geom, mesh, th, sizes):
         bottom, top = G.line(P[a], P[b]), G.line(A[a], A[b])
         left, right = G.line(P[a], A[a]), G.line(P[b], A[b])
         band.append((G.surface([P[a], P[b], A[b], A[a]]), (bottom, top, n_r), (left, right)))
-    legs = [G.surface([P["1a"], L["1a"], L["1b"], P["1b"]]), G.surface([P["2a"], L["2a"], L["2b"], P["2b"]])]
+    legs = [G.surface(_with_shoe([P[a], L[a], L[b], P[b]], S, a, b)) for a, b in (("1a", "1b"), ("2a", "2b"))]
     root = G.surface([L["1a"], L["R1"], L["R2"], L["2b"], L["2a"], L["1b"]])
     arm = G.surface([A["st"], A["1a"], A["1b"], A["2a"], A["2b"], A["en"], A["en_t"], A["st_t"]])
+    L.update({f"S{k}": v for k, v in S.items()})
     return P, L, A, band, n_layers, {R.ARMATURE: [arm], R.CORE_LEGS: legs, R.CORE_ROOT: [root]}
+
+
+def _with_shoe(quad, S, a, b):
+    """Return the leg outline face_a, leg_a, leg_b, face_b with the shoe's corners between (T-shaped pole)."""
+    if not S:
+        return quad
+    pa, la, lb, pb = quad
+    return [pa, S[a][0], S[a][1], la, lb, S[b][1], S[b][0], pb]
 
 
 def _coils_and_window(G, geom, P, L, sizes):
     """Excitation and sensing coil sides and the window air: (outer sides' points, copper groups, window)."""
     lc_c = sizes["coil"]
-    p1a, p1b, p2a, p2b = geom.pole_edges_m
+    _, p1b, p2a, _ = geom.leg_edges_m
     hl, tr = geom.leg_height_m, geom.root_thickness_m
     cl, sh, ch = geom.clearance_m, geom.sense_height_m, geom.coil_height_m
 
@@ -259,7 +278,10 @@ def _coils_and_window(G, geom, P, L, sizes):
     yb = -hl - tr
     sense_neg_pts, sense_neg = rect(xw0, xw1, yb - cl - sh, yb - cl, lc_c)
     coil_neg_pts, coil_neg = rect(xw0, xw1, yb - 2 * cl - sh - ch, yb - 2 * cl - sh, lc_c)
-    window = G.surface([P["1b"], L["1b"], L["2a"], P["2a"]], holes=[G.loop(sense_pos_pts), G.loop(coil_pos_pts)])
+    outline = [P["1b"], L["1b"], L["2a"], P["2a"]]
+    if "S1b" in L:
+        outline = [P["1b"], *L["S1b"], L["1b"], L["2a"], *reversed(L["S2a"]), P["2a"]]
+    window = G.surface(outline, holes=[G.loop(sense_pos_pts), G.loop(coil_pos_pts)])
     copper = {R.COIL_POS: [coil_pos], R.COIL_NEG: [coil_neg], R.SENSE_POS: [sense_pos], R.SENSE_NEG: [sense_neg]}
     return (sense_neg_pts, coil_neg_pts), copper, window
 
@@ -279,7 +301,9 @@ def _air(G, geom, P, L, A, outline, sizes, kelvin):
         return ctr, arcs, G.g.addCurveLoop(arcs)
 
     _, arcs, outer_loop = disc(cx)
-    cluster = G.loop([A["st"], A["1a"], P["1a"], L["1a"], L["R1"], L["R2"], L["2b"], P["2b"], A["2b"], A["en"],
+    inner = [P["1a"], *L["S1a"]] if "S1a" in L else [P["1a"]]
+    outer = [*reversed(L["S2b"]), P["2b"]] if "S2b" in L else [P["2b"]]
+    cluster = G.loop([A["st"], A["1a"], *inner, L["1a"], L["R1"], L["R2"], L["2b"], *outer, A["2b"], A["en"],
                       A["en_t"], A["st_t"]])
     sense_neg_pts, coil_neg_pts = outline
     air = G.g.addPlaneSurface([outer_loop, cluster, G.loop(sense_neg_pts), G.loop(coil_neg_pts)])

@@ -27,15 +27,39 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
-from lpm.published import EXCITATION_TURNS, LEVER_MAGNET_M, LEVER_VALVE_M, MU0, RESISTANCE_OHM, SENSE_TURNS, STROKE_M
+from lpm.published import (
+    EXCITATION_TURNS,
+    HALF_STROKE_M,
+    LEVER_MAGNET_M,
+    LEVER_VALVE_M,
+    MU0,
+    RESISTANCE_OHM,
+    SENSE_TURNS,
+    STROKE_M,
+    TABLE_B1_VALUES,
+)
 
-#: The valve-gap range of the geometry [m]: the smallest FEA gap of Table 4.1 to the full stroke.
-GAP_MIN_M = 0.02e-3
+#: The valve-gap range of the geometry [m]: from the seat (0) to the full stroke.
+GAP_MIN_M = 0.0
 GAP_MAX_M = STROKE_M
+
+#: Residual magnetic gap at the seat, in valve travel [m] (stops, surface finish, torsion-bar deflection).
+#: Default: what the published LPM carries — its kappa exceeds the half stroke by this much (Table B.1).
+SEAT_RESIDUAL_GAP_M = {m: round(v["kappa_m"] - HALF_STROKE_M, 12) for m, v in TABLE_B1_VALUES.items()}
+#: Smallest distance of a pole edge from the pivot axis [m]: room for the torsion bar (Sec. 4.1).
+PIVOT_CLEARANCE_M = 4.0e-3
 
 
 class GeometryError(ValueError):
     """A dimension set that cannot describe a valid actuator."""
+
+
+#: Ranges of the mesh settings (element sizes in m otherwise: [1e-6, 0.1]).  A scale outside [0.25, 4]
+#: is either not converged (13 % off at 100) or runs for minutes (1e-3).
+MESH_RANGES = {"scale": (0.25, 4.0), "min_layers": (1, 64), "max_layers": (1, 64)}
+#: Ranges of the magnet's numbers other than lengths (lengths: (0, 1] m; the shoe overhang may be 0).
+GEOMETRY_RANGES = {"turns": (1, 10000), "sense_turns": (1, 10000), "resistance_ohm": (1e-4, 100.0),
+                   "end_winding_inductance_H": (0.0, 0.1), "air_radius_factor": (1.2, 10.0)}
 
 
 @dataclass(frozen=True)
@@ -69,11 +93,14 @@ class MeshSettings:
     scale: float = 1.0
 
     def validate(self) -> None:
-        """Raise :class:`GeometryError` on a non-positive size."""
+        """Raise :class:`GeometryError` on a size outside its range (:data:`MESH_RANGES`)."""
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise GeometryError(f"mesh.{f.name} must be a positive number, got {v!r}")
+            lo, hi = MESH_RANGES.get(f.name, (1e-6, 0.1))
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi):
+                raise GeometryError(f"mesh.{f.name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+            if f.name.endswith("_layers") and not isinstance(v, int):
+                raise GeometryError(f"mesh.{f.name} must be an integer, got {v!r}")
         if self.min_layers > self.max_layers:
             raise GeometryError("mesh.min_layers must not exceed mesh.max_layers")
 
@@ -91,13 +118,23 @@ class MagnetGeometry:
     pole_center_radius_m : float
         Mean radius of the two pole centres from the pivot [m].
     pole_width_m : float
-        Radial width of each pole (and leg) [m].
+        Radial width of each leg [m]; the pole face is ``2 pole_shoe_m`` wider.
     window_width_m : float
         Radial width of the window between the legs [m].
+    pole_shoe_m : float
+        Overhang of each pole face beyond its leg on both sides [m] (0: plain U-core).
+    pole_shoe_height_m : float
+        Thickness of the pole shoes [m]: the face is ``pole_shoe_m`` wider than the leg over this depth
+        below the face (a T-shaped pole).
     leg_height_m : float
         Height of the legs, i.e. depth of the window [m].
     root_thickness_m : float
         Thickness of the root (yoke) joining the legs [m].
+    seat_residual_gap_m : float
+        Residual magnetic gap when the valve is on its seat, in valve travel [m]: the armature angle is
+        (gap + this) / l_v, so valve gap 0 (the seat) is a regular FEA point with finite flux linkage.
+    pivot_clearance_m : float
+        The inner pole edge must lie at least this far from the pivot axis [m] (torsion bar).
     armature_start_m, armature_end_m : float
         Radial extent of the armature plate from the pivot [m].
     armature_thickness_m : float
@@ -129,6 +166,8 @@ class MagnetGeometry:
     pole_center_radius_m: float = 19.4e-3
     pole_width_m: float = 11.0e-3
     window_width_m: float = 10.0e-3
+    pole_shoe_m: float = 0.0
+    pole_shoe_height_m: float = 1.5e-3
     leg_height_m: float = 12.0e-3
     root_thickness_m: float = 11.0e-3
     armature_start_m: float = 1.0e-3
@@ -147,17 +186,25 @@ class MagnetGeometry:
     root_material: str = "M400-50A"
     armature_material: str = "M400-50A"
     end_winding_inductance_H: float = 0.0
+    seat_residual_gap_m: float = SEAT_RESIDUAL_GAP_M["opener"]
+    pivot_clearance_m: float = PIVOT_CLEARANCE_M
 
     # -- derived radii of the pole edges ---------------------------------
     @property
     def pole_edges_m(self) -> tuple[float, float, float, float]:
-        """Radii (p1a, p1b, p2a, p2b) of the inner and outer pole edges [m]."""
+        """Radii (p1a, p1b, p2a, p2b) of the edges of the two pole faces [m]."""
+        r, w, W, s = self.pole_center_radius_m, self.pole_width_m, self.window_width_m, self.pole_shoe_m
+        return (r - W / 2 - w - s, r - W / 2 + s, r + W / 2 - s, r + W / 2 + w + s)
+
+    @property
+    def leg_edges_m(self) -> tuple[float, float, float, float]:
+        """Radii of the edges of the two legs [m] (the pole faces without their shoes)."""
         r, w, W = self.pole_center_radius_m, self.pole_width_m, self.window_width_m
         return (r - W / 2 - w, r - W / 2, r + W / 2, r + W / 2 + w)
 
     def theta(self, gap_m: float) -> float:
-        """Armature angle [rad] for a valve gap [m] (small-angle lever)."""
-        return gap_m / self.lever_valve_m
+        """Armature angle [rad] for a valve gap [m] (small-angle lever, seat residual included)."""
+        return (gap_m + self.seat_residual_gap_m) / self.lever_valve_m
 
     def validate(self) -> None:
         """Raise :class:`GeometryError` naming the first inconsistent dimension."""
@@ -165,10 +212,19 @@ class MagnetGeometry:
             raise GeometryError(f"magnet name must be 'opener' or 'closer', got {self.name!r}")
         for f in fields(self):
             v = getattr(self, f.name)
+            may_be_zero = f.name in ("pole_shoe_m", "seat_residual_gap_m")
             if f.name.endswith(("_m", "_factor", "_ohm")) and not (
-                isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                and (v >= 0 if may_be_zero else v > 0)
             ):
-                raise GeometryError(f"{self.name}.{f.name} must be a positive length/number, got {v!r}")
+                kind = "non-negative" if may_be_zero else "positive"
+                raise GeometryError(f"{self.name}.{f.name} must be a {kind} length/number, got {v!r}")
+            if f.name.endswith("_m") and isinstance(v, (int, float)) and v > 1.0:
+                raise GeometryError(f"{self.name}.{f.name} = {v:g} m: lengths are in metres, at most 1 m")
+            if f.name in GEOMETRY_RANGES:
+                lo, hi = GEOMETRY_RANGES[f.name]
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and not lo <= v <= hi:
+                    raise GeometryError(f"{self.name}.{f.name} = {v!r}: must lie in [{lo:g}, {hi:g}]")
         if not (isinstance(self.end_winding_inductance_H, (int, float))
                 and math.isfinite(self.end_winding_inductance_H)
                 and self.end_winding_inductance_H >= 0):
@@ -178,6 +234,11 @@ class MagnetGeometry:
             if not (isinstance(v, int) and v > 0):
                 raise GeometryError(f"{self.name}.{k} must be a positive integer, got {v!r}")
         p1a, p1b, p2a, p2b = self.pole_edges_m
+        if p1a < self.pivot_clearance_m * (1 - 1e-9):
+            raise GeometryError(
+                f"{self.name}: inner pole edge at {p1a*1e3:.2f} mm is closer to the pivot than the clearance "
+                f"pivot_clearance_m = {self.pivot_clearance_m*1e3:.2f} mm (no room for the torsion bar)"
+            )
         if p1a <= self.armature_start_m:
             raise GeometryError(
                 f"{self.name}: inner pole edge at {p1a*1e3:.2f} mm does not clear the armature start "
@@ -191,6 +252,16 @@ class MagnetGeometry:
         if self.armature_end_m < self.lever_valve_m:
             raise GeometryError(f"{self.name}: armature_end_m must reach the valve lever l_v")
         c = self.clearance_m
+        s = self.pole_shoe_m
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0):
+            raise GeometryError(f"{self.name}.pole_shoe_m must be >= 0, got {s!r}")
+        if self.window_width_m - 2 * s < 2 * c:
+            raise GeometryError(f"{self.name}: the pole shoes close the window (window_width_m - 2 pole_shoe_m "
+                                f"must be at least 2 clearance_m)")
+        if self.coil_height_m + self.sense_height_m + 3 * c + (self.pole_shoe_height_m if s > 0 else 0.0) \
+                >= self.leg_height_m:
+            raise GeometryError(f"{self.name}: the coil side does not fit under the pole shoes (coil_height_m + "
+                                "sense_height_m + 3 clearances + pole_shoe_m must be less than leg_height_m)")
         if self.window_width_m <= 2 * c:
             raise GeometryError(f"{self.name}: window_width_m leaves no room for the coil")
         if self.coil_height_m + self.sense_height_m + 3 * c >= self.leg_height_m:
@@ -243,14 +314,21 @@ def default_closer() -> MagnetGeometry:
     return _calibrated("closer")
 
 
-#: Default dimensions.  depth, pole width and pole radius come from
-#: ``python pipeline.py calibrate --fit`` (see docs/calibration.md); the
-#: rest are physical defaults of ``MagnetGeometry``.
+#: Default dimensions: the shared depth and armature plate, and per magnet the pole, window, root and
+#: pole-shoe dimensions, from ``python pipeline.py calibrate --fit`` rounded to 0.01 mm (the table of
+#: ``docs/calibration.md`` is evaluated on these rounded values); the pole-centre radius follows from the
+#: fitted inner pole edge, the plate end from the outer pole edge + 3 mm.  The rest are physical defaults
+#: of ``MagnetGeometry``.
+_PLATE = dict(depth_m=0.14041, armature_thickness_m=10.91e-3, armature_end_m=45.32e-3)
 DEFAULTS: dict[str, dict] = {
     "opener": dict(name="opener", resistance_ohm=RESISTANCE_OHM["opener"], lever_magnet_m=LEVER_MAGNET_M["opener"],
-                   depth_m=0.1325, pole_width_m=11.9e-3, pole_center_radius_m=17.93e-3),
+                   seat_residual_gap_m=SEAT_RESIDUAL_GAP_M["opener"], **_PLATE, pole_width_m=15.23e-3,
+                   pole_center_radius_m=23.16e-3, window_width_m=6.00e-3, root_thickness_m=8.93e-3,
+                   pole_shoe_m=0.93e-3, pole_shoe_height_m=1.24e-3),
     "closer": dict(name="closer", resistance_ohm=RESISTANCE_OHM["closer"], lever_magnet_m=LEVER_MAGNET_M["closer"],
-                   depth_m=0.098, pole_width_m=12.06e-3, pole_center_radius_m=19.5e-3),
+                   seat_residual_gap_m=SEAT_RESIDUAL_GAP_M["closer"], **_PLATE, pole_width_m=8.82e-3,
+                   pole_center_radius_m=24.765e-3, window_width_m=14.85e-3, root_thickness_m=7.54e-3,
+                   pole_shoe_m=0.88e-3, pole_shoe_height_m=0.71e-3),
 }
 
 

@@ -11,6 +11,7 @@ from .magnets import GapTables, SaturableMagnet, TableMagnet, coenergy_rows
 from .mechanics import TABLE_B2, MechParams, free_response
 from .numerics import bilinear, bilinear_cell, bisect, linear, linear_cell, rk4_step
 from .saturable import TABLE_B1, SaturableParams, coenergy, dlambda_di, dlambda_dx, flux_linkage, force
+from .textfiles import TextFileError, read_text
 
 __all__ = [
     "published", "atomic_path", "publish", "save_figure", "write_bytes_atomic", "write_text_atomic",
@@ -19,5 +20,6 @@ __all__ = [
     "GapTables", "SaturableMagnet", "TableMagnet", "coenergy_rows",
     "TABLE_B2", "MechParams", "free_response",
     "bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "rk4_step",
+    "TextFileError", "read_text",
     "TABLE_B1", "SaturableParams", "coenergy", "dlambda_di", "dlambda_dx", "flux_linkage", "force",
 ]

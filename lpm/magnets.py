@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import lambertw
 
 from .numerics import bilinear_cell
 from .published import HALF_STROKE_M
@@ -30,7 +31,7 @@ __all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows"]
 
 
 class SaturableMagnet:
-    """The saturable LPM in gap coordinates.
+    """The saturable LPM in gap coordinates (the form the flatness law of SPEC §10 was derived for).
 
     Parameters
     ----------
@@ -88,6 +89,55 @@ class SaturableMagnet:
         g = self.g(gap)
         return self.psi * (i + math.expm1(-i * g) / g)
 
+    def dflux_di(self, gap, i):
+        """D lambda / d i [H]."""
+        g = self.g(gap)
+        return self.psi * g * math.exp(-i * g)
+
+    def dflux_dy(self, gap, i):
+        """D lambda / d y at fixed current [Wb/m] (y toward the poles)."""
+        g = self.g(gap)
+        return self.psi * i * self.gp(gap) * math.exp(-i * g)
+
+    def current_for_force(self, gap, F):
+        """Return the current [A] that makes the force F [N] at ``gap`` (Lambert W_-1); NaN if unreachable.
+
+        With Phi(u) = 1 - (1 + u) e^{-u} = F g^2 / (psi g'), u = -1 - W_{-1}(-(1 - Phi)/e) (the lower branch:
+        u > 0 means -(1 + u) < -1) and i = u / g.
+        """
+        g, gp = self.g(gap), self.gp(gap)
+        phi = F * g * g / (self.lever * self.psi * gp)
+        if F <= 0:
+            return 0.0
+        if phi >= 1.0:
+            return float("nan")
+        u = -1.0 - lambertw(-(1.0 - phi) / math.e, -1).real
+        return u / g
+
+    def force_flux_derivatives(self, y, lam):
+        """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb] (closed form), and i [A].
+
+        ``y`` is the magnet's own coordinate (valve travel toward its poles, S/2 seated).
+        """
+        gap = max(HALF_STROKE_M - y, 0.0)
+        d = self.off + gap
+        g = self.beta / d + self.alpha
+        gp = self.beta / (d * d)
+        r = min(max(lam, 0.0) / self.psi, 1 - 1e-15)
+        u = -math.log1p(-r)
+        phi = -math.expm1(-u) - u * math.exp(-u)
+        F = self.psi * gp * phi / (g * g)
+        dgp_dy = 2 * self.beta / d ** 3  # d(gap)/dy = -1, d(d)/dy = -1
+        F_y = self.psi * phi * (dgp_dy / (g * g) - 2 * gp * gp / g ** 3)
+        F_lam = gp * u / (g * g)
+        s = self.lever
+        return s * F, s * F_y, s * F_lam, u / g
+
+    def gap_from(self, i, lam):
+        """Closed-form position (5.54) [m]: the gap at which current i [A] links lambda [Wb]."""
+        g = -math.log1p(-min(max(lam, 0.0) / self.psi, 1 - 1e-12)) / i
+        return self.beta / max(g - self.alpha, 1e-9) - self.off
+
 
 def coenergy_rows(flux_rows: np.ndarray, current_step_A: float) -> np.ndarray:
     """Coenergy W'(gap, i) = int_0^i lambda di [J] on the current axis of a flux table (trapezoid rule)."""
@@ -100,7 +150,8 @@ def coenergy_rows(flux_rows: np.ndarray, current_step_A: float) -> np.ndarray:
 class GapTables:
     """Regular tables of one magnet over (valve gap on a logarithmic axis) x (an axis from 0).
 
-    The gap axis is uniform in ln(gap) from ``gap0_m`` with step ``log_gap_step``; the
+    The gap axis is uniform in ln(gap + ``gap_offset_m``) from ``gap0_m`` with step ``log_gap_step`` (the
+    offset is the seat's residual magnetic gap, so the seat, gap 0, is on the axis); the
     current axis of ``flux``, ``force`` and ``sense`` runs from 0 in steps ``current_step_A``,
     the flux axis of ``current`` from 0 in steps ``flux_step_Wb``.  Below the first gap a
     lookup clamps to it.
@@ -110,7 +161,9 @@ class GapTables:
     gap0_m : float
         First gap [m].
     log_gap0, log_gap_step : float
-        ln(first gap) and the step of the logarithmic gap axis.
+        ln(first gap + offset) and the step of the logarithmic gap axis.
+    gap_offset_m : float
+        The offset of the logarithmic axis [m].
     current_step_A, flux_step_Wb : float
         Steps of the current [A] and flux-linkage [Wb] axes.
     flux, force, current : ndarray
@@ -128,6 +181,7 @@ class GapTables:
     force: np.ndarray
     current: np.ndarray
     sense: np.ndarray | None = None
+    gap_offset_m: float = 0.0
 
 
 def _rows(a):
@@ -155,6 +209,7 @@ class TableMagnet:
         self.end_winding_H = end_winding_H
         self.lever = lever
         self.g0, self.lg0, self.dlg = tables.gap0_m, tables.log_gap0, tables.log_gap_step
+        self.off = tables.gap_offset_m
         self.n_gap = tables.flux.shape[0]
         self.di, self.dl = tables.current_step_A, tables.flux_step_Wb
         self.n_cur, self.n_lam = tables.flux.shape[1], tables.current.shape[1]
@@ -172,7 +227,7 @@ class TableMagnet:
         return TableMagnet(self.tables, self.R, self.end_winding_H, lever)
 
     def _u(self, gap):
-        u = ((math.log(gap) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
+        u = ((math.log(gap + self.off) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
         return u if u < self.n_gap - 1.0 else self.n_gap - 1.0
 
     def current(self, gap, lam):

@@ -19,7 +19,7 @@ def test_gap_band_is_a_structured_wedge():
     g = default_opener()
     md = build_mesh(g, 0.5e-3)
     th = md.theta_rad
-    assert th == pytest.approx(0.5e-3 / g.lever_valve_m, rel=1e-12)
+    assert th == pytest.approx((0.5e-3 + g.seat_residual_gap_m) / g.lever_valve_m, rel=1e-12)  # seated: residual gap
     n = md.n_layers
     # every node of layer k lies at fraction k/n between the pole face (y=0) and the armature face
     for k, nodes in md.gap_layer_nodes.items():
@@ -37,11 +37,11 @@ def test_gap_band_is_a_structured_wedge():
 
 
 @pytest.mark.parametrize("change,msg", [
-    (dict(pole_center_radius_m=8e-3), "does not clear the armature start"),
+    (dict(pole_center_radius_m=8e-3), "closer to the pivot than the clearance"),
     (dict(armature_end_m=36e-3), "beyond the armature end|must reach"),
-    (dict(coil_height_m=12e-3), "does not fit in the window"),
+    (dict(coil_height_m=12e-3), "does not fit"),
     (dict(depth_m=-0.1), "positive"),
-    (dict(turns=0), "positive integer"),
+    (dict(turns=0), "must lie in"),
 ])
 def test_inconsistent_dimensions_are_rejected(change, msg):
     with pytest.raises(GeometryError, match=msg):
@@ -61,3 +61,19 @@ def test_config_overrides_and_unknown_keys():
     with pytest.raises(GeometryError, match="must be a number"):
         actuator_from_dict({"opener": {"depth_m": "wide"}})
     assert MeshSettings().scale == 1.0
+
+
+def test_the_default_actuator_is_buildable():
+    """SPEC §3's buildability constraints on the calibrated defaults: pivot clearance, one armature plate
+    for both magnets reaching past the outer poles and the valve lever."""
+    from fit.calibration import LEVER_OVERHANG_M, PLATE_OVERHANG_M
+
+    op, cl = default_opener(), default_closer()
+    for g in (op, cl):
+        g.validate()
+        assert g.pole_edges_m[0] >= g.pivot_clearance_m - 1e-12, g.name
+        assert g.armature_end_m >= g.pole_edges_m[3] + PLATE_OVERHANG_M - 1e-12, g.name
+        assert g.armature_end_m >= g.lever_valve_m + LEVER_OVERHANG_M - 1e-12, g.name
+        assert g.pole_shoe_height_m > 0.5e-3 and g.pole_shoe_m < g.window_width_m / 2, g.name
+    for k in ("depth_m", "armature_thickness_m", "armature_end_m"):
+        assert getattr(op, k) == getattr(cl, k), k

@@ -5,6 +5,7 @@ import json
 import pytest
 
 import pipeline
+from fem.grids import GRIDS
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,9 @@ def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_table
                                        "thesis_comparison": "cached"}
     stages = json.loads((quick_run / ".stages.json").read_text())
     t = stages["tables"]["info"]["magnets"]
-    assert t["opener"]["computed"] == 20 and t["closer"]["computed"] == 0  # only the edited magnet re-solved
+    quick = GRIDS["quick"]
+    n_points = len(quick.gap_mm) * len(quick.mmf_At)
+    assert t["opener"]["computed"] == n_points and t["closer"]["computed"] == 0  # only the edited magnet re-solved
 
 
 @pytest.mark.parametrize("text, word", [("[simulate]\ncycles = 0\n", "simulate.cycles"),

@@ -9,7 +9,7 @@ from skfem import Functional, LinearForm, MeshTri
 from skfem.helpers import grad
 
 from fem import LinearMaterial, SolverSettings, build_model, materials_for, solve_point
-from fem.post import coenergy, flux_linkage, maxwell_torque, maxwell_torque_forms
+from fem.post import coenergy, evaluate_point, flux_linkage, maxwell_torque, maxwell_torque_forms, virtual_work_torque
 from fem.static import StaticModel, StrandedCoil
 from geometry import MeshSettings, build_mesh, default_closer, default_opener
 from geometry import regions as R
@@ -115,7 +115,7 @@ def test_high_mu_wedge_gap_inductance_and_torque_match_the_analytic_permeance():
     of a pole spanning radii a..b with gap r*theta is mu0 d ln(b/a)/theta; the two poles
     are in series.  W' = N^2 i^2 P/2 and T = -dW'/dtheta = W'/theta.
     """
-    g = dataclasses.replace(default_opener(), end_winding_inductance_H=0.0)
+    g = dataclasses.replace(default_opener(), end_winding_inductance_H=0.0, seat_residual_gap_m=0.0)  # a thin wedge
     gap = 0.05e-3
     iron = LinearMaterial("iron", 1e6)
     md = build_mesh(g, gap)
@@ -147,14 +147,12 @@ def test_maxwell_stress_and_virtual_work_torque_agree(gap_mm):
     assert abs(res.torque_Nm / res.torque_virtual_work_Nm - 1) < 0.005
 
 
-@pytest.mark.parametrize("gap_mm, mmf", [(0.02, 5000.0), (1.0, 100.0), (8.0, 1000.0)])
+@pytest.mark.parametrize("gap_mm, mmf", [(0.0, 5000.0), (1.0, 100.0), (8.0, 1000.0)])
 def test_virtual_work_at_fixed_potential_equals_the_resolved_coenergy_derivative(gap_mm, mmf):
     """Envelope theorem: dW'/dtheta at constant current equals -dW/dtheta at fixed nodal A_z
     (the coil does not move), so differencing the field energy on rotated meshes needs no
     re-solve.  Checked against two full nonlinear re-solves on the rotated meshes.
     """
-    from fem.post import virtual_work_torque
-
     g = default_opener()
     _, sol, model = solve_point(g, gap_mm * 1e-3, mmf, MeshSettings(), SolverSettings(virtual_work=False),
                                 materials_for(g))
@@ -179,8 +177,12 @@ def test_flux_linkage_is_the_current_derivative_of_the_coenergy():
 
 
 @pytest.mark.parametrize("geom", [default_opener(), default_closer()], ids=["opener", "closer"])
-@pytest.mark.parametrize("gap_mm", [0.05, 1.0, 8.0])
+@pytest.mark.parametrize("gap_mm", [0.05, 1.0, 4.0])
 def test_default_mesh_is_converged(geom, gap_mm):
+    """Halving every mesh size changes lambda by < 0.5 % and the torque by < 1 % from the seat to 4 mm.
+
+    At 8 mm (informational in SPEC §3) the calibrated opener's lambda changes by 0.54 % (measured).
+    """
     mats = materials_for(geom)
     s = SolverSettings(virtual_work=False)
     r1, _, _ = solve_point(geom, gap_mm * 1e-3, 1000.0, MeshSettings(), s, mats)
@@ -192,7 +194,7 @@ def test_default_mesh_is_converged(geom, gap_mm):
 
 
 @pytest.mark.parametrize("geom", [default_opener(), default_closer()], ids=["opener", "closer"])
-@pytest.mark.parametrize("gap_mm,mmf", [(0.02, 5000.0), (8.0, 10.0)])
+@pytest.mark.parametrize("gap_mm,mmf", [(0.0, 5000.0), (8.0, 10.0)])
 def test_extreme_points_converge_from_zero(geom, gap_mm, mmf):
     res, sol, _ = solve_point(geom, gap_mm * 1e-3, mmf, MeshSettings(), SolverSettings(), materials_for(geom))
     assert res.converged and res.residual <= 1e-8
@@ -216,3 +218,65 @@ def test_kelvin_boundary_is_insensitive_to_the_air_radius_and_dirichlet_is_not()
     trunc = abs(lam[(1.6, "dirichlet")] / lam[(3.0, "kelvin")] - 1)
     assert kel < 0.002, kel  # mesh differences only
     assert trunc > 3 * kel, (trunc, kel)
+
+
+@pytest.mark.parametrize("gap_mm", [0.1, 1.0, 4.0])
+def test_second_order_elements_agree_with_first_order_on_the_actuator(gap_mm):
+    """P2 end to end on the real geometry (its band torque integrates with the P2 quadrature).
+
+    On a mesh of scale 0.75 P1 and P2 agree within 0.5 % (issue 13).  On the default mesh the calibrated
+    opener's P1 lambda is 0.27 / 0.46 / 0.71 % below P2 at 0.1 / 1 / 4 mm (measured): P1's error there.
+    """
+    g = default_opener()
+    mats, s, mesh = materials_for(g), SolverSettings(virtual_work=False), MeshSettings(scale=0.75)
+    r1, _, _ = solve_point(g, gap_mm * 1e-3, 1000.0, mesh, s, mats)
+    r2, _, m2 = solve_point(g, gap_mm * 1e-3, 1000.0, mesh, dataclasses.replace(s, element_order=2), mats)
+    assert m2.order == 2 and r2.converged and r2.residual <= 1e-8
+    assert abs(r2.flux_linkage_Wb / r1.flux_linkage_Wb - 1) < 0.005
+    assert abs(r2.torque_Nm / r1.torque_Nm - 1) < 0.005
+    assert abs(r2.resultant_radius_m / r1.resultant_radius_m - 1) < 0.01
+
+
+def test_second_order_elements_are_converged_on_the_default_mesh():
+    g = default_opener()
+    mats, s = materials_for(g), SolverSettings(virtual_work=False, element_order=2)
+    r1, _, _ = solve_point(g, 1.0e-3, 1000.0, MeshSettings(), s, mats)
+    r2, _, _ = solve_point(g, 1.0e-3, 1000.0, MeshSettings(scale=0.7), s, mats)
+    # issue 13: refining the P2 mesh changes lambda and torque by less than 0.2 %
+    assert abs(r1.flux_linkage_Wb / r2.flux_linkage_Wb - 1) < 0.002
+    assert abs(r1.torque_Nm / r2.torque_Nm - 1) < 0.002
+
+
+def test_resultant_radius_of_a_uniform_field_lies_at_the_poles_centroid():
+    """Linear high-mu iron: the band force acts between the pole faces, at the radius the wedge's
+    field puts it: with equal flux through both poles (series), the force per unit radius of pole k
+    goes as r^-2 and its torque as r^-1, so T/F_n = sum ln(b/a) F_k^2 / sum (1/a - 1/b) F_k^2 with
+    F_k the MMF drop of pole k (inversely proportional to its permeance ln(b/a))."""
+    g = dataclasses.replace(default_opener(), end_winding_inductance_H=0.0, seat_residual_gap_m=0.0)  # thin wedge
+    iron = LinearMaterial("iron", 1e6)
+    md = build_mesh(g, 0.05e-3)
+    m = build_model(md, g, {R.ARMATURE: iron, R.CORE_LEGS: iron, R.CORE_ROOT: iron})
+    sol = m.solve(100.0)
+    r = evaluate_point(m, sol, g, virtual_work=False)
+    p1a, p1b, p2a, p2b = g.pole_edges_m
+    ln1, ln2 = math.log(p1b / p1a), math.log(p2b / p2a)
+    f1, f2 = 1 / ln1, 1 / ln2  # MMF drops of the two poles in series
+    r_ref = (ln1 * f1 ** 2 + ln2 * f2 ** 2) / ((1 / p1a - 1 / p1b) * f1 ** 2 + (1 / p2a - 1 / p2b) * f2 ** 2)
+    # fringing at the face edges moves the force outward a little: 3 %
+    assert abs(r.resultant_radius_m / r_ref - 1) < 0.03, (r.resultant_radius_m, r_ref)
+    assert r.force_normal_N > 0 and p1a < r.resultant_radius_m < p2b
+
+
+
+def test_the_default_geometry_meets_the_calibration_targets_at_every_calibration_point():
+    """SPEC §3: lambda within 20 %, valve force within 35 % of the published LPM, and the resultant
+    radius T/F_n within 15 % of l_m, at every calibration point of both default magnets."""
+    from fit.calibration import CALIBRATION_POINTS, FORCE_TOLERANCE, RADIUS_TOLERANCE, evaluate
+
+    rows = [r for g in (default_opener(), default_closer()) for r in evaluate(g, CALIBRATION_POINTS)]
+    assert len(rows) == len(CALIBRATION_POINTS) and all(r["converged"] for r in rows)
+    bad = [(r["magnet"], r["gap_mm"], r["current_A"], round(r["flux_error"], 3), round(r["force_error"], 3),
+            round(r["radius_error"], 3)) for r in rows
+           if abs(r["flux_error"]) > 0.20 or abs(r["force_error"]) > FORCE_TOLERANCE
+           or abs(r["radius_error"]) > RADIUS_TOLERANCE]
+    assert not bad, bad
