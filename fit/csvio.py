@@ -9,7 +9,6 @@ line naming the file, the row and the problem.
 from __future__ import annotations
 
 import csv
-import io
 import math
 
 import numpy as np
@@ -42,13 +41,11 @@ def _rows(path):
         text = read_text(path, "data file")
     except TextFileError as exc:
         raise DataError(str(exc).replace("data file ", "", 1)) from None
-    lines = [(n, line) for n, line in enumerate(io.StringIO(text, newline=""), start=1)
-             if line.strip() and not line.lstrip().startswith("#")]
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+             if line and not line.isspace() and line.lstrip()[:1] != "#"]
     if not lines:
         raise DataError(f"{path}: empty file (no header row)")
-    reader = csv.reader([line for _, line in lines])
-    rows = list(reader)
-    return [n for n, _ in lines], rows
+    return [n for n, _ in lines], [line for _, line in lines]
 
 
 def read_csv_columns(path, required, optional=(), numeric=None, units=None):
@@ -57,8 +54,8 @@ def read_csv_columns(path, required, optional=(), numeric=None, units=None):
     ``units`` maps a physical prefix to (expected name, wrong-unit names) so
     that e.g. ``gap_m`` is reported as a unit mismatch instead of a missing column.
     """
-    linenos, rows = _rows(path)
-    header = [h.strip() for h in rows[0]]
+    linenos, lines = _rows(path)
+    header = [h.strip() for h in next(csv.reader([lines[0]]))]
     units = units or {}
     for h in header:
         for expected, wrong in units.values():
@@ -78,11 +75,16 @@ def read_csv_columns(path, required, optional=(), numeric=None, units=None):
     if extra:
         raise DataError(f"{path}: row {linenos[0]}: unknown column {extra[0]!r} "
                         f"(expected {', '.join(sorted(allowed))})")
-    if len(rows) < 2:
+    if len(lines) < 2:
         raise DataError(f"{path}: no data rows")
+    rows = None
     numeric = set(numeric if numeric is not None else allowed)
+    fast = _fast_columns(path, header, linenos, lines, numeric)
+    if fast is not None:
+        return fast
+    rows = list(csv.reader(lines[1:]))
     cols = {h: [] for h in header}
-    for n, row in zip(linenos[1:], rows[1:], strict=True):
+    for n, row in zip(linenos[1:], rows, strict=True):
         if len(row) != len(header):
             raise DataError(f"{path}: row {n}: {len(row)} cells, the header has {len(header)}")
         for h, cell in zip(header, row, strict=True):
@@ -97,58 +99,106 @@ def read_csv_columns(path, required, optional=(), numeric=None, units=None):
                 cols[h].append(v)
             else:
                 cols[h].append(cell)
-    cols["_row"] = linenos[1:]
+    cols = {h: (np.array(v, float) if h in numeric else np.array(v, dtype=str)) for h, v in cols.items()}
+    cols["_row"] = np.array(linenos[1:], dtype=np.int64)
     return cols
+
+
+def _fast_columns(path, header, linenos, lines, numeric):
+    """Return the columns parsed in C (``numpy.loadtxt``) when the file is plain and every cell parses.
+
+    None for quoted cells, ragged rows or a cell that does not parse: the row-by-row parser then finds and
+    names the first bad cell.
+    """
+    body = lines[1:]
+    joined = "\n".join(body)
+    # no quotes; the comma total of a rectangular file (a long row needs a short one to balance it, and
+    # loadtxt refuses the short one)
+    if '"' in joined or joined.count(",") != len(body) * (len(header) - 1):
+        return None
+    idx = {h: k for k, h in enumerate(header)}
+    num = [h for h in header if h in numeric]
+    try:
+        a = (np.loadtxt(body, delimiter=",", usecols=[idx[h] for h in num], ndmin=2, dtype=float, comments=None)
+             if num else np.empty((len(body), 0)))
+        txt = {h: np.char.strip(np.loadtxt(body, delimiter=",", usecols=[idx[h]], dtype=str, ndmin=1,
+                                           comments=None)) for h in header if h not in numeric}
+    except ValueError:
+        return None
+    if a.shape[0] != len(body):
+        return None
+    finite = np.isfinite(a)
+    if not finite.all():
+        r, c = np.argwhere(~finite)[0]
+        cell = body[r].split(",")[idx[num[c]]].strip()
+        raise DataError(f"{path}: row {linenos[1 + r]}: column {num[c]!r}: {cell!r} is not a finite number")
+    cols = {h: a[:, k].copy() for k, h in enumerate(num)}
+    cols.update(txt)
+    cols["_row"] = np.array(linenos[1:], dtype=np.int64)
+    return {h: cols[h] for h in [*header, "_row"]}
+
+
+def _first(path, rows, checks):
+    """Raise the first failing check in file order: ``checks`` = [(mask, message(k)), ...]."""
+    first = None
+    for mask, msg in checks:
+        hit = np.flatnonzero(mask)
+        if hit.size and (first is None or hit[0] < first[0]):
+            first = (hit[0], msg)
+    if first is not None:
+        k, msg = first
+        raise DataError(f"{path}: row {rows[k]}: {msg(k)}")
 
 
 def read_force_csv(path, magnet=None, turns=None):
     """Read validated points: a dict of arrays ``magnet, gap_mm, current_A, force_N, row``.
 
-    ``turns``: magnet -> excitation turns, to turn ``mmf_At`` into current (default 50).
+    ``turns``: magnet -> excitation turns, to turn ``mmf_At`` into current (default 50).  Every check is
+    vectorised; the first offending row in file order is reported.
     """
     cols = read_csv_columns(path, ["gap_mm", ("current_A", "mmf_At"), "force_N"], optional=["magnet"],
                             numeric={"gap_mm", "current_A", "mmf_At", "force_N"}, units=_UNIT_ALTERNATIVES)
     if "current_A" in cols and "mmf_At" in cols:
         raise DataError(f"{path}: give either 'current_A' or 'mmf_At', not both")
-    n = len(cols["_row"])
-    mags = cols.get("magnet", [magnet or "opener"] * n)
+    rows = cols["_row"]
+    n = rows.size
+    mags = cols["magnet"] if "magnet" in cols else np.full(n, magnet or "opener")
     turns = turns or {"opener": 50, "closer": 50}
+    g, F = cols["gap_mm"], cols["force_N"]
     if "current_A" in cols:
         cur = cols["current_A"]
     else:
-        cur = [m / turns.get(g, 50) for m, g in zip(cols["mmf_At"], mags, strict=True)]
-    seen = {}
-    for k in range(n):
-        row = cols["_row"][k]
-        g = cols["gap_mm"][k]
-        if mags[k] not in ("opener", "closer"):
-            raise DataError(f"{path}: row {row}: magnet {mags[k]!r} is not 'opener' or 'closer'")
-        if g < 0:
-            raise DataError(f"{path}: row {row}: negative gap_mm {g:g}")
-        if g > STROKE_MM:
-            raise DataError(f"{path}: row {row}: gap_mm {g:g} is beyond the stroke ({STROKE_MM:g} mm)")
-        if cur[k] < 0:
-            raise DataError(f"{path}: row {row}: negative current {cur[k]:g} A")
-        if cur[k] > CURRENT_MAX_A:
-            raise DataError(f"{path}: row {row}: current {cur[k]:g} A beyond the tables' {CURRENT_MAX_A:g} A")
-        F = cols["force_N"][k]
-        if F < 0:
-            raise DataError(f"{path}: row {row}: negative force_N {F:g} (the magnet only attracts; the valve-"
-                            "equivalent force of SPEC 3 is >= 0)")
-        if F > FORCE_MAX_N:
-            raise DataError(f"{path}: row {row}: force_N {F:g} beyond {FORCE_MAX_N:g} N (wrong units?)")
-        key = (mags[k], g, cur[k])
-        if key in seen:
-            raise DataError(f"{path}: row {row}: duplicate point ({mags[k]}, {g:g} mm, {cur[k]:g} A) "
-                            f"of row {seen[key]}")
-        seen[key] = row
-    sel = [k for k in range(n) if magnet is None or mags[k] == magnet]
-    if not sel:
+        cur = cols["mmf_At"] / np.where(mags == "closer", turns.get("closer", 50), turns.get("opener", 50))
+    known = (mags == "opener") | (mags == "closer")
+    _first(path, rows, [
+        (~known, lambda k: f"magnet {mags[k]!r} is not 'opener' or 'closer'"),
+        (g < 0, lambda k: f"negative gap_mm {g[k]:g}"),
+        (g > STROKE_MM, lambda k: f"gap_mm {g[k]:g} is beyond the stroke ({STROKE_MM:g} mm)"),
+        (cur < 0, lambda k: f"negative current {cur[k]:g} A"),
+        (cur > CURRENT_MAX_A, lambda k: f"current {cur[k]:g} A beyond the tables' {CURRENT_MAX_A:g} A"),
+        (F < 0, lambda k: f"negative force_N {F[k]:g} (the magnet only attracts; the valve-equivalent force of "
+                          "SPEC 3 is >= 0)"),
+        (F > FORCE_MAX_N, lambda k: f"force_N {F[k]:g} beyond {FORCE_MAX_N:g} N (wrong units?)"),
+    ])
+    # duplicates: sort by (magnet, gap, current) and compare neighbours; report the later row of the pair
+    code = (mags == "closer").astype(np.int8)
+    order = np.lexsort((np.arange(n), cur, g, code))
+    same = (code[order][1:] == code[order][:-1]) & (g[order][1:] == g[order][:-1]) & (cur[order][1:] == cur[order][:-1])
+    if same.any():
+        later = order[1:][same]
+        k = int(later.min())
+        pos = int(np.flatnonzero(order[1:] == k)[0])
+        first = int(order[pos])
+        while pos > 0 and same[pos - 1]:  # the first occurrence of this key
+            pos -= 1
+            first = int(order[pos])
+        raise DataError(f"{path}: row {rows[k]}: duplicate point ({mags[k]}, {g[k]:g} mm, {cur[k]:g} A) "
+                        f"of row {rows[first]}")
+    sel = np.ones(n, bool) if magnet is None else (mags == magnet)
+    if not sel.any():
         raise DataError(f"{path}: no rows for magnet {magnet!r}")
-    return {"magnet": np.array([mags[k] for k in sel]), "gap_mm": np.array([cols["gap_mm"][k] for k in sel]),
-            "current_A": np.array([cur[k] for k in sel]), "force_N": np.array([cols["force_N"][k] for k in sel]),
-            "row": np.array([cols["_row"][k] for k in sel])}
-
+    return {"magnet": np.asarray(mags)[sel], "gap_mm": g[sel], "current_A": cur[sel], "force_N": F[sel],
+            "row": rows[sel]}
 
 
 _UNITS = {"t": ("t_s", ("t", "t_ms", "t_us", "time", "time_s")), "x": ("x_m", ("x", "x_mm", "x_um", "position")),
@@ -159,7 +209,7 @@ def read_release_csv(path):
     """Read records [(t, x, v or None)] from a CSV with t_s, x_m[, v_m_per_s][, record]."""
     cols = read_csv_columns(path, ["t_s", "x_m"], optional=["v_m_per_s", "record"],
                             numeric={"t_s", "x_m", "v_m_per_s"}, units=_UNITS)
-    rec = cols.get("record", ["1"] * len(cols["_row"]))
+    rec = cols["record"].tolist() if "record" in cols else ["1"] * len(cols["_row"])
     order = []
     groups = {}
     for k, r in enumerate(rec):

@@ -37,19 +37,38 @@ def fit_residuals(table: FeaTable, fits: dict):
     return fig
 
 
-def error_map(rows):
-    """Relative force error of the FEA and the LPM over (gap, current), thesis Fig. 7.5 style."""
+#: Above this many points the error map shows binned means instead of one marker per point.
+ERROR_MAP_SCATTER_MAX = 20000
+
+
+def error_map(cols):
+    """Relative force error of the FEA and the LPM over (gap, current), thesis Fig. 7.5 style.
+
+    ``cols``: the comparison columns of :func:`fit.validate.compare`.  Up to
+    :data:`ERROR_MAP_SCATTER_MAX` points one marker each; beyond, the mean error in 60 x 40 bins
+    (log gap x current), so that a 10^6-row file draws in a second.
+    """
+    from scipy.stats import binned_statistic_2d
+
     fig = _figure(figsize=(11, 4.5), dpi=110)
     axes = fig.subplots(1, 2, sharey=True)
+    g = np.maximum(np.asarray(cols["gap_mm"], float), 1e-3)  # the seat (gap 0) drawn at 1 um on the log axis
+    i = np.asarray(cols["current_A"], float)
     for ax, w in zip(axes, ("fea", "lpm"), strict=True):
-        g = np.array([r["gap_mm"] for r in rows])
-        i = np.array([r["current_A"] for r in rows])
-        e = np.array([r[f"{w}_rel_error"] for r in rows]) * 100
+        e = np.asarray(cols[f"{w}_rel_error"], float) * 100
         lim = max(5.0, float(np.nanpercentile(np.abs(e), 98))) if e.size else 5.0
-        sc = ax.scatter(g, i, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=22, edgecolors="k", linewidths=0.2)
+        if e.size <= ERROR_MAP_SCATTER_MAX:
+            sc = ax.scatter(g, i, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=22, edgecolors="k", linewidths=0.2)
+            title = "data"
+        else:
+            ok = np.isfinite(e)
+            gx = np.log10(g[ok])
+            st = binned_statistic_2d(gx, i[ok], e[ok], "mean", bins=(60, 40))
+            sc = ax.pcolormesh(10 ** st.x_edge, st.y_edge, st.statistic.T, cmap="coolwarm", vmin=-lim, vmax=lim)
+            title = f"{e.size} points, bin means"
         ax.set_xscale("log")
         ax.set_xlabel("valve gap [mm]")
-        ax.set_title(f"{w.upper()} - data, relative force error [%]")
+        ax.set_title(f"{w.upper()} - {title}, relative force error [%]")
         fig.colorbar(sc, ax=ax)
     axes[0].set_ylabel("current [A]")
     fig.tight_layout()

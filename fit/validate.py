@@ -34,22 +34,20 @@ def error_statistics(measured, predicted, gap_mm) -> dict:
     return {"all": block(allp), "gap_below_0.5mm": block(gap_mm < 0.5), "gap_from_0.5mm": block(gap_mm >= 0.5)}
 
 
-def compare(points, fea_force, lpm_force) -> tuple[list[dict], dict]:
-    """Per-point rows and statistics of the FEA and LPM predictions."""
-    meas = points["force_N"]
-    rows = []
-    for k in range(meas.size):
-        r = {"row": int(points["row"][k]), "magnet": str(points["magnet"][k]), "gap_mm": float(points["gap_mm"][k]),
-             "current_A": float(points["current_A"][k]), "measured_N": float(meas[k]),
-             "fea_N": float(fea_force[k]), "lpm_N": float(lpm_force[k])}
+def compare(points, fea_force, lpm_force) -> tuple[dict, dict]:
+    """Per-point columns (arrays, in the order of the output CSV) and statistics of the FEA and LPM predictions."""
+    meas = np.asarray(points["force_N"], float)
+    cols = {"row": np.asarray(points["row"]), "magnet": np.asarray(points["magnet"]),
+            "gap_mm": np.asarray(points["gap_mm"], float), "current_A": np.asarray(points["current_A"], float),
+            "measured_N": meas, "fea_N": np.asarray(fea_force, float), "lpm_N": np.asarray(lpm_force, float)}
+    with np.errstate(divide="ignore", invalid="ignore"):
         for name in ("fea", "lpm"):
-            e = r[f"{name}_N"] - r["measured_N"]
-            r[f"{name}_error_N"] = e
-            r[f"{name}_rel_error"] = e / r["measured_N"] if r["measured_N"] != 0 else float("nan")
-        rows.append(r)
+            e = cols[f"{name}_N"] - meas
+            cols[f"{name}_error_N"] = e
+            cols[f"{name}_rel_error"] = np.where(meas != 0, e / np.where(meas != 0, meas, 1.0), np.nan)
     stats = {"fea": error_statistics(meas, fea_force, points["gap_mm"]),
              "lpm": error_statistics(meas, lpm_force, points["gap_mm"])}
-    return rows, stats
+    return cols, stats
 
 
 EXAMPLE_NAME = "example_force_published_lpm_table61_NOT_MEASURED.csv"
