@@ -70,6 +70,9 @@ def _sim_config(args) -> SimConfig:
                  "--flux-drift-Wb-per-s"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     check("--adc-bits", args.adc_bits, integer=True)
+    for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
+                 "--evo-sigma-bar", "--restitution"):
+        check(flag, getattr(args, flag[2:].replace("-", "_")))
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
     try:
@@ -78,16 +81,31 @@ def _sim_config(args) -> SimConfig:
         raise UsageError(f"--evo-bar: {exc}") from None
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
                      current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
-                     flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits)
+                     flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits,
+                     sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution)
+
+
+def _models(args):
+    """(plant model, controller model) of ``--model`` / ``--controller-model`` (None: the published LPM)."""
+    try:
+        model = load_model(args.model) if args.model is not None else None
+    except ModelError as exc:
+        raise UsageError(f"--model {exc}") from None
+    if args.controller_model is None:
+        return model, None
+    if model is None:
+        raise UsageError("--controller-model needs --model (the plant's identified model)")
+    try:
+        ctrl = load_model(args.controller_model)
+    except ModelError as exc:
+        raise UsageError(f"--controller-model {exc}") from None
+    return model, ctrl
 
 
 def command(args) -> int:
     """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study)."""
     cfg = _sim_config(args)
-    try:
-        model = load_model(args.model) if args.model is not None else None
-    except ModelError as exc:
-        raise UsageError(f"--model {exc}") from None
+    model, ctrl_model = _models(args)
     out = writable_dir(args.out)
     if args.thesis_comparison:
         res = comparison_stage(out, model)
@@ -97,14 +115,22 @@ def command(args) -> int:
     doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model, progress=not args.json,
                          rpm=args.rpm, stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale,
                          initialise=args.initialise, lever_convention=args.lever_convention,
-                         eddy_R_ohm=args.eddy_R_ohm)
+                         eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model,
+                         plant_resistance_scale=args.plant_resistance_scale, preload_sigma=args.preload_sigma,
+                         damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar)
     if emit(doc, args.json):
         for m, s in doc["summary"].items():
             iv = s["impact_velocity_m_per_s"]
             t98 = s["transition_98_s"]
+            if iv["max"] is None:
+                print(f"{m}: no stroke reached the seat")
+                continue
             print(f"{m}: landed {s['landed_fraction']:.1%}, impact velocity mean {iv['mean']:.3f} / max "
                   f"{iv['max']:.3f} m/s, 98-98 transition mean {t98['mean'] * 1e3:.2f} ms, peak current max "
-                  f"{s['peak_current_A']['max']:.1f} A")
+                  f"{s['peak_current_A']['max']:.1f} A, bounces {s['bounces']}, lift-offs {s['lift_offs']}")
+        e = doc["energy_per_cycle_J"]
+        print(f"energy per cycle: {e['supply_J']:.3f} J drawn, {e['returned_J']:.3f} J returned, copper "
+              f"{e['copper_J']:.3f} J, eddy {e['eddy_J']:.3f} J, work on the armature {e['work_on_armature_J']:.3f} J")
         print(f"wrote {doc['files']['json']} in {doc['config']['wall_time_s']:.1f} s")
     return 0
 
@@ -136,6 +162,17 @@ def register(sub) -> None:
     sm.add_argument("--eddy-R-ohm", type=float,
                     help="eddy-current LPM in the plant: parallel resistance [ohm] "
                          "(default: from DIR/transient_summary.json with --model, else none)")
+    sm.add_argument("--controller-model", metavar="DIR2",
+                    help="the controller's model from another identification (another mesh, geometry or steel); "
+                         "the plant stays --model's")
+    sm.add_argument("--plant-resistance-scale", type=float, default=1.0,
+                    help="plant coil resistance x this (hot coil: ~1.4 at 120 C); the controller keeps its nominal R")
+    sm.add_argument("--sensor-delay-us", type=float, default=0.0,
+                    help="the controller uses samples this late (rounded to whole 20 us control periods)")
+    sm.add_argument("--preload-sigma", type=float, default=0.0, help="per-cycle relative spread of the spring preload")
+    sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
+    sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
+    sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
     sm.add_argument("--initialise", action="store_true",
                     help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")

@@ -64,11 +64,15 @@ class SimConfig:
     i_hold_A: float = HOLD_CURRENT_A
     hold_band_A: float = HOLD_BAND_A
     hold_s: float = 2e-3
-    settle_s: float = 0.3e-3           # after first contact: seated this long counts as landed
+    seated_estimate_m: float = 1e-6    # the controller holds once the measured position is this close to the seat
+    seated_samples: int = 1            # ... for this many samples in a row
+    hold_after_reference: bool = True  # ... and not before the reference's end
+    liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
     controller: str = "flatness"
     sensing: str = "flux"
     v_final_m_per_s: float = 0.03      # the reference's seating velocity
+    overtravel_m: float = 0.0          # the reference may end this far beyond the seat (0: at the seat)
     opener: MagnetSettings = field(default=OPENER_SETTINGS)
     closer: MagnetSettings = field(default=CLOSER_SETTINGS)
     brake_after_s: float = 0.1e-3      # braking only once the observer has watched the armature this long
@@ -81,13 +85,24 @@ class SimConfig:
     adc_bits: int = 0                  # 0: no quantisation
     current_range_A: float = 50.0
     flux_range_Wb: float = 0.2
-    observer_pole_rad_s: float = 3000.0
+    observer_pole_rad_s: float = 6000.0
     gamma0_bar: float = 1.0
     timeout_s: float = 12e-3
     poles: tuple = FLATNESS_POLES_RAD_S
     f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])
     seed: int = 0
     force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
+    integral: bool = True              # the landing law's integral action on the tracking error (a force bias)
+    reference_voltage_fraction: float = 0.6    # the nominal reference uses at most this much of the supply
+    bias_observer: bool = True         # the closing stroke's observer estimates a force bias (no gas there)
+    integral_gain_N_per_m_s: float = 4.0e8   # dF_I/dt = gain * (y_ref - y_measured)
+    integral_limit_N: float = 300.0    # anti-windup: |F_I| at most this
+    i_bias_A: float = 1.0              # landing: the coil current never below this (the position stays sensed)
+    replan_after_s: float = 0.5e-3     # not seated this long after the reference's end: a new gentle approach
+    replan_time_s: float = 1.0e-3      # ... over this time, to the seating velocity
+    max_replans: int = 3               # then the hold takes over
+    sensor_delay_s: float = 0.0        # the controller uses samples this late (whole control periods)
+    restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
 
     def magnet(self, name: str) -> MagnetSettings:
         """Return the settings of ``"opener"`` or ``"closer"``."""

@@ -19,7 +19,17 @@ machine: one small method per mode of a stroke.
   only attract, so this is the only actuator that can take energy out of the stroke.
 * **Observer** (5.68)–(5.77) with, beyond the thesis, the magnets' stiffness in its second gain; its
   force model is the identified lookup table when the model has one, else the controller's LPM.
-* **Landing** from 1.5 mm gap with the selected law; hold once seated by the estimate.
+* **Landing** from 1.5 mm gap with the selected law (with integral action), the coil current never
+  below the sensing floor ``i_bias_A`` (the thesis' bias current, Sec. 7.4: the flux-based position stays
+  measurable to the seat); hold once seated by the estimate; if the estimate is not seated
+  ``replan_after_s`` after the reference's end, a new gentle approach (up to ``max_replans``).
+* **Honest landings.**  The stroke ends when the *controller* believes the armature seated (its own
+  estimate); the plant's contact is only measured.  A stroke is *landed* when the armature reached the
+  seat and never left it by more than ``liftoff_tolerance_m`` (5 µm) from the first contact to the end of
+  the following hold; every contact (impact velocity, bounces) and every lift-off is counted.  A failed
+  stroke continues physically — no reset of the plant: the hold may re-catch the armature.
+* **Energy** per stroke (the transition and the hold after it): drawn from the supply, returned to it,
+  copper and eddy losses and the work on the armature, from the plant's integrated accumulators.
 """
 
 from __future__ import annotations
@@ -39,12 +49,12 @@ from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
 from .landing import landing_law, nominal_references
 from .observer import Observer
-from .plant import MagnetChannel, Plant
+from .plant import ENERGY_NAMES, MagnetChannel, Plant
 from .sensors import Sensors
 
 __all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
 
-TRACE_KEYS = ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est")
+TRACE_KEYS = ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est", "x_meas")
 
 
 @dataclass(slots=True)
@@ -59,6 +69,7 @@ class _Stroke:
     observer: Observer
     law: object
     v_target: object
+    energy0: list
     mode: str = "release"
     i_ff: float = 0.0
     brake: bool = False
@@ -66,14 +77,18 @@ class _Stroke:
     moved: bool = False
     t_moved: float | None = None
     t_land0: float | None = None
+    replans: int = 0
+    seated_n: int = 0
     n: int = 0
     impacts: list = field(default_factory=list)
     t_first: float | None = None
+    t_hold: float | None = None
     t98a: float | None = None
     t98b: float | None = None
     peak: float = 0.0
-    energy: float = 0.0
-    landed: bool = False
+    off_seat: bool = False
+    lift_offs: int = 0
+    max_lift: float = 0.0
 
     @property
     def opening(self) -> bool:
@@ -111,19 +126,23 @@ class CycleSimulation:
         Record the time series (for the figures).
     nominal : dict
         Per magnet the nominal SLSQP reference.
-    eddy_R_ohm : dict or None
-        Per magnet the plant's eddy-current branch [Ω].
+    eddy_R_ohm, ctrl_eddy_R_ohm : dict or None
+        Per magnet the plant's eddy-current branch [Ω], and the one the controller believes in (default:
+        the plant's).
     """
 
     def __init__(self, plant_magnets, ctrl_magnets, cfg: SimConfig, mech, plant_mech, gas, positions,
-                 observer_forces, trace, nominal, eddy_R_ohm=None):
+                 observer_forces, trace, nominal, eddy_R_ohm=None, ctrl_eddy_R_ohm=None):
         self.cfg, self.mech, self.gas = cfg, mech, gas
         eddy = eddy_R_ohm or {}
+        ce = eddy if ctrl_eddy_R_ohm is None else ctrl_eddy_R_ohm
         self.o = MagnetChannel(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"),
-                               observer_forces.get("opener"), float(eddy.get("opener") or 0.0))
+                               observer_forces.get("opener"), float(eddy.get("opener") or 0.0),
+                               float(ce.get("opener") or 0.0))
         self.c = MagnetChannel(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"),
-                               observer_forces.get("closer"), float(eddy.get("closer") or 0.0))
-        self.plant = Plant(plant_mech or mech, self.o, self.c, gas)
+                               observer_forces.get("closer"), float(eddy.get("closer") or 0.0),
+                               float(ce.get("closer") or 0.0))
+        self.plant = Plant(plant_mech or mech, self.o, self.c, gas, restitution=cfg.restitution)
         self.t = 0.0
         self.sensors = Sensors(cfg, self.plant, lambda: self.t)
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
@@ -135,9 +154,10 @@ class CycleSimulation:
         self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
         self.sensors.reset(self.c, self.sensors.seated_flux(self.c, cfg.i_hold_A))
         self.sensors.reset(self.o, 0.0)
+        self._watch = None  # the stroke whose seat the hold after it keeps watching
 
     # time stepping and records ------------------------------------------------------------------------------
-    def _record(self, mode, y_est=None, sign=1, v_est=None):
+    def _record(self, mode, y_est=None, sign=1, v_est=None, y_meas=None):
         tr = self.tr
         if tr is None:
             return
@@ -145,44 +165,64 @@ class CycleSimulation:
         for k, v in (("t", self.t), ("x", p.x), ("v", p.v), ("io", self.o.current(p.x)),
                      ("ic", self.c.current(p.x)), ("uo", self.o.u), ("uc", self.c.u), ("P", p.P), ("mode", mode),
                      ("x_est", np.nan if y_est is None else sign * y_est),
-                     ("v_est", np.nan if v_est is None else sign * v_est)):
+                     ("v_est", np.nan if v_est is None else sign * v_est),
+                     ("x_meas", np.nan if y_meas is None else sign * y_meas)):
             tr[k].append(v)
 
     def _advance(self):
-        """One control period: current limits, ``substeps`` plant steps; (impact velocity or None, energy [J])."""
+        """One control period: the current limit per substep, ``substeps`` plant steps; the impact velocity or None."""
         cfg, p = self.cfg, self.plant
         h = cfg.dt_control_s / cfg.substeps
         impact = None
-        for coil in (self.o, self.c):
-            coil.u = current_limit(coil.u, coil.current(p.x), cfg.i_limit_A, cfg.supply_V)
-        e = 0.0
+        u_cmd = (self.o.u, self.c.u)
         for _ in range(cfg.substeps):
-            e += h * (self.o.u * self.o.terminal_current(p.x) + self.c.u * self.c.terminal_current(p.x))
+            for coil, u in zip((self.o, self.c), u_cmd, strict=True):
+                coil.u = current_limit(u, coil.current(p.x), cfg.i_limit_A, cfg.supply_V)
             r = p.step(h, self.o.u, self.c.u)
             if r is not None:
                 impact = r if impact is None else max(impact, r)
         self.t += cfg.dt_control_s
-        return impact, e
+        self.sensors.tick(self.o, self.c)
+        if self._watch is not None:
+            self._seat_watch(self._watch, impact)
+        return impact
+
+    def _seat_watch(self, st: _Stroke, impact) -> None:
+        """Contacts and lift-offs at the stroke's seat, from its first contact through the hold after it."""
+        p = self.plant
+        yy = st.sign * p.x
+        if impact is not None and p.last_contact == st.sign:  # a contact at this stroke's seat (even if it rebounded)
+            st.impacts.append(impact)
+            if st.t_first is None:
+                st.t_first = self.t
+        if st.t_first is None:
+            return
+        lift = HALF_STROKE_M - yy
+        st.max_lift = max(st.max_lift, lift)
+        off = lift > self.cfg.liftoff_tolerance_m
+        if off and not st.off_seat:
+            st.lift_offs += 1
+        st.off_seat = off
 
     # holds and the initialisation ---------------------------------------------------------------------------
     def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
-        """Hold ``coil`` at the hold current for ``duration`` [s]; ``other`` free-wheels."""
+        """Hold ``coil`` at the hold current for ``duration`` [s]; ``other`` discharges (-V until its flux is 0)."""
         cfg = self.cfg
         t_end = self.t + duration
-        other.u = 0.0
         while self.t < t_end - 1e-12:
             i, _ = self.sensors.measure(coil)
             coil.u = hold_voltage(i, coil.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
+            other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
             self._advance()
             self._record("hold")
 
-    def initialise(self, i_pulse_A=10.0, max_s=0.15) -> dict:
+    def initialise(self, i_pulse_A=10.0, max_s=0.15, settle_s=0.3e-3) -> dict:
         """Swing the armature from rest onto the closer (initialisation, Fig. 5.2).
 
         From rest at the spring equilibrium, alternate closer and
         opener pulses, each half a natural period long and current-regulated at ``i_pulse_A``, so the
         armature swings up in resonance; once the closer senses it within the landing gap the closer
-        keeps pulling until it is seated, then holds (4 A).  Returns a record of the swing.
+        keeps pulling until it is seated (``settle_s`` at the stop), then holds (4 A).  Returns a record.
         """
         cfg, p, m, sens = self.cfg, self.plant, self.mech, self.sensors
         V = cfg.supply_V
@@ -203,14 +243,14 @@ class CycleSimulation:
             if on is self.c and not catching and i_on >= cfg.i_sense_min_A:
                 gap = (HALF_STROKE_M + p.x) if cfg.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
                 catching = gap is not None and gap <= LANDING_GAP_M
-            imp, _ = self._advance()
-            if imp is not None and p.x <= -HALF_STROKE_M:
+            imp = self._advance()
+            if imp is not None and p.last_contact < 0:
                 impact = imp if impact is None else max(impact, imp)
                 catching = True
             seated = p.x <= -HALF_STROKE_M and p.v == 0.0
             t_seat = (t_seat if t_seat is not None else self.t) if (catching and seated) else None
             self._record("init")
-            if t_seat is not None and self.t - t_seat >= cfg.settle_s:
+            if t_seat is not None and self.t - t_seat >= settle_s:
                 break
         done = t_seat is not None and p.x <= -HALF_STROKE_M
         if done:
@@ -219,12 +259,23 @@ class CycleSimulation:
                 "impact_velocity_m_per_s": impact}
 
     # one stroke -----------------------------------------------------------------------------------------------
-    def transition(self, land: MagnetChannel, other: MagnetChannel, p_bar: float) -> dict:
-        """One stroke toward ``land``'s poles against EVO gauge pressure ``p_bar`` [bar] (opening only)."""
+    def stroke(self, land: MagnetChannel, other: MagnetChannel, p_bar: float) -> dict:
+        """One stroke toward ``land``'s poles (EVO gauge pressure ``p_bar`` [bar], opening only) and the hold after it.
+
+        The transition runs until the controller's estimate says seated (or its timeout), then ``land``
+        holds for ``hold_s`` while the seat is watched.
+        """
         st = self._start_stroke(land, other, p_bar)
         while self.t - st.t_cmd < self.cfg.timeout_s:
             if self._stroke_step(st):
                 break
+        st.t_hold = self.t
+        self._reset_seated(land)
+        self.hold(land, other, self.cfg.hold_s)
+        self._watch = None
+        # at the end of the hold the armature has sat on the seat (if it landed): the integrator is reset to
+        # the seated flux again, so an early belief at the hold's start does not carry into the next stroke
+        self._reset_seated(land)
         return self._finish_stroke(st)
 
     def _start_stroke(self, land, other, p_bar) -> _Stroke:
@@ -235,16 +286,23 @@ class CycleSimulation:
         if sign > 0:
             self.plant.start_blowdown(p_bar * 1e5)
         gamma_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
-        obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gamma_unit, gas=sign > 0,
-                       gamma_max=10 * gamma_unit)
+        if sign > 0:
+            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gamma_unit, gas=True,
+                           gamma_max=10 * gamma_unit)
+        else:  # closing: no gas; a force bias of either sign, or order 2
+            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=cfg.bias_observer,
+                           gamma_max=cfg.integral_limit_N, gamma_min=-cfg.integral_limit_N)
         obs.pin(-HALF_STROKE_M)
         self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
         other.u = -cfg.supply_V
         land.u = 0.0
         ms = cfg.magnet(name)
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
-        return _Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
-                       v_target=lambda i: float(np.interp(i, vt_i, vt_v)), i_ff=ms.i_engage_A)
+        st = _Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
+                     v_target=lambda i: float(np.interp(i, vt_i, vt_v)), energy0=list(self.plant.energy),
+                     i_ff=ms.i_engage_A)
+        self._watch = st
+        return st
 
     def _measured_position(self, st: _Stroke, i_l, lam_l, i_o, lam_o):
         """Measure the landing coordinate from the coil nearest the armature among those with enough current."""
@@ -319,18 +377,31 @@ class CycleSimulation:
             st.t_land0 = self.t
 
     def _mode_landing(self, st: _Stroke, s: _Sample) -> None:
-        """Apply the landing law; hold once seated by the estimate (within 5 um) after the reference, or late."""
+        """Apply the landing law (current floor i_bias); hold once seated by the estimate, re-plan if late."""
+        cfg = self.cfg
         F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
         tl = self.t - st.t_land0
-        st.land.u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d), self.cfg.supply_V)
-        # until then the law keeps tracking the reference's end point (y = S/2 at the seating velocity)
-        if (tl > st.law.tf and s.y >= HALF_STROKE_M - 5e-6) or tl > st.law.tf + 2e-3:
+        u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d, s.y_meas), cfg.supply_V)
+        if s.i_l < cfg.i_bias_A:  # the sensing floor: enough current for the flux-based position
+            u = max(u, cfg.supply_V)
+        st.land.u = u
+        # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated by the estimate
+        # seated by the measurement (the observer's estimate may overshoot the stop), for seated_samples in a row
+        y_seat = s.y if s.y_meas is None else s.y_meas
+        st.seated_n = st.seated_n + 1 if y_seat >= HALF_STROKE_M - cfg.seated_estimate_m else 0
+        early = s.y_meas is not None and not cfg.hold_after_reference
+        if st.seated_n >= cfg.seated_samples and (tl > st.law.tf or early):
             st.mode = "hold"
+        elif tl > st.law.tf + cfg.replan_after_s:
+            if st.replans < cfg.max_replans:
+                st.law.replan(s.y, s.yd, s.lam_l, F_d, cfg.replan_time_s)
+                st.t_land0, st.replans = self.t, st.replans + 1
+            else:
+                st.mode = "hold"
 
-    def _book(self, st: _Stroke, imp, e) -> None:
-        """Energy, peak current, the 98 % crossings and the impacts of one control period."""
+    def _book(self, st: _Stroke) -> None:
+        """Peak current and the 98 % crossings of one control period."""
         p = self.plant
-        st.energy += e
         st.n += 1
         st.peak = max(st.peak, st.land.current(p.x), st.other.current(p.x))
         yy = st.sign * p.x
@@ -338,13 +409,9 @@ class CycleSimulation:
             st.t98a = self.t
         if st.t98b is None and yy >= POSITION_98_M:
             st.t98b = self.t
-        if imp is not None and yy >= HALF_STROKE_M:
-            st.impacts.append(imp)
-            if st.t_first is None:
-                st.t_first = self.t
 
     def _stroke_step(self, st: _Stroke) -> bool:
-        """One control period of a stroke; True when the stroke is over."""
+        """One control period of a transition; True once the controller holds (its estimate says seated)."""
         cfg, sens = self.cfg, self.sensors
         i_l, lam_l = sens.measure(st.land)
         i_o, lam_o = sens.measure(st.other)
@@ -359,55 +426,61 @@ class CycleSimulation:
             self._mode_feedforward(st, s)
         if st.mode == "landing":
             self._mode_landing(st, s)
-        elif st.mode == "hold":
-            st.land.u = hold_voltage(i_l, st.land.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
-        st.land.u = diode_block(st.land.u, st.land.lam)
-        imp, e = self._advance()
-        self._book(st, imp, e)
-        ideal = cfg.sensing == "ideal"
-        self._record(st.mode, None if ideal else y, st.sign, None if ideal else yd)
-        if st.t_first is not None and self.t - st.t_first >= cfg.settle_s:
-            st.landed = st.sign * self.plant.x >= HALF_STROKE_M and self.plant.v == 0.0
+        if st.mode == "hold":
             return True
+        st.land.u = diode_block(st.land.u, st.land.lam)
+        self._advance()
+        self._book(st)
+        ideal = cfg.sensing == "ideal"
+        self._record(st.mode, None if ideal else y, st.sign, None if ideal else yd, None if ideal else y_meas)
         return False
 
+    def _reset_seated(self, coil: MagnetChannel) -> None:
+        """Reset ``coil``'s flux integrator to the seated belief at its present current (the thesis resets at holds)."""
+        sens = self.sensors
+        sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
+
     def _finish_stroke(self, st: _Stroke) -> dict:
-        cfg, p, sens = self.cfg, self.plant, self.sensors
+        p = self.plant
         gamma_unit = self.gas.C_gf * 1e5 * self.gas.A_v_m2
+        seated_now = st.sign * p.x >= HALF_STROKE_M - self.cfg.liftoff_tolerance_m
+        landed = st.t_first is not None and st.lift_offs == 0 and seated_now
+        e = [a - b for a, b in zip(p.energy, st.energy0, strict=True)]
+        E = dict(zip(ENERGY_NAMES, e, strict=True))
+        energy = {"supply_J": E["supply_opener_J"] + E["supply_closer_J"],
+                  "returned_J": E["returned_opener_J"] + E["returned_closer_J"],
+                  "copper_J": E["copper_opener_J"] + E["copper_closer_J"],
+                  "eddy_J": E["eddy_opener_J"] + E["eddy_closer_J"], "work_on_armature_J": E["work_on_armature_J"]}
         rec = {
             "impact_velocity_m_per_s": float(max(st.impacts)) if st.impacts else None,
             "first_impact_velocity_m_per_s": float(st.impacts[0]) if st.impacts else None,
-            "impacts": len(st.impacts),
+            "impacts": len(st.impacts), "bounces": max(len(st.impacts) - 1, 0), "lift_offs": st.lift_offs,
+            "max_lift_off_m": float(st.max_lift),
             "transition_command_s": (st.t_first - st.t_cmd) if st.t_first is not None else None,
             "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
-            "energy_J": float(st.energy), "peak_current_A": float(st.peak), "landed": bool(st.landed),
-            "gas_estimate_bar": st.observer.z[2] / gamma_unit if st.opening else None,
+            "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
+            "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(st.peak),
+            "landed": bool(landed), "gas_estimate_bar": st.observer.z[2] / gamma_unit if st.opening else None,
         }
-        land, other = st.land, st.other
-        if not st.landed:
-            # a failed stroke is recorded as such; put the armature on the target side so the next stroke runs
-            p.x, p.v = st.sign * HALF_STROKE_M, 0.0
-            land.lam = land.mag.flux(0.0, cfg.i_hold_A)
-            other.lam = 0.0
-            sens.reset(land, sens.seated_flux(land, cfg.i_hold_A))
-        p.end_blowdown()
-        # hold from here: the controller's integrator reset at the hold (the thesis resets at holds)
-        sens.reset(land, sens.seated_flux(land, sens.measure(land)[0]))
+        if st.opening:
+            p.end_blowdown()
         return rec
 
 
 def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
                     mech: MechParams = TABLE_B2, plant_mech: MechParams | None = None, gas: GasParams | None = None,
                     positions: dict | None = None, observer_forces: dict | None = None, nominal: dict | None = None,
-                    trace=False, progress=None, initialise=False, eddy_R_ohm: dict | None = None):
+                    trace=False, progress=None, initialise=False, eddy_R_ohm: dict | None = None,
+                    ctrl_eddy_R_ohm: dict | None = None, cycle_mechanics=None):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
 
     ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
     (its record is the first cycle's ``initialisation``).  ``eddy_R_ohm``: per magnet the eddy-current
-    LPM's parallel resistance in the plant, or None.  ``nominal``: the SLSQP references from
-    :func:`control.landing.nominal_references` (computed here if None); ``positions``: per magnet the
-    position table, else the LPM inverse; ``observer_forces``: per magnet the observer's force table.
-    Returns (per-cycle records, trace dict or None).
+    LPM's parallel resistance in the plant, or None (``ctrl_eddy_R_ohm``: the controller's belief).
+    ``nominal``: the SLSQP references from :func:`control.landing.nominal_references` (computed here if
+    None); ``positions``: per magnet the position table, else the LPM inverse; ``observer_forces``: per
+    magnet the observer's force table; ``cycle_mechanics(n)``: the plant's mechanics of cycle n (per-cycle
+    variability), else ``plant_mech`` throughout.  Returns (per-cycle records, trace dict or None).
     """
     cfg = cfg or SimConfig()
     if cfg.controller not in CONTROLLERS:
@@ -417,17 +490,20 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     if nominal is None:
         nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
     sim = CycleSimulation(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {},
-                          observer_forces or {}, trace, nominal, eddy_R_ohm)
+                          observer_forces or {}, trace, nominal, eddy_R_ohm, ctrl_eddy_R_ohm)
     cycles = []
     init = sim.initialise() if initialise else None
+    sim.hold(sim.c, sim.o, cfg.hold_s)
     for n, p_bar in enumerate(pressures_bar):
         rec = {"cycle": n, "evo_bar": float(p_bar)}
+        if cycle_mechanics is not None:
+            mech_n = cycle_mechanics(n)
+            sim.plant.set_mechanics(mech_n)
+            rec["plant_mechanics"] = {"F_v_N": mech_n.F_v_N, "b_N_s_per_m": mech_n.b_N_s_per_m}
         if n == 0 and init is not None:
             rec["initialisation"] = init
-        sim.hold(sim.c, sim.o, cfg.hold_s)
-        rec["open"] = sim.transition(sim.o, sim.c, p_bar)
-        sim.hold(sim.o, sim.c, cfg.hold_s)
-        rec["close"] = sim.transition(sim.c, sim.o, 0.0)
+        rec["open"] = sim.stroke(sim.o, sim.c, p_bar)
+        rec["close"] = sim.stroke(sim.c, sim.o, 0.0)
         cycles.append(rec)
         if progress is not None:
             progress(n)

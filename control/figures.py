@@ -72,33 +72,55 @@ def traces(tr, cycles):
 
 
 def phase_plane(tr, cycles):
-    """Velocity over position of every stroke outside the holds (Fig. 7.23)."""
-    fig = _figure(figsize=(6, 4.5), dpi=110)
+    """Velocity over position of every stroke outside the holds, opener and closer apart, impacts marked (Fig. 7.23)."""
+    fig = _figure(figsize=(6.5, 4.5), dpi=110)
     ax = fig.subplots()
     x = np.asarray(tr["x"]) * 1e3
     v = np.asarray(tr["v"])
     m = np.asarray(tr["mode"]) != "hold"
-    ax.plot(np.where(m, x, np.nan), np.where(m, v, np.nan), lw=0.3, alpha=0.6)
+    opening = m & (v >= 0)
+    closing = m & (v < 0)
+    ax.plot(np.where(opening, x, np.nan), np.where(opening, v, np.nan), lw=0.3, alpha=0.6, c="C0",
+            label="opening (opener lands at +4 mm)")
+    ax.plot(np.where(closing, x, np.nan), np.where(closing, v, np.nan), lw=0.3, alpha=0.6, c="C1",
+            label="closing (closer lands at -4 mm)")
+    s2 = HALF_STROKE_M * 1e3
+    for name, side, c in (("opener", s2, "C0"), ("closer", -s2, "C1")):
+        vi = [cy[name]["impact_velocity_m_per_s"] for cy in cycles if cy[name]["impact_velocity_m_per_s"] is not None]
+        ax.plot([side] * len(vi), [np.sign(side) * a for a in vi], "x", c=c, ms=4, label=f"{name} impacts")
     ax.axvline((HALF_STROKE_M - LANDING_GAP_M) * 1e3, ls=":", c="k", lw=0.8)
     ax.axvline((-HALF_STROKE_M + LANDING_GAP_M) * 1e3, ls=":", c="k", lw=0.8)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("v [m/s]")
+    ax.legend(fontsize=7, loc="lower center")
     ax.set_title(f"phase plane, {len(cycles)} cycles (dotted: landing engagement)", fontsize=9)
     fig.tight_layout()
     return fig
 
 
+#: EVO pressure classes of the histograms (thesis Fig. 7.26-7.28: 1, 3 and 5 bar) [bar]: (label, low, high)
+PRESSURE_CLASSES = (("1 bar", 0.0, 2.0), ("3 bar", 2.0, 4.0), ("5 bar", 4.0, np.inf))
+
+
 def impact_histograms(cycles):
-    """Impact-velocity histograms per magnet (Fig. 7.26-7.28); ``cycles`` as in the simulate JSON."""
-    fig = _figure(figsize=(9, 3.6), dpi=110)
-    ax = fig.subplots(1, 2, sharey=True)
-    for a, name in zip(ax, ("opener", "closer"), strict=True):
-        vals = [c[name]["impact_velocity_m_per_s"] for c in cycles if c[name]["impact_velocity_m_per_s"] is not None]
-        a.hist(vals, bins=np.linspace(0, max(0.2, max(vals, default=0.2)), 41))
-        a.axvline(0.1, c="r", ls="--", lw=0.8)
-        a.set_xlabel(f"{name} impact velocity [m/s]")
-        a.set_title(f"{name}: mean {np.mean(vals):.3f}, max {np.max(vals):.3f} m/s" if vals else name, fontsize=9)
-    ax[0].set_ylabel("cycles")
+    """Impact-velocity histograms per magnet and EVO pressure class (1, 3, 5 bar: Fig. 7.26-7.28)."""
+    fig = _figure(figsize=(11, 6), dpi=110)
+    ax = fig.subplots(2, len(PRESSURE_CLASSES), sharey=True, sharex=True)
+    allv = [c[n]["impact_velocity_m_per_s"] for c in cycles for n in ("opener", "closer")
+            if c[n]["impact_velocity_m_per_s"] is not None]
+    bins = np.linspace(0, max(0.2, max(allv, default=0.2)), 41)
+    for row, name in enumerate(("opener", "closer")):
+        for col, (label, lo, hi) in enumerate(PRESSURE_CLASSES):
+            a = ax[row, col]
+            vals = [c[name]["impact_velocity_m_per_s"] for c in cycles if lo <= c["evo_bar"] < hi
+                    and c[name]["impact_velocity_m_per_s"] is not None]
+            a.hist(vals, bins=bins)
+            a.axvline(0.1, c="r", ls="--", lw=0.8)
+            a.set_title(f"{name}, EVO {label} ({lo:g}-{hi:g}): n {len(vals)}" +
+                        (f", mean {np.mean(vals):.3f}, max {np.max(vals):.3f} m/s" if vals else ""), fontsize=8)
+            if row == 1:
+                a.set_xlabel("impact velocity [m/s]")
+        ax[row, 0].set_ylabel("cycles")
     fig.tight_layout()
     return fig
 

@@ -105,10 +105,11 @@ def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
 
 
 def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.05, v_supply=SUPPLY_V, n_coef=11,
-                       n_eval=160, F_d=0.0):
+                       n_eval=160, F_d=0.0, y_end=HALF_STROKE_M):
     """SLSQP B-spline landing trajectory under the Table 5.1 constraints (SPEC §10).
 
-    Equalities: y(0), y'(0), y''(0) from the dynamics with i(0) = i0; y(tf) = S/2,
+    Equalities: y(0), y'(0), y''(0) from the dynamics with i(0) = i0; y(tf) = ``y_end`` (S/2, or a little
+    beyond the seat so that the armature crosses it still moving),
     y'(tf) = ``v_final``, y''(tf) = 0.  Inequalities on ``n_eval`` points:
     y' >= 0 (velocity sign), attractive force only (F_req >= 0, i.e. the
     acceleration bound), |v| <= ``v_supply`` through the flat map.  Objective:
@@ -118,7 +119,7 @@ def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.0
     inner = np.linspace(0, tf, n_coef - k + 1)[1:-1]
     knots = np.r_[[0.0] * (k + 1), inner, [tf] * (k + 1)]
     a0 = (mag.force(HALF_STROKE_M - y0, i0) - mech.b_N_s_per_m * v0 - mech.k_N_per_m * y0 + F_pre - F_d) / mech.m_kg
-    q = quintic(y0, v0, a0, HALF_STROKE_M, v_final, 0.0, tf)
+    q = quintic(y0, v0, a0, y_end, v_final, 0.0, tf)
     ts = np.linspace(0, tf, n_coef * 4)
     A = BSpline.design_matrix(ts, knots, k).toarray()
     c0, *_ = np.linalg.lstsq(A, np.array([q(t)[0] for t in ts]), rcond=None)
@@ -147,7 +148,7 @@ def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.0
 
     def ends(c):
         s = spl(c)
-        return np.array([s(0) - y0, s.derivative(1)(0) - v0, (s.derivative(2)(0) - a0) * 1e-3, s(tf) - HALF_STROKE_M,
+        return np.array([s(0) - y0, s.derivative(1)(0) - v0, (s.derivative(2)(0) - a0) * 1e-3, s(tf) - y_end,
                          s.derivative(1)(tf) - v_final, s.derivative(2)(tf) * 1e-3]) / np.array(
             [1e-3, 1, 1, 1e-3, 1, 1])
 

@@ -1,10 +1,18 @@
-"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
+r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
 
 ``flatness`` (``control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
 quintic correction that matches the engagement state and vanishes at the seat), ``pi`` (position
 PI on the flat-map current with a proportional current loop, Sec. 5.4.4) and ``lti-linear`` /
 ``lti-saturable`` (state feedback about the reference on the model linearised at x_e = 3.25 mm,
 same poles, Sec. 5.4.2-5.4.3).
+
+Beyond the thesis, the flatness and LTI laws carry **integral action**: a force bias
+:math:`F_I`, :math:`\dot F_I = K_I\,(y_{ref} - y)` (``SimConfig.integral_gain_N_per_m_s``, clipped at
+``integral_limit_N``, frozen while the bridge saturates in its direction), added to the known
+disturbance.  It removes the steady tracking error a wrong spring, preload or force model leaves
+(the thesis reports a 0.05 mm bias with a 10 % stiffer spring), and after the reference's end it keeps
+pulling toward the seat.  :meth:`FlatnessLanding.replan` starts a new gentle approach from the present
+state when the armature is still not seated.
 """
 
 from __future__ import annotations
@@ -32,7 +40,8 @@ def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig
         ms = cfg.magnet(name)
         ref, info = optimise_reference(ctrl_magnets[name], mech, F_pre, HALF_STROKE_M - LANDING_GAP_M,
                                        ms.v_engage_m_per_s, ms.i_engage_A, ms.t_land_s, v_final=cfg.v_final_m_per_s,
-                                       v_supply=cfg.supply_V, n_eval=80)
+                                       v_supply=cfg.supply_V * cfg.reference_voltage_fraction, n_eval=80,
+                                       y_end=HALF_STROKE_M + cfg.overtravel_m)
         out[name] = (ref, info)
     return out
 
@@ -67,20 +76,57 @@ class FlatnessLanding:
         self.nominal = nominal
         self.t_land_s = t_land_s
 
-    def start(self, y, yd, lam, F_d):
-        """Engage at y [m], dy/dt [m/s], lambda [Wb] with the known disturbance ``F_d`` [N]."""
+    def _acceleration(self, y, yd, lam, F_d):
         m = self.mech
         F, _, _, _ = force_derivatives(self.ctrl, y, lam)
-        a0 = (F - m.b_N_s_per_m * yd - m.k_N_per_m * y + self.F_pre - F_d) / m.m_kg
+        return (F - m.b_N_s_per_m * yd - m.k_N_per_m * y + self.F_pre - F_d) / m.m_kg
+
+    def start(self, y, yd, lam, F_d):
+        """Engage at y [m], dy/dt [m/s], lambda [Wb] with the known disturbance ``F_d`` [N]."""
+        a0 = self._acceleration(y, yd, lam, F_d)
         if self.nominal is not None:
             self.ref = CorrectedReference(self.nominal, y, yd, a0)
         else:
-            self.ref = quintic(y, yd, a0, HALF_STROKE_M, self.cfg.v_final_m_per_s, 0.0, self.t_land_s)
+            self.ref = quintic(y, yd, a0, HALF_STROKE_M + self.cfg.overtravel_m, self.cfg.v_final_m_per_s, 0.0,
+                               self.t_land_s)
         self.tf = self.ref.tf
+        self.F_I, self.t_prev = 0.0, 0.0
 
-    def voltage(self, t, y, yd, lam, i, F_d):
-        """Coil voltage command [V] at time ``t`` [s] after engagement."""
-        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d, 0.0, self.K)
+    def replan(self, y, yd, lam, F_d, t_span):
+        """Plan a new gentle approach from the present state: a quintic to the seat at the seating velocity.
+
+        The integral force is kept (it is what the model lacked); time restarts at 0.
+        """
+        a0 = self._acceleration(y, yd, lam, F_d + self.F_I)
+        self.ref = quintic(y, yd, a0, HALF_STROKE_M + self.cfg.overtravel_m, self.cfg.v_final_m_per_s, 0.0, t_span)
+        self.tf = t_span
+        self.t_prev = 0.0
+
+    def _integral_step(self, t, y):
+        """Advance the integral force F_I by the tracking error of ``y``; returns (F_I before, F_I after, error).
+
+        ``y`` is the *measured* position when there is one: the observer's estimate carries the model's bias.
+        """
+        old = self.F_I
+        if not self.cfg.integral:
+            return old, old, 0.0
+        e = self.ref(t)[0] - y
+        dt = max(t - self.t_prev, 0.0)
+        self.t_prev = t
+        lim = self.cfg.integral_limit_N
+        self.F_I = min(max(old + self.cfg.integral_gain_N_per_m_s * e * dt, -lim), lim)
+        return old, self.F_I, e
+
+    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+        """Coil voltage command [V] at time ``t`` [s] after engagement (with the integral force on F_d)."""
+        old, new, e = self._integral_step(t, y if y_meas is None else y_meas)
+        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d + new, 0.0,
+                               self.K)
+        if abs(u) > self.cfg.supply_V and (u > 0) == (e > 0) and new != old:
+            # the bridge saturates in the direction the integral pushes: conditional integration (anti-windup)
+            self.F_I = old
+            u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d + old,
+                                   0.0, self.K)
         return 0.0 if math.isnan(u) else u
 
 
@@ -101,7 +147,12 @@ class PILanding(FlatnessLanding):
         super().start(*a)
         self.integ, self.t_prev = 0.0, 0.0
 
-    def voltage(self, t, y, yd, lam, i, F_d):
+    def replan(self, *a):
+        """Re-plan (see :meth:`FlatnessLanding.replan`); the position integral is kept."""
+        super().replan(*a)
+        self.t_prev = 0.0
+
+    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
         """PI voltage [V]: flat-map current plus position PI, through a proportional current loop."""
         r = self.ref(t)
         i_ref, _, v_ref = flat_states(self.ctrl, self.mech, self.F_pre, r, F_d)
@@ -167,8 +218,9 @@ class LTILanding(FlatnessLanding):
         phi = A @ A @ A + coeffs[1] * A @ A + coeffs[2] * A + coeffs[3] * np.eye(3)
         return np.array([0.0, 0.0, 1.0]) @ np.linalg.solve(Cm, phi)
 
-    def voltage(self, t, y, yd, lam, i, F_d):
-        """State-feedback voltage [V] about the reference's flat states."""
+    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+        """State-feedback voltage [V] about the reference's flat states (with the integral force on F_d)."""
+        F_d = F_d + self._integral_step(t, y if y_meas is None else y_meas)[1]
         r = self.ref(t)
         gap = HALF_STROKE_M - r[0]
         m = self.mech

@@ -37,9 +37,11 @@ class ControlMagnets:
     f1 : tuple or None
         The observer's gas shape from the identification (None: the controller's default).
     eddy_R_ohm : dict or None
-        The identified eddy-current branch.
+        The plant's identified eddy-current branch.
     description : str
         What plant and controller are (recorded in ``config.model``).
+    ctrl_eddy_R_ohm : dict or None
+        The eddy branch the controller believes in (its own identification's).
     """
 
     plant: dict
@@ -49,6 +51,7 @@ class ControlMagnets:
     f1: tuple | None
     eddy_R_ohm: dict | None
     description: str
+    ctrl_eddy_R_ohm: dict | None = None
 
 
 def _lever(name: str, convention: str) -> float:
@@ -57,12 +60,15 @@ def _lever(name: str, convention: str) -> float:
     return LEVER_MAGNET_M[name] / LEVER_VALVE_M if convention == "thesis" else 1.0
 
 
-def control_magnets(model: IdentifiedModel | None, lever_convention: str = "energy") -> ControlMagnets:
+def control_magnets(model: IdentifiedModel | None, lever_convention: str = "energy",
+                    controller_model: IdentifiedModel | None = None) -> ControlMagnets:
     """Build the simulation's magnets for ``model`` (None: the published LPM).
 
-    ``lever_convention="thesis"`` multiplies every magnet force the mechanics sees by l_m/l_v as the
-    thesis' (4.19)-(4.20) do; SPEC §3/§12: energy-inconsistent by that factor, offered only to reproduce
-    the thesis.
+    ``controller_model``: the controller (its LPM, position table, observer force table, gas shape and
+    eddy branch) from a *different* identification than the plant (real model mismatch); default the
+    plant's own.  ``lever_convention="thesis"`` multiplies every magnet force the mechanics sees by
+    l_m/l_v as the thesis' (4.19)-(4.20) do; SPEC §3/§12: energy-inconsistent by that factor, offered
+    only to reproduce the thesis.
     """
     levers = {m: _lever(m, lever_convention) for m in MAGNETS}
     suffix = "; thesis lever convention (magnet forces x l_m/l_v)" if lever_convention == "thesis" else ""
@@ -70,13 +76,15 @@ def control_magnets(model: IdentifiedModel | None, lever_convention: str = "ener
         mags = {m: SaturableMagnet(TABLE_B1[m], RESISTANCE_OHM[m], levers[m]) for m in MAGNETS}
         return ControlMagnets(mags, mags, {}, {}, None, None,
                               "published Table B.1 LPM as plant and controller model" + suffix)
+    cm = controller_model or model
     plant, ctrl, pos, obs = {}, {}, {}, {}
     for m in MAGNETS:
-        mm = model.magnet(m)
-        R = mm.resistance_ohm
-        plant[m] = TableMagnet(mm.plant, R, mm.end_winding_H, levers[m])
-        ctrl[m] = magnet_for(mm.params, R, levers[m])
-        pos[m] = PositionTable(mm.lookup)
-        obs[m] = TableMagnet(lookup_gap_tables(mm.lookup), R, 0.0, levers[m])
-    return ControlMagnets(plant, ctrl, pos, obs, model.f1, model.eddy_R_ohm,
-                          f"FEA tables of {model.source} as plant, identified LPM as controller model" + suffix)
+        mm, cc = model.magnet(m), cm.magnet(m)
+        plant[m] = TableMagnet(mm.plant, mm.resistance_ohm, mm.end_winding_H, levers[m])
+        R = cc.resistance_ohm
+        ctrl[m] = magnet_for(cc.params, R, levers[m])
+        pos[m] = PositionTable(cc.lookup)
+        obs[m] = TableMagnet(lookup_gap_tables(cc.lookup), R, 0.0, levers[m])
+    ctrl_from = "" if controller_model is None else f" identified from {cm.source}"
+    desc = f"FEA tables of {model.source} as plant, identified LPM{ctrl_from} as controller model" + suffix
+    return ControlMagnets(plant, ctrl, pos, obs, cm.f1, model.eddy_R_ohm, desc, cm.eddy_R_ohm)

@@ -15,14 +15,17 @@ class Observer:
 
     ``z = (ŷ, ŷ', γ̂)``; :math:`m\ddot y = -b\dot y - ky + F_{pre} + F_m - \gamma f_1(y)`.
     Gains place the three error poles at ``-w0`` (``l3 = -w0^3 m / f1(ŷ)``); with
-    ``gas=False`` (closing) γ is held at zero and the observer is of order 2.
+    ``gas=False`` γ is held at zero and the observer is of order 2.  With the constant shape
+    ``f1 = (1, 0, 0)`` and ``gamma_min < 0`` the third state is a force bias of either sign (the
+    closing stroke's: a wrong spring, preload or force model), which the landing law takes as a known
+    disturbance.
     Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
     """
 
-    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf):
+    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf, gamma_min=0.0):
         self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
-        self.gamma_max = gamma_max
+        self.gamma_max, self.gamma_min = gamma_max, gamma_min
 
     def f1(self, y):
         """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""
@@ -56,7 +59,7 @@ class Observer:
         zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
         r1 = self._rate(zp, y_meas, Fm, Fm_y)
         z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
-        z[2] = min(max(z[2], 0.0), self.gamma_max) if self.gas else 0.0
+        z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
         self.z = z
 
     def pin(self, y):

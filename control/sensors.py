@@ -10,9 +10,13 @@
   (:class:`PositionTable`, the exported ``fluxdat.h`` lookup), or the controller LPM's closed-form
   inverse (5.54) (:func:`lpm_gap`).
 * ``sensing="ideal"``: the plant's own current and sensed flux (the laser reference — comparison only).
+* Sensor delay: with ``SimConfig.sensor_delay_s`` the controller's readings are that many whole control
+  periods old (a delay line filled by :meth:`Sensors.tick` once per period).
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
@@ -84,6 +88,9 @@ class Sensors:
     def __init__(self, cfg: SimConfig, plant, clock):
         self.cfg, self.plant, self.clock = cfg, plant, clock
         self.rng = np.random.default_rng(cfg.seed)
+        #: samples the controller's readings lag behind (sensor delay in whole control periods)
+        self.delay = int(round(cfg.sensor_delay_s / cfg.dt_control_s)) if cfg.sensing != "ideal" else 0
+        self._buf = {}
 
     def sensed(self, coil: MagnetChannel, i: float) -> float:
         """Return the flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
@@ -103,12 +110,32 @@ class Sensors:
         return coil.ctrl.flux(0.0, i)
 
     def reset(self, coil: MagnetChannel, believed: float) -> None:
-        """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux."""
+        """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux.
+
+        Samples taken before the reset stay in the delay line (they are on their way to the controller).
+        """
         coil.integ_offset = believed - self.sensed(coil, coil.current(self.plant.x))
         coil.integ_t0 = self.clock()
 
+    def tick(self, *coils: MagnetChannel) -> None:
+        """Sample ``coils`` at the present instant (once per control period) into the delay lines."""
+        if not self.delay:
+            return
+        for coil in coils:
+            buf = self._buf.setdefault(id(coil), deque(maxlen=self.delay + 1))
+            buf.append(self.read(coil))
+
     def measure(self, coil: MagnetChannel) -> tuple[float, float]:
-        """(Hall current [A], integrated sensed flux [Wb]) of ``coil`` as the controller reads them."""
+        """(Hall current [A], integrated sensed flux [Wb]) as the controller has them: ``delay`` samples late."""
+        if not self.delay:
+            return self.read(coil)
+        buf = self._buf.get(id(coil))
+        if not buf:
+            return self.read(coil)
+        return buf[0]
+
+    def read(self, coil: MagnetChannel) -> tuple[float, float]:
+        """(Hall current [A], integrated sensed flux [Wb]) of ``coil`` at the present instant."""
         cfg = self.cfg
         i_m = coil.current(self.plant.x)
         lam_s = self.sensed(coil, i_m)
@@ -120,9 +147,9 @@ class Sensors:
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
-        if coil.R_e:  # the identified eddy-current LPM: magnetising current from the terminal one and the command
+        if coil.R_e_ctrl:  # the identified eddy-current LPM: magnetising current from the terminal one and the command
             R = coil.ctrl.R
-            i_q = max((i_q * (R + coil.R_e) - coil.u) / coil.R_e, 0.0)
+            i_q = max((i_q * (R + coil.R_e_ctrl) - coil.u) / coil.R_e_ctrl, 0.0)
         return i_q, quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)
 
     def gap_from(self, coil: MagnetChannel, i: float, lam: float):

@@ -2,21 +2,24 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
 import numpy as np
 
+from fit.gas_fit import fit_f1_stroke
 from fit.model import IdentifiedModel
 from lpm.forms import form_of
 from lpm.gas import GasParams
 from lpm.mechanics import TABLE_B2
+from lpm.published import EXHAUST_VALVES_PER_CYLINDER
 
 from .config import SimConfig
 from .cycle import simulate_cycles
 from .landing import nominal_references
 from .models import control_magnets
-from .stats import summarise
+from .stats import energy_per_cycle, summarise
 
 __all__ = ["pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
 
@@ -57,40 +60,84 @@ def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
 
 
 def _rename(rec):
-    return {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
+    out = {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
+    if "plant_mechanics" in rec:
+        out["plant_mechanics"] = rec["plant_mechanics"]
+    return out
+
+
+def _scaled_resistance(mags: dict, scale: float) -> dict:
+    """Return copies of the plant's magnets with the coil resistance times ``scale`` (a hot coil)."""
+    if scale == 1.0:
+        return mags
+    out = {}
+    for m, mag in mags.items():
+        c = copy.copy(mag)
+        c.R = mag.R * scale
+        out[m] = c
+    return out
 
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None, rpm=0.0,
                    stiffness_scale=1.0, damping_scale=1.0, progress=None, trace=False, initialise=False,
-                   lever_convention="energy", eddy_R_ohm=None):
+                   lever_convention="energy", eddy_R_ohm=None, controller_model: IdentifiedModel | None = None,
+                   plant_resistance_scale=1.0, preload_sigma=0.0, damping_sigma=0.0, evo_sigma_bar=0.0):
     """Run the cycles; returns (the JSON document, the time series for the figures or None).
 
     ``model``: the identified model (plant from its FEA tables, the identified LPM in the controller), or
-    None for the published LPM as both.  ``eddy_R_ohm``: a resistance [Ω] for both magnets, a dict per
-    magnet, or None for the model's own (none for the published LPM).  ``progress(n)`` after each cycle.
+    None for the published LPM as both.  ``controller_model``: the controller from another identification.
+    ``eddy_R_ohm``: a resistance [Ω] for both magnets, a dict per magnet, or None for the model's own
+    (none for the published LPM).  Plant imperfections: ``plant_resistance_scale`` (the controller keeps
+    its nominal R), ``stiffness_scale``/``damping_scale``, and per cycle a relative spread
+    ``preload_sigma``/``damping_sigma`` of F_v and b and ``evo_sigma_bar`` of the EVO pressure (normal,
+    from the seed).  ``rpm`` > 0: the piston motion and the engine's exhaust valves, with the observer's
+    gas shape refitted over the whole stroke at that speed.  ``progress(n)`` after each cycle.
     """
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
-    mags = control_magnets(model, lever_convention)
+    var_rng = np.random.default_rng([cfg.seed, 1])  # variability: its own stream, the pressures unchanged
+    if evo_sigma_bar:
+        lo, hi = PRESSURE_RANGE_BAR
+        pressures = [float(min(max(p + evo_sigma_bar * var_rng.standard_normal(), lo), hi)) for p in pressures]
+    mags = control_magnets(model, lever_convention, controller_model)
     if eddy_R_ohm is None:
         eddy_R_ohm = mags.eddy_R_ohm
     eddy = {m: eddy_R_ohm for m in ("opener", "closer")} if isinstance(eddy_R_ohm, (int, float)) else eddy_R_ohm
-    if mags.f1 is not None:
+    ctrl_eddy = mags.ctrl_eddy_R_ohm if controller_model is not None else eddy
+    gas = GasParams(rpm=rpm, exhaust_valves=EXHAUST_VALVES_PER_CYLINDER if rpm > 0 else 1)
+    gas_shape = None
+    if rpm > 0:
+        gas_shape = fit_f1_stroke(gas)
+        cfg = dataclasses.replace(cfg, f1=(gas_shape["c1"], gas_shape["c2_per_m"], gas_shape["c3_per_m2"]))
+    elif mags.f1 is not None:
         cfg = dataclasses.replace(cfg, f1=mags.f1)
     mech = TABLE_B2
     plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * stiffness_scale,
                                      b_N_s_per_m=mech.b_N_s_per_m * damping_scale)
-    gas = GasParams(rpm=rpm)
+    per_cycle = None
+    if preload_sigma or damping_sigma:
+        draws = var_rng.standard_normal((n_cycles, 2))
+
+        def per_cycle(n):
+            return dataclasses.replace(plant_mech, F_v_N=plant_mech.F_v_N * (1 + preload_sigma * draws[n, 0]),
+                                       b_N_s_per_m=plant_mech.b_N_s_per_m * max(1 + damping_sigma * draws[n, 1], 0.0))
     nominal = nominal_references(mags.ctrl, mech, cfg)
-    cycles, tr = simulate_cycles(mags.plant, mags.ctrl, pressures, cfg, mech, plant_mech, gas, mags.positions,
-                                 mags.observer_forces, {k: v[0] for k, v in nominal.items()}, trace=trace,
-                                 progress=progress, initialise=initialise, eddy_R_ohm=eddy)
+    cycles, tr = simulate_cycles(_scaled_resistance(mags.plant, plant_resistance_scale), mags.ctrl, pressures, cfg,
+                                 mech, plant_mech, gas, mags.positions, mags.observer_forces,
+                                 {k: v[0] for k, v in nominal.items()}, trace=trace, progress=progress,
+                                 initialise=initialise, eddy_R_ohm=eddy, ctrl_eddy_R_ohm=ctrl_eddy,
+                                 cycle_mechanics=per_cycle)
     summary = summarise(cycles)
+    energy = energy_per_cycle(cycles)
     config = {"model": mags.description, "model_dir": model.source if model is not None else None,
-              "cycles": n_cycles, "evo_bar": evo_spec, "rpm": rpm,
+              "controller_model_dir": controller_model.source if controller_model is not None else None,
+              "cycles": n_cycles, "evo_bar": evo_spec, "evo_sigma_bar": evo_sigma_bar, "rpm": rpm,
+              "exhaust_valves": gas.exhaust_valves, "observer_gas_shape_at_speed": gas_shape,
               "initialisation": cycles[0].get("initialisation") if cycles else None,
-              "eddy_current_lpm_R_ohm": eddy,
-              "stiffness_scale": stiffness_scale, "damping_scale": damping_scale, "plant_mechanics":
-              dataclasses.asdict(plant_mech), "controller_mechanics": dataclasses.asdict(mech),
+              "eddy_current_lpm_R_ohm": eddy, "controller_eddy_R_ohm": ctrl_eddy,
+              "stiffness_scale": stiffness_scale, "damping_scale": damping_scale,
+              "plant_resistance_scale": plant_resistance_scale, "preload_sigma": preload_sigma,
+              "damping_sigma": damping_sigma, "plant_mechanics": dataclasses.asdict(plant_mech),
+              "controller_mechanics": dataclasses.asdict(mech),
               "controller_model": {m: {"form": form_of(mags.ctrl[m].p), **dataclasses.asdict(mags.ctrl[m].p)}
                                    for m in mags.ctrl},
               "sim": dataclasses.asdict(cfg),
@@ -99,4 +146,5 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "pwm": "H-bridge averaged over the 50 kHz PWM period",
               "force_convention": "energy-consistent (SPEC 3)" if lever_convention == "energy" else
               "thesis (4.19)-(4.20): magnet forces x l_m/l_v (energy-inconsistent, for comparison only)"}
-    return {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary}, tr
+    return {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary,
+            "energy_per_cycle_J": energy}, tr

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["summarise", "QUANTITIES"]
+__all__ = ["summarise", "energy_per_cycle", "QUANTITIES", "ENERGY_PARTS"]
 
-QUANTITIES = ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J", "peak_current_A")
+QUANTITIES = ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J", "peak_current_A",
+              "controller_seated_s")
+ENERGY_PARTS = ("supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J")
 
 
 def _stats(vals):
@@ -25,4 +27,13 @@ def summarise(cycles) -> dict:
         out[magnet] = {k: _stats([r[k] for r in rows]) for k in QUANTITIES}
         out[magnet]["landed_fraction"] = float(np.mean([r["landed"] for r in rows])) if rows else 0.0
         out[magnet]["failed_cycles"] = [c["cycle"] for c in cycles if not c[direction]["landed"]]
+        out[magnet]["bounces"] = int(sum(r.get("bounces", 0) for r in rows))
+        out[magnet]["lift_offs"] = int(sum(r.get("lift_offs", 0) for r in rows))
+        out[magnet]["replans"] = int(sum(r.get("replans", 0) for r in rows))
     return out
+
+
+def energy_per_cycle(cycles) -> dict:
+    """Mean energy per cycle [J] (both strokes, each with the hold after it), split by :data:`ENERGY_PARTS`."""
+    per = {k: [sum(c[d]["energy"][k] for d in ("open", "close")) for c in cycles] for k in ENERGY_PARTS}
+    return {k: (float(np.mean(v)) if v else None) for k, v in per.items()}

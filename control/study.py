@@ -51,7 +51,7 @@ def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = N
         for _ in range(cfg.substeps):
             r = plant.step(h, o.u, c.u)
             y_max = max(y_max, sign * plant.x)
-            if r is not None and sign * plant.x >= HALF_STROKE_M:
+            if r is not None and plant.last_contact == sign:
                 return r, peak, 0.0
         t += dt
     return None, peak, HALF_STROKE_M - y_max
@@ -75,7 +75,7 @@ def thesis_comparison(model: IdentifiedModel | None = None, magnet="opener") -> 
     mags = control_magnets(model)
     plant, ctrl, desc = mags.plant, mags.ctrl, mags.description
     mech = TABLE_B2
-    base = SimConfig()
+    base = SimConfig(integral=False)  # the thesis' laws, as Sec. 5.4.6 studies them (no integral action)
     v0, i0 = base.magnet(magnet).v_engage_m_per_s, base.magnet(magnet).i_engage_A
     cases = [("nominal", 0.0, mech), ("v0 -0.5 m/s", -0.5, mech), ("v0 +0.5 m/s", 0.5, mech),
              ("stiffness -10 %", 0.0, dataclasses.replace(mech, k_N_per_m=0.9 * mech.k_N_per_m)),

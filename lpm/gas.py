@@ -8,6 +8,9 @@ gas (4.25), so :math:`d(PV)/dt = -\dot m R_g T`.  The valve force pushes the
 valve closed: :math:`F_g = C_{gf}(P - P_{atm})A_v` (4.32) — the gauge
 pressure, so that no force acts once the cylinder is at ambient.
 
+At engine speed the cylinder empties through all its exhaust valves (``exhaust_valves``, 2 for the
+engine's four-valve head, SPEC §9); each valve's force is :math:`F_g` of its own face.
+
 Curtain area: Blair's frustum for a 45° seat.  Note: the thesis' (4.31)
 prints the two branches the wrong way round (its first branch does not
 vanish at zero lift); Blair's stage 1 :math:`A = \pi d\cos\phi\,(d_{is} +
@@ -60,6 +63,9 @@ class GasParams:
     p_atm_Pa: float = P_ATM
     # piston motion (4.26)-(4.29); rpm = 0 keeps the volume fixed
     rpm: float = 0.0
+    #: valves the cylinder blows down through, moving together: 1 on the testbench (one valve on the sealed
+    #: head volume), EXHAUST_VALVES_PER_CYLINDER = 2 in the engine (four-valve head, SPEC §9)
+    exhaust_valves: int = 1
     bore_m: float = BORE_M
     piston_stroke_m: float = 90.0e-3
     rod_m: float = 150.0e-3
@@ -114,7 +120,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
         P, x, v = y
         lift = x + stroke_m / 2
         V, dV = cylinder_volume(p, t)
-        mdot = mass_flow(p, P, curtain_area(p, lift))
+        mdot = p.exhaust_valves * mass_flow(p, P, curtain_area(p, lift))
         dP = (-mdot * p.R_g * p.T_K - P * dV) / V
         Fg = p.C_gf * max(P - p.p_atm_Pa, 0.0) * p.A_v_m2
         a = (-b * v - k * x + Fv - Fg) / m

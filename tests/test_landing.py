@@ -1,0 +1,160 @@
+"""Robust landing (issue 14): sensing to the seat, integral action, honest landings, energy bookkeeping.
+
+Each test can fail: the integral-action test has its negative control (the same run without it),
+the lift-off test forces one, and the energy balance closes only if every term is integrated
+consistently with the state.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from control.config import SimConfig
+from control.cycle import CycleSimulation, simulate_cycles
+from control.landing import nominal_references
+from control.plant import ENERGY_NAMES
+from control.simulation import run_simulation
+from fit.lookup import TableInterpolant, build_lookup
+from lpm.gas import GasParams
+from lpm.magnets import SaturableMagnet
+from lpm.mechanics import TABLE_B2
+from lpm.published import HALF_STROKE_M, RESISTANCE_OHM
+from lpm.saturable import TABLE_B1, flux_linkage, force
+
+
+def _published():
+    return {m: SaturableMagnet(TABLE_B1[m], RESISTANCE_OHM[m]) for m in ("opener", "closer")}
+
+
+# -- sensing to the seat -------------------------------------------------------------------------------------
+def test_position_table_is_strictly_monotone_down_to_the_seat_and_round_trips_there():
+    p = TABLE_B1["closer"]
+    residual = p.kappa_m - HALF_STROKE_M  # the seat's residual magnetic gap of the published LPM
+    gap = np.concatenate([[0.0], np.geomspace(5e-6, 8e-3, 40)])
+    cur = np.linspace(0.5, 40.0, 60)
+    X, Ic = np.meshgrid(gap, cur, indexing="ij")
+    lam = flux_linkage(p, X, Ic)
+    lt = build_lookup("closer", gap, cur, lam, force(p, X, Ic), gap_offset_m=residual)  # the exported sizes
+    # gap(i, r) falls strictly with the normalised flux r in every row, and reaches the seat
+    pos = lt.position
+    assert np.all(np.diff(pos, axis=1) < 0), "position table not strictly monotone"
+    # it reaches the seat in every row of the landing currents (above ~30 A this LPM saturates flat at psi,
+    # where the seat and 0.2 um off it link the same flux)
+    rows = lt.pos_cur <= 20.0
+    assert np.allclose(pos[rows, -1], 0.0, atol=1e-9), "the table does not reach the seat"
+    # the round trip holds on the last 20 um before the seat (where the old tables were flat), at the
+    # currents the coil carries there (the landing ends at 1-2 A, the hold is 4 A); at 10 A this LPM's
+    # iron saturates near the seat and the error grows to ~2.5 um (measured)
+    S = TableInterpolant(gap, cur, lam)
+    xs = np.linspace(0.0, 20e-6, 11)
+    cs = np.linspace(1.0, 5.0, 5)
+    Xq, Cq = np.meshgrid(xs, cs, indexing="ij")
+    back = lt.lookup("position_gap", Cq, S(Xq, Cq))
+    assert np.max(np.abs(back - Xq)) < 0.1e-6, np.max(np.abs(back - Xq))
+    # and the sensed flux itself is strictly monotone there: the seat is observable
+    assert np.all(np.diff(S(Xq, Cq), axis=0) < 0)
+
+
+# -- integral action ------------------------------------------------------------------------------------------
+def _stiff_run(integral: bool, cycles=4):
+    """The published LPM as plant and controller, the plant's spring 10 % stiffer than the controller's."""
+    cfg = SimConfig(integral=integral, bias_observer=integral)
+    doc, _ = run_simulation(cfg, cycles, "random:1:5", stiffness_scale=1.1)
+    return doc
+
+
+def test_with_a_ten_percent_stiffer_spring_every_stroke_reaches_the_seat_below_0_15_m_per_s():
+    doc = _stiff_run(True)
+    for c in doc["cycles"]:
+        for m in ("opener", "closer"):
+            r = c[m]
+            assert r["impacts"] >= 1 and r["impact_velocity_m_per_s"] < 0.15, (c["cycle"], m, r)
+    assert doc["summary"]["opener"]["landed_fraction"] == 1.0
+
+
+def test_without_integral_action_the_stiffer_spring_run_does_not_land_softly():
+    s = _stiff_run(False)["summary"]
+    worst = max(s[m]["impact_velocity_m_per_s"]["max"] or np.inf for m in ("opener", "closer"))
+    failed = any(s[m]["landed_fraction"] < 1.0 for m in ("opener", "closer"))
+    assert failed or worst >= 0.15, worst
+
+
+# -- honest landings ------------------------------------------------------------------------------------------
+def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continuous():
+    # a hold current far below what holds the armature against the spring: it must leave the seat
+    cfg = SimConfig(i_hold_A=0.8, hold_band_A=0.05)
+    mags = _published()
+    cycles, tr = simulate_cycles(mags, mags, [2.0, 2.0], cfg, trace=True)
+    strokes = [c[d] for c in cycles for d in ("open", "close")]
+    assert any(r["lift_offs"] > 0 for r in strokes), [r["lift_offs"] for r in strokes]
+    failed = [r for r in strokes if r["lift_offs"] > 0]
+    assert all(not r["landed"] for r in failed) and all(r["max_lift_off_m"] > cfg.liftoff_tolerance_m for r in failed)
+    # no reset of the plant: position moves at most |v| dt per sample, velocity never jumps except at a stop
+    x, v, t = np.array(tr["x"]), np.array(tr["v"]), np.array(tr["t"])
+    dx = np.abs(np.diff(x))
+    vmax = np.maximum(np.abs(v[1:]), np.abs(v[:-1]))
+    assert np.all(dx <= vmax * np.diff(t) * 1.5 + 1e-9), float(np.max(dx - vmax * np.diff(t)))
+
+
+def test_a_bouncing_stop_is_counted_as_bounces():
+    cfg = SimConfig(restitution=0.6)
+    mags = _published()
+    cycles, _ = simulate_cycles(mags, mags, [2.0], cfg)
+    rec = [cycles[0][d] for d in ("open", "close")]
+    assert all(r["bounces"] > 0 for r in rec), [(r["impacts"], r["impact_velocity_m_per_s"]) for r in rec]
+    # the rebounds are slower than the first contact (restitution 0.6), and each bounce is a new contact
+    assert all(r["impacts"] == r["bounces"] + 1 for r in rec)
+    plastic, _ = simulate_cycles(mags, mags, [2.0], SimConfig())
+    assert sum(plastic[0][d]["bounces"] for d in ("open", "close")) < sum(r["bounces"] for r in rec)
+
+
+# -- energy bookkeeping ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("R_e", [0.0, 4.0])
+def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_cycle(R_e):
+    """Supply = copper + eddy + change of the stored magnetic energy + electromagnetic work on the armature."""
+    cfg = SimConfig()
+    mags = _published()
+    nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg).items()}
+    eddy = {"opener": R_e, "closer": R_e}
+    sim = CycleSimulation(mags, mags, cfg, TABLE_B2, None, GasParams(), {}, {}, False, nominal, eddy)
+    p = sim.plant
+
+    def stored():
+        return sim.o.stored_energy(p.x) + sim.c.stored_energy(p.x)
+
+    W0, E0 = stored(), dict(zip(ENERGY_NAMES, p.energy, strict=True))
+    sim.hold(sim.c, sim.o, cfg.hold_s)
+    sim.stroke(sim.o, sim.c, 3.0)
+    sim.stroke(sim.c, sim.o, 0.0)
+    E = {k: v - E0[k] for k, v in zip(ENERGY_NAMES, p.energy, strict=True)}
+    supply = E["supply_opener_J"] + E["supply_closer_J"]
+    losses = E["copper_opener_J"] + E["copper_closer_J"] + E["eddy_opener_J"] + E["eddy_closer_J"]
+    balance = supply - (losses + (stored() - W0) + E["work_on_armature_J"])
+    assert supply > 0.1 and E["work_on_armature_J"] != 0.0
+    assert (E["eddy_opener_J"] > 0) == (R_e > 0)
+    assert abs(balance) <= 1e-6 * supply, (balance, supply)
+    # returned energy: the discharges at -V put energy back into the supply
+    assert E["returned_opener_J"] + E["returned_closer_J"] > 0.0
+
+
+def test_energy_per_cycle_is_reported_with_its_split():
+    doc, _ = run_simulation(SimConfig(), 2, "3")
+    e = doc["energy_per_cycle_J"]
+    assert set(e) == {"supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J"}
+    assert e["supply_J"] > e["copper_J"] > 0 and e["returned_J"] > 0
+    rec = doc["cycles"][0]["opener"]["energy"]
+    assert rec["supply_J"] == pytest.approx(doc["cycles"][0]["opener"]["energy_J"])
+
+
+def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_over_the_stroke():
+    doc, _ = run_simulation(SimConfig(), 1, "3", rpm=3000.0)
+    c = doc["config"]
+    assert c["exhaust_valves"] == 2
+    shape = c["observer_gas_shape_at_speed"]
+    assert shape["fit_lift_range_m"] == [0.0, 0.008] and shape["f1_at_full_lift"] > 0.1
+    assert tuple(c["sim"]["f1"]) == (shape["c1"], shape["c2_per_m"], shape["c3_per_m2"])
+    one = dataclasses.replace(GasParams(rpm=3000.0), exhaust_valves=1)
+    from fit.gas_fit import fit_f1_stroke
+
+    assert fit_f1_stroke(one)["f1_at_full_lift"] > shape["f1_at_full_lift"]  # two valves empty it faster
