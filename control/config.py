@@ -60,7 +60,7 @@ class SimConfig:
 
     supply_V: float = SUPPLY_V
     dt_control_s: float = CONTROL_PERIOD_S
-    substeps: int = 2
+    substeps: int = 1                  # RK4 steps per control period (the plant is not stiff at 20 us)
     i_hold_A: float = HOLD_CURRENT_A
     hold_band_A: float = HOLD_BAND_A
     hold_s: float = 2e-3

@@ -15,9 +15,9 @@ with the magnet forces valve-equivalent (energy-consistent, SPEC §3), an eddy-c
 armature stays (velocity and acceleration zero while the net force pushes into the stop).
 
 :class:`Plant` steps it with fixed-step RK4 (:func:`lpm.numerics.rk4_step`) at ``substeps`` steps
-per 20 µs control period: the plant is not stiff at that step (its fastest poles — R/L of a coil at
-large gap, ~200 1/s, the mechanics ~1000 rad/s — are far below 1/h).  Contact is plastic: the
-impact velocity is |v| at contact.  The diodes keep the flux non-negative.
+per 20 µs control period (default 1; 2 changes the impact velocities by < 1e-4 m/s): the plant is
+not stiff at that step (its fastest poles — R/L of a coil at large gap, ~200 1/s, the mechanics
+~1000 rad/s — are far below 1/h).  The diodes keep the flux non-negative.
 
 Events inside a step (contact with a stop, a coil's flux reaching zero under a negative command) are
 located by regula falsi on the RK4 step length, the step is split there, the event applied exactly
@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from lpm.gas import GasParams, curtain_area, cylinder_volume, mass_flow
+from lpm.gas import GasParams, cylinder_volume, outflow
 from lpm.mechanics import MechParams
 from lpm.numerics import rk4_step
 from lpm.published import HALF_STROKE_M
@@ -91,15 +91,22 @@ def _coil(u, lam, R, i_m, R_e):
     return u - R * i_m, i_m, 0.0
 
 
+def _current_force(mag, gap, lam):
+    """(magnetising current, valve force) of one magnet: one table lookup of the gap when it has one."""
+    cf = getattr(mag, "current_force", None)
+    if cf is not None:
+        return cf(gap, lam)
+    i = mag.current(gap, lam)
+    return i, mag.force(gap, i)
+
+
 def rhs(t, x, u, params: PlantParams):
     """Time derivative of the plant state ``x`` (:data:`STATE_NAMES`, :data:`ENERGY_NAMES`) under ``u`` = (u_o, u_c)."""
     pos, v, lam_o, lam_c, P = x[0], x[1], x[2], x[3], x[4]
     u_o, u_c = u
     m, gas, mo, mc = params.mech, params.gas, params.opener, params.closer
-    i_o = mo.current(HALF_STROKE_M - pos, lam_o)
-    i_c = mc.current(HALF_STROKE_M + pos, lam_c)
-    F_o = mo.force(HALF_STROKE_M - pos, i_o)
-    F_c = mc.force(HALF_STROKE_M + pos, i_c)
+    i_o, F_o = _current_force(mo, HALF_STROKE_M - pos, lam_o)
+    i_c, F_c = _current_force(mc, HALF_STROKE_M + pos, lam_c)
     F_g = gas.C_gf * max(P - gas.p_atm_Pa, 0.0) * gas.A_v_m2
     a = (-m.b_N_s_per_m * v - m.k_N_per_m * pos + m.F_v_N - F_g + F_o - F_c) / m.m_kg
     # on a stop, pressed into it and not rebounding: at rest
@@ -108,8 +115,7 @@ def rhs(t, x, u, params: PlantParams):
     dP = 0.0
     if P > gas.p_atm_Pa:
         V, dV = cylinder_volume(gas, t)  # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
-        flow = gas.exhaust_valves * float(mass_flow(gas, P, float(curtain_area(gas, pos + HALF_STROKE_M))))
-        dP = (-flow * gas.R_g * gas.T_K - P * dV) / V
+        dP = (-outflow(gas, P, pos + HALF_STROKE_M) * gas.R_g * gas.T_K - P * dV) / V
     eo, it_o, ie_o = _coil(u_o, lam_o, mo.R, i_o, params.eddy_R_opener_ohm)
     ec, it_c, ie_c = _coil(u_c, lam_c, mc.R, i_c, params.eddy_R_closer_ohm)
     po, pc = u_o * it_o, u_c * it_c

@@ -44,7 +44,7 @@ from .published import (
     VALVE_AREA_M2,
 )
 
-__all__ = ["GasParams", "curtain_area", "mass_flow", "cylinder_volume", "blowdown_opening", "f1"]
+__all__ = ["GasParams", "curtain_area", "mass_flow", "outflow", "cylinder_volume", "blowdown_opening", "f1"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,24 @@ def mass_flow(p: GasParams, P, area):
     ratio = np.maximum(P / p.p_atm_Pa, 1.0)
     M = np.minimum(np.sqrt(2 / (k - 1) * (ratio ** ((k - 1) / k) - 1)), 1.0)
     return p.C_d * area * M * P * np.sqrt(k / (p.R_g * p.T_K)) / (1 + (k - 1) * M * M / 2) ** ((k + 1) / (2 * (k - 1)))
+
+
+def outflow(p: GasParams, P: float, lift_m: float) -> float:
+    """Scalar :func:`mass_flow` through :func:`curtain_area` of every exhaust valve [kg/s] (the plant's fast path)."""
+    if P <= p.p_atm_Pa:
+        return 0.0
+    d = lift_m if lift_m > 0.0 else 0.0
+    w = p.d_os_m - p.d_is_m
+    if d <= w:
+        area = math.pi * d / math.sqrt(2) * (p.d_is_m + d / 2)
+    else:
+        area = math.pi * (p.d_os_m + p.d_is_m) / 2 * math.sqrt((d - w / 2) ** 2 + (w / 2) ** 2)
+    k = p.k_t
+    M = math.sqrt(2 / (k - 1) * ((P / p.p_atm_Pa) ** ((k - 1) / k) - 1))
+    if M > 1.0:
+        M = 1.0
+    return (p.exhaust_valves * p.C_d * area * M * P * math.sqrt(k / (p.R_g * p.T_K))
+            / (1 + (k - 1) * M * M / 2) ** ((k + 1) / (2 * (k - 1))))
 
 
 def cylinder_volume(p: GasParams, t):

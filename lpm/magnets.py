@@ -242,6 +242,17 @@ class TableMagnet:
             return 0.0
         return self.lever * max(bilinear_cell(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur), 0.0)
 
+    def current_force(self, gap, lam):
+        """(i(gap, lambda) [A], F(gap, i) [N]) with one gap index (the plant's fast path)."""
+        if lam <= 0.0:
+            return 0.0, 0.0
+        u = self._u(gap)
+        i = bilinear_cell(self.cur_t, u, lam / self.dl, self.n_gap, self.n_lam)
+        if i <= 0.0:
+            return 0.0, 0.0
+        F = bilinear_cell(self.F_t, u, i / self.di, self.n_gap, self.n_cur)
+        return i, (self.lever * F if F > 0.0 else 0.0)
+
     def flux(self, gap, i):
         """lambda(gap, i) [Wb]."""
         return bilinear_cell(self.lam_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)

@@ -112,8 +112,12 @@ def test_a_bouncing_stop_is_counted_as_bounces():
 # -- energy bookkeeping ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("R_e", [0.0, 4.0])
 def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_cycle(R_e):
-    """Supply = copper + eddy + change of the stored magnetic energy + electromagnetic work on the armature."""
-    cfg = SimConfig()
+    """Supply = copper + eddy + change of the stored magnetic energy + electromagnetic work on the armature.
+
+    At 10 us RK4 steps (two per control period); at the default single 20 us step the RK4 truncation
+    leaves 1.9e-6 of the supply energy (measured, h^4).
+    """
+    cfg = SimConfig(substeps=2)
     mags = _published()
     nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg).items()}
     eddy = {"opener": R_e, "closer": R_e}
