@@ -35,7 +35,6 @@ machine: one small method per mode of a stroke.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,64 +48,13 @@ from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
 from .landing import landing_law, nominal_references
 from .observer import Observer
-from .plant import ENERGY_NAMES, MagnetChannel, Plant
+from .plant import MagnetChannel, Plant
+from .records import Sample, Stroke, stroke_record
 from .sensors import Sensors
 
 __all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
 
 TRACE_KEYS = ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est", "x_meas")
-
-
-@dataclass(slots=True)
-class _Stroke:
-    """The controller's and the bookkeeping's state during one stroke (opening or closing)."""
-
-    land: MagnetChannel
-    other: MagnetChannel
-    name: str
-    sign: int
-    t_cmd: float
-    observer: Observer
-    law: object
-    v_target: object
-    energy0: list
-    mode: str = "release"
-    i_ff: float = 0.0
-    brake: bool = False
-    i_brake: float = 0.0
-    moved: bool = False
-    t_moved: float | None = None
-    t_land0: float | None = None
-    replans: int = 0
-    seated_n: int = 0
-    n: int = 0
-    impacts: list = field(default_factory=list)
-    t_first: float | None = None
-    t_hold: float | None = None
-    t98a: float | None = None
-    t98b: float | None = None
-    peak: float = 0.0
-    off_seat: bool = False
-    lift_offs: int = 0
-    max_lift: float = 0.0
-
-    @property
-    def opening(self) -> bool:
-        return self.sign > 0
-
-
-@dataclass(slots=True)
-class _Sample:
-    """What the controller knows at one control instant."""
-
-    i_l: float
-    lam_l: float
-    i_o: float
-    y_meas: float | None
-    y: float
-    yd: float
-    gamma: float
-    F_gas: float
 
 
 class CycleSimulation:
@@ -187,7 +135,7 @@ class CycleSimulation:
             self._seat_watch(self._watch, impact)
         return impact
 
-    def _seat_watch(self, st: _Stroke, impact) -> None:
+    def _seat_watch(self, st: Stroke, impact) -> None:
         """Contacts and lift-offs at the stroke's seat, from its first contact through the hold after it."""
         p = self.plant
         yy = st.sign * p.x
@@ -278,7 +226,7 @@ class CycleSimulation:
         self._reset_seated(land)
         return self._finish_stroke(st)
 
-    def _start_stroke(self, land, other, p_bar) -> _Stroke:
+    def _start_stroke(self, land, other, p_bar) -> Stroke:
         cfg, mech, gas = self.cfg, self.mech, self.gas
         sign = land.sign
         name = "opener" if sign > 0 else "closer"
@@ -298,13 +246,13 @@ class CycleSimulation:
         land.u = 0.0
         ms = cfg.magnet(name)
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
-        st = _Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
+        st = Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
                      v_target=lambda i: float(np.interp(i, vt_i, vt_v)), energy0=list(self.plant.energy),
                      i_ff=ms.i_engage_A)
         self._watch = st
         return st
 
-    def _measured_position(self, st: _Stroke, i_l, lam_l, i_o, lam_o):
+    def _measured_position(self, st: Stroke, i_l, lam_l, i_o, lam_o):
         """Measure the landing coordinate from the coil nearest the armature among those with enough current."""
         cfg = self.cfg
         if cfg.sensing == "ideal":
@@ -317,7 +265,7 @@ class CycleSimulation:
                     best, y_meas = g_est, s_ * (HALF_STROKE_M - g_est)
         return y_meas
 
-    def _observe(self, st: _Stroke, y_meas, i_l, i_o):
+    def _observe(self, st: Stroke, y_meas, i_l, i_o):
         """Update the observer; returns the controller's (y, y')."""
         obs = st.observer
         lc, oc = st.land.force_model(), st.other.force_model()
@@ -332,7 +280,7 @@ class CycleSimulation:
             return st.sign * self.plant.x, st.sign * self.plant.v
         return obs.z[0], obs.z[1]
 
-    def _force_error(self, st: _Stroke, y, lam, i_l, i_o):
+    def _force_error(self, st: Stroke, y, lam, i_l, i_o):
         """Return the force the landing law treats as a known disturbance.
 
         The releasing coil's pull and, when the model has identified force tables, how much the law's
@@ -345,7 +293,7 @@ class CycleSimulation:
             F += force_derivatives(land.ctrl, y, lam)[0] - land.obs_model.force(HALF_STROKE_M - y, i_l)
         return F
 
-    def _releasing_coil(self, st: _Stroke, s: _Sample) -> None:
+    def _releasing_coil(self, st: Stroke, s: Sample) -> None:
         """Discharge the releasing coil at -V, or free-wheel it to brake while the energy is in excess."""
         other, cfg = st.other, self.cfg
         if (st.mode == "feedforward" and st.brake and st.moved and s.i_o < st.i_brake
@@ -354,7 +302,7 @@ class CycleSimulation:
         else:
             other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
 
-    def _mode_feedforward(self, st: _Stroke, s: _Sample) -> None:
+    def _mode_feedforward(self, st: Stroke, s: Sample) -> None:
         """Energy-based feedforward of the landing coil (every 5th sample), braking, engagement at x_lc."""
         cfg, mech = self.cfg, self.mech
         st.mode = "feedforward"
@@ -376,7 +324,7 @@ class CycleSimulation:
             st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
             st.t_land0 = self.t
 
-    def _mode_landing(self, st: _Stroke, s: _Sample) -> None:
+    def _mode_landing(self, st: Stroke, s: Sample) -> None:
         """Apply the landing law (current floor i_bias); hold once seated by the estimate, re-plan if late."""
         cfg = self.cfg
         F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
@@ -399,7 +347,7 @@ class CycleSimulation:
             else:
                 st.mode = "hold"
 
-    def _book(self, st: _Stroke) -> None:
+    def _book(self, st: Stroke) -> None:
         """Peak current and the 98 % crossings of one control period."""
         p = self.plant
         st.n += 1
@@ -410,7 +358,7 @@ class CycleSimulation:
         if st.t98b is None and yy >= POSITION_98_M:
             st.t98b = self.t
 
-    def _stroke_step(self, st: _Stroke) -> bool:
+    def _stroke_step(self, st: Stroke) -> bool:
         """One control period of a transition; True once the controller holds (its estimate says seated)."""
         cfg, sens = self.cfg, self.sensors
         i_l, lam_l = sens.measure(st.land)
@@ -420,7 +368,7 @@ class CycleSimulation:
             sens.reset(st.other, 0.0)
         y, yd = self._observe(st, y_meas, i_l, i_o)
         gamma = st.observer.z[2]
-        s = _Sample(i_l, lam_l, i_o, y_meas, y, yd, gamma, gamma * st.observer.f1(y))
+        s = Sample(i_l, lam_l, i_o, y_meas, y, yd, gamma, gamma * st.observer.f1(y))
         self._releasing_coil(st, s)
         if st.mode in ("release", "feedforward"):
             self._mode_feedforward(st, s)
@@ -440,30 +388,10 @@ class CycleSimulation:
         sens = self.sensors
         sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
 
-    def _finish_stroke(self, st: _Stroke) -> dict:
-        p = self.plant
-        gamma_unit = self.gas.C_gf * 1e5 * self.gas.A_v_m2
-        seated_now = st.sign * p.x >= HALF_STROKE_M - self.cfg.liftoff_tolerance_m
-        landed = st.t_first is not None and st.lift_offs == 0 and seated_now
-        e = [a - b for a, b in zip(p.energy, st.energy0, strict=True)]
-        E = dict(zip(ENERGY_NAMES, e, strict=True))
-        energy = {"supply_J": E["supply_opener_J"] + E["supply_closer_J"],
-                  "returned_J": E["returned_opener_J"] + E["returned_closer_J"],
-                  "copper_J": E["copper_opener_J"] + E["copper_closer_J"],
-                  "eddy_J": E["eddy_opener_J"] + E["eddy_closer_J"], "work_on_armature_J": E["work_on_armature_J"]}
-        rec = {
-            "impact_velocity_m_per_s": float(max(st.impacts)) if st.impacts else None,
-            "first_impact_velocity_m_per_s": float(st.impacts[0]) if st.impacts else None,
-            "impacts": len(st.impacts), "bounces": max(len(st.impacts) - 1, 0), "lift_offs": st.lift_offs,
-            "max_lift_off_m": float(st.max_lift),
-            "transition_command_s": (st.t_first - st.t_cmd) if st.t_first is not None else None,
-            "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
-            "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
-            "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(st.peak),
-            "landed": bool(landed), "gas_estimate_bar": st.observer.z[2] / gamma_unit if st.opening else None,
-        }
+    def _finish_stroke(self, st: Stroke) -> dict:
+        rec = stroke_record(st, self.plant, self.gas.C_gf * 1e5 * self.gas.A_v_m2, self.cfg.liftoff_tolerance_m)
         if st.opening:
-            p.end_blowdown()
+            self.plant.end_blowdown()
         return rec
 
 
