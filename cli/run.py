@@ -19,6 +19,7 @@ from fem.cache import materials_digest
 from fem.driver import materials_for
 from fem.grids import GRIDS
 from fem.io import read_tables
+from fem.sweep import process_pool
 from fit.csvio import read_force_csv
 from fit.identify import fea_table
 from fit.io import load_identified, read_lookup, write_transient_summary
@@ -119,23 +120,34 @@ def _transient(cfg, out, stages, fea_inputs, workers, quick):
     return rec, tcfg
 
 
-def _simulations(cfg, out, stages, model, quick):
+def _simulate_job(job):
+    """One simulation stage's work (in a worker process when both simulations run)."""
+    sim, cycles, evo_bar, sub, model = job
+    doc = simulate_stage(sim, cycles, evo_bar, writable_dir(sub), model=model)
+    return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
+                                         "wall_time_s": doc["config"]["wall_time_s"], "files": doc["files"]}, None
+
+
+def _simulations(cfg, out, stages, model, quick, workers=1):
     s = cfg.simulate
     if quick:
         s = dataclasses.replace(s, cycles=min(s.cycles, 10))
     sim = SimConfig(supply_V=s.supply_V, controller=s.controller, sensing=s.sensing, seed=s.seed)
     model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
                                                    "lpm_closer.json", "gas_f1.json", "transient_summary.json")]
+    plan = [("identified", model, stage_hash([file_digest(f) for f in model_files], dataclasses.asdict(s))),
+            ("published", None, stage_hash("table_B1", dataclasses.asdict(s)))]
+    jobs = {tag: (sim, s.cycles, s.evo_bar, os.path.join(out, f"simulate_{tag}"), m) for tag, m, _ in plan}
+    todo = [tag for tag, _, inputs in plan if not stages.is_current(f"simulate_{tag}", inputs)]
+    done = {}
+    if len(todo) > 1 and workers > 1:  # the two simulations are independent: one process each
+        with process_pool(len(todo)) as pool:
+            futures = {tag: pool.submit(_simulate_job, jobs[tag]) for tag in todo}
+            done = {tag: f.result() for tag, f in futures.items()}
     recs = {}
-    for tag, m, inputs in (("identified", model, stage_hash([file_digest(f) for f in model_files],
-                                                            dataclasses.asdict(s))),
-                           ("published", None, stage_hash("table_B1", dataclasses.asdict(s)))):
-        def compute(tag=tag, m=m):
-            sub = writable_dir(os.path.join(out, f"simulate_{tag}"))
-            doc = simulate_stage(sim, s.cycles, s.evo_bar, sub, model=m)
-            return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
-                                                 "wall_time_s": doc["config"]["wall_time_s"],
-                                                 "files": doc["files"]}, None
+    for tag, _, inputs in plan:
+        def compute(tag=tag):
+            return done[tag] if tag in done else _simulate_job(jobs[tag])
 
         recs[f"simulate_{tag}"] = stages.run(f"simulate_{tag}", inputs, compute)[0]
 
@@ -165,7 +177,7 @@ def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict
     rec_tr, tcfg = _transient(cfg, out, stages, fea_inputs, workers, quick)
     model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
                             eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out)
-    sims, scfg = _simulations(cfg, out, stages, model, quick)
+    sims, scfg = _simulations(cfg, out, stages, model, quick, workers)
     report = write_report(out, cfg, grid, stages, {"tables": rec_t, "fit": rec_f, "validate": rec_v,
                                                    "transient": rec_tr, **sims}, tcfg, scfg,
                           time.perf_counter() - t_start)
