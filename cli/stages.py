@@ -57,7 +57,10 @@ class Stages:
             return self.done[name], (load() if load else None)
         t0 = time.perf_counter()
         outputs, info, value = compute()
-        rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(time.perf_counter() - t0, 2)}
+        took = time.perf_counter() - t0
+        if isinstance(info, dict) and isinstance(info.get("wall_time_s"), (int, float)):
+            took = max(took, info["wall_time_s"])  # computed ahead in a worker (run's parallel simulations)
+        rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(took, 2)}
         self.done[name] = rec
         self.ran[name] = "ran"
         write_text_atomic(self.path, json.dumps(self.done, indent=1, default=float))
