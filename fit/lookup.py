@@ -66,9 +66,11 @@ class TableInterpolant:
     def __call__(self, gap_m, current_A, chunk: int = 65536):
         """Values at scattered points (NaN outside the table's gap range), vectorised over the points.
 
-        Each gap row's PCHIP is evaluated at all the points' currents, then one PCHIP along the gap is
-        built for all points at once (``axis=0``) and evaluated on each point's own interval — the
-        same separable interpolant as :meth:`column`, in chunks of ``chunk`` points to bound memory.
+        The PCHIP along the gap on a point's interval [g_k, g_k+1] depends only on the rows k-1..k+2 (its
+        node derivatives use the neighbouring slopes; at the table's ends the end formula uses the first or
+        last three nodes), so the points are grouped by that four-row window: each window's rows are
+        evaluated at its points' currents and one PCHIP along those four gaps (``axis=0``) gives the same
+        cubic as :meth:`column` — four row evaluations per point instead of one per gap row.
         """
         g, c = np.broadcast_arrays(np.atleast_1d(np.asarray(gap_m, float)),
                                    np.atleast_1d(np.asarray(current_A, float)))
@@ -76,15 +78,21 @@ class TableInterpolant:
         g, c = g.ravel(), c.ravel()
         out = np.full(g.size, np.nan)
         x = self.gap
+        n = x.size
+        width = min(4, n)
         for s in range(0, g.size, chunk):
             gs, cs = g[s:s + chunk], c[s:s + chunk]
-            vals = np.array([r(cs) for r in self._rows])  # (n_gap, n) along the current
-            spl = PchipInterpolator(x, vals, axis=0, extrapolate=False)
-            k = np.clip(np.searchsorted(x, gs, side="right") - 1, 0, x.size - 2)
-            dx = gs - x[k]
-            cols = np.arange(gs.size)
-            coef = spl.c[:, k, cols]  # (4, n): the cubic of each point's interval
-            v = ((coef[0] * dx + coef[1]) * dx + coef[2]) * dx + coef[3]
+            k = np.clip(np.searchsorted(x, gs, side="right") - 1, 0, n - 2)
+            lo = np.clip(k - 1, 0, n - width)
+            v = np.empty(gs.size)
+            for w0 in np.unique(lo):
+                sel = np.nonzero(lo == w0)[0]
+                vals = np.array([self._rows[j](cs[sel]) for j in range(w0, w0 + width)])  # (width, m)
+                spl = PchipInterpolator(x[w0:w0 + width], vals, axis=0, extrapolate=False)
+                kk = k[sel] - w0
+                dx = gs[sel] - x[k[sel]]
+                coef = spl.c[:, kk, np.arange(sel.size)]  # (4, m): the cubic of each point's interval
+                v[sel] = ((coef[0] * dx + coef[1]) * dx + coef[2]) * dx + coef[3]
             inside = (gs >= x[0]) & (gs <= x[-1])
             out[s:s + chunk] = np.where(inside, v, np.nan)
         return out.reshape(shape)
