@@ -64,7 +64,7 @@ class SimConfig:
     i_hold_A: float = HOLD_CURRENT_A
     hold_band_A: float = HOLD_BAND_A
     hold_s: float = 2e-3
-    seated_estimate_m: float = 1e-6    # the controller holds once the measured position is this close to the seat
+    seated_tolerance_m: float = 1e-6    # the controller holds once the measured position is this close to the seat
     seated_samples: int = 1            # ... for this many samples in a row
     hold_after_reference: bool = True  # ... and not before the reference's end
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold

@@ -325,7 +325,7 @@ class CycleSimulation:
             st.t_land0 = self.t
 
     def _mode_landing(self, st: Stroke, s: Sample) -> None:
-        """Apply the landing law (current floor i_bias); hold once seated by the estimate, re-plan if late."""
+        """Apply the landing law (current floor i_bias); hold once seated by the measurement, re-plan if late."""
         cfg = self.cfg
         F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
         tl = self.t - st.t_land0
@@ -333,10 +333,10 @@ class CycleSimulation:
         if s.i_l < cfg.i_bias_A:  # the sensing floor: enough current for the flux-based position
             u = max(u, cfg.supply_V)
         st.land.u = u
-        # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated by the estimate
-        # seated by the measurement (the observer's estimate may overshoot the stop), for seated_samples in a row
+        # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated: by the
+        # measured position (the observer's estimate may overshoot the stop), for seated_samples in a row
         y_seat = s.y if s.y_meas is None else s.y_meas
-        st.seated_n = st.seated_n + 1 if y_seat >= HALF_STROKE_M - cfg.seated_estimate_m else 0
+        st.seated_n = st.seated_n + 1 if y_seat >= HALF_STROKE_M - cfg.seated_tolerance_m else 0
         early = s.y_meas is not None and not cfg.hold_after_reference
         if st.seated_n >= cfg.seated_samples and (tl > st.law.tf or early):
             st.mode = "hold"
