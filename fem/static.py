@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 from skfem import Basis, ElementTriP1, ElementTriP2, MeshTri
 
@@ -28,6 +27,7 @@ from lpm.published import NU0
 
 from . import forms
 from .kernel import P1Kernel
+from .linsolve import factorize
 from .materials import BHCurve
 
 __all__ = ["StaticModel", "StaticSolution", "StrandedCoil", "build_model"]
@@ -303,12 +303,6 @@ class StaticModel:
             fresh = False
             res = new
         return x, it, res, bool(res <= tol)
-
-
-def factorize(K):
-    """Sparse LU of the (symmetric) tangent: SuperLU with a symmetric ordering."""
-    return splu(sp.csc_matrix(K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                options=dict(SymmetricMode=True))
 
 
 def _areas(mesh: MeshTri) -> np.ndarray:
