@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 
 from tqdm import tqdm
 
@@ -34,56 +36,104 @@ class Interrupted(Exception):
         super().__init__(f"interrupted; {n} finished points are kept in {cache}; run the same command to resume")
 
 
-def _field_files(name, geom, cfg, mats, points, out, vtu) -> dict:
-    files = {}
-    for g, m in points:
-        res, sol, model = solve_point(geom, g * 1e-3, m, cfg.actuator.mesh, cfg.solver, mats)
-        stem = f"field_{name}_{g:g}mm_{m:g}At"
-        if vtu:
-            export_problem(os.path.join(out, stem), model, sol, geom, dataclasses.asdict(res))
-            files[stem] = os.path.join(out, stem)
-        else:
-            save_figure(field(model, sol), os.path.join(out, stem + ".png"))
-            files[stem] = os.path.join(out, stem + ".png")
-            if (g, m) == points[0]:
-                mp = os.path.join(out, f"mesh_{name}_{g:g}mm.png")
-                save_figure(geometry_mesh(model), mp)
-                files[os.path.basename(mp)] = mp
+def _field_task(name, geom, cfg, mats, g, m, out, vtu, with_mesh) -> dict:
+    """Solve one field point and write its figure (or VTU export); returns {name: path}.  Runs in a worker."""
+    res, sol, model = solve_point(geom, g * 1e-3, m, cfg.actuator.mesh, cfg.solver, mats)
+    stem = f"field_{name}_{g:g}mm_{m:g}At"
+    if vtu:
+        export_problem(os.path.join(out, stem), model, sol, geom, dataclasses.asdict(res))
+        return {stem: os.path.join(out, stem)}
+    files = {stem: os.path.join(out, stem + ".png")}
+    save_figure(field(model, sol), files[stem])
+    if with_mesh:
+        mp = os.path.join(out, f"mesh_{name}_{g:g}mm.png")
+        save_figure(geometry_mesh(model), mp)
+        files[os.path.basename(mp)] = mp
     return files
 
 
+def _table_figures_task(name, ds, out) -> dict:
+    """Draw the force-vs-gap and flux-vs-current figures of one magnet's table.  Runs in a worker."""
+    files = {}
+    for fn, fig in ((f"fea_{name}_force_vs_gap.png", force_vs_gap), (f"fea_{name}_flux_vs_current.png",
+                                                                      flux_vs_current)):
+        files[fn] = os.path.join(out, fn)
+        save_figure(fig(ds), files[fn])
+    return files
+
+
+def _pool_pays(grid, n_field: int, n_magnets: int) -> bool:
+    """Whether the serial work is worth starting worker processes for (a few seconds of it, or more).
+
+    Estimated from this machine's costs: ~0.15 s to mesh a gap, ~40 ms per grid point, ~0.8 s per field
+    figure; starting two workers costs ~1.5 s.
+    """
+    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.8 * n_field)
+    return serial_s > 3.0
+
+
+class _Inline:
+    """The executor when there is no process pool: runs each task at once (a finished future)."""
+
+    def submit(self, fn, *args, **kw):
+        fut = Future()
+        fut.set_result(fn(*args, **kw))
+        return fut
+
+
 def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, client=None, scheduler: str = "",
-                field_points=(), vtu: bool = False, quiet: bool = True):
+                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False):
     """Sweep ``grid`` for each magnet into the cache of ``out``; write the tables and figures.
 
-    ``materials``: magnet -> region curves.
+    ``materials``: magnet -> region curves.  ``serial_if_small``: run in this process when the work would not
+    pay for starting the workers (:func:`_pool_pays`).  With local worker processes one pool takes everything:
+    the field figures first (they do not depend on the sweep), then both magnets' gap sweeps side by side
+    (one thread each feeds the pool, so the second magnet does not wait for the first one's last gap),
+    then each magnet's table figures as soon as its table is written.
 
     Returns (summary, {magnet: Dataset}).  Raises :class:`Interrupted` on Ctrl-C (finished points kept).
     """
     mats = materials
     cache = os.path.join(out, ".cache", "fea")
-    summary = {"grid": grid.name, "points_per_magnet": grid.size, "executor":
-               f"dask {scheduler}" if client else ("serial" if workers == 1 else f"{workers} processes"),
-               "magnets": {}}
-    datasets = {}
+    summary = {"grid": grid.name, "points_per_magnet": grid.size, "executor": "", "magnets": {}}
+    if serial_if_small and workers > 1 and not _pool_pays(grid, len(field_points), len(mats)):
+        workers = 1  # starting the workers (each imports the FEM stack, ~1.5 s) would cost more than it saves
+    summary["executor"] = f"dask {scheduler}" if client else ("serial" if workers == 1 else f"{workers} processes")
     pool = process_pool(workers) if client is None and workers > 1 else None
+    tasks = pool or _Inline()
+    threads = ThreadPoolExecutor(len(mats)) if pool is not None else None
+    cancelled = threading.Event()
     try:
-        for name in mats:
+        points = list(field_points)
+        field_futs = {name: [tasks.submit(_field_task, name, cfg.actuator.magnet(name), cfg, mats[name], g, m, out,
+                                          vtu, k == 0) for k, (g, m) in enumerate(points)] for name in mats}
+
+        def one_magnet(k, name):
             geom = cfg.actuator.magnet(name)
-            with tqdm(total=grid.size, desc=f"FEA {name}", unit="pt", disable=quiet, file=sys.stderr) as bar:
-                stats, points = sweep(geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, workers=workers,
-                                      client=client, progress=bar.update, pool=pool)
+            with tqdm(total=grid.size, desc=f"FEA {name}", unit="pt", disable=quiet, file=sys.stderr,
+                      position=k) as bar:
+                stats, pts = sweep(geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, workers=workers,
+                                   client=client, progress=bar.update, pool=pool)
                 bar.update(grid.size - bar.n)
+            if cancelled.is_set():  # Ctrl-C while this thread's sweep ran: write nothing
+                raise KeyboardInterrupt
+            ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, pts, stats)
+            files = write_tables(ds, out)
+            return stats, ds, files, tasks.submit(_table_figures_task, name, ds, out)
+
+        if threads is None:
+            done = {name: one_magnet(k, name) for k, name in enumerate(mats)}
+        else:
+            futs = {name: threads.submit(one_magnet, k, name) for k, name in enumerate(mats)}
+            done = {name: f.result() for name, f in futs.items()}
+        datasets = {}
+        for name, (stats, ds, files, fig_fut) in done.items():
             for msg in stats.discarded:
                 print(f"warning: {msg}; recomputed", file=sys.stderr)
-            ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, points, stats)
             datasets[name] = ds
-            files = write_tables(ds, out)
-            for fn, fig in ((f"fea_{name}_force_vs_gap.png", force_vs_gap), (f"fea_{name}_flux_vs_current.png",
-                                                                              flux_vs_current)):
-                save_figure(fig(ds), os.path.join(out, fn))
-                files[fn] = os.path.join(out, fn)
-            files.update(_field_files(name, geom, cfg, mats[name], list(field_points), out, vtu))
+            files.update(fig_fut.result())
+            for f in field_futs[name]:
+                files.update(f.result())
             summary["magnets"][name] = {
                 "points": stats.points, "computed": stats.computed, "reused": stats.reused,
                 "discarded_cache_entries": len(stats.discarded),
@@ -94,10 +144,13 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
                 "geometry_hash": ds.attrs["geometry_hash"], "files": files,
             }
     except KeyboardInterrupt:
+        cancelled.set()
         raise Interrupted(cache) from None
     finally:
         if pool is not None:
             stop_pool(pool)
+        if threads is not None:  # their sweeps end with the pool; wait, so nothing is written after this
+            threads.shutdown(wait=True, cancel_futures=True)
     return summary, datasets
 
 
@@ -119,7 +172,8 @@ def command(args) -> int:
     try:
         out = writable_dir(args.out)
         summary, _ = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=args.scheduler,
-                                 field_points=points, vtu=args.vtu, quiet=args.json or not sys.stderr.isatty())
+                                 field_points=points, vtu=args.vtu, quiet=args.json or not sys.stderr.isatty(),
+                                 serial_if_small=args.workers is None)
     except Interrupted as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 130
@@ -143,7 +197,9 @@ def register(sub) -> None:
     g.add_argument("--grid", choices=sorted(GRIDS), default="thesis")
     g.add_argument("--grid-file", help="TOML with arrays gap_mm = [...] and mmf_At = [...]")
     t.add_argument("--config", help="TOML config file")
-    t.add_argument("--workers", type=int, help="local worker processes (default: all cores; 1 = in process)")
+    t.add_argument("--workers", type=int,
+                   help="local worker processes (default: all cores, or in process when the job is too small to "
+                        "pay for starting them; 1 = in process)")
     t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
     t.add_argument("--connect-timeout-s", type=float, default=10.0, help="how long to try the scheduler")
     t.add_argument("--out", default="out")

@@ -6,7 +6,7 @@ Two back-ends give the same solutions to rounding:
     scipy's SuperLU with a symmetric ordering (always available).  Every call orders, analyses and
     factorises afresh: scipy exposes no reuse of the symbolic analysis.
 ``pardiso``
-    Intel MKL PARDISO through the shared library that the ``pypardiso`` wheel installs, for real SPD
+    Intel MKL PARDISO through the shared library that the ``pypardiso`` wheel installs (``mkl``), for real SPD
     matrices (``mtype = 2``, upper triangle).  The ordering and symbolic analysis are done once per
     sparsity pattern and kept (a small cache of handles), so the factorisations of every Newton step,
     every MMF point of a gap and both virtual-work meshes cost only the numerical phase.  pypardiso's own
@@ -23,17 +23,16 @@ inherit it.  A matrix PARDISO rejects (e.g. not positive definite) is factorised
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
+import glob
 import os
+import site
+import sys
 from collections import OrderedDict
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
-
-try:  # optional: MKL PARDISO (x86-64 wheels); the SuperLU path is complete without it
-    import pypardiso as _pypardiso
-except ImportError:  # pragma: no cover - depends on the platform
-    _pypardiso = None
 
 __all__ = ["factorize", "backend", "BACKENDS", "ENV_VAR"]
 
@@ -44,18 +43,38 @@ _lib = None
 _handles: OrderedDict = OrderedDict()
 
 
+def _library_candidates():
+    """Where the ``mkl`` wheel (pypardiso's dependency) puts MKL's runtime library, then the system's."""
+    for root in (sys.prefix, site.USER_BASE or ""):
+        for lib in ("lib", "Library/bin"):
+            yield from sorted(glob.glob(os.path.join(root, lib, "*mkl_rt*")), key=len)
+    name = ctypes.util.find_library("mkl_rt")
+    if name:
+        yield name
+
+
 def _load_library():
-    """MKL's runtime library (via the pypardiso wheel), single-threaded, or None."""
+    """MKL's runtime library, single-threaded, or None where there is none.
+
+    Looked up directly rather than through ``pypardiso.PyPardisoSolver()``, whose fallback search walks the
+    whole environment recursively (about 0.2 s of every command's start-up here).
+    """
     global _lib
-    if _lib is None and _pypardiso is not None:
-        try:
-            lib = _pypardiso.PyPardisoSolver().libmkl
-        except (ImportError, OSError):  # pragma: no cover - a broken MKL install
-            lib = False
-        else:
-            lib.pardiso.restype = None
-            lib.MKL_Set_Num_Threads(1)
-        _lib = lib
+    if _lib is None:
+        _lib = False
+        # conditional numerical reproducibility (read by MKL when it loads): otherwise its kernels
+        # round differently in the last bit depending on what the process factorised before (seen: 3e-16 in
+        # the tables), and resumed or re-run sweeps would not be bit-identical
+        os.environ.setdefault("MKL_CBWR", "AUTO")
+        for path in _library_candidates():
+            try:
+                lib = ctypes.CDLL(path)
+                lib.pardiso.restype = None
+                lib.MKL_Set_Num_Threads(1)
+            except (OSError, AttributeError):
+                continue
+            _lib = lib
+            break
     return _lib or None
 
 

@@ -210,6 +210,23 @@ def _stored_energy(model, a, i, L):
     return field_energy(model, a) + 0.5 * L * i * i
 
 
+class _CoupledFactor:
+    """A factorised field matrix and its solution for the coil's column (the same for every Newton step)."""
+
+    def __init__(self, lu, coil_column):
+        self.lu, self.col, self._q = lu, coil_column, None
+
+    def solve(self, b):
+        """Solve the field matrix for ``b``."""
+        return self.lu.solve(b)
+
+    def q(self):
+        """Return the field matrix's solution for the coil column (computed once)."""
+        if self._q is None:
+            self._q = self.lu.solve(self.col)
+        return self._q
+
+
 def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mode, tol, maxiter, lu):
     """One theta step; returns (x, i, internal(x), iterations, lu) or None if Newton failed."""
     lam_n = N * d * (f @ xn) + L * i_n
@@ -233,7 +250,8 @@ def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mo
         if res > 0.2 * prev and not fresh:
             lu, fresh = None, True  # the reused factorisation contracts too slowly
         if lu is None:
-            lu = factorize((M / dt + theta * model.tangent_reduced(model.expand(x))).tocsc())
+            lu = _CoupledFactor(factorize((M / dt + theta * model.tangent_reduced(model.expand(x))).tocsc()),
+                                theta * N * f)
             fresh = True
         else:
             fresh = False
@@ -241,7 +259,7 @@ def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mo
         if mode == "open":
             x = x + p
         else:
-            q = lu.solve(theta * N * f)
+            q = lu.q()
             di = (-rc - N * d * (f @ p) / dt) / (N * d * (f @ q) / dt + L / dt + theta * R)
             x = x + p + q * di
             i = i + di

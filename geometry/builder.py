@@ -127,15 +127,13 @@ def _gmsh():
     geo entities copy some mesh options when they are created; a table must
     not depend on what a worker meshed before, so each mesh gets a new session.
     """
-    import threading
-
     import gmsh
 
     if gmsh.isInitialized():
         gmsh.finalize()
-    # gmsh installs a SIGINT handler unless told not to; that is only allowed
-    # on the main thread (Dask workers run tasks on other threads)
-    gmsh.initialize(readConfigFiles=False, interruptible=threading.current_thread() is threading.main_thread())
+    # not interruptible: gmsh would set SIGINT to its default action (the process dies on Ctrl-C, with no
+    # KeyboardInterrupt and no resume message); that is also only allowed on the main thread (Dask workers)
+    gmsh.initialize(readConfigFiles=False, interruptible=False)
     for name, value in _OPTIONS:
         gmsh.option.setNumber(name, value)
     return gmsh

@@ -20,6 +20,7 @@ The H-bridge reversal of the thesis test is modelled as in the FEA: after
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,6 +67,32 @@ def constant_waveform(voltage_V, end_s) -> Waveform:
     return Waveform(np.array([0.0, end_s]), np.array([voltage_V, voltage_V]), end_s=end_s, label=f"{voltage_V:g} V")
 
 
+class _ScalarPchip:
+    """Scalar evaluation of a :class:`scipy.interpolate.PchipInterpolator`, bit for bit, without its call overhead.
+
+    The circuit integrators evaluate one point at a time (~10^5 calls per run), where
+    ``PPoly.__call__``'s array handling costs ~10 us a call.  The interval search (the right-hand interval at a
+    breakpoint, the end intervals beyond the ends) and the sum ``c3 + c2 s + c1 s^2 + c0 s^3`` accumulated in
+    scipy's own order (``_ppoly.evaluate_poly1``) are repeated here, so the values are identical.
+    """
+
+    def __init__(self, x, y):
+        pp = PchipInterpolator(x, y, extrapolate=True)
+        self.x = [float(v) for v in pp.x]
+        self.c = [tuple(float(v) for v in pp.c[::-1, j]) for j in range(pp.c.shape[1])]  # lowest power first
+        self.last = len(self.c) - 1
+
+    def __call__(self, t: float) -> float:
+        """Value at the scalar ``t``."""
+        j = min(max(bisect_right(self.x, t) - 1, 0), self.last)
+        s = t - self.x[j]
+        res, z = 0.0, 1.0
+        for ck in self.c[j]:
+            res = res + ck * z * 1.0
+            z *= s
+        return res
+
+
 class CircuitCurve:
     """Monotone lambda(i) and F(i) of one gap (i >= 0), with the inverse i(lambda)."""
 
@@ -74,23 +101,23 @@ class CircuitCurve:
         lam = np.concatenate([[0.0], np.asarray(lambda_Wb, float)])
         F = np.concatenate([[0.0], np.asarray(force_N, float)])
         self.i_max = float(i[-1])
-        self._lam = PchipInterpolator(i, lam, extrapolate=True)
+        self._lam = _ScalarPchip(i, lam)
         # the inverse on the strictly increasing part: a saturating model's lambda(i) turns flat to round-off
         rising = np.concatenate([[True], np.diff(lam) > 1e-12 * max(lam.max(), 1e-300)])
-        self._inv = PchipInterpolator(lam[rising], i[rising], extrapolate=True)
-        self._F = PchipInterpolator(i, F, extrapolate=True)
+        self._inv = _ScalarPchip(lam[rising], i[rising])
+        self._F = _ScalarPchip(i, F)
 
     def current(self, lam):
         """i(lambda) [A]."""
-        return float(self._inv(max(lam, 0.0)))
+        return self._inv(max(float(lam), 0.0))
 
     def flux(self, i):
         """lambda(i) [Wb]."""
-        return float(self._lam(i))
+        return self._lam(float(i))
 
     def force(self, i):
         """Valve force F(i) [N]."""
-        return float(self._F(max(i, 0.0)))
+        return self._F(max(float(i), 0.0))
 
 
 def lpm_curve(p: SaturableParams, gap_m: float, i_max=100.0, n=400) -> CircuitCurve:
