@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from .numerics import rk4_step
+from .numerics import rk4_step_scalar
 from .published import THESIS_PULSE_ON_S, THESIS_PULSE_V
 from .saturable import SaturableParams, flux_linkage, force
 
@@ -53,7 +53,19 @@ class Waveform:
         """Voltage [V] at time ``t`` [s]."""
         if self.reverse_after_s is not None and t > self.reverse_after_s + 1e-15:
             return self.reverse_V
-        return float(np.interp(t, self.t_s, self.v_V))
+        return _interp(t, self.t_s, self.v_V)
+
+
+def _interp(x: float, xp, fp) -> float:
+    """``np.interp`` at one point with numpy's own arithmetic (its call costs ~3 us, called 10^5 times a run)."""
+    n = len(xp)
+    if not x >= xp[0]:  # below the first point (or NaN: numpy's left value too)
+        return float(fp[0]) if x == x else float("nan")
+    if x >= xp[n - 1]:
+        return float(fp[n - 1])
+    j = bisect_right(xp, x) - 1
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return float(slope * (x - xp[j]) + fp[j])
 
 
 def thesis_waveform(voltage_V=THESIS_PULSE_V, on_s=THESIS_PULSE_ON_S, end_s=3.5e-3) -> Waveform:
@@ -135,8 +147,8 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
     mode = "voltage"
     out = {k: np.zeros(n + 1) for k in ("i", "im", "lam", "F", "v")}
 
-    def rate(lam, tt, mode):
-        im = curve.current(lam)
+    def rate(lam, tt, mode, im=None):
+        im = curve.current(lam) if im is None else im
         if mode == "open":
             return 0.0  # handled by the exact decay below
         v = waveform(tt)
@@ -148,7 +160,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
         im = curve.current(lam)
         if mode == "open":
             return 0.0, im
-        return (im + rate(lam, tt, mode) / R_e_ohm if R_e_ohm else im), im
+        return (im + rate(lam, tt, mode, im) / R_e_ohm if R_e_ohm else im), im
 
     for k in range(n + 1):
         tt = t[k]
@@ -167,7 +179,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
             else:
                 lam = 0.0
             continue
-        new = rk4_step(lambda tq, y, mode=mode: (rate(y[0], tq, mode),), tt, (lam,), h)[0]
+        new = rk4_step_scalar(lambda tq, y, mode=mode: rate(y, tq, mode), tt, lam, h)
         if mode == "voltage" and waveform.reverse_after_s is not None and tt >= waveform.reverse_after_s:
             i_new, _ = terminal(new, tt + h, mode)
             if i_new <= 0.0:

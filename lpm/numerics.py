@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bilinear", "linear", "bilinear_cell", "linear_cell", "bisect", "rk4_step"]
+__all__ = ["bilinear", "linear", "bilinear_cell", "linear_cell", "bisect", "rk4_step", "rk4_step_scalar"]
 
 
 def bilinear(x0, dx, y0, dy, table, x, y):
@@ -97,3 +97,12 @@ def rk4_step(f, t, y, h):
     k3 = f(t + h / 2, [a + h / 2 * b for a, b in zip(y, k2, strict=True)])
     k4 = f(t + h, [a + h * b for a, b in zip(y, k3, strict=True)])
     return [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+
+
+def rk4_step_scalar(f, t, y, h):
+    """:func:`rk4_step` for one scalar ``y`` (the same arithmetic, without the sequences): ``f(t, y)`` a float."""
+    k1 = f(t, y)
+    k2 = f(t + h / 2, y + h / 2 * k1)
+    k3 = f(t + h / 2, y + h / 2 * k2)
+    k4 = f(t + h, y + h * k3)
+    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
