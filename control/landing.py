@@ -102,15 +102,15 @@ class FlatnessLanding:
         self.tf = t_span
         self.t_prev = 0.0
 
-    def _integral_step(self, t, y):
-        """Advance the integral force F_I by the tracking error of ``y``; returns (F_I before, F_I after, error).
+    def _integral_step(self, t, y, y_ref):
+        """Advance the integral force F_I by the tracking error y_ref - y; returns (F_I before, F_I after, error).
 
         ``y`` is the *measured* position when there is one: the observer's estimate carries the model's bias.
         """
         old = self.F_I
         if not self.cfg.integral:
             return old, old, 0.0
-        e = self.ref(t)[0] - y
+        e = y_ref - y
         dt = max(t - self.t_prev, 0.0)
         self.t_prev = t
         lim = self.cfg.integral_limit_N
@@ -119,13 +119,13 @@ class FlatnessLanding:
 
     def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
         """Coil voltage command [V] at time ``t`` [s] after engagement (with the integral force on F_d)."""
-        old, new, e = self._integral_step(t, y if y_meas is None else y_meas)
-        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d + new, 0.0,
-                               self.K)
+        r = self.ref(t)  # once per sample: each evaluation is eight spline calls
+        old, new, e = self._integral_step(t, y if y_meas is None else y_meas, r[0])
+        u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), r, F_d + new, 0.0, self.K)
         if abs(u) > self.cfg.supply_V and (u > 0) == (e > 0) and new != old:
             # the bridge saturates in the direction the integral pushes: conditional integration (anti-windup)
             self.F_I = old
-            u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), self.ref(t), F_d + old,
+            u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), r, F_d + old,
                                    0.0, self.K)
         return 0.0 if math.isnan(u) else u
 
@@ -220,8 +220,8 @@ class LTILanding(FlatnessLanding):
 
     def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
         """State-feedback voltage [V] about the reference's flat states (with the integral force on F_d)."""
-        F_d = F_d + self._integral_step(t, y if y_meas is None else y_meas)[1]
         r = self.ref(t)
+        F_d = F_d + self._integral_step(t, y if y_meas is None else y_meas, r[0])[1]
         gap = HALF_STROKE_M - r[0]
         m = self.mech
         F_req = m.m_kg * r[2] + m.b_N_s_per_m * r[1] + m.k_N_per_m * r[0] - self.F_pre + F_d
