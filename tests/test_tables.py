@@ -78,12 +78,14 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_points_and_the_same_
     _assert_same_tables(full, resumed)  # bit for bit: the cached solutions seed the continuation
 
 
-def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, workers):
+    """Ctrl-C in process (meshing included: gmsh must not reset SIGINT) and with worker processes."""
     grid = tmp_path / "g.toml"
     grid.write_text("gap_mm = [0.05, 0.5, 2.0]\nmmf_At = [100, 500, 1000, 2000]\n")
     out = tmp_path / "out"
     cmd = [sys.executable, os.path.join(ROOT, "pipeline.py"), "tables", "--magnet", "opener", "--grid-file",
-           str(grid), "--workers", "2", "--out", str(out), "--json", "--field-points", ""]
+           str(grid), "--workers", str(workers), "--out", str(out), "--json", "--field-points", ""]
     # its own process group, so that SIGINT reaches the parent and the workers as Ctrl-C does
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
