@@ -4,6 +4,7 @@ import os
 import meshio
 import numpy as np
 import pytest
+import xarray as xr
 
 import pipeline
 
@@ -122,6 +123,28 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
     for f in ("fea_closer.nc", "fea_closer.csv", "fea_closer_force_vs_gap.png", "fea_closer_flux_vs_current.png",
               "field_closer_0.3mm_1200At.png"):
         assert (out / f).exists(), f
+
+
+@pytest.mark.parametrize("workers, executor", [(None, "serial"), (2, "2 processes")])
+def test_a_small_tables_job_runs_in_process_unless_workers_are_asked_for(tmp_path, capsys, workers, executor):
+    """Starting workers costs ~1.5 s; a two-point job runs in process by default, as many as asked otherwise.
+
+    Both give the same table bit for bit.
+    """
+    grid = tmp_path / "g.toml"
+    grid.write_text("gap_mm = [0.3]\nmmf_At = [400, 1200]\n")
+    lam = {}
+    for run, w in (("default", workers), ("other", 2 if workers is None else 1)):
+        out = tmp_path / run
+        argv = ["tables", "--magnet", "closer", "--grid-file", str(grid), "--out", str(out), "--field-points", "",
+                "--json"] + ([] if w is None else ["--workers", str(w)])
+        assert pipeline.main(argv) == 0
+        s = json.loads(capsys.readouterr().out)
+        if run == "default":
+            assert s["executor"] == executor
+        with xr.open_dataset(out / "fea_closer.nc") as ds:
+            lam[run] = ds["flux_linkage_Wb"].values
+    np.testing.assert_array_equal(lam["default"], lam["other"])
 
 
 @pytest.mark.parametrize("argv, word", [
