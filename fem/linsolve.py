@@ -137,8 +137,8 @@ class _Handle:
         ip[9] = 13   # pivot perturbation 1e-13 (not used for SPD)
         ip[23] = 1   # two-level factorisation: here 1.4 ms instead of 1.9, and solves 0.19 ms instead of 1.0
         ip[34] = 1   # zero-based indices
+        self.indptr, self.indices = K.indptr.copy(), K.indices.copy()
         self.generation = 0
-        self.data = None
         self._call(11, np.ascontiguousarray(K.data[self.mask]))  # ordering and symbolic analysis
 
     def _call(self, phase, a, b=None):
@@ -158,10 +158,12 @@ class _Handle:
         return x
 
     def factor(self, data: np.ndarray) -> int:
-        """Numerical factorisation of the values ``data`` (upper triangle); returns its generation."""
-        self._call(22, data)
-        self.data = data
+        """Numerical factorisation of the values ``data`` (upper triangle); returns its generation.
+
+        The generation moves on first: a refused factorisation leaves no earlier factor believing it is current.
+        """
         self.generation += 1
+        self._call(22, data)
         return self.generation
 
     def __del__(self):
@@ -177,7 +179,7 @@ def _handle_for(K: sp.csc_matrix) -> _Handle:
     K.sort_indices()
     key = (K.shape[0], K.nnz, hash(K.indptr.tobytes()), hash(K.indices.tobytes()))
     h = _handles.get(key)
-    if h is not None:
+    if h is not None and np.array_equal(h.indptr, K.indptr) and np.array_equal(h.indices, K.indices):
         _handles.move_to_end(key)
         return h
     h = _Handle(_load_library(), K)

@@ -71,10 +71,13 @@ def test_a_factor_stays_valid_after_the_shared_analysis_moved_on(use):
 @pardiso
 def test_a_matrix_pardiso_refuses_is_solved_by_superlu(use):
     use("pardiso")
-    K = -actuator_tangent()  # negative definite: no Cholesky factor exists
+    K = actuator_tangent()
     b = np.ones(K.shape[0])
-    x = linsolve.factorize(K).solve(b)
-    assert backward_error(K, x, b) <= 1e-14
+    lu = linsolve.factorize(K)
+    x = linsolve.factorize(-K).solve(b)  # negative definite: no Cholesky factor exists
+    assert backward_error(-K, x, b) <= 1e-14
+    # the refused attempt used the same analysis: the earlier factor must notice and refactorise
+    assert backward_error(K, lu.solve(b), b) <= 1e-14
 
 
 @pardiso
