@@ -18,13 +18,8 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M
 __all__ = ["energy_excess", "feedforward_current", "current_for_force"]
 
 
-def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
-    """Predicted kinetic energy at the landing point minus ½ m v_target(i)² [J], constant landing current i.
-
-    ``ctrl``: the landing coil's model (``coenergy(gap, i)``); ``y``, ``yd``: the landing coordinate [m]
-    and its rate [m/s]; ``gamma`` [N] with the gas shape ``f1`` (c1, c2, c3); ``v_target(i)`` [m/s].
-    """
-    ke_target = 0.5 * mech.m_kg * v_target(i) ** 2
+def _path_work(mech: MechParams, sign, y, yd, gamma, f1):
+    """Work [J] of spring, preload, friction and gas from ``y`` to the landing point (independent of the current)."""
     y_lc = HALF_STROKE_M - LANDING_GAP_M
     F_pre = sign * mech.F_v_N
     W = -0.5 * mech.k_N_per_m * (y_lc * y_lc - y * y) + F_pre * (y_lc - y)
@@ -34,8 +29,22 @@ def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
         ys = np.linspace(y, y_lc, 9)
         L = ys + HALF_STROKE_M
         W -= gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * L + f1[2] * L * L, 0.0, None), ys))
-    W += getattr(ctrl, "lever", 1.0) * (ctrl.coenergy(LANDING_GAP_M, i) - ctrl.coenergy(HALF_STROKE_M - y, i))
+    return W
+
+
+def _excess(ctrl, mech, y, yd, W_path, i, v_target):
+    ke_target = 0.5 * mech.m_kg * v_target(i) ** 2
+    W = W_path + getattr(ctrl, "lever", 1.0) * (ctrl.coenergy(LANDING_GAP_M, i) - ctrl.coenergy(HALF_STROKE_M - y, i))
     return 0.5 * mech.m_kg * yd * yd + W - ke_target
+
+
+def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
+    """Predicted kinetic energy at the landing point minus ½ m v_target(i)² [J], constant landing current i.
+
+    ``ctrl``: the landing coil's model (``coenergy(gap, i)``); ``y``, ``yd``: the landing coordinate [m]
+    and its rate [m/s]; ``gamma`` [N] with the gas shape ``f1`` (c1, c2, c3); ``v_target(i)`` [m/s].
+    """
+    return _excess(ctrl, mech, y, yd, _path_work(mech, sign, y, yd, gamma, f1), i, v_target)
 
 
 def feedforward_current(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i_min, i_max, v_target):
@@ -44,15 +53,17 @@ def feedforward_current(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i_min, i
     The current solves the energy balance to the landing point (bisection on the
     coenergy; ``v_target`` a number or a non-increasing function of the current,
     so the balance stays monotone); if even ``i_min`` predicts too much energy it returns ``i_min``
-    and the positive excess, which the releasing coil must take out.
+    and the positive excess, which the releasing coil must take out.  The current-independent work is
+    computed once for the whole bisection.
     """
     ke = v_target if callable(v_target) else (lambda i, v=v_target: v)
-    ex = energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_min, ke)
+    W_path = _path_work(mech, sign, y, yd, gamma, f1)
+    ex = _excess(ctrl, mech, y, yd, W_path, i_min, ke)
     if ex >= 0.0:
         return i_min, ex
-    if energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i_max, ke) < 0.0:
+    if _excess(ctrl, mech, y, yd, W_path, i_max, ke) < 0.0:
         return i_max, ex
-    _, hi = bisect(lambda i: energy_excess(ctrl, mech, sign, y, yd, gamma, f1, i, ke), 0.0, i_min, i_max, 30)
+    _, hi = bisect(lambda i: _excess(ctrl, mech, y, yd, W_path, i, ke), 0.0, i_min, i_max, 30)
     return hi, ex
 
 
