@@ -164,14 +164,18 @@ class MagnetChannel:
         self.R_e_ctrl = R_e if R_e_ctrl is None else R_e_ctrl
         self.integ_offset = 0.0
         self.integ_t0 = 0.0
+        self._last_key, self._last_i = None, 0.0
 
     def gap(self, x):
         """Return the gap [m] of this magnet at valve position ``x``."""
         return HALF_STROKE_M - self.sign * x
 
     def current(self, x):
-        """Magnetising current [A] (what makes flux and force)."""
-        return self.mag.current(self.gap(x), self.lam)
+        """Magnetising current [A] (what makes flux and force); remembered for the last (x, lambda) asked."""
+        key = (x, self.lam)
+        if key != self._last_key:
+            self._last_key, self._last_i = key, self.mag.current(self.gap(x), self.lam)
+        return self._last_i
 
     def terminal_current(self, x, i_m=None):
         """Return the coil terminal current [A].
