@@ -237,7 +237,7 @@ def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mo
     fresh = lu is None
     prev = np.inf
     for it in range(1, maxiter + 1):
-        g = internal(x)
+        g = g_n if it == 1 else internal(x)  # the first iterate is x_n, whose internal force is known
         ra = M @ (x - xn) / dt + theta * (g - N * f * i) - const_a
         if mode == "open":
             rc = 0.0
