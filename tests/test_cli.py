@@ -58,13 +58,25 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, argv, ms
     ("[wrong]\nx = 1\n", "unknown key 'wrong'"),
     ("[opener\n", "not valid TOML"),
     ("[solver]\nboundary = 'open'\n", "solver.boundary"),
+    # types and physical ranges of every value (issue 15)
+    ("opener = 5\n", "'opener' must be a table"),
+    ("solver = 3\n", "'solver' must be a table"),
+    ("materials_dir = 5\n", "materials_dir must be a string"),
+    ("[solver]\nvirtual_work = \"no\"\n", "solver.virtual_work must be of type bool"),
+    ("[solver]\nelement_order = true\n", "solver.element_order must be of type int"),
+    ("[mesh]\nscale = 100.0\n", "mesh.scale must be a number in [0.25, 4]"),
+    ("[opener]\ndepth_m = 140.0\n", "lengths are in metres"),
+    ("[opener]\nturns = 0\n", "turns"),
+    ("[opener]\nlegs_material = \"../M400-50A\"\n", "material name"),
+    ("[simulate]\nseed = -1\n", "simulate.seed"),
+    ("[transient]\nvoltage_V = 1e6\n", "transient.voltage_V"),
 ])
 def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, msg):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
     rc = pipeline.main(["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "5", "--config", str(cfg)])
     err = capsys.readouterr().err
-    assert rc == 2 and msg in err and err.count("\n") == 1
+    assert rc == 2 and msg in err and err.count("\n") == 1, err
 
 
 def test_bad_bh_file_in_config_is_one_line_exit_2(tmp_path, capsys):

@@ -98,27 +98,6 @@ def test_a_waveform_file_beyond_the_voltage_range_is_refused(tmp_path, capsys):
     assert rc == 2 and "voltage 1e+06 V beyond" in err and not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("text,msg", [
-    ("opener = 5\n", "'opener' must be a table"),
-    ("solver = 3\n", "'solver' must be a table"),
-    ("materials_dir = 5\n", "materials_dir must be a string"),
-    ("[solver]\nvirtual_work = \"no\"\n", "solver.virtual_work must be of type bool"),
-    ("[solver]\nelement_order = true\n", "solver.element_order must be of type int"),
-    ("[mesh]\nscale = 100.0\n", "mesh.scale must be a number in [0.25, 4]"),
-    ("[opener]\ndepth_m = 140.0\n", "lengths are in metres"),
-    ("[opener]\nturns = 0\n", "turns"),
-    ("[opener]\nlegs_material = \"../M400-50A\"\n", "material name"),
-    ("[simulate]\nseed = -1\n", "simulate.seed"),
-    ("[transient]\nvoltage_V = 1e6\n", "transient.voltage_V"),
-])
-def test_config_values_are_type_and_range_checked(tmp_path, capsys, text, msg):
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(text)
-    rc = pipeline.main(["static", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "5", "--config", str(cfg)])
-    err = capsys.readouterr().err
-    assert rc == 2 and msg in err and err.count("\n") == 1, err
-
-
 def test_a_config_that_is_not_utf8_is_one_line_naming_the_byte(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_bytes("# r\xe9glage\n[mesh]\nscale = 1.0\n".encode("latin-1"))
