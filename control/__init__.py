@@ -21,7 +21,15 @@ from .flatness import (
     quintic,
 )
 from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
-from .landing import CorrectedReference, FlatnessLanding, LTILanding, PILanding, landing_law, nominal_references
+from .landing import (
+    CorrectedReference,
+    FlatnessLanding,
+    LTILanding,
+    PILanding,
+    ProfileLanding,
+    landing_law,
+    nominal_references,
+)
 from .models import LEVER_CONVENTIONS, ControlMagnets, control_magnets
 from .observer import Observer
 from .plant import STATE_NAMES, MagnetChannel, Plant, PlantParams, rhs
@@ -36,7 +44,8 @@ __all__ = [
     "impact_histograms", "phase_plane", "simulation_figures", "traces",
     "Reference", "control_voltage", "flat_current", "flat_states", "force_derivatives", "gains",
     "optimise_reference", "quintic", "clip_to_supply", "current_limit", "diode_block", "hold_voltage",
-    "CorrectedReference", "FlatnessLanding", "LTILanding", "PILanding", "landing_law", "nominal_references",
+    "CorrectedReference", "FlatnessLanding", "ProfileLanding", "LTILanding", "PILanding", "landing_law",
+    "nominal_references",
     "LEVER_CONVENTIONS", "ControlMagnets", "control_magnets", "Observer",
     "STATE_NAMES", "MagnetChannel", "Plant", "PlantParams", "rhs",
     "PositionTable", "Sensors", "lpm_gap", "quantise", "pressure_sequence", "run_simulation", "summarise",

@@ -17,7 +17,7 @@ from lpm.published import (
 
 __all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
 
-CONTROLLERS = ("flatness", "pi", "lti-linear", "lti-saturable")
+CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
 SENSING = ("flux", "ideal")
 
 
@@ -69,7 +69,7 @@ class SimConfig:
     hold_after_reference: bool = True  # ... and not before the reference's end
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
-    controller: str = "flatness"
+    controller: str = "profile"
     sensing: str = "flux"
     v_final_m_per_s: float = 0.03      # the reference's seating velocity
     overtravel_m: float = 0.0          # the reference may end this far beyond the seat (0: at the seat)
@@ -94,6 +94,7 @@ class SimConfig:
     force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
     integral: bool = True              # the landing law's integral action on the tracking error (a force bias)
     reference_voltage_fraction: float = 0.6    # the nominal reference uses at most this much of the supply
+    landing_bias_observer: bool = True  # landing: the opener's observer freezes its gas estimate, estimates a bias
     bias_observer: bool = True         # the closing stroke's observer estimates a force bias (no gas there)
     integral_gain_N_per_m_s: float = 4.0e8   # dF_I/dt = gain * (y_ref - y_measured)
     integral_limit_N: float = 300.0    # anti-windup: |F_I| at most this
@@ -102,6 +103,10 @@ class SimConfig:
     replan_time_s: float = 1.0e-3      # ... over this time, to the seating velocity
     max_replans: int = 3               # then the hold takes over
     sensor_delay_s: float = 0.0        # the controller uses samples this late (whole control periods)
+    profile_velocity_gain_per_s: float = 2000.0  # profile law: velocity-error gain K_v (integral K_v^2/4)
+    profile_force_gain_per_s: float = 1.0e4      # ... force-error gain of its flux loop
+    profile_blend_gap_m: float = 50e-6           # ... gap over which the deceleration tapers to 0 at the seat
+    profile_force_floor: float = 0.3             # ... the pull never below this fraction of the spring's
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
 
     def magnet(self, name: str) -> MagnetSettings:

@@ -321,6 +321,8 @@ class CycleSimulation:
         st.land.u = cfg.supply_V if s.i_l < st.i_ff else 0.0
         if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or cfg.sensing == "ideal"):
             st.mode = "landing"
+            if cfg.landing_bias_observer:
+                st.observer.to_bias(cfg.integral_limit_N)
             st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
             st.t_land0 = self.t
 
@@ -367,8 +369,8 @@ class CycleSimulation:
         if st.other.u < 0 and i_o <= 0.0:
             sens.reset(st.other, 0.0)
         y, yd = self._observe(st, y_meas, i_l, i_o)
-        gamma = st.observer.z[2]
-        s = Sample(i_l, lam_l, i_o, y_meas, y, yd, gamma, gamma * st.observer.f1(y))
+        obs = st.observer
+        s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
         self._releasing_coil(st, s)
         if st.mode in ("release", "feedforward"):
             self._mode_feedforward(st, s)

@@ -1,5 +1,7 @@
 r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
 
+``profile`` (the default, beyond the thesis: a velocity reference as a function of the gap with a PI
+velocity loop and a force loop on the flux-driven model, :class:`ProfileLanding`),
 ``flatness`` (``control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
 quintic correction that matches the engagement state and vanishes at the seat), ``pi`` (position
 PI on the flat-map current with a proportional current loop, Sec. 5.4.4) and ``lti-linear`` /
@@ -28,7 +30,8 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
 from .config import CONTROLLERS, SimConfig
 from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
 
-__all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "PILanding", "LTILanding", "landing_law"]
+__all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding", "PILanding", "LTILanding",
+           "landing_law"]
 
 
 def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig | None = None) -> dict:
@@ -236,10 +239,97 @@ class LTILanding(FlatnessLanding):
         return v_ff - float(self.Kx @ dx)
 
 
+class ProfileLanding(FlatnessLanding):
+    r"""Velocity-profile landing: the reference is a velocity as a function of the gap, not of time.
+
+    A time reference is only as good as the model that predicted when the armature gets where: with a
+    softer spring the armature runs ahead of it, with a stiffer one behind it, and tracking the clock then
+    pulls or starves it near the seat.  Here the reference is :math:`v^*(g)`, planned at engagement from
+    the engagement gap :math:`g_0` and speed :math:`v_0`,
+
+    .. math:: v^*(g)^2 = v_f^2 + 2 a\,rac{g^2}{g + g_b}, \qquad a = rac{(v_0^2 - v_f^2)(g_0 + g_b)}{2 g_0^2},
+
+    nearly constant deceleration far from the seat and, over the last :math:`g_b`
+    (``profile_blend_gap_m``), a deceleration that tapers to 0: at the seat the pull has come up to the
+    spring's force and the armature arrives at :math:`v_f` (``v_final_m_per_s``).  A late or early
+    armature simply finds the reference at its own gap.
+
+    Outer loop (velocity, PI with a double pole at :math:`-K_v/2`):
+    :math:`a^* = -\frac{dv^*}{dg}\dot y + K_v (v^* - \dot y)`, :math:`\dot F_I = m\,\tfrac{K_v^2}{4}(v^* - \dot y)`
+    (frozen while the bridge saturates in its direction, and once the measured position is seated);
+    :math:`F^* = m a^* + b\dot y + k y - F_{pre} + F_d + F_I`, never below ``profile_force_floor`` times
+    the spring's :math:`k y - F_{pre} + F_d` (the flux is not let collapse: the bridge's 42 V rebuild it
+    too slowly near the seat, where the spring would throw the armature back).
+    Inner loop (the flux-driven model's force, exact in :math:`\lambda`):
+    :math:`u = R i + (K_F (F^* - F(y, \lambda)) - F_y \dot y)/F_\lambda`.
+    """
+
+    name = "profile"
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        c = self.cfg
+        self.K_v, self.K_F = c.profile_velocity_gain_per_s, c.profile_force_gain_per_s
+        self.K_i = self.K_v * self.K_v / 4.0
+        self.g_b, self.floor = c.profile_blend_gap_m, c.profile_force_floor
+        self.a_dec = 0.0
+
+    def start(self, y, yd, lam, F_d):
+        """Plan the profile from the engagement state (y [m], dy/dt [m/s]); reset the integral force."""
+        g0 = max(HALF_STROKE_M - y, 1e-6)
+        vf = self.cfg.v_final_m_per_s
+        v0 = max(yd, vf)
+        self.a_dec = (v0 * v0 - vf * vf) * (g0 + self.g_b) / (2 * g0 * g0)
+        gs = np.linspace(0.0, g0, 200)
+        self.tf = float(np.trapezoid(1.0 / self._speed(gs), gs))  # the profile's duration, for the mode machine
+        self.F_I, self.t_prev = 0.0, 0.0
+
+    def replan(self, y, yd, lam, F_d, t_span):
+        """Not seated in time: the profile is a function of the gap and stays; only the clock restarts."""
+        self.tf = t_span
+        self.t_prev = 0.0
+
+    def _speed(self, g):
+        vf = self.cfg.v_final_m_per_s
+        return np.sqrt(vf * vf + 2 * self.a_dec * g * g / (g + self.g_b))
+
+    def profile(self, g):
+        """(v*, dv*/dg) at the gap g [m]."""
+        g = max(g, 0.0)
+        vs = math.sqrt(self.cfg.v_final_m_per_s ** 2 + 2 * self.a_dec * g * g / (g + self.g_b))
+        return vs, self.a_dec * (g * g + 2 * g * self.g_b) / ((g + self.g_b) ** 2 * vs)
+
+    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+        """Coil voltage command [V] (see the class docstring)."""
+        m, cfg = self.mech, self.cfg
+        vs, dvdg = self.profile(HALF_STROKE_M - y)
+        ev = vs - yd
+        dt = max(t - self.t_prev, 0.0)
+        self.t_prev = t
+        old = self.F_I
+        seated = y_meas is not None and y_meas >= HALF_STROKE_M - cfg.seated_tolerance_m
+        if cfg.integral and not seated:
+            lim = cfg.integral_limit_N
+            self.F_I = min(max(old + m.m_kg * self.K_i * ev * dt, -lim), lim)
+        a_star = -dvdg * yd + self.K_v * ev
+        spring = m.k_N_per_m * y - self.F_pre + F_d
+        F_star = max(m.m_kg * a_star + m.b_N_s_per_m * yd + spring + self.F_I, self.floor * spring, 0.0)
+        F, F_y, F_lam, i_m = force_derivatives(self.ctrl, y, max(lam, 1e-9))
+        num = self.K_F * (F_star - F) - F_y * yd
+        if F_lam < 1e-12:  # no flux, no authority: the bridge's full voltage in the needed direction
+            return math.copysign(cfg.supply_V, num)
+        u = self.ctrl.R * i_m + num / F_lam
+        if abs(u) > cfg.supply_V and (u > 0) == (ev > 0):
+            self.F_I = old  # conditional integration (anti-windup)
+        return u
+
+
 def landing_law(kind, ctrl, mech, F_pre, cfg, nominal, t_land_s):
     """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
     if kind == "flatness":
         return FlatnessLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+    if kind == "profile":
+        return ProfileLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
     if kind == "pi":
         return PILanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
     if kind in ("lti-linear", "lti-saturable"):

@@ -26,6 +26,26 @@ class Observer:
         self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
         self.gamma_max, self.gamma_min = gamma_max, gamma_min
+        self.gamma_frozen = None  # bias mode: the gas estimate frozen, the third state a force bias
+
+    def to_bias(self, limit_N):
+        """Freeze the gas estimate and make the third state a force bias of either sign (from 0)."""
+        if self.gamma_frozen is not None or not self.gas:
+            return
+        self.gamma_frozen = self.z[2]
+        self.z[2] = 0.0
+        self.gamma_max, self.gamma_min = limit_N, -limit_N
+
+    @property
+    def gamma(self):
+        """The gas estimate γ̂ [N] (frozen in bias mode)."""
+        return self.z[2] if self.gamma_frozen is None else self.gamma_frozen
+
+    def disturbance(self, y):
+        """Return the estimated disturbance force [N] at y: γ̂ f1(y), plus the bias in bias mode."""
+        if self.gamma_frozen is None:
+            return self.z[2] * self.f1(y)
+        return self.gamma_frozen * self.f1(y) + self.z[2]
 
     def f1(self, y):
         """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""
@@ -38,8 +58,13 @@ class Observer:
     def _rate(self, z, y_meas, Fm, Fm_y):
         m = self.m
         y, v, gamma = z
-        f1 = self.f1(y)
-        acc = (-m.b_N_s_per_m * v - m.k_N_per_m * y + self.F_pre + Fm(y) - gamma * f1) / m.m_kg
+        if self.gamma_frozen is None:
+            f1 = self.f1(y)
+            dist = gamma * f1
+        else:
+            f1 = 1.0
+            dist = self.gamma_frozen * self.f1(y) + gamma
+        acc = (-m.b_N_s_per_m * v - m.k_N_per_m * y + self.F_pre + Fm(y) - dist) / m.m_kg
         if y_meas is None:
             return [v, acc, 0.0]
         e = y_meas - y

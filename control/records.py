@@ -87,5 +87,5 @@ def stroke_record(st: Stroke, plant, gamma_unit: float, liftoff_tolerance_m: flo
         "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
         "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
         "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(st.peak),
-        "landed": bool(landed), "gas_estimate_bar": st.observer.z[2] / gamma_unit if st.opening else None,
+        "landed": bool(landed), "gas_estimate_bar": st.observer.gamma / gamma_unit if st.opening else None,
     }

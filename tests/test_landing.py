@@ -12,7 +12,8 @@ import pytest
 
 from control.config import SimConfig
 from control.cycle import CycleSimulation, simulate_cycles
-from control.landing import nominal_references
+from control.landing import ProfileLanding, nominal_references
+from control.observer import Observer
 from control.plant import ENERGY_NAMES
 from control.simulation import run_simulation
 from fit.lookup import TableInterpolant, build_lookup
@@ -59,7 +60,7 @@ def test_position_table_is_strictly_monotone_down_to_the_seat_and_round_trips_th
 # -- integral action ------------------------------------------------------------------------------------------
 def _stiff_run(integral: bool, cycles=4):
     """The published LPM as plant and controller, the plant's spring 10 % stiffer than the controller's."""
-    cfg = SimConfig(integral=integral, bias_observer=integral)
+    cfg = SimConfig(integral=integral, bias_observer=integral, landing_bias_observer=integral)
     doc, _ = run_simulation(cfg, cycles, "random:1:5", stiffness_scale=1.1)
     return doc
 
@@ -78,6 +79,52 @@ def test_without_integral_action_the_stiffer_spring_run_does_not_land_softly():
     worst = max(s[m]["impact_velocity_m_per_s"]["max"] or np.inf for m in ("opener", "closer"))
     failed = any(s[m]["landed_fraction"] < 1.0 for m in ("opener", "closer"))
     assert failed or worst >= 0.15, worst
+
+
+def test_the_landing_observer_recovers_a_constant_force_bias_it_was_not_told_about():
+    """Synthetic landing: the plant carries a 40 N force the observer's model lacks (a 10 % spring error at
+    the seat is ~45 N).  In bias mode (gas estimate frozen) the third state converges to it: after 1.2 ms
+    (7 time constants of the 6000 rad/s poles) to 2.7 % (measured; what is left is the 50 kHz observer's lag
+    behind an armature moving at 2 m/s).
+    """
+    m, F_pre, dF = TABLE_B2, TABLE_B2.F_v_N, 40.0
+    gas = 200.0  # the gas force the observer already estimated, frozen at engagement (its shape f1)
+    Fm = lambda y: 150.0 + 2.0e4 * (y - 2.5e-3)  # noqa: E731  a pull rising toward the seat [N]
+    obs = Observer(m, F_pre, 6000.0, SimConfig().f1, gas, gas=True, gamma_max=1e4)
+    f1 = obs.f1
+    obs.to_bias(300.0)
+    assert obs.gamma == gas and obs.z[2] == 0.0
+    y, v, dt = 2.5e-3, 2.0, 20e-6
+    obs.z[0], obs.z[1] = y, v
+    for _ in range(60):  # 1.2 ms, sampled at 50 kHz; the plant by small explicit steps
+        for _ in range(20):
+            a = (-m.b_N_s_per_m * v - m.k_N_per_m * y + F_pre + Fm(y) - gas * f1(y) - dF) / m.m_kg
+            y, v = y + v * dt / 20, v + a * dt / 20
+        obs.update(dt, y, Fm)
+    assert obs.z[2] == pytest.approx(dF, rel=0.05), obs.z[2]
+    assert obs.disturbance(y) == pytest.approx(gas * f1(y) + obs.z[2], rel=1e-12)
+    assert abs(obs.z[1] - v) < 0.03, (obs.z[1], v)
+
+
+def test_the_profile_law_reference_starts_at_the_engagement_state_and_ends_at_the_seating_velocity():
+    mags = _published()
+    cfg = SimConfig()
+    law = ProfileLanding(mags["opener"], TABLE_B2, TABLE_B2.F_v_N, cfg, None, 2e-3)
+    y0, v0 = HALF_STROKE_M - 1.5e-3, 2.3
+    law.start(y0, v0, 0.05, 0.0)
+    g = np.linspace(0.0, 1.5e-3, 301)
+    vs = np.array([law.profile(x)[0] for x in g])
+    assert vs[-1] == pytest.approx(v0, rel=1e-12) and vs[0] == pytest.approx(cfg.v_final_m_per_s, rel=1e-12)
+    assert np.all(np.diff(vs) > 0)  # the slower the closer to the seat
+    # dv*/dg is the derivative of v*, and the deceleration v dv/dg tapers to 0 at the seat
+    h = 1e-9
+    for x in (1e-6, 20e-6, 0.3e-3, 1.2e-3):
+        num = (law.profile(x + h)[0] - law.profile(x - h)[0]) / (2 * h)
+        assert law.profile(x)[1] == pytest.approx(num, rel=1e-5)
+    dec = vs * np.array([law.profile(x)[1] for x in g])
+    assert dec[0] == 0.0 and np.all(np.diff(dec) > 0) and dec[1] < 0.2 * dec.max()  # dec[1]: 5 um
+    # its duration is the time the profile takes (trapezoid of dg/v*), between the two constant-speed bounds
+    assert 1.5e-3 / v0 < law.tf < 1.5e-3 / cfg.v_final_m_per_s
 
 
 # -- honest landings ------------------------------------------------------------------------------------------
