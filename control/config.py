@@ -17,7 +17,7 @@ from lpm.published import (
 
 __all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
 
-CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
+CONTROLLERS = ("flatness", "profile", "pi", "lti-linear", "lti-saturable")
 SENSING = ("flux", "ideal")
 
 
@@ -69,7 +69,7 @@ class SimConfig:
     hold_after_reference: bool = True  # ... and not before the reference's end
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
-    controller: str = "profile"
+    controller: str = "flatness"
     sensing: str = "flux"
     v_final_m_per_s: float = 0.03      # the reference's seating velocity
     overtravel_m: float = 0.0          # the reference may end this far beyond the seat (0: at the seat)
@@ -94,7 +94,8 @@ class SimConfig:
     force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
     integral: bool = True              # the landing law's integral action on the tracking error (a force bias)
     reference_voltage_fraction: float = 0.6    # the nominal reference uses at most this much of the supply
-    landing_bias_observer: bool = True  # landing: the opener's observer freezes its gas estimate, estimates a bias
+    # landing: the opener's observer freezes its gas estimate and estimates a force bias (None: with ``profile``)
+    landing_bias_observer: bool | None = None
     bias_observer: bool = True         # the closing stroke's observer estimates a force bias (no gas there)
     integral_gain_N_per_m_s: float = 4.0e8   # dF_I/dt = gain * (y_ref - y_measured)
     integral_limit_N: float = 300.0    # anti-windup: |F_I| at most this

@@ -321,7 +321,8 @@ class CycleSimulation:
         st.land.u = cfg.supply_V if s.i_l < st.i_ff else 0.0
         if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or cfg.sensing == "ideal"):
             st.mode = "landing"
-            if cfg.landing_bias_observer:
+            lbo = cfg.landing_bias_observer
+            if lbo or (lbo is None and cfg.controller == "profile"):
                 st.observer.to_bias(cfg.integral_limit_N)
             st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
             st.t_land0 = self.t

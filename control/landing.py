@@ -1,6 +1,6 @@
 r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
 
-``profile`` (the default, beyond the thesis: a velocity reference as a function of the gap with a PI
+``profile`` (beyond the thesis: a velocity reference as a function of the gap with a PI
 velocity loop and a force loop on the flux-driven model, :class:`ProfileLanding`),
 ``flatness`` (``control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
 quintic correction that matches the engagement state and vanishes at the seat), ``pi`` (position

@@ -58,15 +58,17 @@ def test_position_table_is_strictly_monotone_down_to_the_seat_and_round_trips_th
 
 
 # -- integral action ------------------------------------------------------------------------------------------
-def _stiff_run(integral: bool, cycles=4):
+def _stiff_run(integral: bool, cycles=4, controller="flatness"):
     """The published LPM as plant and controller, the plant's spring 10 % stiffer than the controller's."""
-    cfg = SimConfig(integral=integral, bias_observer=integral, landing_bias_observer=integral)
+    cfg = SimConfig(integral=integral, bias_observer=integral, landing_bias_observer=None if integral else False,
+                    controller=controller)
     doc, _ = run_simulation(cfg, cycles, "random:1:5", stiffness_scale=1.1)
     return doc
 
 
-def test_with_a_ten_percent_stiffer_spring_every_stroke_reaches_the_seat_below_0_15_m_per_s():
-    doc = _stiff_run(True)
+@pytest.mark.parametrize("controller", ["flatness", "profile"])
+def test_with_a_ten_percent_stiffer_spring_every_stroke_reaches_the_seat_below_0_15_m_per_s(controller):
+    doc = _stiff_run(True, controller=controller)
     for c in doc["cycles"]:
         for m in ("opener", "closer"):
             r = c[m]
@@ -74,8 +76,9 @@ def test_with_a_ten_percent_stiffer_spring_every_stroke_reaches_the_seat_below_0
     assert doc["summary"]["opener"]["landed_fraction"] == 1.0
 
 
-def test_without_integral_action_the_stiffer_spring_run_does_not_land_softly():
-    s = _stiff_run(False)["summary"]
+@pytest.mark.parametrize("controller", ["flatness", "profile"])
+def test_without_integral_action_the_stiffer_spring_run_does_not_land_softly(controller):
+    s = _stiff_run(False, controller=controller)["summary"]
     worst = max(s[m]["impact_velocity_m_per_s"]["max"] or np.inf for m in ("opener", "closer"))
     failed = any(s[m]["landed_fraction"] < 1.0 for m in ("opener", "closer"))
     assert failed or worst >= 0.15, worst
