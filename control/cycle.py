@@ -34,6 +34,7 @@ machine: one small method per mode of a stroke.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -103,6 +104,7 @@ class CycleSimulation:
         self.sensors.reset(self.c, self.sensors.seated_flux(self.c, cfg.i_hold_A))
         self.sensors.reset(self.o, 0.0)
         self._watch = None  # the stroke whose seat the hold after it keeps watching
+        self.k_nominal, self.k_history = mech.k_N_per_m, []  # the controller's spring: nominal, then identified
 
     # time stepping and records ------------------------------------------------------------------------------
     def _record(self, mode, y_est=None, sign=1, v_est=None, y_meas=None):
@@ -372,6 +374,12 @@ class CycleSimulation:
         y, yd = self._observe(st, y_meas, i_l, i_o)
         obs = st.observer
         s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
+        if (st.sign < 0 and st.moved and st.mode == "feedforward" and y_meas is not None
+                and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
+            # the closing flight, free of gas: measured position and the known magnet forces
+            lc, oc = st.land.force_model(), st.other.force_model()
+            Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
+            st.flight.append((self.t, y_meas, Fm))
         self._releasing_coil(st, s)
         if st.mode in ("release", "feedforward"):
             self._mode_feedforward(st, s)
@@ -391,7 +399,45 @@ class CycleSimulation:
         sens = self.sensors
         sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
 
+    def _adapt_stiffness(self, st: Stroke) -> None:
+        """Identify the spring stiffness from the closing flight (no gas there) and move the controller's toward it.
+
+        Beyond the thesis: a spring 10 % off the model defeats every landing law (the feedforward and the
+        reference both plan with the model's k), and the closing flight measures it: the flux-based position
+        over ~5 mm of travel with the magnets' known pulls.  Samples from release to engagement, 0.3 mm off
+        either seat; least squares of the twice-integrated equation of motion (no differentiated data):
+        m y'' = -k y + F_pre + F_m - b y' + c gives
+        y(t) = y0 + v0 t + (II(F_pre + F_m) - k II(y) - b I(y - y0) + c t^2/2) / m, linear in (y0, v0, k, c)
+        (c takes a constant force error, e.g. of the preload).  The fit is clipped to ±30 % of the nominal k.
+        """
+        if not self.cfg.identify_stiffness or len(st.flight) < 40:
+            return
+        t, y, Fm = (np.array(c) for c in zip(*st.flight, strict=True))
+        if np.ptp(y) < 3e-3:
+            return
+        t = t - t[0]
+        m = self.mech
+
+        def cum(f):
+            return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
+
+        Fk = st.observer.F_pre + Fm
+        lhs = y - cum(cum(Fk)) / m.m_kg + m.b_N_s_per_m * cum(y - y[0]) / m.m_kg
+        A = np.column_stack([np.ones_like(t), t, -cum(cum(y)) / m.m_kg, 0.5 * t * t / m.m_kg])
+        sol, *_ = np.linalg.lstsq(A, lhs, rcond=None)
+        k_fit = sol[2]
+        k_nom = self.k_nominal
+        # the mean of the first fits, then exponential forgetting (a spring that drifts is followed)
+        a = max(self.cfg.stiffness_forgetting, 1.0 / (len(self.k_history) + 1))
+        k_new = (1 - a) * m.k_N_per_m + a * min(max(k_fit, 0.7 * k_nom), 1.3 * k_nom)
+        self.mech = dataclasses.replace(m, k_N_per_m=float(k_new))
+        for law in self.laws.values():
+            law.mech = self.mech
+        self.k_history.append(k_new)
+
     def _finish_stroke(self, st: Stroke) -> dict:
+        if st.sign < 0:
+            self._adapt_stiffness(st)
         rec = stroke_record(st, self.plant, self.gas.C_gf * 1e5 * self.gas.A_v_m2, self.cfg.liftoff_tolerance_m)
         if st.opening:
             self.plant.end_blowdown()
@@ -435,6 +481,7 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
             rec["initialisation"] = init
         rec["open"] = sim.stroke(sim.o, sim.c, p_bar)
         rec["close"] = sim.stroke(sim.c, sim.o, 0.0)
+        rec["controller_stiffness_N_per_m"] = sim.mech.k_N_per_m
         cycles.append(rec)
         if progress is not None:
             progress(n)

@@ -44,6 +44,7 @@ class Stroke:
     off_seat: bool = False
     lift_offs: int = 0
     max_lift: float = 0.0
+    flight: list = field(default_factory=list)  # closing flight: (t, measured y, net magnet force)
 
     @property
     def opening(self) -> bool:

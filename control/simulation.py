@@ -60,7 +60,8 @@ def pressure_sequence(spec: str, n: int, seed: int) -> list[float]:
 
 
 def _rename(rec):
-    out = {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"]}
+    out = {"cycle": rec["cycle"], "evo_bar": rec["evo_bar"], "opener": rec["open"], "closer": rec["close"],
+           "controller_stiffness_N_per_m": rec["controller_stiffness_N_per_m"]}
     if "plant_mechanics" in rec:
         out["plant_mechanics"] = rec["plant_mechanics"]
     return out

@@ -130,6 +130,35 @@ def test_the_profile_law_reference_starts_at_the_engagement_state_and_ends_at_th
     assert 1.5e-3 / v0 < law.tf < 1.5e-3 / cfg.v_final_m_per_s
 
 
+# -- the spring identified from the closing flight ----------------------------------------------------------
+@pytest.mark.parametrize("scale", [0.9, 1.1])
+def test_the_controller_identifies_a_wrong_spring_stiffness_from_the_closing_flight(scale):
+    """Parameter recovery from the closed loop: the controller starts from the nominal k, the plant's spring is
+    10 % off; after one closing flight its k is the plant's to 0.2 % (measured 0.04-0.06 %).  Without the
+    option it keeps the nominal k.
+    """
+    k_true = scale * TABLE_B2.k_N_per_m
+    doc, _ = run_simulation(SimConfig(identify_stiffness=True), 2, "random:1:5", stiffness_scale=scale)
+    for c in doc["cycles"]:
+        assert c["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3), c["controller_stiffness_N_per_m"]
+    doc, _ = run_simulation(SimConfig(), 1, "random:1:5", stiffness_scale=scale)
+    assert doc["cycles"][0]["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m
+
+
+def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_without_it_does_not():
+    """Published LPM, plant spring 10 % softer: the flatness law plans with the wrong k and no opening
+    lands (negative control); identified from the first closing flight, every later opening lands softly.
+    """
+    runs = {}
+    for ident in (False, True):
+        doc, _ = run_simulation(SimConfig(identify_stiffness=ident), 4, "random:1:5", stiffness_scale=0.9)
+        runs[ident] = [c["opener"] for c in doc["cycles"]]
+    assert not any(r["landed"] for r in runs[False]), [r["impact_velocity_m_per_s"] for r in runs[False]]
+    later = runs[True][1:]  # the first opening comes before any closing flight
+    assert all(r["landed"] and r["impact_velocity_m_per_s"] < 0.1 for r in later), \
+        [(r["landed"], r["impact_velocity_m_per_s"]) for r in later]
+
+
 # -- honest landings ------------------------------------------------------------------------------------------
 def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continuous():
     # a hold current far below what holds the armature against the spring: it must leave the seat
