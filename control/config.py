@@ -106,8 +106,8 @@ class SimConfig:
     sensor_delay_s: float = 0.0        # the controller uses samples this late (whole control periods)
     profile_velocity_gain_per_s: float = 2000.0  # profile law: velocity-error gain K_v (integral K_v^2/4)
     profile_force_gain_per_s: float = 1.0e4      # ... force-error gain of its flux loop
-    profile_blend_gap_m: float = 50e-6           # ... gap over which the deceleration tapers to 0 at the seat
-    profile_force_floor: float = 0.3             # ... the pull never below this fraction of the spring's
+    profile_slew_fraction: float = 0.6           # ... the profile's pull rises at this fraction of the bridge's rate
+    profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
     identify_stiffness: bool = False  # the controller's spring k identified from each closing flight
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)

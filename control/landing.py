@@ -244,22 +244,25 @@ class ProfileLanding(FlatnessLanding):
 
     A time reference is only as good as the model that predicted when the armature gets where: with a
     softer spring the armature runs ahead of it, with a stiffer one behind it, and tracking the clock then
-    pulls or starves it near the seat.  Here the reference is :math:`v^*(g)`, planned at engagement from
-    the engagement gap :math:`g_0` and speed :math:`v_0`,
+    pulls or starves it near the seat.  Here the reference is :math:`v^*(g)`, and it is *voltage-feasible*:
+    along it the pull :math:`F = k y - F_{pre} + F_d - m\,dec(g)` rises no faster than the fraction
+    :math:`\rho` (``profile_slew_fraction``) of what the bridge can do, with :math:`F \propto \lambda^2`,
 
-    .. math:: v^*(g)^2 = v_f^2 + 2 a\,rac{g^2}{g + g_b}, \qquad a = rac{(v_0^2 - v_f^2)(g_0 + g_b)}{2 g_0^2},
+    .. math:: \dot F \le \rho\,\frac{2\sqrt{F F_s}}{\lambda_s}(V - R i_s)
+       = \rho\,F_\lambda(F_s)\,(V - R i_s)\sqrt{F/F_s},
 
-    nearly constant deceleration far from the seat and, over the last :math:`g_b`
-    (``profile_blend_gap_m``), a deceleration that tapers to 0: at the seat the pull has come up to the
-    spring's force and the armature arrives at :math:`v_f` (``v_final_m_per_s``).  A late or early
-    armature simply finds the reference at its own gap.
+    :math:`F_s` the seat's pull (the spring's force there), :math:`\lambda_s, i_s` its flux and current.
+    At engagement the profile is integrated from the seat outward (:math:`v(0) = v_f`, :math:`dec(0) = 0`,
+    :math:`v\,(k + m\,d(dec)/dg) = \dot F`), :math:`\rho` raised in steps of 0.1 until the profile reaches
+    the engagement speed at the engagement gap, and its deceleration capped where it passes through
+    :math:`(g_0, v_0)`.  So the deceleration tapers to 0 at the seat no faster than the flux can follow,
+    and a late or early armature simply finds the reference at its own gap.
 
     Outer loop (velocity, PI with a double pole at :math:`-K_v/2`):
     :math:`a^* = -\frac{dv^*}{dg}\dot y + K_v (v^* - \dot y)`, :math:`\dot F_I = m\,\tfrac{K_v^2}{4}(v^* - \dot y)`
     (frozen while the bridge saturates in its direction, and once the measured position is seated);
-    :math:`F^* = m a^* + b\dot y + k y - F_{pre} + F_d + F_I`, never below ``profile_force_floor`` times
-    the spring's :math:`k y - F_{pre} + F_d` (the flux is not let collapse: the bridge's 42 V rebuild it
-    too slowly near the seat, where the spring would throw the armature back).
+    :math:`F^* = m a^* + b\dot y + k y - F_{pre} + F_d + F_I`, optionally never below
+    ``profile_force_floor`` times the spring's :math:`k y - F_{pre} + F_d`.
     Inner loop (the flux-driven model's force, exact in :math:`\lambda`):
     :math:`u = R i + (K_F (F^* - F(y, \lambda)) - F_y \dot y)/F_\lambda`.
     """
@@ -271,17 +274,49 @@ class ProfileLanding(FlatnessLanding):
         c = self.cfg
         self.K_v, self.K_F = c.profile_velocity_gain_per_s, c.profile_force_gain_per_s
         self.K_i = self.K_v * self.K_v / 4.0
-        self.g_b, self.floor = c.profile_blend_gap_m, c.profile_force_floor
+        self.rho, self.floor = c.profile_slew_fraction, c.profile_force_floor
         self.a_dec = 0.0
 
     def start(self, y, yd, lam, F_d):
         """Plan the profile from the engagement state (y [m], dy/dt [m/s]); reset the integral force."""
+        cfg, m, c = self.cfg, self.mech, self.ctrl
         g0 = max(HALF_STROKE_M - y, 1e-6)
-        vf = self.cfg.v_final_m_per_s
+        vf = cfg.v_final_m_per_s
         v0 = max(yd, vf)
-        self.a_dec = (v0 * v0 - vf * vf) * (g0 + self.g_b) / (2 * g0 * g0)
-        gs = np.linspace(0.0, g0, 200)
-        self.tf = float(np.trapezoid(1.0 / self._speed(gs), gs))  # the profile's duration, for the mode machine
+        # the seat's pull (the spring's force there) and how fast the bridge raises the pull: with F ~ lambda^2,
+        # dF/dt = F_lambda (V - R i) = 2 sqrt(F F_s) (V - R i_s) / lambda_s
+        F_seat = max(m.k_N_per_m * HALF_STROKE_M - self.F_pre + F_d, 1.0)
+        i_s = c.current_for_force(0.0, F_seat)
+        if not (i_s > 0 and math.isfinite(i_s)):
+            i_s = 1.0
+        F_lam = force_derivatives(c, HALF_STROKE_M, c.flux(0.0, i_s))[2]
+        n, h = 1500, 2e-6
+        gs = np.arange(n + 1) * h
+        gi = min(g0, gs[-1])
+        # the natural profile, integrated from the seat outward: the pull F = k y - F_pre + F_d - m dec rises at
+        # the fraction rho of the bridge's rate, v (k + m d(dec)/dg) = rho dF/dt; dec(0) = 0, v(0) = v_f.
+        # The smallest rho (from profile_slew_fraction up to 1) whose profile reaches v0 at the engagement gap.
+        for rho in np.arange(self.rho, 1.0001, 0.1):
+            rate = rho * F_lam * max(cfg.supply_V - c.R * i_s, 1.0)
+            vn, dn = np.empty(n + 1), np.empty(n + 1)
+            v, dec = vf, 0.0
+            vn[0], dn[0] = v, dec
+            for j in range(1, n + 1):
+                Fp = max(m.k_N_per_m * (HALF_STROKE_M - gs[j - 1]) - self.F_pre + F_d - m.m_kg * dec, 1e-3)
+                dec += max(rate * math.sqrt(Fp / F_seat) / (m.m_kg * v) - m.k_N_per_m / m.m_kg, 0.0) * h
+                v = math.sqrt(v * v + 2 * dec * h)
+                vn[j], dn[j] = v, dec
+            if np.interp(gi, gs, vn) >= v0:
+                break
+        self.rho_used, self.rate_N_per_s, self.F_seat_N = float(rho), float(rate), float(F_seat)
+        # cap the deceleration where the capped profile reaches v0 exactly at g0
+        reach = np.sqrt(vn * vn + 2 * dn * np.maximum(gi - gs, 0.0))
+        reach[gs > gi] = np.inf
+        jc = min(max(int(np.searchsorted(reach, v0)), 1), n)
+        self._g, self._v, self._d = gs[:jc + 1], vn[:jc + 1], dn[:jc + 1]
+        self._gc, self._vc, self._dc = gs[jc], vn[jc], dn[jc]
+        gq = np.linspace(0.0, g0, 200)
+        self.tf = float(np.trapezoid(1.0 / np.array([self.profile(x)[0] for x in gq]), gq))
         self.F_I, self.t_prev = 0.0, 0.0
 
     def replan(self, y, yd, lam, F_d, t_span):
@@ -289,15 +324,14 @@ class ProfileLanding(FlatnessLanding):
         self.tf = t_span
         self.t_prev = 0.0
 
-    def _speed(self, g):
-        vf = self.cfg.v_final_m_per_s
-        return np.sqrt(vf * vf + 2 * self.a_dec * g * g / (g + self.g_b))
-
     def profile(self, g):
         """(v*, dv*/dg) at the gap g [m]."""
         g = max(g, 0.0)
-        vs = math.sqrt(self.cfg.v_final_m_per_s ** 2 + 2 * self.a_dec * g * g / (g + self.g_b))
-        return vs, self.a_dec * (g * g + 2 * g * self.g_b) / ((g + self.g_b) ** 2 * vs)
+        if g >= self._gc:
+            vs = math.sqrt(self._vc * self._vc + 2 * self._dc * (g - self._gc))
+            return vs, self._dc / vs
+        vs = float(np.interp(g, self._g, self._v))
+        return vs, float(np.interp(g, self._g, self._d)) / vs
 
     def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
         """Coil voltage command [V] (see the class docstring)."""

@@ -109,25 +109,39 @@ def test_the_landing_observer_recovers_a_constant_force_bias_it_was_not_told_abo
     assert abs(obs.z[1] - v) < 0.03, (obs.z[1], v)
 
 
-def test_the_profile_law_reference_starts_at_the_engagement_state_and_ends_at_the_seating_velocity():
+@pytest.mark.parametrize("v0", [1.8, 2.3, 2.5])
+def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_seat(v0):
+    """The profile passes through the engagement state and ends at the seating velocity, and along it the
+    pull rises no faster than the planned fraction of the bridge's rate (the property the time reference
+    lacked: its final pull rise outran the 42 V flux slew) — to 10 % from 10 um out (measured 7 %: the
+    first-order integration on its 2 um grid).  Faster engagements raise the fraction.
+    """
     mags = _published()
-    cfg = SimConfig()
-    law = ProfileLanding(mags["opener"], TABLE_B2, TABLE_B2.F_v_N, cfg, None, 2e-3)
-    y0, v0 = HALF_STROKE_M - 1.5e-3, 2.3
-    law.start(y0, v0, 0.05, 0.0)
-    g = np.linspace(0.0, 1.5e-3, 301)
-    vs = np.array([law.profile(x)[0] for x in g])
-    assert vs[-1] == pytest.approx(v0, rel=1e-12) and vs[0] == pytest.approx(cfg.v_final_m_per_s, rel=1e-12)
-    assert np.all(np.diff(vs) > 0)  # the slower the closer to the seat
-    # dv*/dg is the derivative of v*, and the deceleration v dv/dg tapers to 0 at the seat
-    h = 1e-9
-    for x in (1e-6, 20e-6, 0.3e-3, 1.2e-3):
-        num = (law.profile(x + h)[0] - law.profile(x - h)[0]) / (2 * h)
-        assert law.profile(x)[1] == pytest.approx(num, rel=1e-5)
-    dec = vs * np.array([law.profile(x)[1] for x in g])
-    assert dec[0] == 0.0 and np.all(np.diff(dec) > 0) and dec[1] < 0.2 * dec.max()  # dec[1]: 5 um
-    # its duration is the time the profile takes (trapezoid of dg/v*), between the two constant-speed bounds
-    assert 1.5e-3 / v0 < law.tf < 1.5e-3 / cfg.v_final_m_per_s
+    cfg = SimConfig(controller="profile")
+    m = TABLE_B2
+    law = ProfileLanding(mags["opener"], m, m.F_v_N, cfg, None, 2e-3)
+    g0 = 1.5e-3
+    law.start(HALF_STROKE_M - g0, v0, 0.05, 0.0)
+    assert law.profile(g0)[0] == pytest.approx(v0, rel=0.01)
+    assert law.profile(0.0)[0] == pytest.approx(cfg.v_final_m_per_s, rel=1e-12)
+    g, v, dec = law._g, law._v, law._d
+    assert np.all(np.diff(v) > 0) and dec[0] == 0.0
+    # the pull along the profile and its rate in time (dt = dg / v)
+    F = m.k_N_per_m * (HALF_STROKE_M - g) - m.F_v_N - m.m_kg * dec
+    dF_dt = -np.diff(F) / (np.diff(g) / (0.5 * (v[1:] + v[:-1])))
+    Fm = 0.5 * (F[1:] + F[:-1])
+    allowed = law.rate_N_per_s * np.sqrt(Fm / law.F_seat_N)
+    far = g[1:] >= 10e-6
+    assert np.all(Fm > 0) and np.all(dF_dt[far] <= 1.10 * allowed[far]), float(np.max(dF_dt[far] / allowed[far]))
+    assert (law.rho_used > cfg.profile_slew_fraction) == (v0 > 2.2)
+    # its duration is the time the profile takes, between the two constant-speed bounds
+    assert g0 / v0 < law.tf < g0 / cfg.v_final_m_per_s
+
+
+def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
+    law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N, SimConfig(controller="profile"), None, 2e-3)
+    law.start(HALF_STROKE_M - 1.5e-3, 2.7, 0.05, 0.0)
+    assert law.rho_used == pytest.approx(1.0) and law.profile(1.5e-3)[0] < 2.7
 
 
 # -- the spring identified from the closing flight ----------------------------------------------------------
