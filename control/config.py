@@ -17,7 +17,7 @@ from lpm.published import (
 
 __all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
 
-CONTROLLERS = ("flatness", "profile", "pi", "lti-linear", "lti-saturable")
+CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
 SENSING = ("flux", "ideal")
 
 
@@ -69,7 +69,7 @@ class SimConfig:
     hold_after_reference: bool = True  # ... and not before the reference's end
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
-    controller: str = "flatness"
+    controller: str = "profile"
     sensing: str = "flux"
     v_final_m_per_s: float = 0.03      # the reference's seating velocity
     overtravel_m: float = 0.0          # the reference may end this far beyond the seat (0: at the seat)

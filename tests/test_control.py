@@ -145,11 +145,14 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
     assert obs.z[2] / gam_true == pytest.approx(1.0, abs=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: the 5 bar opening re-seats after a 5.5 um lift-off, just over the "
-                   "5 um of the honest landing criterion (impacts 0.06 m/s)")
-def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing():
+@pytest.mark.parametrize("controller", [
+    "profile",
+    pytest.param("flatness", marks=pytest.mark.xfail(
+        strict=True, reason="issue 14: with the thesis' law the 5 bar opening re-seats after a 5.5 um lift-off, "
+                            "just over the 5 um of the honest landing criterion (impacts 0.06 m/s)"))])
+def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing(controller):
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cfg = SimConfig(sensing="flux")
+    cfg = SimConfig(sensing="flux", controller=controller)
     cycles, _ = simulate_cycles(mags, mags, [1.0, 5.0, 2.5, 4.0], cfg)
     for c in cycles:
         for d in ("open", "close"):

@@ -160,12 +160,13 @@ def test_the_controller_identifies_a_wrong_spring_stiffness_from_the_closing_fli
 
 
 def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_without_it_does_not():
-    """Published LPM, plant spring 10 % softer: the flatness law plans with the wrong k and no opening
+    """Published LPM, plant spring 10 % softer: the thesis' flatness law plans with the wrong k and no opening
     lands (negative control); identified from the first closing flight, every later opening lands softly.
     """
     runs = {}
     for ident in (False, True):
-        doc, _ = run_simulation(SimConfig(identify_stiffness=ident), 4, "random:1:5", stiffness_scale=0.9)
+        cfg = SimConfig(controller="flatness", identify_stiffness=ident)
+        doc, _ = run_simulation(cfg, 4, "random:1:5", stiffness_scale=0.9)
         runs[ident] = [c["opener"] for c in doc["cycles"]]
     assert not any(r["landed"] for r in runs[False]), [r["impact_velocity_m_per_s"] for r in runs[False]]
     later = runs[True][1:]  # the first opening comes before any closing flight
