@@ -374,8 +374,8 @@ class CycleSimulation:
         y, yd = self._observe(st, y_meas, i_l, i_o)
         obs = st.observer
         s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
-        if (st.sign < 0 and st.moved and st.mode == "feedforward" and y_meas is not None
-                and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
+        if (self.cfg.identify_stiffness and st.sign < 0 and st.moved and st.mode == "feedforward"
+                and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
             # the closing flight, free of gas: measured position and the known magnet forces
             lc, oc = st.land.force_model(), st.other.force_model()
             Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
