@@ -108,6 +108,7 @@ class SimConfig:
     profile_force_gain_per_s: float = 1.0e4      # ... force-error gain of its flux loop
     profile_slew_fraction: float = 0.6           # ... the profile's pull rises at this fraction of the bridge's rate
     profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
+    profile_seat_gap_m: float = 15e-6            # ... and never below the spring's this close to the seat
     identify_stiffness: bool = False  # the controller's spring k identified from each closing flight
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)

@@ -27,6 +27,9 @@ class Observer:
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
         self.gamma_max, self.gamma_min = gamma_max, gamma_min
         self.gamma_frozen = None  # bias mode: the gas estimate frozen, the third state a force bias
+        # where the gas shape is this small the gas is not observable: the gain l3 ~ 1/f1 would blow the
+        # estimate up (it ran from 3 to 5.7 bar and was then clipped to 0 at 5.5 mm lift), so gamma is held
+        self.f1_min = 0.2
 
     def to_bias(self, limit_N):
         """Freeze the gas estimate and make the third state a force bias of either sign (from 0)."""
@@ -72,7 +75,7 @@ class Observer:
         l1 = 3 * w - m.b_N_s_per_m / m.m_kg
         # the magnets' stiffness at fixed current enters the error dynamics: compensated in l2
         l2 = 3 * w * w - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
-        l3 = -(w ** 3) * m.m_kg / f1 if (self.gas and f1 > 0.05) else 0.0
+        l3 = -(w ** 3) * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
         return [v + l1 * e, acc + l2 * e, l3 * e]
 
     def update(self, dt, y_meas, Fm):

@@ -138,6 +138,27 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     assert g0 / v0 < law.tf < g0 / cfg.v_final_m_per_s
 
 
+@pytest.mark.parametrize("seat_gap_m", [15e-6, 0.0])
+def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the_seat(seat_gap_m):
+    """5 um from the seat, faster than the profile, with a pull below the spring's: far from the seat the law
+    would brake (lower the flux); in the last 15 um it raises the pull to the spring's instead, so that the
+    armature is not thrown off the seat after contact (the 3000 rpm lift-offs).  Without it: it brakes.
+    """
+    mags = _published()
+    m = TABLE_B2
+    cfg = SimConfig(controller="profile", profile_seat_gap_m=seat_gap_m)
+    mag = mags["opener"]
+    law = ProfileLanding(mag, m, m.F_v_N, cfg, None, 2e-3)
+    law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
+    y = HALF_STROKE_M - 5e-6
+    spring = m.k_N_per_m * y - m.F_v_N
+    i = mag.current_for_force(5e-6, 0.8 * spring)
+    lam = mag.flux(5e-6, i)
+    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0)
+    raising = u > mag.R * i  # dlambda/dt = u - R i
+    assert raising == (seat_gap_m > 0), (u, mag.R * i)
+
+
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
     law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N, SimConfig(controller="profile"), None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.7, 0.05, 0.0)
