@@ -292,8 +292,9 @@ class ProfileLanding(FlatnessLanding):
             i_s = 1.0
         F_lam = force_derivatives(c, HALF_STROKE_M, c.flux(0.0, i_s))[2]
         n, h = 1500, 2e-6
+        gi = min(g0, n * h)
+        n = min(n, int(math.ceil(gi / h)) + 1)  # beyond the first point past g0 nothing of the profile is used
         gs = np.arange(n + 1) * h
-        gi = min(g0, gs[-1])
         # the natural profile, integrated from the seat outward: the pull F = k y - F_pre + F_d - m dec rises at
         # the fraction rho of the bridge's rate, v (k + m d(dec)/dg) = rho dF/dt; dec(0) = 0, v(0) = v_f.
         # The smallest rho (from profile_slew_fraction up to 1) whose profile reaches v0 at the engagement gap.
@@ -317,7 +318,10 @@ class ProfileLanding(FlatnessLanding):
         self._g, self._v, self._d = gs[:jc + 1], vn[:jc + 1], dn[:jc + 1]
         self._gc, self._vc, self._dc = gs[jc], vn[jc], dn[jc]
         gq = np.linspace(0.0, g0, 200)
-        self.tf = float(np.trapezoid(1.0 / np.array([self.profile(x)[0] for x in gq]), gq))
+        far = gq >= self._gc
+        vq = np.where(far, np.sqrt(self._vc * self._vc + 2 * self._dc * np.maximum(gq - self._gc, 0.0)),
+                      np.interp(gq, self._g, self._v))
+        self.tf = float(np.trapezoid(1.0 / vq, gq))
         self.F_I, self.t_prev = 0.0, 0.0
 
     def replan(self, y, yd, lam, F_d, t_span):
