@@ -8,7 +8,7 @@ import time
 
 from tqdm import tqdm
 
-from control.config import CONTROLLERS, SENSING, SimConfig
+from control.config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from control.figures import simulation_figures
 from control.models import LEVER_CONVENTIONS
 from control.simulation import pressure_sequence, run_simulation
@@ -83,7 +83,7 @@ def _sim_config(args) -> SimConfig:
                      current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
                      flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits,
                      sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution,
-                     identify_stiffness=args.identify_stiffness)
+                     stiffness_estimate=args.stiffness_estimate)
 
 
 def _models(args):
@@ -174,8 +174,9 @@ def register(sub) -> None:
     sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
     sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
     sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
-    sm.add_argument("--identify-stiffness", action="store_true",
-                    help="the controller identifies the spring stiffness from each closing flight and plans with it")
+    sm.add_argument("--stiffness-estimate", choices=STIFFNESS_ESTIMATES, default="landing",
+                    help="the controller's spring stiffness: moved by each opener landing's force bias at the seat "
+                         "(landing, default), identified from each closing flight (flight), or the model's (off)")
     sm.add_argument("--initialise", action="store_true",
                     help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")

@@ -15,9 +15,12 @@ from lpm.published import (
     SUPPLY_V,
 )
 
-__all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
+__all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS",
+           "CLOSER_SETTINGS"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
+#: How the controller's spring stiffness is estimated (``SimConfig.stiffness_estimate``).
+STIFFNESS_ESTIMATES = ("landing", "flight", "off")
 SENSING = ("flux", "ideal")
 
 
@@ -78,6 +81,7 @@ class SimConfig:
     brake_after_s: float = 0.1e-3      # braking only once the observer has watched the armature this long
     brake: bool = True                 # releasing coil brakes while the energy is in excess
     brake_range_m: float = 3e-3        # ... spreading the excess over its gap up to this
+    brake_drive: bool = True           # ... driving it (+V) up to its braking current, else free-wheeling (0 V)
     i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
     flux_drift_Wb_per_s: float = 2e-4
     current_noise_A: float = 0.0
@@ -109,7 +113,9 @@ class SimConfig:
     profile_slew_fraction: float = 0.6           # ... the profile's pull rises at this fraction of the bridge's rate
     profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
     profile_seat_gap_m: float = 15e-6            # ... and never below the spring's this close to the seat
-    identify_stiffness: bool = False  # the controller's spring k identified from each closing flight
+    # the controller's spring k: "landing" moved by each opener landing's force bias at the seat, "flight"
+    # identified from each closing flight, "off" the model's
+    stiffness_estimate: str = "landing"
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
 

@@ -14,9 +14,14 @@ machine: one small method per mode of a stroke.
 * **Addition to the thesis — braking by the releasing coil.** When even the minimum landing current
   predicts *too much* energy (low EVO pressure: in this model the spring preload alone brings the
   armature to 1.5 mm gap at ~2.7–3.0 m/s, outside the landing law's capture region), the releasing
-  coil free-wheels (0 V, keeping its flux and its pull) instead of discharging at −V while its current
-  is below the one whose pull would take the predicted excess out over its first 3 mm of gap.  Magnets
-  only attract, so this is the only actuator that can take energy out of the stroke.
+  coil is driven at +V (``brake_drive``; else it free-wheels at 0 V, keeping its flux and its pull)
+  instead of discharging at −V while its current is below the one whose pull would take the predicted
+  excess out over its first 3 mm of gap.  Magnets only attract, so this is the only actuator that can
+  take energy out of the stroke.  (Free-wheeling alone left the 1.0 bar openings 0.1–0.2 m/s too fast
+  with a 10 % softer spring, and some of them were thrown off the seat.)
+* **Spring stiffness estimated in closed loop** (``stiffness_estimate``, ``control.stiffness``): by
+  default each opener landing's force bias at the seat moves the controller's k (feedforward, observer,
+  landing profile); the per-cycle value is recorded as ``controller_stiffness_N_per_m``.
 * **Observer** (5.68)–(5.77) with, beyond the thesis, the magnets' stiffness in its second gain; its
   force model is the identified lookup table when the model has one, else the controller's LPM.
 * **Landing** from 1.5 mm gap with the selected law (with integral action), the coil current never
@@ -43,7 +48,7 @@ from lpm.gas import GasParams
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
-from .config import CONTROLLERS, SENSING, SimConfig
+from .config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from .feedforward import current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
@@ -52,6 +57,7 @@ from .observer import Observer
 from .plant import MagnetChannel, Plant
 from .records import Sample, Stroke, stroke_record
 from .sensors import Sensors
+from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
 
 __all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
 
@@ -300,7 +306,7 @@ class CycleSimulation:
         other, cfg = st.other, self.cfg
         if (st.mode == "feedforward" and st.brake and st.moved and s.i_o < st.i_brake
                 and HALF_STROKE_M + s.y < cfg.brake_range_m):
-            other.u = 0.0
+            other.u = cfg.supply_V if cfg.brake_drive else 0.0
         else:
             other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
 
@@ -341,7 +347,15 @@ class CycleSimulation:
         # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated: by the
         # measured position (the observer's estimate may overshoot the stop), for seated_samples in a row
         y_seat = s.y if s.y_meas is None else s.y_meas
-        st.seated_n = st.seated_n + 1 if y_seat >= HALF_STROKE_M - cfg.seated_tolerance_m else 0
+        y_reach = HALF_STROKE_M - cfg.seated_tolerance_m
+        if cfg.stiffness_estimate == "landing" and st.opening and s.y_meas is not None and st.y_best < y_reach:
+            # until the seat is first reached: a landing that turned back (its measured position 20 um behind its
+            # best) was not tracked, its bias estimate is not a spring's and moves no stiffness
+            st.y_best = max(st.y_best, s.y_meas)
+            st.tracked = st.tracked and s.y_meas > st.y_best - 20e-6
+            if st.observer.gamma_frozen is not None and tl > 0.2e-3:
+                st.bias_samples.append((s.y, st.observer.bias))  # the observer has had 0.2 ms to find the bias
+        st.seated_n = st.seated_n + 1 if y_seat >= y_reach else 0
         early = s.y_meas is not None and not cfg.hold_after_reference
         if st.seated_n >= cfg.seated_samples and (tl > st.law.tf or early):
             st.mode = "hold"
@@ -374,7 +388,7 @@ class CycleSimulation:
         y, yd = self._observe(st, y_meas, i_l, i_o)
         obs = st.observer
         s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
-        if (self.cfg.identify_stiffness and st.sign < 0 and st.moved and st.mode == "feedforward"
+        if (self.cfg.stiffness_estimate == "flight" and st.sign < 0 and st.moved and st.mode == "feedforward"
                 and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
             # the closing flight, free of gas: measured position and the known magnet forces
             lc, oc = st.land.force_model(), st.other.force_model()
@@ -399,45 +413,26 @@ class CycleSimulation:
         sens = self.sensors
         sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
 
-    def _adapt_stiffness(self, st: Stroke) -> None:
-        """Identify the spring stiffness from the closing flight (no gas there) and move the controller's toward it.
-
-        Beyond the thesis: a spring 10 % off the model defeats every landing law (the feedforward and the
-        reference both plan with the model's k), and the closing flight measures it: the flux-based position
-        over ~5 mm of travel with the magnets' known pulls.  Samples from release to engagement, 0.3 mm off
-        either seat; least squares of the twice-integrated equation of motion (no differentiated data):
-        m y'' = -k y + F_pre + F_m - b y' + c gives
-        y(t) = y0 + v0 t + (II(F_pre + F_m) - k II(y) - b I(y - y0) + c t^2/2) / m, linear in (y0, v0, k, c)
-        (c takes a constant force error, e.g. of the preload).  The fit is clipped to ±30 % of the nominal k.
-        """
-        if not self.cfg.identify_stiffness or len(st.flight) < 40:
+    def _estimate_stiffness(self, st: Stroke) -> None:
+        """Move the controller's spring stiffness by this stroke's estimate (``control.stiffness``)."""
+        cfg = self.cfg
+        if cfg.stiffness_estimate == "flight" and not st.opening:
+            k_fit = flight_stiffness(st.flight, self.mech, st.observer.F_pre)
+        elif cfg.stiffness_estimate == "landing" and st.opening and st.tracked:
+            k_fit = landing_stiffness(st.bias_samples, self.mech.k_N_per_m)
+        else:
             return
-        t, y, Fm = (np.array(c) for c in zip(*st.flight, strict=True))
-        if np.ptp(y) < 3e-3:
+        if k_fit is None:
             return
-        t = t - t[0]
-        m = self.mech
-
-        def cum(f):
-            return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
-
-        Fk = st.observer.F_pre + Fm
-        lhs = y - cum(cum(Fk)) / m.m_kg + m.b_N_s_per_m * cum(y - y[0]) / m.m_kg
-        A = np.column_stack([np.ones_like(t), t, -cum(cum(y)) / m.m_kg, 0.5 * t * t / m.m_kg])
-        sol, *_ = np.linalg.lstsq(A, lhs, rcond=None)
-        k_fit = sol[2]
-        k_nom = self.k_nominal
-        # the mean of the first fits, then exponential forgetting (a spring that drifts is followed)
-        a = max(self.cfg.stiffness_forgetting, 1.0 / (len(self.k_history) + 1))
-        k_new = (1 - a) * m.k_N_per_m + a * min(max(k_fit, 0.7 * k_nom), 1.3 * k_nom)
-        self.mech = dataclasses.replace(m, k_N_per_m=float(k_new))
+        k_new = moved_stiffness(self.mech.k_N_per_m, k_fit, self.k_nominal, len(self.k_history) + 1,
+                                cfg.stiffness_forgetting)
+        self.mech = dataclasses.replace(self.mech, k_N_per_m=float(k_new))
         for law in self.laws.values():
             law.mech = self.mech
         self.k_history.append(k_new)
 
     def _finish_stroke(self, st: Stroke) -> dict:
-        if st.sign < 0:
-            self._adapt_stiffness(st)
+        self._estimate_stiffness(st)
         rec = stroke_record(st, self.plant, self.gas.C_gf * 1e5 * self.gas.A_v_m2, self.cfg.liftoff_tolerance_m)
         if st.opening:
             self.plant.end_blowdown()
@@ -462,6 +457,9 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     cfg = cfg or SimConfig()
     if cfg.controller not in CONTROLLERS:
         raise ValueError(f"controller {cfg.controller!r}: choose one of {', '.join(CONTROLLERS)}")
+    if cfg.stiffness_estimate not in STIFFNESS_ESTIMATES:
+        raise ValueError(f"stiffness_estimate {cfg.stiffness_estimate!r}: "
+                         f"choose one of {', '.join(STIFFNESS_ESTIMATES)}")
     if cfg.sensing not in SENSING:
         raise ValueError(f"sensing {cfg.sensing!r}: choose one of {', '.join(SENSING)}")
     if nominal is None:

@@ -40,6 +40,11 @@ class Observer:
         self.gamma_max, self.gamma_min = limit_N, -limit_N
 
     @property
+    def bias(self):
+        """The force bias estimate [N] in bias mode, else 0."""
+        return 0.0 if self.gamma_frozen is None else self.z[2]
+
+    @property
     def gamma(self):
         """The gas estimate γ̂ [N] (frozen in bias mode)."""
         return self.z[2] if self.gamma_frozen is None else self.gamma_frozen

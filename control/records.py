@@ -45,6 +45,9 @@ class Stroke:
     lift_offs: int = 0
     max_lift: float = 0.0
     flight: list = field(default_factory=list)  # closing flight: (t, measured y, net magnet force)
+    bias_samples: list = field(default_factory=list)  # opener landing: (estimated y, force bias estimate)
+    y_best: float = -HALF_STROKE_M  # ... the measured position nearest the seat so far
+    tracked: bool = True  # ... whether it never turned back
 
     @property
     def opening(self) -> bool:

@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from control.config import SimConfig
+from control.config import OPENER_SETTINGS, SimConfig
 from control.cycle import CycleSimulation, simulate_cycles
 from control.landing import ProfileLanding, nominal_references
 from control.observer import Observer
@@ -20,7 +20,7 @@ from fit.lookup import TableInterpolant, build_lookup
 from lpm.gas import GasParams
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2
-from lpm.published import HALF_STROKE_M, RESISTANCE_OHM
+from lpm.published import HALF_STROKE_M, LANDING_GAP_M, RESISTANCE_OHM
 from lpm.saturable import TABLE_B1, flux_linkage, force
 
 
@@ -173,10 +173,10 @@ def test_the_controller_identifies_a_wrong_spring_stiffness_from_the_closing_fli
     option it keeps the nominal k.
     """
     k_true = scale * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig(identify_stiffness=True), 2, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig(stiffness_estimate="flight"), 2, "random:1:5", stiffness_scale=scale)
     for c in doc["cycles"]:
         assert c["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3), c["controller_stiffness_N_per_m"]
-    doc, _ = run_simulation(SimConfig(), 1, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig(stiffness_estimate="off"), 1, "random:1:5", stiffness_scale=scale)
     assert doc["cycles"][0]["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m
 
 
@@ -186,13 +186,64 @@ def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_witho
     """
     runs = {}
     for ident in (False, True):
-        cfg = SimConfig(controller="flatness", identify_stiffness=ident)
+        cfg = SimConfig(controller="flatness", stiffness_estimate="flight" if ident else "off")
         doc, _ = run_simulation(cfg, 4, "random:1:5", stiffness_scale=0.9)
         runs[ident] = [c["opener"] for c in doc["cycles"]]
     assert not any(r["landed"] for r in runs[False]), [r["impact_velocity_m_per_s"] for r in runs[False]]
     later = runs[True][1:]  # the first opening comes before any closing flight
     assert all(r["landed"] and r["impact_velocity_m_per_s"] < 0.1 for r in later), \
         [(r["landed"], r["impact_velocity_m_per_s"]) for r in later]
+
+
+# -- the spring moved by the landing's force bias at the seat (the default) ------------------------------------
+@pytest.mark.parametrize("scale", [0.9, 1.1])
+def test_the_landing_bias_at_the_seat_moves_the_controller_to_the_plants_spring_stiffness(scale):
+    """Closed-loop parameter recovery from the opener's landing: the controller starts from the nominal k, the
+    plant's spring is 10 % off; after the first landing its k is the plant's to 1 % (measured 0.7 % and
+    0.2 %), and the next landings bring it closer.
+    """
+    k_true = scale * TABLE_B2.k_N_per_m
+    doc, _ = run_simulation(SimConfig(), 3, "random:1:5", stiffness_scale=scale)
+    err = [abs(c["controller_stiffness_N_per_m"] / k_true - 1) for c in doc["cycles"]]
+    assert err[0] < 0.01 and err[-1] < err[0], err
+
+
+def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without_it_does_not():
+    """Published LPM, plant spring 10 % softer, 12 random 1-5 bar cycles: the low-pressure openings (cycles 2,
+    3, 11) come in too fast for the nominal k and are thrown off the seat (negative control); with the
+    stiffness from the first landings every opening lands below 0.1 m/s.
+    """
+    runs = {}
+    for est in ("landing", "off"):
+        doc, _ = run_simulation(SimConfig(stiffness_estimate=est), 12, "random:1:5", stiffness_scale=0.9)
+        runs[est] = [c["opener"] for c in doc["cycles"]]
+    assert not all(r["landed"] for r in runs["off"])
+    assert all(r["landed"] and r["impact_velocity_m_per_s"] < 0.1 for r in runs["landing"]), \
+        [(r["landed"], r["impact_velocity_m_per_s"]) for r in runs["landing"]]
+
+
+def test_a_landing_that_turned_back_moves_no_stiffness():
+    """Published LPM, spring 10 % softer, a constant 1.0 bar: every opening comes in too fast and is thrown back
+    (a known limit of this case), and its bias is not a spring's: it would move k the wrong way (+7 % seen
+    before the guard); the controller keeps the nominal k.
+    """
+    doc, _ = run_simulation(SimConfig(), 2, "1.0", stiffness_scale=0.9)
+    assert not any(c["opener"]["landed"] for c in doc["cycles"])
+    assert all(c["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m for c in doc["cycles"])
+
+
+def test_driving_the_releasing_coil_brings_a_low_pressure_opening_to_its_engagement_speed():
+    """At 1.0 bar even the minimum landing current predicts too much energy and the closer must brake: driven at
+    +V up to its braking current the opener engages within 0.05 m/s of the 2.3 m/s target (measured 2.31);
+    free-wheeling only, 0.15 m/s or more too fast (measured 2.53).
+    """
+    v = {}
+    for drive in (True, False):
+        _, tr = run_simulation(SimConfig(brake_drive=drive), 1, "1.0", trace=True)
+        x, vel = np.array(tr["x"]), np.array(tr["v"])
+        v[drive] = vel[np.argmax(x > HALF_STROKE_M - LANDING_GAP_M)]
+    target = OPENER_SETTINGS.v_engage_vs_i[0][1]
+    assert abs(v[True] - target) < 0.05 and v[False] > target + 0.15, v
 
 
 # -- honest landings ------------------------------------------------------------------------------------------
