@@ -7,17 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from lpm.figure import fixed_layout, new_figure
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, P_ATM
 
 __all__ = ["traces", "phase_plane", "impact_histograms", "simulation_figures"]
 
 MODE_COLOURS = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0", "init": "#e4f5dc"}
 
-
-def _figure(**kw):
-    from matplotlib.figure import Figure
-
-    return Figure(**kw)
 
 
 def _end_of_cycles(tr, n_show):
@@ -40,7 +36,7 @@ def traces(tr, cycles):
     t_end = t[-1] if len(cycles) <= n_show else _end_of_cycles(tr, n_show)
     sel = t <= t_end
     ts = t[sel] * 1e3
-    fig = _figure(figsize=(9, 9), dpi=110)
+    fig = new_figure(figsize=(9, 9), dpi=110)
     ax = fig.subplots(4, 1, sharex=True)
     ax[0].plot(ts, np.asarray(tr["x"])[sel] * 1e3, label="plant")
     ax[0].plot(ts, np.asarray(tr["x_est"])[sel] * 1e3, "--", lw=0.8, label="estimate")
@@ -67,13 +63,13 @@ def traces(tr, cycles):
             start = k
     ax[0].set_title("control modes: green initialisation, grey hold, blue release + feedforward, orange landing "
                     "(Fig. 5.3)", fontsize=9)
-    fig.tight_layout()
+    fixed_layout(fig, hspace=0.15)
     return fig
 
 
 def phase_plane(tr, cycles):
     """Velocity over position of every stroke outside the holds, opener and closer apart, impacts marked (Fig. 7.23)."""
-    fig = _figure(figsize=(6.5, 4.5), dpi=110)
+    fig = new_figure(figsize=(6.5, 4.5), dpi=110)
     ax = fig.subplots()
     x = np.asarray(tr["x"]) * 1e3
     v = np.asarray(tr["v"])
@@ -94,7 +90,7 @@ def phase_plane(tr, cycles):
     ax.set_ylabel("v [m/s]")
     ax.legend(fontsize=7, loc="lower center")
     ax.set_title(f"phase plane, {len(cycles)} cycles (dotted: landing engagement)", fontsize=9)
-    fig.tight_layout()
+    fixed_layout(fig)
     return fig
 
 
@@ -104,7 +100,7 @@ PRESSURE_CLASSES = (("1 bar", 0.0, 2.0), ("3 bar", 2.0, 4.0), ("5 bar", 4.0, np.
 
 def impact_histograms(cycles):
     """Impact-velocity histograms per magnet and EVO pressure class (1, 3, 5 bar: Fig. 7.26-7.28)."""
-    fig = _figure(figsize=(11, 6), dpi=110)
+    fig = new_figure(figsize=(11, 6), dpi=110)
     ax = fig.subplots(2, len(PRESSURE_CLASSES), sharey=True, sharex=True)
     allv = [c[n]["impact_velocity_m_per_s"] for c in cycles for n in ("opener", "closer")
             if c[n]["impact_velocity_m_per_s"] is not None]
@@ -121,7 +117,7 @@ def impact_histograms(cycles):
             if row == 1:
                 a.set_xlabel("impact velocity [m/s]")
         ax[row, 0].set_ylabel("cycles")
-    fig.tight_layout()
+    fixed_layout(fig, wspace=0.1, hspace=0.25)
     return fig
 
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from geometry import regions as R
+from lpm.figure import fixed_layout, new_figure
 
 from .post import element_B
 from .static import StaticModel, StaticSolution
@@ -14,17 +15,12 @@ from .static import StaticModel, StaticSolution
 __all__ = ["force_vs_gap", "flux_vs_current", "field", "geometry_mesh"]
 
 
-def _figure(**kw):
-    from matplotlib.figure import Figure
-
-    return Figure(**kw)
-
 
 def force_vs_gap(ds):
     """Valve-equivalent force vs gap for each MMF, log axes (thesis Fig. 7.1, 7.3)."""
     import matplotlib
 
-    fig = _figure(figsize=(7, 5), dpi=120)
+    fig = new_figure(figsize=(7, 5), dpi=120)
     ax = fig.subplots()
     cmap = matplotlib.colormaps["viridis"]
     mm = ds.mmf_At.values
@@ -37,7 +33,7 @@ def force_vs_gap(ds):
     ax.set_title(f"{ds.attrs['magnet']}: static FEA force")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
+    fixed_layout(fig)
     return fig
 
 
@@ -45,7 +41,7 @@ def flux_vs_current(ds):
     """Flux linkage vs current for each gap (magnetisation curves)."""
     import matplotlib
 
-    fig = _figure(figsize=(7, 5), dpi=120)
+    fig = new_figure(figsize=(7, 5), dpi=120)
     ax = fig.subplots()
     cmap = matplotlib.colormaps["plasma"]
     gg = ds.gap_mm.values
@@ -58,7 +54,7 @@ def flux_vs_current(ds):
     ax.set_title(f"{ds.attrs['magnet']}: static FEA flux linkage")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
+    fixed_layout(fig)
     return fig
 
 
@@ -75,7 +71,7 @@ def field(model: StaticModel, sol: StaticSolution, zoom: bool = True):
     babs = np.hypot(B[0], B[1])
     p = model.mesh.p * 1e3
     tri = Triangulation(p[0], p[1], model.mesh.t.T[keep])
-    fig = _figure(figsize=(8, 5.5), dpi=120)
+    fig = new_figure(figsize=(8, 5.5), dpi=120)
     ax = fig.subplots()
     tp = ax.tripcolor(tri, facecolors=babs[keep], cmap="viridis", shading="flat", vmin=0, vmax=max(2.2, babs.max()))
     a = sol.a[: model.mesh.p.shape[1]]
@@ -92,7 +88,7 @@ def field(model: StaticModel, sol: StaticSolution, zoom: bool = True):
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_title(f"gap {model.md.gap_m*1e3:.2f} mm, {sol.mmf_At:g} A-turns: flux lines and |B|")
-    fig.tight_layout()
+    fixed_layout(fig, right_in=0.3)
     return fig
 
 
@@ -107,7 +103,7 @@ def geometry_mesh(model: StaticModel):
                R.AIR: "#f3f8fb"}
     m = model.mesh
     p = m.p * 1e3
-    fig = _figure(figsize=(12, 5.2), dpi=120)
+    fig = new_figure(figsize=(12, 5.2), dpi=120)
     axes = fig.subplots(1, 2)
     arm = p[:, np.unique(m.t[:, m.subdomains[R.ARMATURE]])]
     for ax, zoom in zip(axes, (False, True), strict=True):
@@ -133,5 +129,5 @@ def geometry_mesh(model: StaticModel):
                          f"{m.t.shape[1]} triangles (air disc clipped)", fontsize=9)
     axes[0].legend(handles=[Patch(color=c, label=n.lower()) for n, c in colours.items() if n in m.subdomains],
                    fontsize=7, loc="lower right")
-    fig.tight_layout()
+    fixed_layout(fig, left_in=0.7, top_in=0.5, wspace=0.2)
     return fig

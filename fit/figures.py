@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from lpm.figure import fixed_layout, new_figure
+
 from .identify import FeaTable
 
 __all__ = ["fit_residuals", "error_map", "transient_comparison"]
 
-
-def _figure(**kw):
-    from matplotlib.figure import Figure
-
-    return Figure(**kw)
 
 
 def fit_residuals(table: FeaTable, fits: dict):
@@ -20,7 +17,7 @@ def fit_residuals(table: FeaTable, fits: dict):
     g = table.gap_m * 1e3
     i = table.current_A
     lam = table.flux_linkage_Wb
-    fig = _figure(figsize=(5 * len(fits), 4.2), dpi=110)
+    fig = new_figure(figsize=(5 * len(fits), 4.2), dpi=110)
     axes = np.atleast_1d(fig.subplots(1, len(fits), sharey=True))
     for ax, (name, f) in zip(axes, fits.items(), strict=True):
         rel = 100 * f.residual_lambda_Wb / lam
@@ -33,7 +30,7 @@ def fit_residuals(table: FeaTable, fits: dict):
         fig.colorbar(m, ax=ax)
     axes[0].set_ylabel("current [A]")
     fig.suptitle(f"{table.magnet}: saturable LPM fit residuals")
-    fig.tight_layout()
+    fixed_layout(fig, top_in=0.6, wspace=0.15)
     return fig
 
 
@@ -50,7 +47,7 @@ def error_map(cols):
     """
     from scipy.stats import binned_statistic_2d
 
-    fig = _figure(figsize=(11, 4.5), dpi=110)
+    fig = new_figure(figsize=(11, 4.5), dpi=110)
     axes = fig.subplots(1, 2, sharey=True)
     g = np.maximum(np.asarray(cols["gap_mm"], float), 1e-3)  # the seat (gap 0) drawn at 1 um on the log axis
     i = np.asarray(cols["current_A"], float)
@@ -71,14 +68,14 @@ def error_map(cols):
         ax.set_title(f"{w.upper()} - {title}, relative force error [%]")
         fig.colorbar(sc, ax=ax)
     axes[0].set_ylabel("current [A]")
-    fig.tight_layout()
+    fixed_layout(fig, wspace=0.15)
     return fig
 
 
 def transient_comparison(traces: dict, title: str):
     """Plot current and valve force of the transient FEA beside the hybrid, LPM and hybrid+eddy models."""
     fea = traces["fea"]
-    fig = _figure(figsize=(11, 4), dpi=110)
+    fig = new_figure(figsize=(11, 4), dpi=110)
     ax = fig.subplots(1, 2)
     ax[0].plot(fea.t_s * 1e3, fea.i_A, "k", label="transient FEA")
     for k, st in (("hybrid", "--"), ("lpm", ":"), ("hybrid_eddy", "-.")):
@@ -92,5 +89,5 @@ def transient_comparison(traces: dict, title: str):
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
     fig.suptitle(title)
-    fig.tight_layout()
+    fixed_layout(fig, top_in=0.6, wspace=0.3)
     return fig
