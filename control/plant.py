@@ -45,6 +45,9 @@ from lpm.mechanics import MechParams
 from lpm.numerics import rk4_step
 from lpm.published import HALF_STROKE_M
 
+from .plant_kernel import TablePlantKernel
+from .plant_kernel import available as kernel_available
+
 __all__ = ["STATE_NAMES", "ENERGY_NAMES", "PlantParams", "rhs", "Plant", "MagnetChannel", "REST_VELOCITY"]
 
 STATE_NAMES = ("x_m", "v_m_per_s", "lambda_opener_Wb", "lambda_closer_Wb", "p_cylinder_Pa")
@@ -218,11 +221,15 @@ class Plant:
         self.t_gas = 0.0  # time since the exhaust valve was commanded open (crank angle of the piston motion)
         self.energy = [0.0] * len(ENERGY_NAMES)
         self.last_contact = 0  # the stop (+1 open, -1 closed) of the last step's impact
+        # the same step compiled (control.plant_kernel) when both magnets are FEA tables and numba is there
+        self._kernel = TablePlantKernel(self) if kernel_available((opener.mag, closer.mag)) else None
 
     def set_mechanics(self, mech: MechParams) -> None:
         """Change the plant's mechanics (per-cycle variability)."""
         self.mech = mech
         self.params = dataclasses.replace(self.params, mech=mech)
+        if self._kernel is not None:
+            self._kernel.set_mechanics(mech)
 
     def start_blowdown(self, p_gauge_Pa: float) -> None:
         """Start the blowdown: the exhaust valve is commanded open with the cylinder ``p_gauge_Pa`` above ambient."""
@@ -278,6 +285,13 @@ class Plant:
 
         The stop it hit is :attr:`last_contact` (+1 the opener's, -1 the closer's).
         """
+        if self._kernel is not None:
+            s, self.t_gas, impact, contact = self._kernel.step(self.state(), self.t_gas, h, u_o, u_c,
+                                                               self.restitution, REST_VELOCITY)
+            if contact:
+                self.last_contact = contact
+            self._set(s)
+            return impact
         u = (u_o, u_c)
         s = self.state()
         impact = None
