@@ -65,10 +65,11 @@ def _table_figures_task(name, ds, out) -> dict:
 def _pool_pays(grid, n_field: int, n_magnets: int) -> bool:
     """Whether the serial work is worth starting worker processes for (a few seconds of it, or more).
 
-    Estimated from this machine's costs: ~0.15 s to mesh a gap, ~40 ms per grid point, ~0.8 s per field
-    figure; starting two workers costs ~1.5 s.
+    Estimated from this machine's costs: ~0.15 s to mesh a gap, ~40 ms per grid point, ~0.5 s per field
+    figure (solve and draw; 0.8 s while the figures were laid out by tight_layout); starting two workers
+    costs ~1.5 s.
     """
-    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.8 * n_field)
+    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.5 * n_field)
     return serial_s > 3.0
 
 
