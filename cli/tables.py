@@ -114,7 +114,7 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
             with tqdm(total=grid.size, desc=f"FEA {name}", unit="pt", disable=quiet, file=sys.stderr,
                       position=k) as bar:
                 stats, pts = sweep(geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, cache, workers=workers,
-                                   client=client, progress=bar.update, pool=pool)
+                                   client=client, progress=bar.update, pool=pool, cancel=cancelled)
                 bar.update(grid.size - bar.n)
             if cancelled.is_set():  # Ctrl-C while this thread's sweep ran: write nothing
                 raise KeyboardInterrupt

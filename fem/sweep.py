@@ -181,7 +181,7 @@ def stop_pool(pool) -> None:
 
 def sweep(geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings, materials: dict, grid: Grid,
           cache_root: str, workers: int = 1, client=None, progress=None, on_point=None,
-          pool=None) -> tuple[SweepStats, dict]:
+          pool=None, cancel=None) -> tuple[SweepStats, dict]:
     """Bring the cache up to date for every point of ``grid``; returns (what was done, the points).
 
     The points are ``{(gap_mm, mmf_At): (raw, mesh_stats)}`` of every cached point of the grid
@@ -191,7 +191,9 @@ def sweep(geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings, ma
     :func:`process_pool`) or, with ``client`` (a ``dask.distributed.Client``),
     the cluster's workers.  ``progress(n)`` is called with the number of newly
     finished points; ``on_point(mmf)`` (in-process executor only) after each
-    point, e.g. to interrupt a test.
+    point, e.g. to interrupt a test.  ``cancel`` (a ``threading.Event``, local processes): once set, the
+    sweep stops waiting and raises ``KeyboardInterrupt`` (a sweep run in a thread while the main thread
+    takes Ctrl-C and stops the pool: its futures would never complete).
     """
     t0 = time.perf_counter()
     geom.validate()  # inconsistent dimensions are a user error, not 400 failed points
@@ -218,7 +220,7 @@ def sweep(geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings, ma
             task.cache_root = cache_root
             collect(run_gap(task, on_point))
     elif kind == "processes":
-        _run_on_processes(tasks, cache_root, workers, pool, collect, stats)
+        _run_on_processes(tasks, cache_root, workers, pool, collect, stats, cancel)
     else:
         _run_on_dask(tasks, client, collect, stats)
     points = load_points(cache_root, keys, grid.gap_mm, grid.mmf_At)
@@ -248,16 +250,21 @@ def _pending_tasks(geom, mesh, settings, materials, grid, cache_root, keys, stat
     return tasks
 
 
-def _run_on_processes(tasks, cache_root, workers, pool, collect, stats):
-    from concurrent.futures import as_completed
+def _run_on_processes(tasks, cache_root, workers, pool, collect, stats, cancel=None):
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     for task in tasks:
         task.cache_root = cache_root  # same machine: each point is kept the moment it is solved
     ex = pool or process_pool(workers)
     try:
         futs = {ex.submit(run_gap, t): t for t in tasks}
-        for fut in as_completed(futs):
-            _collect_future(fut, futs[fut], collect, stats)
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+            for fut in done:
+                _collect_future(fut, futs[fut], collect, stats)
+            if cancel is not None and cancel.is_set():
+                raise KeyboardInterrupt
     except BaseException:
         stop_pool(ex)
         raise

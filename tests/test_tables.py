@@ -82,7 +82,8 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_points_and_the_same_
 def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, workers):
     """Ctrl-C in process (meshing included: gmsh must not reset SIGINT) and with worker processes."""
     grid = tmp_path / "g.toml"
-    grid.write_text("gap_mm = [0.05, 0.5, 2.0]\nmmf_At = [100, 500, 1000, 2000]\n")
+    # enough points that the sweep is still running when the first one is cached (12 finished too soon)
+    grid.write_text("gap_mm = [0.05, 0.2, 0.5, 1.0, 2.0, 4.0]\nmmf_At = [100, 300, 500, 1000, 2000, 3000]\n")
     out = tmp_path / "out"
     cmd = [sys.executable, os.path.join(ROOT, "pipeline.py"), "tables", "--magnet", "opener", "--grid-file",
            str(grid), "--workers", str(workers), "--out", str(out), "--json", "--field-points", ""]
@@ -97,13 +98,13 @@ def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, worke
     assert proc.returncode == 130, err
     assert "resume" in err and "Traceback" not in err
     kept = glob.glob(str(out / ".cache" / "fea" / "*" / "*.npz"))
-    assert 1 <= len(kept) < 12
+    assert 1 <= len(kept) < 36
     assert not glob.glob(str(out / "**" / ".tmp-*"), recursive=True)
     assert not (out / "fea_opener.nc").exists()
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     s = json.loads(done.stdout)["magnets"]["opener"]
-    assert s["reused"] == len(kept) and s["computed"] == 12 - len(kept)
+    assert s["reused"] == len(kept) and s["computed"] == 36 - len(kept)
     ds = IO.read_tables(str(out / "fea_opener.nc"))
     assert bool(ds.converged.all())
 
