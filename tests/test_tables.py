@@ -87,8 +87,12 @@ def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, worke
     out = tmp_path / "out"
     cmd = [sys.executable, os.path.join(ROOT, "pipeline.py"), "tables", "--magnet", "opener", "--grid-file",
            str(grid), "--workers", str(workers), "--out", str(out), "--json", "--field-points", ""]
+    # started as a user's shell starts it, with SIGINT at its default even if this test runs in a background job
+    # (there SIGINT is inherited as ignored, and Python then installs no KeyboardInterrupt handler)
+    reset = "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execv(sys.argv[1], sys.argv[1:])"
+    interruptible = [sys.executable, "-c", reset, sys.executable, *cmd[1:]]
     # its own process group, so that SIGINT reaches the parent and the workers as Ctrl-C does
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    proc = subprocess.Popen(interruptible, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     t0 = time.time()
     while not glob.glob(str(out / ".cache" / "fea" / "*" / "*.npz")) and time.time() - t0 < 60:
