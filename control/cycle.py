@@ -111,6 +111,9 @@ class CycleSimulation:
         self.sensors.reset(self.o, 0.0)
         self._watch = None  # the stroke whose seat the hold after it keeps watching
         self.k_nominal, self.k_history = mech.k_N_per_m, []  # the controller's spring: nominal, then identified
+        # whether the next closing flight is fitted for the spring (always for "flight"; for "landing" after an
+        # opener landing that turned back)
+        self._flight_wanted = cfg.stiffness_estimate == "flight"
 
     # time stepping and records ------------------------------------------------------------------------------
     def _record(self, mode, y_est=None, sign=1, v_est=None, y_meas=None):
@@ -388,7 +391,7 @@ class CycleSimulation:
         y, yd = self._observe(st, y_meas, i_l, i_o)
         obs = st.observer
         s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
-        if (self.cfg.stiffness_estimate == "flight" and st.sign < 0 and st.moved and st.mode == "feedforward"
+        if (self._flight_wanted and st.sign < 0 and st.moved and st.mode == "feedforward"
                 and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
             # the closing flight, free of gas: measured position and the known magnet forces
             lc, oc = st.land.force_model(), st.other.force_model()
@@ -416,10 +419,15 @@ class CycleSimulation:
     def _estimate_stiffness(self, st: Stroke) -> None:
         """Move the controller's spring stiffness by this stroke's estimate (``control.stiffness``)."""
         cfg = self.cfg
-        if cfg.stiffness_estimate == "flight" and not st.opening:
-            k_fit = flight_stiffness(st.flight, self.mech, st.observer.F_pre)
-        elif cfg.stiffness_estimate == "landing" and st.opening and st.tracked:
+        if st.opening and cfg.stiffness_estimate == "landing":
+            # a landing that turned back moves nothing itself; the closing flight after it is fitted instead
+            self._flight_wanted = not st.tracked
+            if not st.tracked:
+                return
             k_fit = landing_stiffness(st.bias_samples, self.mech.k_N_per_m)
+        elif not st.opening and (cfg.stiffness_estimate == "flight" or self._flight_wanted):
+            k_fit = flight_stiffness(st.flight, self.mech, st.observer.F_pre)
+            self._flight_wanted = cfg.stiffness_estimate == "flight"
         else:
             return
         if k_fit is None:

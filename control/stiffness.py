@@ -8,6 +8,9 @@ profile all plan with the model's k.  Two estimates, each from what the controll
   seat, where the models are at their best (the flux-based position and the force table are exact at the
   seat's residual gap).  The bias line over the landing, taken at the seat, is read as a stiffness error.
   A force-model error of another FEA run (``--controller-model``) hardly moves it (+0.2 % measured).
+  A landing that turned back before the seat is not a spring's bias; for it the closing flight that
+  follows is fitted instead (:func:`flight_stiffness`): at a constant 1.0 bar with a 10 % softer spring
+  every opening failed, and would have kept failing.
 * :func:`flight_stiffness` (``"flight"``): least squares of the closing flight (no gas there), which
   recovers a pure stiffness error to 0.1 %, but also absorbs a controller model's force and sensing
   errors over the whole stroke (+8.9 % with the controller model from mesh 1.6).

@@ -222,14 +222,21 @@ def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without
         [(r["landed"], r["impact_velocity_m_per_s"]) for r in runs["landing"]]
 
 
-def test_a_landing_that_turned_back_moves_no_stiffness():
-    """Published LPM, spring 10 % softer, a constant 1.0 bar: every opening comes in too fast and is thrown back
-    (a known limit of this case), and its bias is not a spring's: it would move k the wrong way (+7 % seen
-    before the guard); the controller keeps the nominal k.
+def test_a_landing_that_turned_back_moves_no_stiffness_and_the_closing_flight_after_it_is_fitted():
+    """Published LPM, spring 10 % softer, a constant 1.0 bar: the first opening comes in too fast and is thrown
+    back, and its bias is not a spring's (it moved k +7 %, the wrong way, before the guard).  The closing
+    flight after it is fitted instead: k within 0.2 % of the plant's (measured 0.05 %), and every later
+    opening lands below 0.1 m/s.  Negative control: with the model's k no opening lands.
     """
-    doc, _ = run_simulation(SimConfig(), 2, "1.0", stiffness_scale=0.9)
-    assert not any(c["opener"]["landed"] for c in doc["cycles"])
-    assert all(c["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m for c in doc["cycles"])
+    k_true = 0.9 * TABLE_B2.k_N_per_m
+    doc, _ = run_simulation(SimConfig(), 3, "1.0", stiffness_scale=0.9)
+    c = doc["cycles"]
+    assert not c[0]["opener"]["landed"]
+    assert c[0]["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3)
+    assert all(r["opener"]["landed"] and r["opener"]["impact_velocity_m_per_s"] < 0.1 for r in c[1:]), \
+        [(r["opener"]["landed"], r["opener"]["impact_velocity_m_per_s"]) for r in c]
+    off, _ = run_simulation(SimConfig(stiffness_estimate="off"), 3, "1.0", stiffness_scale=0.9)
+    assert not any(r["opener"]["landed"] for r in off["cycles"])
 
 
 def test_driving_the_releasing_coil_brings_a_low_pressure_opening_to_its_engagement_speed():
