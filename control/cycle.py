@@ -21,7 +21,8 @@ machine: one small method per mode of a stroke.
   with a 10 % softer spring, and some of them were thrown off the seat.)
 * **Spring stiffness estimated in closed loop** (``stiffness_estimate``, ``control.stiffness``): by
   default each opener landing's force bias at the seat moves the controller's k (feedforward, observer,
-  landing profile); the per-cycle value is recorded as ``controller_stiffness_N_per_m``.
+  landing profile), and after a landing that turned back the closing flight that follows is fitted
+  instead; the per-cycle value is recorded as ``controller_stiffness_N_per_m``.
 * **Observer** (5.68)–(5.77) with, beyond the thesis, the magnets' stiffness in its second gain; its
   force model is the identified lookup table when the model has one, else the controller's LPM.
 * **Landing** from 1.5 mm gap with the selected law (with integral action), the coil current never
