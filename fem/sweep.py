@@ -259,9 +259,10 @@ def _run_on_processes(tasks, cache_root, workers, pool, collect, stats, cancel=N
     try:
         futs = {ex.submit(run_gap, t): t for t in tasks}
         pending = set(futs)
+        order = {f: k for k, f in enumerate(futs)}
         while pending:
             done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
-            for fut in done:
+            for fut in sorted(done, key=order.get):  # a batch in submission order: the same stats every run
                 _collect_future(fut, futs[fut], collect, stats)
             if cancel is not None and cancel.is_set():
                 raise KeyboardInterrupt
