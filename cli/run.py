@@ -19,7 +19,7 @@ from fem.cache import materials_digest
 from fem.driver import materials_for
 from fem.grids import GRIDS
 from fem.io import read_tables
-from fem.sweep import process_pool
+from fem.sweep import process_pool, stop_pool
 from fit.csvio import read_force_csv
 from fit.identify import fea_table
 from fit.io import load_identified, read_lookup, write_transient_summary
@@ -38,20 +38,21 @@ from .report import write_report
 from .simulate import comparison_stage, simulate_stage
 from .stages import Stages, file_digest, stage_hash
 from .tables import make_tables
-from .transient import transient_stage
+from .transient import transient_case, transient_jobs, transient_summary
 from .validate import validate_stage
 
 __all__ = ["register", "command", "run_all"]
 
 
-def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick):
+def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, pool):
     inputs = stage_hash({m: as_dict(cfg.actuator.magnet(m)) for m in MAGNETS}, as_dict(cfg.actuator.mesh),
                         dataclasses.asdict(cfg.solver), {m: materials_digest(mats[m]) for m in MAGNETS},
                         dataclasses.asdict(grid))
 
     def compute():
         summary, datasets = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=scheduler,
-                                        field_points=[(0.5, 500.0)] if quick else [(0.49, 1000.0), (1.98, 1000.0)])
+                                        field_points=[(0.5, 500.0)] if quick else [(0.49, 1000.0), (1.98, 1000.0)],
+                                        pool=pool)
         if any(v["unconverged"] or v["failed"] for v in summary["magnets"].values()):
             raise UsageError("stage tables: some points did not converge (see the table's 'converged')")
         files = [f for v in summary["magnets"].values() for f in v["files"].values()]
@@ -96,16 +97,58 @@ def _validate(cfg, out, stages, tables):
     return rec
 
 
-def _transient(cfg, out, stages, fea_inputs, workers, quick):
+def _transient_config(cfg, quick):
     tcfg = cfg.transient
     if quick:
         tcfg = dataclasses.replace(tcfg, gaps_mm=tcfg.gaps_mm[:1], dt_us=max(tcfg.dt_us, 20.0))
+    return tcfg
+
+
+def _simulate_settings(cfg, quick):
+    s = cfg.simulate
+    if quick:
+        s = dataclasses.replace(s, cycles=min(s.cycles, 10))
+    return s, SimConfig(supply_V=s.supply_V, controller=s.controller, sensing=s.sensing, seed=s.seed)
+
+
+def _submit_ahead(cfg, out, stages, fea_inputs, quick, tasks) -> dict:
+    """Start the stages that need no fit: the transient cases, the published-model simulation, Sec. 5.4.6.
+
+    They run in the pool while this process fits and validates; stages that are current are not started.
+    """
+    tcfg = _transient_config(cfg, quick)
+    s, sim = _simulate_settings(cfg, quick)
+    ahead = {}
+    if not stages.is_current("transient", _transient_inputs(fea_inputs, tcfg)):
+        wf = thesis_waveform(tcfg.voltage_V, tcfg.on_ms * 1e-3, tcfg.end_ms * 1e-3)
+        jobs = transient_jobs(cfg, tcfg.magnet, list(tcfg.gaps_mm), wf, tcfg.dt_us * 1e-6,
+                              0.5 if tcfg.scheme == "cn" else 1.0, out)
+        ahead["transient"] = [tasks.submit(transient_case, j) for j in jobs]
+    if not stages.is_current("simulate_published", _published_inputs(s)):
+        job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_published"), None)
+        ahead["simulate_published"] = tasks.submit(_simulate_job, job)
+    if not stages.is_current("thesis_comparison", _COMPARISON_INPUTS):
+        ahead["thesis_comparison"] = tasks.submit(_comparison_job, out)
+    return ahead
+
+
+def _transient_inputs(fea_inputs, tcfg):
+    return stage_hash(fea_inputs, dataclasses.asdict(tcfg))
+
+
+def _published_inputs(s):
+    return stage_hash("table_B1", dataclasses.asdict(s))
+
+
+_COMPARISON_INPUTS = stage_hash("table_B1", "5.4.6")
+
+
+def _transient(cfg, out, stages, fea_inputs, quick, ahead):
+    tcfg = _transient_config(cfg, quick)
     path = os.path.join(out, "transient_summary.json")
 
     def compute():
-        wf = thesis_waveform(tcfg.voltage_V, tcfg.on_ms * 1e-3, tcfg.end_ms * 1e-3)
-        s = transient_stage(cfg, tcfg.magnet, list(tcfg.gaps_mm), wf, tcfg.dt_us * 1e-6,
-                            0.5 if tcfg.scheme == "cn" else 1.0, out, workers=workers)
+        s = transient_summary([f.result() for f in ahead["transient"]], tcfg.magnet, out)
         cases = s["cases"] if "cases" in s else [s]
         info = {"magnet": tcfg.magnet, "cases": [
             {k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
@@ -116,47 +159,51 @@ def _transient(cfg, out, stages, fea_inputs, workers, quick):
         write_transient_summary(path, info)
         return [path] + ([s["table"]] if "table" in s else []), info, None
 
-    rec, _ = stages.run("transient", stage_hash(fea_inputs, dataclasses.asdict(tcfg)), compute)
+    rec, _ = stages.run("transient", _transient_inputs(fea_inputs, tcfg), compute)
     return rec, tcfg
 
 
 def _simulate_job(job):
-    """One simulation stage's work (in a worker process when both simulations run)."""
+    """One simulation stage's work (in a worker process when run has one)."""
     sim, cycles, evo_bar, sub, model = job
     doc = simulate_stage(sim, cycles, evo_bar, writable_dir(sub), model=model)
     return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
                                          "wall_time_s": doc["config"]["wall_time_s"], "files": doc["files"]}, None
 
 
-def _simulations(cfg, out, stages, model, quick, workers=1):
-    s = cfg.simulate
-    if quick:
-        s = dataclasses.replace(s, cycles=min(s.cycles, 10))
-    sim = SimConfig(supply_V=s.supply_V, controller=s.controller, sensing=s.sensing, seed=s.seed)
+def _comparison_job(out):
+    res = comparison_stage(out)
+    return [res["files"]["table"]], {"rows": res["rows"]}, None
+
+
+def _simulations(cfg, out, stages, model, quick, ahead):
+    s, sim = _simulate_settings(cfg, quick)
     model_files = [os.path.join(out, f) for f in ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json",
                                                    "lpm_closer.json", "gas_f1.json", "transient_summary.json")]
-    plan = [("identified", model, stage_hash([file_digest(f) for f in model_files], dataclasses.asdict(s))),
-            ("published", None, stage_hash("table_B1", dataclasses.asdict(s)))]
-    jobs = {tag: (sim, s.cycles, s.evo_bar, os.path.join(out, f"simulate_{tag}"), m) for tag, m, _ in plan}
-    todo = [tag for tag, _, inputs in plan if not stages.is_current(f"simulate_{tag}", inputs)]
-    done = {}
-    if len(todo) > 1 and workers > 1:  # the two simulations are independent: one process each
-        with process_pool(len(todo)) as pool:
-            futures = {tag: pool.submit(_simulate_job, jobs[tag]) for tag in todo}
-            done = {tag: f.result() for tag, f in futures.items()}
-    recs = {}
-    for tag, _, inputs in plan:
-        def compute(tag=tag):
-            return done[tag] if tag in done else _simulate_job(jobs[tag])
-
-        recs[f"simulate_{tag}"] = stages.run(f"simulate_{tag}", inputs, compute)[0]
-
-    def comparison():
-        res = comparison_stage(out)
-        return [res["files"]["table"]], {"rows": res["rows"]}, None
-
-    recs["comparison"] = stages.run("thesis_comparison", stage_hash("table_B1", "5.4.6"), comparison)[0]
+    identified = stage_hash([file_digest(f) for f in model_files], dataclasses.asdict(s))
+    job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_identified"), model)
+    recs = {"simulate_identified": stages.run("simulate_identified", identified, lambda: _simulate_job(job))[0]}
+    recs["simulate_published"] = stages.run("simulate_published", _published_inputs(s),
+                                            lambda: ahead["simulate_published"].result())[0]
+    recs["comparison"] = stages.run("thesis_comparison", _COMPARISON_INPUTS,
+                                    lambda: ahead["thesis_comparison"].result())[0]
     return recs, s
+
+
+class _Deferred:
+    """The executor of a run without worker processes: a task runs when its result is asked for."""
+
+    class _Task:
+        def __init__(self, fn, args):
+            self.fn, self.args, self.done = fn, args, None
+
+        def result(self):
+            if self.done is None:
+                self.done = (self.fn(*self.args),)
+            return self.done[0]
+
+    def submit(self, fn, *args):
+        return self._Task(fn, args)
 
 
 def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict:
@@ -167,17 +214,26 @@ def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict
     workers = workers or os.cpu_count() or 1
     client = connect(scheduler) if scheduler else None
     stages = Stages(out)
+    # one pool of worker processes for the whole run: the tables' points, then the transient cases and the
+    # published-model simulation, which need no fit and run there while this process fits and validates
+    pool = process_pool(workers) if workers > 1 else None
     try:
-        fea_inputs, rec_t, tables, datasets = _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick)
+        try:
+            fea_inputs, rec_t, tables, datasets = _tables(cfg, grid, out, mats, stages, workers, client, scheduler,
+                                                          quick, pool)
+        finally:
+            if client is not None:
+                client.close()
+        ahead = _submit_ahead(cfg, out, stages, fea_inputs, quick, pool or _Deferred())
+        rec_f, (fitted, f1) = _fit(out, stages, datasets)
+        rec_v = _validate(cfg, out, stages, tables)
+        rec_tr, tcfg = _transient(cfg, out, stages, fea_inputs, quick, ahead)
+        model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
+                                eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out)
+        sims, scfg = _simulations(cfg, out, stages, model, quick, ahead)
     finally:
-        if client is not None:
-            client.close()
-    rec_f, (fitted, f1) = _fit(out, stages, datasets)
-    rec_v = _validate(cfg, out, stages, tables)
-    rec_tr, tcfg = _transient(cfg, out, stages, fea_inputs, workers, quick)
-    model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
-                            eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out)
-    sims, scfg = _simulations(cfg, out, stages, model, quick, workers)
+        if pool is not None:
+            stop_pool(pool)  # every task's result has been collected, unless a stage failed or Ctrl-C came
     report = write_report(out, cfg, grid, stages, {"tables": rec_t, "fit": rec_f, "validate": rec_v,
                                                    "transient": rec_tr, **sims}, tcfg, scfg,
                           time.perf_counter() - t_start)

@@ -83,24 +83,29 @@ class _Inline:
 
 
 def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, client=None, scheduler: str = "",
-                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False):
+                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False, pool=None):
     """Sweep ``grid`` for each magnet into the cache of ``out``; write the tables and figures.
 
     ``materials``: magnet -> region curves.  ``serial_if_small``: run in this process when the work would not
     pay for starting the workers (:func:`_pool_pays`).  With local worker processes one pool takes everything:
     the field figures first (they do not depend on the sweep), then both magnets' gap sweeps side by side
     (one thread each feeds the pool, so the second magnet does not wait for the first one's last gap),
-    then each magnet's table figures as soon as its table is written.
+    then each magnet's table figures as soon as its table is written.  ``pool``: a process pool of ``workers``
+    processes owned by the caller (``run`` keeps it for its later stages); it is stopped here only on Ctrl-C.
 
     Returns (summary, {magnet: Dataset}).  Raises :class:`Interrupted` on Ctrl-C (finished points kept).
     """
     mats = materials
     cache = os.path.join(out, ".cache", "fea")
     summary = {"grid": grid.name, "points_per_magnet": grid.size, "executor": "", "magnets": {}}
-    if serial_if_small and workers > 1 and not _pool_pays(grid, len(field_points), len(mats)):
+    owned = pool is None
+    if owned and serial_if_small and workers > 1 and not _pool_pays(grid, len(field_points), len(mats)):
         workers = 1  # starting the workers (each imports the FEM stack, ~1.5 s) would cost more than it saves
     summary["executor"] = f"dask {scheduler}" if client else ("serial" if workers == 1 else f"{workers} processes")
-    pool = process_pool(workers) if client is None and workers > 1 else None
+    if client is not None:
+        pool = None
+    elif owned and workers > 1:
+        pool = process_pool(workers)
     tasks = pool or _Inline()
     threads = ThreadPoolExecutor(len(mats)) if pool is not None else None
     cancelled = threading.Event()
@@ -146,9 +151,11 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
             }
     except KeyboardInterrupt:
         cancelled.set()
+        if pool is not None and not owned:  # the caller's pool: its queued and running tasks end here too
+            stop_pool(pool)
         raise Interrupted(cache) from None
     finally:
-        if pool is not None:
+        if pool is not None and owned:
             stop_pool(pool)
         if threads is not None:  # their sweeps end with the pool; wait, so nothing is written after this
             threads.shutdown(wait=True, cancel_futures=True)

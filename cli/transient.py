@@ -20,7 +20,7 @@ from .config import TransientSettings, load_config
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "transient_stage", "transient_case"]
+__all__ = ["register", "command", "transient_stage", "transient_case", "transient_jobs", "transient_summary"]
 
 _DEFAULTS = TransientSettings()
 
@@ -61,24 +61,34 @@ def _table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
-def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str, workers: int = 1,
-                    table: bool = False) -> dict:
-    """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return the JSON summary.
+def transient_jobs(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str) -> list:
+    """Return the picklable :func:`transient_case` jobs of ``transient_stage``, one per gap."""
+    return [(cfg, magnet, g, waveform, dt_s, theta, out) for g in gaps_mm]
 
-    With several gaps (or ``table``) also the markdown table ``transient_<magnet>_thesis_gaps.md``.
+
+def transient_summary(results: list, magnet: str, out: str, table: bool = False) -> dict:
+    """Return the JSON summary of finished :func:`transient_case` results.
+
+    With several gaps (or ``table``) also write the markdown table ``transient_<magnet>_thesis_gaps.md``.
     """
-    jobs = [(cfg, magnet, g, waveform, dt_s, theta, out) for g in gaps_mm]
-    if len(jobs) > 1 and workers > 1:
-        with process_pool(min(workers, len(jobs))) as pool:
-            results = list(pool.map(transient_case, jobs))
-    else:
-        results = [transient_case(j) for j in jobs]
     summary = results[0] if len(results) == 1 else {"magnet": magnet, "cases": results}
     if table or len(results) > 1:
         tp = os.path.join(out, f"transient_{magnet}_thesis_gaps.md")
         write_text_atomic(tp, _table(results))
         summary["table"] = tp
     return summary
+
+
+def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str, workers: int = 1,
+                    table: bool = False) -> dict:
+    """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return :func:`transient_summary`."""
+    jobs = transient_jobs(cfg, magnet, gaps_mm, waveform, dt_s, theta, out)
+    if len(jobs) > 1 and workers > 1:
+        with process_pool(min(workers, len(jobs))) as pool:
+            results = list(pool.map(transient_case, jobs))
+    else:
+        results = [transient_case(j) for j in jobs]
+    return transient_summary(results, magnet, out, table)
 
 
 def command(args) -> int:
