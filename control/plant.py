@@ -45,7 +45,7 @@ from lpm.mechanics import MechParams
 from lpm.numerics import rk4_step
 from lpm.published import HALF_STROKE_M
 
-from .plant_kernel import TablePlantKernel
+from .plant_kernel import PlantKernel
 from .plant_kernel import available as kernel_available
 
 __all__ = ["STATE_NAMES", "ENERGY_NAMES", "PlantParams", "rhs", "Plant", "MagnetChannel", "REST_VELOCITY"]
@@ -222,7 +222,7 @@ class Plant:
         self.energy = [0.0] * len(ENERGY_NAMES)
         self.last_contact = 0  # the stop (+1 open, -1 closed) of the last step's impact
         # the same step compiled (control.plant_kernel) when both magnets are FEA tables and numba is there
-        self._kernel = TablePlantKernel(self) if kernel_available((opener.mag, closer.mag)) else None
+        self._kernel = PlantKernel(self) if kernel_available((opener.mag, closer.mag)) else None
 
     def set_mechanics(self, mech: MechParams) -> None:
         """Change the plant's mechanics (per-cycle variability)."""

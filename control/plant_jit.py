@@ -1,9 +1,9 @@
 """The plant step's kernels, compiled with numba on first use (:func:`compiled_step`).
 
-The same arithmetic, operation for operation, as ``control.plant`` with ``lpm.magnets.TableMagnet``
-magnets and ``lpm.gas.outflow`` / ``lpm.gas.cylinder_volume``; ``control.plant_kernel`` packs the
-parameters.  numba is imported only by :func:`compiled_step` (importing it costs ~0.6 s, and only table
-plants need it); ``cache=True`` keeps the machine code beside this module for the next process.
+The same arithmetic, operation for operation, as ``control.plant`` with ``lpm.magnets.TableMagnet`` or
+``lpm.magnets.SaturableMagnet`` magnets and ``lpm.gas.outflow`` / ``lpm.gas.cylinder_volume``;
+``control.plant_kernel`` packs the parameters.  numba is imported only by :func:`compiled_step` (importing it
+costs ~0.6 s); ``cache=True`` keeps the machine code beside this module for the next process.
 """
 
 from __future__ import annotations
@@ -34,8 +34,24 @@ def _cell(t, u, w, nx, ny):
     return ((1 - fu) * (1 - fw) * t[i, j] + fu * (1 - fw) * t[i + 1, j] + (1 - fu) * fw * t[i, j + 1]
             + fu * fw * t[i + 1, j + 1])
 
+def _saturable_current_force(mp, gap, lam):
+    # mp: psi, beta, off, alpha, (unused x5), lever, kind 1 -- lpm.magnets.SaturableMagnet's current and force
+    if lam <= 0.0:
+        return 0.0, 0.0
+    psi, beta, off, alpha = mp[0], mp[1], mp[2], mp[3]
+    d = off + (gap if gap > 0.0 else 0.0)
+    g = beta / d + alpha
+    r = min(lam / psi, 1.0 - 1e-15)
+    i = -math.log1p(-r) / g
+    if i <= 0.0:
+        return i, 0.0
+    u = i * g
+    return i, mp[9] * psi * (beta / (d * d)) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
+
 def _current_force(mp, cur_t, F_t, gap, lam):
-    # mp: g0, lg0, dlg, off, n_gap, dl, n_lam, di, n_cur, lever
+    # mp: g0, lg0, dlg, off, n_gap, dl, n_lam, di, n_cur, lever, kind 0 (a TableMagnet)
+    if mp[10] == 1.0:
+        return _saturable_current_force(mp, gap, lam)
     if lam <= 0.0:
         return 0.0, 0.0
     g0, lg0, dlg, off, n_gap = mp[0], mp[1], mp[2], mp[3], int(mp[4])
@@ -185,7 +201,8 @@ def _step(s, tg, h, u_o, u_c, restitution, rest_v, mech, gp, mo, co, Fo, mc, cc,
     return s, tg, impact, contact
 
 
-_KERNELS = ("_cell", "_current_force", "_coil", "_outflow", "_volume", "_rhs", "_rk4", "_step")
+_KERNELS = ("_cell", "_saturable_current_force", "_current_force", "_coil", "_outflow", "_volume", "_rhs", "_rk4",
+            "_step")
 _compiled = False
 
 

@@ -1,11 +1,11 @@
-r"""The plant's event-splitting RK4 step compiled with numba, for plants whose magnets are FEA tables.
+r"""The plant's event-splitting RK4 step compiled with numba, for plants of FEA tables or the saturable LPM.
 
 Profiling 200 identified-model cycles put the plant's step at about half of the cycle time, spread over
 many small Python calls (four right-hand sides per step, each two bilinear lookups per magnet, the
 blowdown and the energy accumulators).  This module is the same arithmetic, operation for operation, as
-:meth:`control.plant.Plant.step` with :class:`lpm.magnets.TableMagnet` magnets and
-:func:`lpm.gas.outflow` / :func:`lpm.gas.cylinder_volume`, compiled once (``cache=True`` keeps the
-machine code beside the module for the next process).  ``tests/test_control.py`` checks that both paths
+:meth:`control.plant.Plant.step` with :class:`lpm.magnets.TableMagnet` or :class:`~lpm.magnets.SaturableMagnet`
+magnets and :func:`lpm.gas.outflow` / :func:`lpm.gas.cylinder_volume`, compiled once (``cache=True`` keeps
+the machine code beside the module for the next process).  ``tests/test_control.py`` checks that both paths
 give the same simulation.
 
 Without numba (or with ``CLAPPER_PLANT=python``) the pure-Python :class:`~control.plant.Plant` runs.
@@ -18,31 +18,34 @@ import os
 
 import numpy as np
 
-from lpm.magnets import TableMagnet
+from lpm.magnets import SaturableMagnet, TableMagnet
 
 from .plant_jit import compiled_step
 
-__all__ = ["available", "TablePlantKernel"]
+__all__ = ["available", "PlantKernel"]
 
-#: Whether numba can be imported (found without importing it: it costs ~0.6 s, and only table plants need it).
+#: Whether numba can be imported (found without importing it: it costs ~0.6 s, and only the plant needs it).
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 
 def available(plant_magnets) -> bool:
-    """Whether the compiled step can run these plant magnets (both FEA tables, numba importable, not disabled)."""
+    """Whether the compiled step can run these plant magnets (tables or saturable LPMs; numba there, not disabled)."""
     if not HAVE_NUMBA or os.environ.get("CLAPPER_PLANT", "auto") == "python":
         return False
-    return all(type(m) is TableMagnet for m in plant_magnets)
+    return all(type(m) in (TableMagnet, SaturableMagnet) for m in plant_magnets)
 
 
-def _magnet_arrays(mag: TableMagnet):
+def _magnet_arrays(mag):
+    if type(mag) is SaturableMagnet:  # kind 1: the closed forms (no tables: 1 x 1 placeholders)
+        mp = np.array([mag.psi, mag.beta, mag.off, mag.alpha, 0, 0, 0, 0, 0, mag.lever, 1], float)
+        return mp, np.zeros((1, 1)), np.zeros((1, 1))
     t = mag.tables
-    mp = np.array([mag.g0, mag.lg0, mag.dlg, mag.off, mag.n_gap, mag.dl, mag.n_lam, mag.di, mag.n_cur, mag.lever],
+    mp = np.array([mag.g0, mag.lg0, mag.dlg, mag.off, mag.n_gap, mag.dl, mag.n_lam, mag.di, mag.n_cur, mag.lever, 0],
                   float)
     return mp, np.ascontiguousarray(t.current, float), np.ascontiguousarray(t.force, float)
 
 
-class TablePlantKernel:
+class PlantKernel:
     """The compiled step of one :class:`~control.plant.Plant` (its parameters packed once, mechanics updatable)."""
 
     def __init__(self, plant):

@@ -278,16 +278,18 @@ def _leaves(d, path=""):
         yield path, d
 
 
-def test_the_compiled_plant_step_gives_the_python_plants_simulation(monkeypatch):
-    """A table plant (the published LPM sampled on a log gap grid), two cycles, 2 and 4.5 bar, one with a
-    bouncing stop: every number of every stroke record agrees within 1e-10 relative (bit-identical here).
+@pytest.mark.parametrize("kind", ["table", "saturable"])
+def test_the_compiled_plant_step_gives_the_python_plants_simulation(monkeypatch, kind):
+    """A table plant (the published LPM sampled on a log gap grid) and the published LPM itself, two cycles,
+    2 and 4.5 bar, one with a bouncing stop: every number of every stroke record agrees within 1e-10 relative
+    (bit-identical here).
     """
     from control import plant_kernel
 
     if not plant_kernel.HAVE_NUMBA:
         pytest.skip("numba is not installed: only the Python plant exists")
     ctrl = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
-    plant = {n: _table_magnet(m) for n, m in ctrl.items()}
+    plant = {n: _table_magnet(m) if kind == "table" else SaturableMagnet(m.p, m.R) for n, m in ctrl.items()}
     assert plant_kernel.available(plant.values())
     runs = {}
     for mode in ("python", "auto"):
