@@ -161,9 +161,19 @@ def normal_force(model: StaticModel, a: np.ndarray) -> float:
     return float(-np.sin(th) * gx + np.cos(th) * gy)
 
 
+def _armature_support(model: StaticModel):
+    """(armature nodes, elements with a node among them): what a rotation of the armature moves (cached)."""
+    sup = getattr(model, "_armature_support", None)
+    if sup is None:
+        nodes = np.unique(model.md.t[:, model.md.subdomains[R.ARMATURE]])
+        elems = np.flatnonzero(np.isin(model.mesh.t, nodes).any(axis=0))
+        sup = model._armature_support = (nodes, elems)
+    return sup
+
+
 def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
     p = model.mesh.p.copy()
-    nodes = np.unique(model.md.t[:, model.md.subdomains[R.ARMATURE]])
+    nodes = _armature_support(model)[0]
     x, y = p[0, nodes] - pivot[0], p[1, nodes] - pivot[1]
     c, s = np.cos(dtheta), np.sin(dtheta)
     p[0, nodes] = pivot[0] + c * x - s * y
@@ -171,15 +181,20 @@ def _rotated_nodes(model: StaticModel, dtheta: float, pivot) -> np.ndarray:
     return p
 
 
-def field_energy(model: StaticModel, a: np.ndarray) -> float:
-    """Return the stored field energy [J] of the 2-D field ``a`` over the stack depth (P1 kernel)."""
-    g = model.kernel.grad(a)
+def _element_energies(model: StaticModel, g: np.ndarray, area: np.ndarray, mat: np.ndarray) -> np.ndarray:
+    """Return the field energy per unit depth [J/m] of elements with gradients ``g``, areas, material indices."""
     b = np.sqrt((g * g).sum(axis=1))
     w = 0.5 * NU0 * b * b
     for k, c in enumerate(model.curves):
-        sel = model.mat == k
+        sel = mat == k
         w[sel] = c.energy_density(b[sel])
-    return float(model.coil.depth_m * np.sum(model.kernel.area * w))
+    return area * w
+
+
+def field_energy(model: StaticModel, a: np.ndarray) -> float:
+    """Return the stored field energy [J] of the 2-D field ``a`` over the stack depth (P1 kernel)."""
+    E = _element_energies(model, model.kernel.grad(a), model.kernel.area, model.mat)
+    return float(model.coil.depth_m * np.sum(E))
 
 
 def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float = 2e-3,
@@ -200,7 +215,16 @@ def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float
     theta = model.md.theta_rad
     dth = rel_step * theta
     if method == "fixed_potential" and model.kernel is not None:
-        W = [field_energy(model.moved(_rotated_nodes(model, s * dth, pivot)), sol.a) for s in (1.0, -1.0)]
+        # the element energies of the rotated meshes: only the elements at the armature change (the sum over
+        # all of them, in the same order, is the field energy of the moved model: the same bits)
+        elems = _armature_support(model)[1]
+        E = _element_energies(model, model.kernel.grad(sol.a), model.kernel.area, model.mat)
+        W = []
+        for s in (1.0, -1.0):
+            area, g = model.kernel.moved_area_grad(_rotated_nodes(model, s * dth, pivot), elems, sol.a)
+            Es = E.copy()
+            Es[elems] = _element_energies(model, g, area, model.mat[elems])
+            W.append(float(model.coil.depth_m * np.sum(Es)))
         return float((W[0] - W[1]) / (2 * dth)), 0
     if method not in ("fixed_potential", "resolve"):
         raise ValueError(f"virtual work method {method!r}: use 'fixed_potential' or 'resolve'")
