@@ -174,14 +174,19 @@ class BHCurve:
         b = np.asarray(b, float)
         return b * self.H(b) - self.energy_density(b)
 
-    def nu_d(self, b2):
-        r"""Reluctivity :math:`\nu` [m/H] and tangent coefficient :math:`d = (H' - \nu)/B^2` at :math:`B^2` [T^2]."""
+    def nu_d(self, b2, with_d=True):
+        r"""Reluctivity :math:`\nu` [m/H] and tangent coefficient :math:`d = (H' - \nu)/B^2` at :math:`B^2` [T^2].
+
+        ``with_d=False``: d is None (a residual needs only nu; H' is a second spline evaluation).
+        """
         b2 = np.asarray(b2, float)
         b = np.sqrt(b2)
         small = b < 1e-6
         bs = np.where(small, 1.0, b)
         H = self.H(bs)
         nu = np.where(small, self._dh(0.0), H / bs)  # initial reluctivity at B -> 0
+        if not with_d:
+            return nu, None
         d = np.where(small, 0.0, (self.dH(bs) - nu) / (bs * bs))
         return nu, d
 
@@ -240,10 +245,10 @@ class LinearMaterial:
     name: str
     mu_r: float
 
-    def nu_d(self, b2):
-        """Constant reluctivity [m/H] and zero tangent coefficient."""
+    def nu_d(self, b2, with_d=True):
+        """Constant reluctivity [m/H] and zero tangent coefficient (None with ``with_d=False``)."""
         b2 = np.asarray(b2, float)
-        return np.full(b2.shape, NU0 / self.mu_r), np.zeros(b2.shape)
+        return np.full(b2.shape, NU0 / self.mu_r), (np.zeros(b2.shape) if with_d else None)
 
     def coenergy_density(self, b):
         """B^2 / (2 mu) [J/m^3]."""

@@ -174,13 +174,19 @@ class StaticModel:
         return forms.coil_current_load.assemble(self.basis, j=jq)
 
     # -- material evaluation -------------------------------------------
-    def nu_d_elements(self, b2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nu and d per element (P1) or per element and quadrature point (b2 of shape (m, q))."""
+    def nu_d_elements(self, b2: np.ndarray, with_d: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Nu and d per element (P1) or per element and quadrature point (b2 of shape (m, q)).
+
+        ``with_d=False``: d is None (a residual needs only nu).
+        """
         nu = np.full(b2.shape, NU0)
-        d = np.zeros(b2.shape)
+        d = np.zeros(b2.shape) if with_d else None
         for k, c in enumerate(self.curves):
             sel = self.mat == k
-            nu[sel], d[sel] = c.nu_d(b2[sel])
+            nu_k, d_k = c.nu_d(b2[sel], with_d)
+            nu[sel] = nu_k
+            if with_d:
+                d[sel] = d_k
         return nu, d
 
     # -- assembly -------------------------------------------------------
@@ -188,11 +194,11 @@ class StaticModel:
         """Assemble the internal force vector int nu grad A . grad v (full DOFs)."""
         if self.kernel is not None:
             g = self.kernel.grad(a)
-            nu, _ = self.nu_d_elements((g * g).sum(axis=1))
+            nu, _ = self.nu_d_elements((g * g).sum(axis=1), with_d=False)
             return self.kernel.residual(g, nu)
         A = self.basis.interpolate(a)
         b2 = (A.grad ** 2).sum(axis=0)
-        nu, _ = self.nu_d_elements(b2)
+        nu, _ = self.nu_d_elements(b2, with_d=False)
         return forms.reluctivity_residual.assemble(self.basis, A=A, nu=nu)
 
     def tangent_reduced(self, a: np.ndarray) -> sp.csr_matrix:

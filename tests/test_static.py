@@ -25,8 +25,8 @@ class QuadraticReluctivity:
     def __init__(self, nu1, nu2):
         self.nu1, self.nu2 = nu1, nu2
 
-    def nu_d(self, b2):
-        return self.nu1 + self.nu2 * b2, np.full(np.shape(b2), 2 * self.nu2)
+    def nu_d(self, b2, with_d=True):
+        return self.nu1 + self.nu2 * b2, (np.full(np.shape(b2), 2 * self.nu2) if with_d else None)
 
 
 def square_model(n, material, order):
