@@ -90,6 +90,10 @@ class P1Kernel:
         """Element gradient of the P1 field ``a`` (full DOFs), shape (m, 2)."""
         return _grad(self._Gt, a[self.t])
 
+    def grad_of(self, a: np.ndarray, elems: np.ndarray) -> np.ndarray:
+        """Return the rows ``elems`` of :meth:`grad` (the same bits), computed on those elements only."""
+        return _grad(self._Gt[:, :, elems], a[self.t[:, elems]])
+
     def residual(self, g: np.ndarray, nu: np.ndarray) -> np.ndarray:
         """Full internal-force vector int nu grad A . grad v."""
         G, gx, gy = self._Gt, g[:, 0], g[:, 1]

@@ -98,21 +98,28 @@ def band_weight(model: StaticModel) -> np.ndarray:
     return phi
 
 
+def _band_elements(model: StaticModel):
+    """(elements of the band, grad phi on them, their centroids and areas): fixed by the mesh (cached)."""
+    band = getattr(model, "_band_elements", None)
+    if band is None:
+        k = model.kernel
+        gphi = np.einsum("mkd,mk->md", k.G, band_weight(model)[k.t.T])
+        sel = np.flatnonzero(np.any(gphi != 0, axis=1))
+        band = model._band_elements = (sel, gphi[sel], k.centroid[sel], k.area[sel])
+    return band
+
+
 def _band_kernel(model: StaticModel, a: np.ndarray, pivot):
     """(T, Gx, Gy) of the weighted band with the P1 kernel (one value per element)."""
-    phi = band_weight(model)
-    k = model.kernel
-    gphi = np.einsum("mkd,mk->md", k.G, phi[k.t.T])
-    sel = np.any(gphi != 0, axis=1)
-    g = k.grad(a)[sel]
+    sel, gp, c, w = _band_elements(model)
+    g = model.kernel.grad_of(a, sel)
     bx, by = g[:, 1], -g[:, 0]
     half = 0.5 * (bx * bx + by * by)
-    gp = gphi[sel]
     sx = NU0 * ((bx * bx - half) * gp[:, 0] + bx * by * gp[:, 1])
     sy = NU0 * (bx * by * gp[:, 0] + (by * by - half) * gp[:, 1])
-    x = k.centroid[sel, 0] - pivot[0]
-    y = k.centroid[sel, 1] - pivot[1]
-    d, w = model.coil.depth_m, k.area[sel]
+    x = c[:, 0] - pivot[0]
+    y = c[:, 1] - pivot[1]
+    d = model.coil.depth_m
     return float(d * np.sum(w * (-y * sx + x * sy))), float(d * np.sum(w * sx)), float(d * np.sum(w * sy))
 
 

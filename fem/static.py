@@ -111,6 +111,8 @@ class StaticModel:
         import copy
 
         new = copy.copy(self)
+        for cached in ("_band_elements", "_armature_support"):  # post-processing caches of this mesh's geometry
+            new.__dict__.pop(cached, None)
         new.mesh = MeshTri(p_new, self.mesh.t, _subdomains=self.mesh.subdomains,
                            _boundaries=self.mesh.boundaries, sort_t=False)
         if self.kernel is not None:
