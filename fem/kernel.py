@@ -33,9 +33,13 @@ def _grad(Gt, at):
     The sum over the three vertices in the order ``np.einsum("mkd,mk->md", G, a[t.T])`` takes, on
     contiguous rows (5x faster, the same bits).
     """
+    return np.stack(_grad_xy(Gt, at), axis=1)
+
+
+def _grad_xy(Gt, at):
     gx = Gt[0, 0] * at[0] + Gt[1, 0] * at[1] + Gt[2, 0] * at[2]
     gy = Gt[0, 1] * at[0] + Gt[1, 1] * at[1] + Gt[2, 1] * at[2]
-    return np.stack((gx, gy), axis=1)
+    return gx, gy
 
 
 class P1Kernel:
@@ -52,6 +56,8 @@ class P1Kernel:
         col_dof = np.tile(rows, (1, 3))
         valid = (row_dof >= 0) & (col_dof >= 0)
         self.valid = valid
+        e, j = np.nonzero(valid)  # the entries kept, in element order, located in the (9, m) element rows
+        self._valid_rows = j * t.shape[1] + e
         lin = row_dof[valid].astype(np.int64) * nred + col_dof[valid]
         uniq, inv = np.unique(lin, return_inverse=True)
         self.inv = inv
@@ -64,7 +70,7 @@ class P1Kernel:
 
     def _geometry(self, p):
         self.area, self.G, x, y = _triangle_geometry(p, self.t)
-        self._GG = None  # G_i . G_j, the linear part of every tangent: computed once, on the first tangent
+        self._GG = None  # G_i . G_j (9, m), the linear part of every tangent: computed on the first tangent
         self._Gt = np.ascontiguousarray(self.G.transpose(1, 2, 0))  # (3, 2, m): contiguous rows per (k, d)
         self.centroid = np.stack([x.mean(axis=0), y.mean(axis=0)], axis=1)
 
@@ -104,20 +110,35 @@ class P1Kernel:
         # weights in element order, as the einsum form accumulated them (the same bits)
         return np.bincount(self.t.T.ravel(), weights=re.ravel(), minlength=self.n_full)
 
+    def grad_b2(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`grad`, its squared magnitude |B|^2 per element): the same bits as ``(g * g).sum(axis=1)``."""
+        gx, gy = _grad_xy(self._Gt, a[self.t])
+        return np.stack((gx, gy), axis=1), gx * gx + gy * gy
+
+    def element_rows(self, g, nu, d) -> np.ndarray:
+        """Element tangent matrices as 9 contiguous rows (9, m): row 3 i + j is entry (i, j) of every element.
+
+        Entry (i, j) = area (nu G_i.G_j + (d (G_i.g)) (G_j.g)), in that order of operations.
+        """
+        G, gx, gy = self._Gt, g[:, 0], g[:, 1]
+        if self._GG is None:
+            GG = np.einsum("mid,mjd->mij", self.G, self.G)
+            self._GG = np.ascontiguousarray(GG.reshape(-1, 9).T)
+        Gg = [G[k, 0] * gx + G[k, 1] * gy for k in range(3)]
+        dG = [d * Gg[k] for k in range(3)]
+        out = np.empty((9, self.t.shape[1]))
+        for i in range(3):
+            for j in range(3):
+                out[3 * i + j] = self.area * (nu * self._GG[3 * i + j] + dG[i] * Gg[j])
+        return out
+
     def element_matrices(self, g, nu, d):
         """Element tangent matrices, shape (m, 3, 3)."""
-        G, gx, gy = self._Gt, g[:, 0], g[:, 1]
-        Gg = np.empty((self.t.shape[1], 3))
-        for k in range(3):
-            Gg[:, k] = G[k, 0] * gx + G[k, 1] * gy
-        if self._GG is None:
-            self._GG = np.einsum("mid,mjd->mij", self.G, self.G)
-        return self.area[:, None, None] * (nu[:, None, None] * self._GG
-                                           + d[:, None, None] * Gg[:, :, None] * Gg[:, None, :])
+        return self.element_rows(g, nu, d).T.reshape(-1, 3, 3)
 
     def tangent(self, g, nu, d) -> sp.csc_matrix:
         """Reduced tangent matrix P^T K P (CSR pattern fixed at construction)."""
-        Ke = self.element_matrices(g, nu, d).reshape(-1, 9)
-        vals = np.bincount(self.inv, weights=Ke[self.valid], minlength=self.nnz)
+        Ke = self.element_rows(g, nu, d).ravel()
+        vals = np.bincount(self.inv, weights=Ke[self._valid_rows], minlength=self.nnz)
         data = vals[self.order]
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.nred, self.nred))

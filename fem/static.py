@@ -195,8 +195,8 @@ class StaticModel:
     def residual_full(self, a: np.ndarray) -> np.ndarray:
         """Assemble the internal force vector int nu grad A . grad v (full DOFs)."""
         if self.kernel is not None:
-            g = self.kernel.grad(a)
-            nu, _ = self.nu_d_elements((g * g).sum(axis=1), with_d=False)
+            g, b2 = self.kernel.grad_b2(a)
+            nu, _ = self.nu_d_elements(b2, with_d=False)
             return self.kernel.residual(g, nu)
         A = self.basis.interpolate(a)
         b2 = (A.grad ** 2).sum(axis=0)
@@ -206,8 +206,8 @@ class StaticModel:
     def tangent_reduced(self, a: np.ndarray) -> sp.csr_matrix:
         """Reduced Newton tangent P^T K P."""
         if self.kernel is not None:
-            g = self.kernel.grad(a)
-            nu, d = self.nu_d_elements((g * g).sum(axis=1))
+            g, b2 = self.kernel.grad_b2(a)
+            nu, d = self.nu_d_elements(b2)
             return self.kernel.tangent(g, nu, d)
         A = self.basis.interpolate(a)
         b2 = (A.grad ** 2).sum(axis=0)
