@@ -134,3 +134,22 @@ def test_a_trace_without_eddy_currents_does_not_identify_an_eddy_resistance():
     r = fit_eddy_resistance(curve, 0.51, wf, ref["t"][::5], ref["i"][::5])
     assert not r["identified"] and r["R_e_ohm"] is None
     assert "not identified" in r["identification_note"]
+
+
+def test_a_trace_written_without_xarray_reads_back_with_xarray(tmp_path):
+    """write_trace uses h5netcdf's netCDF4 API directly: xarray must read the time axis as a coordinate,
+    every series bit for bit with its units, and the global attributes."""
+    import xarray as xr
+
+    from fem.io import write_trace
+
+    t = np.linspace(0.0, 3.5e-3, 351)
+    cols = {"t_s": (t, "s"), "current_A": (np.sin(t * 1e3), "A"), "force_valve_N": (t ** 2 * 1e7, "N")}
+    attrs = {"magnet": "opener", "gap_mm": 0.5, "summary_json": '{"a": 1}'}
+    write_trace(str(tmp_path / "tr.nc"), cols, attrs)
+    with xr.open_dataset(tmp_path / "tr.nc") as ds:
+        assert list(ds.coords) == ["t_s"] and ds.t_s.attrs["units"] == "s"
+        for k, (v, u) in cols.items():
+            assert np.array_equal(ds[k].values, v) and ds[k].attrs["units"] == u, k
+        assert ds.attrs == attrs
+    assert [p.name for p in tmp_path.iterdir()] == ["tr.nc"]  # atomic: no temporary left
