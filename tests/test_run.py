@@ -53,13 +53,14 @@ def test_run_artefacts_match_the_stage_commands(quick_run, tmp_path, capsys):
 
 
 def test_second_run_reuses_every_stage_and_a_geometry_edit_reruns_from_the_tables(quick_run, tmp_path, capsys):
+    # in one process (--workers 1: every stage in order, nothing ahead in a pool), after the fixture's pool run
     capsys.readouterr()
-    rc = pipeline.main(["run", "--quick", "--out", str(quick_run), "--json"])
+    rc = pipeline.main(["run", "--quick", "--out", str(quick_run), "--json", "--workers", "1"])
     s = json.loads(capsys.readouterr().out)
     assert rc == 0 and set(s["stages"].values()) == {"cached"}  # its speed is benchmarks/bench_run.py's business
     cfg = tmp_path / "edit.toml"
     cfg.write_text("[opener]\npole_width_m = 11.8e-3\n")
-    rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(quick_run), "--json"])
+    rc = pipeline.main(["run", "--quick", "--config", str(cfg), "--out", str(quick_run), "--json", "--workers", "1"])
     s = json.loads(capsys.readouterr().out)
     assert rc == 0 and s["stages"] == {"tables": "ran", "fit": "ran", "validate": "ran", "transient": "ran",
                                        "simulate_identified": "ran", "simulate_published": "cached",
