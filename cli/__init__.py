@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, GeometryError, MaterialError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except tables.Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
+        print(f"error: {exc}", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
