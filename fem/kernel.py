@@ -30,8 +30,8 @@ def _triangle_geometry(p, t):
 def _grad(Gt, at):
     """Element gradients (m, 2) from Gt (3, 2, m) and the vertex values at (3, m).
 
-    The sum over the three vertices in the order ``np.einsum("mkd,mk->md", G, a[t.T])`` takes, on
-    contiguous rows (5x faster, the same bits).
+    The sum over the three vertices left to right, on contiguous rows: 5x faster than the
+    ``np.einsum("mkd,mk->md", G, a[t.T])`` it replaced, and the same bits (every table compared equal).
     """
     return np.stack(_grad_xy(Gt, at), axis=1)
 
