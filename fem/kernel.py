@@ -55,7 +55,6 @@ class P1Kernel:
         row_dof = np.repeat(rows, 3, axis=1)
         col_dof = np.tile(rows, (1, 3))
         valid = (row_dof >= 0) & (col_dof >= 0)
-        self.valid = valid
         e, j = np.nonzero(valid)  # the entries kept, in element order, located in the (9, m) element rows
         self._valid_rows = j * t.shape[1] + e
         lin = row_dof[valid].astype(np.int64) * nred + col_dof[valid]

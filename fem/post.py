@@ -100,12 +100,12 @@ def band_weight(model: StaticModel) -> np.ndarray:
 
 def _band_elements(model: StaticModel):
     """(elements of the band, grad phi on them, their centroids and areas): fixed by the mesh (cached)."""
-    band = getattr(model, "_band_elements", None)
+    band = model.post_cache.get("band")
     if band is None:
         k = model.kernel
         gphi = np.einsum("mkd,mk->md", k.G, band_weight(model)[k.t.T])
         sel = np.flatnonzero(np.any(gphi != 0, axis=1))
-        band = model._band_elements = (sel, gphi[sel], k.centroid[sel], k.area[sel])
+        band = model.post_cache["band"] = (sel, gphi[sel], k.centroid[sel], k.area[sel])
     return band
 
 
@@ -170,11 +170,11 @@ def normal_force(model: StaticModel, a: np.ndarray) -> float:
 
 def _armature_support(model: StaticModel):
     """(armature nodes, elements with a node among them): what a rotation of the armature moves (cached)."""
-    sup = getattr(model, "_armature_support", None)
+    sup = model.post_cache.get("armature")
     if sup is None:
         nodes = np.unique(model.md.t[:, model.md.subdomains[R.ARMATURE]])
         elems = np.flatnonzero(np.isin(model.mesh.t, nodes).any(axis=0))
-        sup = model._armature_support = (nodes, elems)
+        sup = model.post_cache["armature"] = (nodes, elems)
     return sup
 
 

@@ -98,6 +98,9 @@ class StaticModel:
                 self.curves.append(curve)
             mat[self.mesh.subdomains[region]] = self.curves.index(curve)
         self.mat = mat
+        #: what post-processing derives from this mesh alone (band elements, armature support), kept by
+        #: :mod:`fem.post` across the operating points of a sweep
+        self.post_cache: dict = {}
         self._reduction()
         self.f_coil = self._coil_load(coil)
         self.f_sense = self._coil_load(sense) if sense else None
@@ -111,8 +114,7 @@ class StaticModel:
         import copy
 
         new = copy.copy(self)
-        for cached in ("_band_elements", "_armature_support"):  # post-processing caches of this mesh's geometry
-            new.__dict__.pop(cached, None)
+        new.post_cache = {}  # the caches were of the old node positions
         new.mesh = MeshTri(p_new, self.mesh.t, _subdomains=self.mesh.subdomains,
                            _boundaries=self.mesh.boundaries, sort_t=False)
         if self.kernel is not None:
