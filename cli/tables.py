@@ -52,25 +52,33 @@ def _field_task(name, geom, cfg, mats, g, m, out, vtu, with_mesh) -> dict:
     return files
 
 
-def _table_figures_task(name, ds, out) -> dict:
-    """Draw the force-vs-gap and flux-vs-current figures of one magnet's table.  Runs in a worker."""
-    files = {}
+def _magnet_tables_task(name, geom, cfg, mats, grid, pts, stats, out, want_dataset) -> tuple:
+    """Build one magnet's table from its swept points, write it, draw its figures.  Runs in a worker.
+
+    Returns (files, mesh node range, geometry hash, the Dataset if ``want_dataset``): with ``want_dataset``
+    false the caller never needs xarray (its import and first Dataset cost ~1 s, which the worker server
+    paid once when it started).
+    """
+    ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats, grid, pts, stats)
+    files = write_tables(ds, out)
     for fn, fig in ((f"fea_{name}_force_vs_gap.png", force_vs_gap), (f"fea_{name}_flux_vs_current.png",
                                                                       flux_vs_current)):
         files[fn] = os.path.join(out, fn)
         save_figure(fig(ds), files[fn])
-    return files
+    nodes = [int(ds.mesh_nodes.min()), int(ds.mesh_nodes.max())]
+    return files, nodes, ds.attrs["geometry_hash"], ds if want_dataset else None
 
 
 def _pool_pays(grid, n_field: int, n_magnets: int) -> bool:
-    """Whether the serial work is worth starting worker processes for (a few seconds of it, or more).
+    """Whether the serial work is worth handing to worker processes (the two cores halve it at best).
 
     Estimated from this machine's costs: ~0.15 s to mesh a gap, ~40 ms per grid point, ~0.5 s per field
-    figure (solve and draw; 0.8 s while the figures were laid out by tight_layout); starting two workers
-    costs ~1.5 s.
+    figure (solve and draw) and ~0.5 s per magnet for its table and figures; the workers cost ~0.6 s before
+    they take work when ``pipeline.py`` started their server with the command (its imports overlap the
+    command's own), more the first time in a process that did not.
     """
-    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.5 * n_field)
-    return serial_s > 3.0
+    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.5 * n_field + 0.5)
+    return serial_s / 2 > 0.6
 
 
 class _Inline:
@@ -83,24 +91,27 @@ class _Inline:
 
 
 def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, client=None, scheduler: str = "",
-                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False, pool=None):
+                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False, pool=None,
+                want_datasets: bool = True):
     """Sweep ``grid`` for each magnet into the cache of ``out``; write the tables and figures.
 
     ``materials``: magnet -> region curves.  ``serial_if_small``: run in this process when the work would not
     pay for starting the workers (:func:`_pool_pays`).  With local worker processes one pool takes everything:
     the field figures first (they do not depend on the sweep), then both magnets' gap sweeps side by side
     (one thread each feeds the pool, so the second magnet does not wait for the first one's last gap),
-    then each magnet's table figures as soon as its table is written.  ``pool``: a process pool of ``workers``
-    processes owned by the caller (``run`` keeps it for its later stages); it is stopped here only on Ctrl-C.
+    then each magnet's table (built, written and drawn by one task) as soon as its sweep is done.  ``pool``: a
+    process pool of ``workers`` processes owned by the caller (``run`` keeps it for its later stages); it is
+    stopped here only on Ctrl-C.
 
-    Returns (summary, {magnet: Dataset}).  Raises :class:`Interrupted` on Ctrl-C (finished points kept).
+    Returns (summary, {magnet: Dataset, or None without ``want_datasets``}).  Raises :class:`Interrupted` on
+    Ctrl-C (finished points kept).
     """
     mats = materials
     cache = os.path.join(out, ".cache", "fea")
     summary = {"grid": grid.name, "points_per_magnet": grid.size, "executor": "", "magnets": {}}
     owned = pool is None
     if owned and serial_if_small and workers > 1 and not _pool_pays(grid, len(field_points), len(mats)):
-        workers = 1  # starting the workers (each imports the FEM stack, ~1.5 s) would cost more than it saves
+        workers = 1  # the workers would cost more than they save
     summary["executor"] = f"dask {scheduler}" if client else ("serial" if workers == 1 else f"{workers} processes")
     if client is not None:
         pool = None
@@ -123,9 +134,8 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
                 bar.update(grid.size - bar.n)
             if cancelled.is_set():  # Ctrl-C while this thread's sweep ran: write nothing
                 raise KeyboardInterrupt
-            ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats[name], grid, pts, stats)
-            files = write_tables(ds, out)
-            return stats, ds, files, tasks.submit(_table_figures_task, name, ds, out)
+            return stats, tasks.submit(_magnet_tables_task, name, geom, cfg, mats[name], grid, pts, stats, out,
+                                       want_datasets)
 
         if threads is None:
             done = {name: one_magnet(k, name) for k, name in enumerate(mats)}
@@ -133,11 +143,10 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
             futs = {name: threads.submit(one_magnet, k, name) for k, name in enumerate(mats)}
             done = {name: f.result() for name, f in futs.items()}
         datasets = {}
-        for name, (stats, ds, files, fig_fut) in done.items():
+        for name, (stats, table_fut) in done.items():
             for msg in stats.discarded:
                 print(f"warning: {msg}; recomputed", file=sys.stderr)
-            datasets[name] = ds
-            files.update(fig_fut.result())
+            files, nodes, geometry_hash, datasets[name] = table_fut.result()
             for f in field_futs[name]:
                 files.update(f.result())
             summary["magnets"][name] = {
@@ -146,8 +155,7 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
                 "unconverged": [list(p) for p in stats.unconverged],
                 "failed": [list(p) for p in stats.failed], "wall_time_s": round(stats.wall_time_s, 3),
                 "solve_time_s": round(stats.solve_time_s, 3),
-                "mesh_nodes": [int(ds.mesh_nodes.min()), int(ds.mesh_nodes.max())],
-                "geometry_hash": ds.attrs["geometry_hash"], "files": files,
+                "mesh_nodes": nodes, "geometry_hash": geometry_hash, "files": files,
             }
     except KeyboardInterrupt:
         cancelled.set()
@@ -181,7 +189,7 @@ def command(args) -> int:
         out = writable_dir(args.out)
         summary, _ = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=args.scheduler,
                                  field_points=points, vtu=args.vtu, quiet=args.json or not sys.stderr.isatty(),
-                                 serial_if_small=args.workers is None)
+                                 serial_if_small=args.workers is None, want_datasets=False)
     except Interrupted as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 130

@@ -27,7 +27,7 @@ from .driver import SolverSettings, magnet_model, secant_predictor
 from .grids import Grid
 from .post import coenergy, flux_linkage, maxwell_torque, sense_flux_linkage, virtual_work_torque
 
-__all__ = ["GapTask", "GapResult", "run_gap", "SweepStats", "sweep", "process_pool", "stop_pool"]
+__all__ = ["GapTask", "GapResult", "run_gap", "SweepStats", "sweep", "process_pool", "stop_pool", "start_worker_server"]
 
 
 @dataclass
@@ -143,23 +143,51 @@ def _executor(workers: int, client):
     return "serial" if workers <= 1 else "processes"
 
 
-def _worker_init():
-    """Workers leave Ctrl-C to the parent (which stops them) and clean up on SIGTERM."""
+WORKER_MODULE = f"{__package__}.worker"  # what the worker server imports once (:mod:`fem.worker`)
+
+
+def start_worker_server() -> None:
+    """Start the process that forks the workers (``multiprocessing``'s forkserver), if it is not running.
+
+    It imports :data:`WORKER_MODULE` once; every worker is then a fork of it, ready in milliseconds.  The
+    server is single-threaded and has done no work, so forking it is safe where forking this process
+    (threads, a factorisation library already initialised) would not be.  Called early by ``pipeline.py``
+    so that its imports overlap with the command's own.
+    """
+    import multiprocessing as mp
+    from multiprocessing import forkserver
+
+    mp.set_forkserver_preload([WORKER_MODULE])
+    forkserver.ensure_running()
+
+
+def _worker_init(env: dict):
+    """Workers see the caller's environment, leave Ctrl-C to the parent (which stops them), clean up on SIGTERM.
+
+    A forked worker inherits the server's environment, taken when the server started; ``env`` is the
+    caller's at the time of the pool (as a spawned worker would have had it), e.g. the linear-solver choice.
+    """
+    import os
     import signal
 
     def term(signum, frame):
         raise SystemExit(143)  # unwinds through _write_point's cleanup: no stray temporary file
 
+    os.environ.clear()
+    os.environ.update(env)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, term)
 
 
 def process_pool(workers: int):
-    """Start the local executor: ``workers`` fresh (spawned) processes."""
+    """Start the local executor: ``workers`` processes forked from the worker server."""
     import multiprocessing as mp
+    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+    start_worker_server()
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver"),
+                               initializer=_worker_init, initargs=(dict(os.environ),))
 
 
 def stop_pool(pool) -> None:

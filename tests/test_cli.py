@@ -139,7 +139,8 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
 
 @pytest.mark.parametrize("workers, executor", [(None, "serial"), (2, "2 processes")])
 def test_a_small_tables_job_runs_in_process_unless_workers_are_asked_for(tmp_path, capsys, workers, executor):
-    """Starting workers costs ~1.5 s; a two-point job runs in process by default, as many as asked otherwise.
+    """A two-point job without field figures runs in process by default (workers would cost more than they
+    save), as many workers as asked otherwise.
 
     Both give the same table bit for bit.
     """

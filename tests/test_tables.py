@@ -55,6 +55,30 @@ def test_local_processes_and_a_dask_cluster_give_identical_tables(tmp_path):
     _assert_same_tables(local, serial)
 
 
+def test_forked_workers_see_the_environment_of_the_pools_caller(monkeypatch):
+    """Workers are forks of a server started earlier (by ``pipeline.py``, with the command): they must still
+    see the environment the pool was made in, as a spawned worker did (e.g. the linear-solver choice)."""
+    S.start_worker_server()  # running before the variable is set, as after pipeline.py's early start
+    value = f"probe-{os.getpid()}-{time.time()}"
+    monkeypatch.setenv("CLAPPER_TEST_PROBE", value)
+    pool = S.process_pool(1)
+    try:
+        assert pool.submit(os.getenv, "CLAPPER_TEST_PROBE").result() == value
+    finally:
+        S.stop_pool(pool)
+
+
+@pytest.mark.parametrize("argv, early", [
+    (["tables"], True), (["run", "--quick"], True), (["transient", "--thesis-gaps"], True),
+    (["tables", "--workers", "1"], False), (["tables", "--scheduler", "tcp://h:1"], False), (["tables", "-h"], False),
+    (["transient", "--gap-mm", "0.5"], False), (["simulate"], False), ([], False)])
+def test_the_entry_point_starts_the_worker_server_for_commands_that_fork_workers(argv, early):
+    import pipeline
+
+    assert pipeline.WORKER_MODULE == S.WORKER_MODULE  # the server pipeline.py starts is the one pools use
+    assert pipeline._may_use_workers(argv) is early
+
+
 class _Stop(KeyboardInterrupt):
     pass
 
