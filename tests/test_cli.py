@@ -137,6 +137,7 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
         assert (out / f).exists(), f
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers, executor", [(None, "serial"), (2, "2 processes")])
 def test_a_small_tables_job_runs_in_process_unless_workers_are_asked_for(tmp_path, capsys, workers, executor):
     """A two-point job without field figures runs in process by default (workers would cost more than they

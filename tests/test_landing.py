@@ -208,6 +208,7 @@ def test_the_landing_bias_at_the_seat_moves_the_controller_to_the_plants_spring_
     assert err[0] < 0.01 and err[-1] < err[0], err
 
 
+@pytest.mark.slow
 def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without_it_does_not():
     """Published LPM, plant spring 10 % softer, 12 random 1-5 bar cycles: the low-pressure openings (cycles 2,
     3, 11) come in too fast for the nominal k and are thrown off the seat (negative control); with the
@@ -324,6 +325,7 @@ def test_energy_per_cycle_is_reported_with_its_split():
     assert rec["supply_J"] == pytest.approx(doc["cycles"][0]["opener"]["energy_J"])
 
 
+@pytest.mark.slow
 def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_over_the_stroke():
     doc, _ = run_simulation(SimConfig(), 1, "3", rpm=3000.0)
     c = doc["config"]

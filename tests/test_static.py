@@ -220,6 +220,7 @@ def test_kelvin_boundary_is_insensitive_to_the_air_radius_and_dirichlet_is_not()
     assert trunc > 3 * kel, (trunc, kel)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gap_mm", [0.1, 1.0, 4.0])
 def test_second_order_elements_agree_with_first_order_on_the_actuator(gap_mm):
     """P2 end to end on the real geometry (its band torque integrates with the P2 quadrature).
@@ -237,6 +238,7 @@ def test_second_order_elements_agree_with_first_order_on_the_actuator(gap_mm):
     assert abs(r2.resultant_radius_m / r1.resultant_radius_m - 1) < 0.01
 
 
+@pytest.mark.slow
 def test_second_order_elements_are_converged_on_the_default_mesh():
     g = default_opener()
     mats, s = materials_for(g), SolverSettings(virtual_work=False, element_order=2)
@@ -268,6 +270,7 @@ def test_resultant_radius_of_a_uniform_field_lies_at_the_poles_centroid():
 
 
 
+@pytest.mark.slow
 def test_the_default_geometry_meets_the_calibration_targets_at_every_calibration_point():
     """SPEC §3: lambda within 20 %, valve force within 35 % of the published LPM, and the resultant
     radius T/F_n within 15 % of l_m, at every calibration point of both default magnets."""

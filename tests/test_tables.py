@@ -42,6 +42,7 @@ def _assert_same_tables(a, b):
         np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
 
 
+@pytest.mark.slow
 def test_local_processes_and_a_dask_cluster_give_identical_tables(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     local, st = _run(str(tmp_path / "local"), workers=2)
@@ -102,6 +103,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_points_and_the_same_
     _assert_same_tables(full, resumed)  # bit for bit: the cached solutions seed the continuation
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, workers):
     """Ctrl-C in process (meshing included: gmsh must not reset SIGINT) and with worker processes."""
@@ -137,6 +139,7 @@ def test_sigint_keeps_finished_points_and_leaves_no_partial_file(tmp_path, worke
     assert bool(ds.converged.all())
 
 
+@pytest.mark.slow
 def test_cache_invalidation_follows_what_the_field_depends_on(tmp_path):
     d = str(tmp_path)
     base, _ = _run(d)
