@@ -24,7 +24,7 @@ def _may_use_workers(argv: list[str]) -> bool:
     """
     if not argv or {"-h", "--help", "--scheduler"} & set(argv):
         return False
-    if "--workers" in argv and argv[argv.index("--workers") + 1:][:1] == ["1"]:
+    if "--workers=1" in argv or ("--workers" in argv and argv[argv.index("--workers") + 1:][:1] == ["1"]):
         return False
     return argv[0] in ("tables", "run") or (argv[0] == "transient" and "--thesis-gaps" in argv)
 

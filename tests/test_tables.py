@@ -71,7 +71,8 @@ def test_forked_workers_see_the_environment_of_the_pools_caller(monkeypatch):
 
 @pytest.mark.parametrize("argv, early", [
     (["tables"], True), (["run", "--quick"], True), (["transient", "--thesis-gaps"], True),
-    (["tables", "--workers", "1"], False), (["tables", "--scheduler", "tcp://h:1"], False), (["tables", "-h"], False),
+    (["tables", "--workers", "1"], False), (["run", "--workers=1"], False), (["tables", "--workers", "2"], True),
+    (["tables", "--scheduler", "tcp://h:1"], False), (["tables", "-h"], False),
     (["transient", "--gap-mm", "0.5"], False), (["simulate"], False), ([], False)])
 def test_the_entry_point_starts_the_worker_server_for_commands_that_fork_workers(argv, early):
     import pipeline
