@@ -337,3 +337,32 @@ def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_ov
     from fit.gas_fit import fit_f1_stroke
 
     assert fit_f1_stroke(one)["f1_at_full_lift"] > shape["f1_at_full_lift"]  # two valves empty it faster
+
+
+def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optimisation():
+    """Equal inputs: a copy of the first result, equal to a new optimisation (cleared memo); a changed landing
+    setting or mechanics optimises anew; what a caller does to its copy does not reach the memo."""
+    from control import landing as L
+
+    mags, cfg = _published(), SimConfig()
+    L._NOMINAL_MEMO.clear()
+    first = nominal_references(mags, TABLE_B2, cfg)
+    hits, misses = L.nominal_memo_stats["hits"], L.nominal_memo_stats["misses"]
+    again = nominal_references(_published(), TABLE_B2, dataclasses.replace(cfg, seed=7))  # the seed is not an input
+    assert (L.nominal_memo_stats["hits"], L.nominal_memo_stats["misses"]) == (hits + 1, misses)
+    again["opener"][1]["nit"] = -1
+    assert nominal_references(mags, TABLE_B2, cfg)["opener"][1] == first["opener"][1]  # the change did not leak
+    L._NOMINAL_MEMO.clear()
+    fresh = nominal_references(mags, TABLE_B2, cfg)
+    assert L.nominal_memo_stats["misses"] == misses + 1
+    for name in ("opener", "closer"):
+        for t in np.linspace(0.0, first[name][0].tf, 50):
+            assert again[name][0](t) == fresh[name][0](t) == first[name][0](t)
+    assert first["opener"][1] == fresh["opener"][1]
+    for other in (dataclasses.replace(cfg, v_final_m_per_s=0.05), dataclasses.replace(cfg, supply_V=36.0)):
+        n = L.nominal_memo_stats["misses"]
+        nominal_references(mags, TABLE_B2, other)
+        assert L.nominal_memo_stats["misses"] == n + 1
+    n = L.nominal_memo_stats["misses"]
+    nominal_references(mags, dataclasses.replace(TABLE_B2, k_N_per_m=1.1 * TABLE_B2.k_N_per_m), cfg)
+    assert L.nominal_memo_stats["misses"] == n + 1
