@@ -54,7 +54,7 @@ def _nominal_key(ctrl_magnets, mech, cfg) -> str | None:
              cfg.opener, cfg.closer)
     try:
         return hashlib.sha256(pickle.dumps(parts, protocol=pickle.HIGHEST_PROTOCOL)).hexdigest()
-    except (pickle.PicklingError, TypeError, AttributeError):
+    except Exception:  # whatever stops pickling (a closure, a C handle, a custom reducer): no memo, no error
         return None
 
 
