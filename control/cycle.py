@@ -57,6 +57,7 @@ from .landing import landing_law, nominal_references
 from .observer import Observer
 from .plant import MagnetChannel, Plant
 from .records import Sample, Stroke, stroke_record
+from .release import RELEASE_GAP_M
 from .sensors import Sensors
 from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
 
@@ -371,11 +372,13 @@ class CycleSimulation:
                 st.mode = "hold"
 
     def _book(self, st: Stroke) -> None:
-        """Peak current and the 98 % crossings of one control period."""
+        """Peak current, the release and the 98 % crossings of one control period."""
         p = self.plant
         st.n += 1
         st.peak = max(st.peak, st.land.current(p.x), st.other.current(p.x))
         yy = st.sign * p.x
+        if st.t_off is None and yy > -HALF_STROKE_M + RELEASE_GAP_M:
+            st.t_off = self.t
         if st.t98a is None and yy > -POSITION_98_M:
             st.t98a = self.t
         if st.t98b is None and yy >= POSITION_98_M:

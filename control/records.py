@@ -38,6 +38,7 @@ class Stroke:
     impacts: list = field(default_factory=list)
     t_first: float | None = None
     t_hold: float | None = None
+    t_off: float | None = None  # the plant's armature first RELEASE_GAP_M off its starting seat
     t98a: float | None = None
     t98b: float | None = None
     peak: float = 0.0
@@ -89,6 +90,7 @@ def stroke_record(st: Stroke, plant, gamma_unit: float, liftoff_tolerance_m: flo
         "max_lift_off_m": float(st.max_lift),
         "transition_command_s": (st.t_first - st.t_cmd) if st.t_first is not None else None,
         "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
+        "release_s": (st.t_off - st.t_cmd) if st.t_off is not None else None,
         "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
         "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(st.peak),
         "landed": bool(landed), "gas_estimate_bar": st.observer.gamma / gamma_unit if st.opening else None,

@@ -6,8 +6,8 @@ import numpy as np
 
 __all__ = ["summarise", "energy_per_cycle", "QUANTITIES", "ENERGY_PARTS"]
 
-QUANTITIES = ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J", "peak_current_A",
-              "controller_seated_s")
+QUANTITIES = ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "release_s", "energy_J",
+              "peak_current_A", "controller_seated_s")
 ENERGY_PARTS = ("supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J")
 
 

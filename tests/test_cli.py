@@ -193,11 +193,11 @@ def test_simulate_json_contract_and_figures(tmp_path, capsys):
     assert [c["evo_bar"] for c in doc["cycles"]] == [1.0, 5.0]
     for c in doc["cycles"]:
         for m in ("opener", "closer"):
-            assert {"impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J",
+            assert {"impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "release_s", "energy_J",
                     "peak_current_A", "landed"} <= set(c[m])
     for m in ("opener", "closer"):
         s = doc["summary"][m]
-        for k in ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "energy_J",
+        for k in ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "release_s", "energy_J",
                   "peak_current_A"):
             assert set(s[k]) == {"mean", "std", "p95", "max"}
         assert 0.0 <= s["landed_fraction"] <= 1.0

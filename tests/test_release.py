@@ -1,0 +1,58 @@
+"""The release delay: how soon after the command the armature leaves its seat, against the flux bound.
+
+The bound (``control.release``) is the holding coil's flux that must go at -V before the pull falls to the
+seat's push.  The simulated delay must fall between the bounds (plus the control period the bookkeeping
+samples at) for both strokes and two gas loads; a second hold current checks that the agreement follows
+the physics, not a coincidence of one operating point.
+"""
+
+import dataclasses
+
+import pytest
+
+from control.config import SimConfig
+from control.release import release_delay_bounds, seat_push_N
+from control.simulation import run_simulation
+from lpm.gas import GasParams
+from lpm.magnets import SaturableMagnet
+from lpm.mechanics import TABLE_B2
+from lpm.published import RESISTANCE_OHM
+from lpm.saturable import TABLE_B1
+
+
+def _gas_force_N(p_bar):
+    g = GasParams()
+    return g.C_gf * p_bar * 1e5 * g.A_v_m2
+
+
+@pytest.mark.parametrize("i_hold_A", [4.0, 2.5])
+@pytest.mark.parametrize("p_bar", [1.0, 5.0])
+def test_simulated_release_lies_between_the_flux_bounds(p_bar, i_hold_A):
+    cfg = dataclasses.replace(SimConfig(), i_hold_A=i_hold_A)
+    doc, _ = run_simulation(cfg, 2, str(p_bar))
+    band, dt = cfg.hold_band_A, cfg.dt_control_s
+    for stroke, holder, opening in (("opener", "closer", True), ("closer", "opener", False)):
+        mag = SaturableMagnet(TABLE_B1[holder], RESISTANCE_OHM[holder])
+        push = seat_push_N(TABLE_B2, opening, _gas_force_N(p_bar) if opening else 0.0)
+        # the on-off hold leaves the current anywhere in its band at the command
+        lo = release_delay_bounds(mag, push, i_hold_A - band, cfg.supply_V)["t_min_s"]
+        hi = release_delay_bounds(mag, push, i_hold_A + band, cfg.supply_V)["t_max_s"]
+        for c in doc["cycles"][1:]:  # the first opening starts from the initial hold, not a landed one
+            t = c[stroke]["release_s"]
+            assert lo <= t <= hi + dt, (stroke, p_bar, i_hold_A, t, lo, hi)
+
+
+def test_release_bounds_follow_the_gas_load_and_reject_a_push_that_never_releases():
+    mag = SaturableMagnet(TABLE_B1["closer"], RESISTANCE_OHM["closer"])
+    b1 = release_delay_bounds(mag, seat_push_N(TABLE_B2, True, _gas_force_N(1.0)), 4.0, 42.0)
+    b5 = release_delay_bounds(mag, seat_push_N(TABLE_B2, True, _gas_force_N(5.0)), 4.0, 42.0)
+    # more gas holds the valve shut: less pull may remain, more flux must go, the release is later
+    assert b5["i_release_A"] < b1["i_release_A"] and b5["t_min_s"] > b1["t_min_s"]
+    assert b1["t_min_s"] < b1["t_max_s"]
+    # the pull at the release current equals the push
+    assert mag.force(0.0, b5["i_release_A"]) == pytest.approx(seat_push_N(TABLE_B2, True, _gas_force_N(5.0)),
+                                                              rel=1e-9)
+    # a push above the hold pull releases at once
+    assert release_delay_bounds(mag, 1e5, 4.0, 42.0)["t_max_s"] == 0.0
+    with pytest.raises(ValueError, match="never releases"):
+        release_delay_bounds(mag, -1.0, 4.0, 42.0)
