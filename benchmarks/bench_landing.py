@@ -1,0 +1,218 @@
+r"""Issue-14 landing targets: every row measured by the real ``simulate`` command, and the 5-bar release bound.
+
+    python benchmarks/bench_landing.py --model DIR [--controller-model DIR2] [--cycles 200] [--out DIR]
+                                       [--rows nominal_s0,k1.1,...]
+    python benchmarks/bench_landing.py --model DIR --tradeoff
+
+``DIR``: an identified model on the thesis grid (the output directory of ``python pipeline.py run``).
+``DIR2``: a model identified from a different FEA run, e.g. a coarser mesh::
+
+    printf '[mesh]\nscale = 1.6\n' > dir2.toml
+    python pipeline.py tables --config dir2.toml --out dir2 && python pipeline.py fit --tables dir2 --out dir2
+
+Rows that need ``DIR2`` are left out without it.  Two ``simulate`` commands run at a time (the machine's
+two cores), so a row's wall time is with the other core busy.  Prints one line per row, then every
+target of the issue with its measured value, then the release delay at 5 bar against the holding
+coil's flux bound (``control.release``): the part of command-to-impact that no landing law can shorten.
+
+``--tradeoff`` instead runs, in process, the profile law with its default gains and with faster ones
+(:data:`TRADEOFF`): 5-bar command-to-impact against the impact speeds of 60 random cycles, nominal and
+with the spring 10 % stiffer -- how much of the transition a harder landing buys.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+ROWS = {  # name: (simulate flags, needs the second model)
+    "published": ([], False),
+    "nominal_s0": (["--seed", "0"], False),
+    "nominal_s1": (["--seed", "1"], False),
+    "nominal_s2": (["--seed", "2"], False),
+    "ctrl_dir2": (["--controller-model", "{DIR2}"], True),
+    "k0.9": (["--stiffness-scale", "0.9"], False),
+    "k1.1": (["--stiffness-scale", "1.1"], False),
+    "ctrl_dir2_k0.9": (["--controller-model", "{DIR2}", "--stiffness-scale", "0.9"], True),
+    "ctrl_dir2_k1.1": (["--controller-model", "{DIR2}", "--stiffness-scale", "1.1"], True),
+    "R1.4": (["--plant-resistance-scale", "1.4"], False),
+    "delay20": (["--sensor-delay-us", "20"], False),
+    "var": (["--preload-sigma", "0.03", "--damping-sigma", "0.2"], False),
+    "rpm3000": (["--rpm", "3000"], False),
+    "evo5": (["--evo-bar", "5"], False),
+    "evo1": (["--evo-bar", "1"], False),
+}
+
+def _iv(s, m, k):
+    return s[m]["impact_velocity_m_per_s"][k]
+
+
+def _both(f):
+    return lambda s: all(f(s, m) for m in ("opener", "closer"))
+
+
+#: The issue's targets: (rows, what, test of one row's summary).
+TARGETS = [
+    (["nominal_s0", "nominal_s1", "nominal_s2", "ctrl_dir2"], "100 % landed, mean <= 0.05, max <= 0.10 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] == 1.0 and _iv(s, m, "mean") <= 0.05 and _iv(s, m, "max") <= 0.10)),
+    (["k0.9", "k1.1", "ctrl_dir2_k0.9", "ctrl_dir2_k1.1"], "100 % landed, max <= 0.15 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] == 1.0 and _iv(s, m, "max") <= 0.15)),
+    (["R1.4"], "max <= 0.10 m/s", _both(lambda s, m: _iv(s, m, "max") <= 0.10)),
+    (["delay20"], "max <= 0.10 m/s", _both(lambda s, m: _iv(s, m, "max") <= 0.10)),
+    (["var"], "mean <= 0.05, p95 <= 0.10 m/s",
+     _both(lambda s, m: _iv(s, m, "mean") <= 0.05 and _iv(s, m, "p95") <= 0.10)),
+    (["rpm3000"], ">= 99 % landed, max <= 0.15 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] >= 0.99 and _iv(s, m, "max") <= 0.15)),
+    (["evo5"], "98-98 <= 4.5 ms", _both(lambda s, m: s[m]["transition_98_s"]["max"] <= 4.5e-3)),
+    (["evo5"], "command-to-impact <= 6.2 ms", _both(lambda s, m: s[m]["transition_command_s"]["max"] <= 6.2e-3)),
+    (list(ROWS), "peak current <= 40 A", _both(lambda s, m: s[m]["peak_current_A"]["max"] <= 40.0)),
+]
+
+
+#: Landing-law settings of ``--tradeoff``: (label, SimConfig overrides).
+TRADEOFF = [
+    ("defaults", {}),
+    ("force gain 3e4/s", {"profile_force_gain_per_s": 3e4}),
+    ("force gain 5e4/s", {"profile_force_gain_per_s": 5e4}),
+    ("force gain 5e4/s, v_f 0.1 m/s, slew 1.0", {"profile_force_gain_per_s": 5e4, "v_final_m_per_s": 0.1,
+                                                 "profile_slew_fraction": 1.0}),
+]
+
+
+def _tradeoff_case(job):
+    import dataclasses
+
+    from control.config import SimConfig
+    from control.simulation import run_simulation
+    from fit.io import load_model
+
+    model_dir, over, evo, n, k = job
+    cfg = dataclasses.replace(SimConfig(), **over)
+    doc, _ = run_simulation(cfg, n, evo, model=load_model(model_dir), stiffness_scale=k)
+    return doc["summary"]
+
+
+def _tradeoff(model_dir):
+    from multiprocessing import get_context
+
+    jobs = [(model_dir, over, evo, n, k) for _, over in TRADEOFF
+            for evo, n, k in (("5", 20, 1.0), ("random:1:5", 60, 1.0), ("random:1:5", 60, 1.1))]
+    with get_context("spawn").Pool(2) as pool:
+        res = pool.map(_tradeoff_case, jobs)
+    print("| landing law | 5 bar: command-to-impact max o/c ms | impact o/c m/s | 1-5 bar: mean/max o | mean/max c "
+          "| k x1.1: max o/c | landed |")
+    print("|---|---|---|---|---|---|---|")
+    for j, (label, _) in enumerate(TRADEOFF):
+        e5, nom, k11 = res[3 * j:3 * j + 3]
+
+        def iv(s, m, k):
+            return s[m]["impact_velocity_m_per_s"][k]
+
+        landed = min(s[m]["landed_fraction"] for s in (e5, nom, k11) for m in ("opener", "closer"))
+        print(f"| {label} | {e5['opener']['transition_command_s']['max'] * 1e3:.2f} / "
+              f"{e5['closer']['transition_command_s']['max'] * 1e3:.2f} | {iv(e5, 'opener', 'max'):.3f} / "
+              f"{iv(e5, 'closer', 'max'):.3f} | {iv(nom, 'opener', 'mean'):.3f} / {iv(nom, 'opener', 'max'):.3f} | "
+              f"{iv(nom, 'closer', 'mean'):.3f} / {iv(nom, 'closer', 'max'):.3f} | {iv(k11, 'opener', 'max'):.3f} / "
+              f"{iv(k11, 'closer', 'max'):.3f} | {landed:.0%} |")
+
+
+def _run(name, flags, a, out):
+    cmd = [sys.executable, "pipeline.py", "simulate", "--cycles", str(a.cycles), "--out", os.path.join(out, name)]
+    if name != "published":
+        cmd += ["--model", a.model]
+    cmd += [f.replace("{DIR2}", a.controller_model or "") for f in flags]
+    t = time.perf_counter()
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if r.returncode not in (0, 1):
+        raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stderr.strip()[-400:]}")
+    with open(os.path.join(out, name, "simulate.json")) as f:
+        return name, json.load(f)["summary"], wall, cmd
+
+
+def _fmt_row(name, s, wall):
+    def iv(m):
+        d = s[m]["impact_velocity_m_per_s"]
+        return f"{d['mean']:.3f}/{d['p95']:.3f}/{d['max']:.3f}"
+
+    def ms(m, k):
+        return f"{s[m][k]['max'] * 1e3:.2f}"
+
+    peak = max(s[m]["peak_current_A"]["max"] for m in ("opener", "closer"))
+    return (f"{name:15s} o {iv('opener')} c {iv('closer')} m/s  landed {s['opener']['landed_fraction']:.1%}/"
+            f"{s['closer']['landed_fraction']:.1%}  cmd {ms('opener', 'transition_command_s')}/"
+            f"{ms('closer', 'transition_command_s')} ms  98-98 {ms('opener', 'transition_98_s')}/"
+            f"{ms('closer', 'transition_98_s')} ms  release {ms('opener', 'release_s')}/{ms('closer', 'release_s')} ms"
+            f"  peak {peak:.1f} A  {wall:.1f} s")
+
+
+def _release_bound(model_dir, summary, p_bar=5.0):
+    from control.config import SimConfig
+    from control.models import control_magnets
+    from control.release import release_delay_bounds, seat_push_N
+    from fit.io import load_model
+    from lpm.gas import GasParams
+    from lpm.mechanics import TABLE_B2
+
+    cfg, g = SimConfig(), GasParams()
+    mags = control_magnets(load_model(model_dir))
+    push = seat_push_N(TABLE_B2, True, g.C_gf * p_bar * 1e5 * g.A_v_m2)
+    lo = release_delay_bounds(mags.plant["closer"], push, cfg.i_hold_A - cfg.hold_band_A, cfg.supply_V)
+    hi = release_delay_bounds(mags.plant["closer"], push, cfg.i_hold_A + cfg.hold_band_A, cfg.supply_V)
+    o = summary["opener"]
+    print(f"\nopening at {p_bar:g} bar (plant: {model_dir}): the closer holds {cfg.i_hold_A:g} ± {cfg.hold_band_A:g} A,"
+          f" flux {hi['flux_hold_Wb']:.4f} Wb; the push off the seat is {push:.0f} N, reached at "
+          f"{lo['i_release_A']:.2f} A ({lo['flux_release_Wb']:.4f} Wb)")
+    print(f"  release bound at {cfg.supply_V:g} V: {lo['t_min_s'] * 1e3:.2f}-{hi['t_max_s'] * 1e3:.2f} ms; simulated "
+          f"release max {o['release_s']['max'] * 1e3:.2f} ms; command-to-impact max "
+          f"{o['transition_command_s']['max'] * 1e3:.2f} ms, of which 98-98 {o['transition_98_s']['max'] * 1e3:.2f} ms")
+
+
+def main():
+    """Run the rows and print their figures, the targets and the release bound."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--controller-model")
+    ap.add_argument("--cycles", type=int, default=200)
+    ap.add_argument("--out")
+    ap.add_argument("--rows", help="comma-separated subset of: " + ",".join(ROWS))
+    ap.add_argument("--tradeoff", action="store_true", help="the landing law's speed against its softness")
+    a = ap.parse_args()
+    if a.tradeoff:
+        _tradeoff(a.model)
+        return
+    names = a.rows.split(",") if a.rows else list(ROWS)
+    unknown = [n for n in names if n not in ROWS]
+    if unknown:
+        ap.error(f"--rows: unknown {', '.join(unknown)}")
+    names = [n for n in names if a.controller_model or not ROWS[n][1]]
+    out = a.out or tempfile.mkdtemp(prefix="bench_landing_")
+    print(f"{len(names)} rows of {a.cycles} cycles, two at a time, into {out}")
+    res = {}
+    with ThreadPoolExecutor(2) as ex:
+        for name, s, wall, cmd in ex.map(lambda n: _run(n, ROWS[n][0], a, out), names):
+            res[name] = (s, wall)
+            print(_fmt_row(name, s, wall), flush=True)
+            print("    python " + " ".join(cmd[1:]))
+    print("\ntargets:")
+    for rows, what, ok in TARGETS:
+        got = [n for n in rows if n in res and n != "published"]
+        if got:
+            met = [n for n in got if ok(res[n][0])]
+            print(f"  {what:48s} {'met' if len(met) == len(got) else 'MISSED'} ({len(met)}/{len(got)} rows: "
+                  f"{', '.join(n + ('' if n in met else ' (missed)') for n in got)})")
+    walls = [w for n, (s, w) in res.items()]
+    print(f"  {f'{a.cycles} cycles in <= 30 s':48s} slowest row {max(walls):.1f} s (two rows at a time)")
+    if "evo5" in res:
+        _release_bound(a.model, res["evo5"][0])
+
+
+if __name__ == "__main__":
+    main()
