@@ -158,12 +158,12 @@ def _release_bound(model_dir, summary, p_bar=5.0):
     from control.models import control_magnets
     from control.release import release_delay_bounds, seat_push_N
     from fit.io import load_model
-    from lpm.gas import GasParams
+    from lpm.gas import GasParams, gas_force_N
     from lpm.mechanics import TABLE_B2
 
     cfg, g = SimConfig(), GasParams()
     mags = control_magnets(load_model(model_dir))
-    push = seat_push_N(TABLE_B2, True, g.C_gf * p_bar * 1e5 * g.A_v_m2)
+    push = seat_push_N(TABLE_B2, True, gas_force_N(g, p_bar * 1e5))
     lo = release_delay_bounds(mags.plant["closer"], push, cfg.i_hold_A - cfg.hold_band_A, cfg.supply_V)
     hi = release_delay_bounds(mags.plant["closer"], push, cfg.i_hold_A + cfg.hold_band_A, cfg.supply_V)
     o = summary["opener"]

@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from lpm.gas import GasParams, cylinder_volume, outflow
+from lpm.gas import GasParams, cylinder_volume, gas_force_N, outflow
 from lpm.mechanics import MechParams
 from lpm.numerics import rk4_step
 from lpm.published import HALF_STROKE_M
@@ -110,7 +110,7 @@ def rhs(t, x, u, params: PlantParams):
     m, gas, mo, mc = params.mech, params.gas, params.opener, params.closer
     i_o, F_o = _current_force(mo, HALF_STROKE_M - pos, lam_o)
     i_c, F_c = _current_force(mc, HALF_STROKE_M + pos, lam_c)
-    F_g = gas.C_gf * max(P - gas.p_atm_Pa, 0.0) * gas.A_v_m2
+    F_g = gas_force_N(gas, P - gas.p_atm_Pa)
     a = (-m.b_N_s_per_m * v - m.k_N_per_m * pos + m.F_v_N - F_g + F_o - F_c) / m.m_kg
     # on a stop, pressed into it and not rebounding: at rest
     if (pos >= HALF_STROKE_M and a > 0 and v >= 0) or (pos <= -HALF_STROKE_M and a < 0 and v <= 0):

@@ -27,13 +27,13 @@ __all__ = ["RELEASE_GAP_M", "seat_push_N", "release_delay_bounds"]
 RELEASE_GAP_M = 1e-9
 
 
-def seat_push_N(mech: MechParams, opening: bool, gas_force_N: float = 0.0) -> float:
+def seat_push_N(mech: MechParams, opening: bool, gas_N: float = 0.0) -> float:
     """Force [N] pushing the armature off its seat: spring, preload and (opening) the gas holding it closed.
 
     Closed (x = -S/2): k S/2 + F_v - F_gas toward the opener; open (x = +S/2): k S/2 - F_v toward the closer.
     """
     if opening:
-        return mech.k_N_per_m * HALF_STROKE_M + mech.F_v_N - gas_force_N
+        return mech.k_N_per_m * HALF_STROKE_M + mech.F_v_N - gas_N
     return mech.k_N_per_m * HALF_STROKE_M - mech.F_v_N
 
 

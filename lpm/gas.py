@@ -44,7 +44,8 @@ from .published import (
     VALVE_AREA_M2,
 )
 
-__all__ = ["GasParams", "curtain_area", "mass_flow", "outflow", "cylinder_volume", "blowdown_opening", "f1"]
+__all__ = ["GasParams", "gas_force_N", "curtain_area", "mass_flow", "outflow", "cylinder_volume", "blowdown_opening",
+           "f1"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,11 @@ class GasParams:
     piston_stroke_m: float = 90.0e-3
     rod_m: float = 150.0e-3
     theta0_rad: float = math.radians(130.0)
+
+
+def gas_force_N(p: GasParams, gauge_Pa: float) -> float:
+    """Gas force on the valve [N] at the cylinder's gauge pressure [Pa], holding it closed: C_gf (P - P_atm) A_v."""
+    return p.C_gf * max(gauge_Pa, 0.0) * p.A_v_m2
 
 
 def curtain_area(p: GasParams, lift_m):
@@ -140,7 +146,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
         V, dV = cylinder_volume(p, t)
         mdot = p.exhaust_valves * mass_flow(p, P, curtain_area(p, lift))
         dP = (-mdot * p.R_g * p.T_K - P * dV) / V
-        Fg = p.C_gf * max(P - p.p_atm_Pa, 0.0) * p.A_v_m2
+        Fg = gas_force_N(p, P - p.p_atm_Pa)
         a = (-b * v - k * x + Fv - Fg) / m
         return [dP, v, a]
 

@@ -13,7 +13,7 @@ import pytest
 from control.config import SimConfig
 from control.release import release_delay_bounds, seat_push_N
 from control.simulation import run_simulation
-from lpm.gas import GasParams
+from lpm.gas import GasParams, gas_force_N
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2
 from lpm.published import RESISTANCE_OHM
@@ -21,8 +21,7 @@ from lpm.saturable import TABLE_B1
 
 
 def _gas_force_N(p_bar):
-    g = GasParams()
-    return g.C_gf * p_bar * 1e5 * g.A_v_m2
+    return gas_force_N(GasParams(), p_bar * 1e5)
 
 
 @pytest.mark.parametrize("i_hold_A", [4.0, 2.5])
