@@ -123,6 +123,10 @@ def _tradeoff(model_dir):
               f"{iv(k11, 'closer', 'max'):.3f} | {landed:.0%} |")
 
 
+class RowFailed(RuntimeError):
+    """A row's ``simulate`` command failed (bad input, missing model files)."""
+
+
 def _run(name, flags, a, out):
     cmd = [sys.executable, "pipeline.py", "simulate", "--cycles", str(a.cycles), "--out", os.path.join(out, name)]
     if name != "published":
@@ -132,7 +136,7 @@ def _run(name, flags, a, out):
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - t
     if r.returncode not in (0, 1):
-        raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stderr.strip()[-400:]}")
+        raise RowFailed(f"row {name}: simulate exited {r.returncode}: {r.stderr.strip()[-400:]}")
     with open(os.path.join(out, name, "simulate.json")) as f:
         return name, json.load(f)["summary"], wall, cmd
 
@@ -196,11 +200,15 @@ def main():
     out = a.out or tempfile.mkdtemp(prefix="bench_landing_")
     print(f"{len(names)} rows of {a.cycles} cycles, two at a time, into {out}")
     res = {}
-    with ThreadPoolExecutor(2) as ex:
-        for name, s, wall, cmd in ex.map(lambda n: _run(n, ROWS[n][0], a, out), names):
-            res[name] = (s, wall)
-            print(_fmt_row(name, s, wall), flush=True)
-            print("    python " + " ".join(cmd[1:]))
+    try:
+        with ThreadPoolExecutor(2) as ex:
+            for name, s, wall, cmd in ex.map(lambda n: _run(n, ROWS[n][0], a, out), names):
+                res[name] = (s, wall)
+                print(_fmt_row(name, s, wall), flush=True)
+                print("    python " + " ".join(cmd[1:]))
+    except RowFailed as e:
+        print(f"bench_landing: {e}", file=sys.stderr)
+        sys.exit(2)
     print("\ntargets:")
     for rows, what, ok in TARGETS:
         got = [n for n in rows if n in res and n != "published"]
@@ -208,8 +216,9 @@ def main():
             met = [n for n in got if ok(res[n][0])]
             print(f"  {what:48s} {'met' if len(met) == len(got) else 'MISSED'} ({len(met)}/{len(got)} rows: "
                   f"{', '.join(n + ('' if n in met else ' (missed)') for n in got)})")
-    walls = [w for n, (s, w) in res.items()]
-    print(f"  {f'{a.cycles} cycles in <= 30 s':48s} slowest row {max(walls):.1f} s (two rows at a time)")
+    if a.cycles == 200:
+        walls = [w for n, (s, w) in res.items()]
+        print(f"  {'200 cycles in <= 30 s':48s} slowest row {max(walls):.1f} s (two rows at a time)")
     if "evo5" in res:
         _release_bound(a.model, res["evo5"][0])
 
