@@ -109,12 +109,9 @@ def _tradeoff(model_dir):
     print("| landing law | 5 bar: command-to-impact max o/c ms | impact o/c m/s | 1-5 bar: mean/max o | mean/max c "
           "| k x1.1: max o/c | landed |")
     print("|---|---|---|---|---|---|---|")
+    iv = _iv
     for j, (label, _) in enumerate(TRADEOFF):
         e5, nom, k11 = res[3 * j:3 * j + 3]
-
-        def iv(s, m, k):
-            return s[m]["impact_velocity_m_per_s"][k]
-
         landed = min(s[m]["landed_fraction"] for s in (e5, nom, k11) for m in ("opener", "closer"))
         print(f"| {label} | {e5['opener']['transition_command_s']['max'] * 1e3:.2f} / "
               f"{e5['closer']['transition_command_s']['max'] * 1e3:.2f} | {iv(e5, 'opener', 'max'):.3f} / "
