@@ -32,7 +32,7 @@ from .landing import (
 )
 from .models import LEVER_CONVENTIONS, ControlMagnets, control_magnets
 from .observer import Observer
-from .plant import STATE_NAMES, MagnetChannel, Plant, PlantParams, rhs
+from .plant import STATE_NAMES, MagnetChannel, Plant, PlantRecord, plant_record, rhs
 from .sensors import PositionTable, Sensors, lpm_gap, quantise
 from .simulation import pressure_sequence, run_simulation
 from .stats import summarise
@@ -47,7 +47,7 @@ __all__ = [
     "CorrectedReference", "FlatnessLanding", "ProfileLanding", "LTILanding", "PILanding", "landing_law",
     "nominal_references",
     "LEVER_CONVENTIONS", "ControlMagnets", "control_magnets", "Observer",
-    "STATE_NAMES", "MagnetChannel", "Plant", "PlantParams", "rhs",
+    "STATE_NAMES", "MagnetChannel", "Plant", "PlantRecord", "plant_record", "rhs",
     "PositionTable", "Sensors", "lpm_gap", "quantise", "pressure_sequence", "run_simulation", "summarise",
     "THESIS_5_4_6", "land_from", "thesis_comparison",
 ]

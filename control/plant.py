@@ -14,7 +14,8 @@ with the magnet forces valve-equivalent (energy-consistent, SPEC §3), an eddy-c
 :math:`F_g = C_{gf}(P - P_{atm})A_v` and the blowdown of ``lpm.gas``.  At a stroke stop the
 armature stays (velocity and acceleration zero while the net force pushes into the stop).
 
-:class:`Plant` steps it with fixed-step RK4 (:func:`lpm.numerics.rk4_step`) at ``substeps`` steps
+:class:`Plant` owns the state vector and steps it with fixed-step RK4 (:mod:`control.plant_kernel`, the one
+implementation of :func:`rhs` and its step, compiled by numba when it is installed) at ``substeps`` steps
 per 20 µs control period (default 1; 2 changes the impact velocities by < 1e-4 m/s): the plant is
 not stiff at that step (its fastest poles — R/L of a coil at large gap, ~200 1/s, the mechanics
 ~1000 rad/s — are far below 1/h).  The diodes keep the flux non-negative.
@@ -37,18 +38,16 @@ on the armature :math:`\int F v\,dt`.  The energy returned to the supply is :mat
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+import numpy as np
 
-from lpm.gas import GasParams, cylinder_volume, gas_force_N, outflow
+from lpm.gas import GasParams
 from lpm.mechanics import MechParams
-from lpm.numerics import rk4_step
 from lpm.published import HALF_STROKE_M
 
-from .plant_kernel import PlantKernel
-from .plant_kernel import available as kernel_available
+from .plant_kernel import PlantRecord, compiled_available, kernels, plant_record, rhs
 
-__all__ = ["STATE_NAMES", "ENERGY_NAMES", "PlantParams", "rhs", "Plant", "MagnetChannel", "REST_VELOCITY"]
+__all__ = ["STATE_NAMES", "ENERGY_NAMES", "PlantRecord", "plant_record", "rhs", "Plant", "MagnetChannel",
+           "REST_VELOCITY"]
 
 STATE_NAMES = ("x_m", "v_m_per_s", "lambda_opener_Wb", "lambda_closer_Wb", "p_cylinder_Pa")
 #: Energy accumulators [J] integrated with the state: per coil drawn from the supply (signed), returned
@@ -57,76 +56,6 @@ ENERGY_NAMES = ("supply_opener_J", "supply_closer_J", "returned_opener_J", "retu
                 "copper_closer_J", "eddy_opener_J", "eddy_closer_J", "work_on_armature_J")
 #: A rebound slower than this [m/s] ends as a plastic contact.
 REST_VELOCITY = 1e-3
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """Parameters of :func:`rhs`.
-
-    Attributes
-    ----------
-    mech : MechParams
-        The plant's mechanics.
-    gas : GasParams
-        Cylinder and valve.
-    opener, closer : object
-        Magnet models with ``current(gap, lam)``, ``force(gap, i)`` and ``R`` (``lpm.magnets``).
-    eddy_R_opener_ohm, eddy_R_closer_ohm : float
-        Eddy-current branches [Ω] (0: none).
-    """
-
-    mech: MechParams
-    gas: GasParams
-    opener: object
-    closer: object
-    eddy_R_opener_ohm: float = 0.0
-    eddy_R_closer_ohm: float = 0.0
-
-
-def _coil(u, lam, R, i_m, R_e):
-    """(dλ/dt, terminal current, eddy current) of one coil; a blocked diode (λ <= 0, u < 0) carries nothing."""
-    if lam <= 0.0 and u < 0.0:
-        return 0.0, 0.0, 0.0
-    if R_e:
-        e = (u - R * i_m) / (1.0 + R / R_e)
-        i_e = e / R_e
-        return e, i_m + i_e, i_e
-    return u - R * i_m, i_m, 0.0
-
-
-def _current_force(mag, gap, lam):
-    """(magnetising current, valve force) of one magnet: one table lookup of the gap when it has one."""
-    cf = getattr(mag, "current_force", None)
-    if cf is not None:
-        return cf(gap, lam)
-    i = mag.current(gap, lam)
-    return i, mag.force(gap, i)
-
-
-def rhs(t, x, u, params: PlantParams):
-    """Time derivative of the plant state ``x`` (:data:`STATE_NAMES`, :data:`ENERGY_NAMES`) under ``u`` = (u_o, u_c)."""
-    pos, v, lam_o, lam_c, P = x[0], x[1], x[2], x[3], x[4]
-    u_o, u_c = u
-    m, gas, mo, mc = params.mech, params.gas, params.opener, params.closer
-    i_o, F_o = _current_force(mo, HALF_STROKE_M - pos, lam_o)
-    i_c, F_c = _current_force(mc, HALF_STROKE_M + pos, lam_c)
-    F_g = gas_force_N(gas, P - gas.p_atm_Pa)
-    a = (-m.b_N_s_per_m * v - m.k_N_per_m * pos + m.F_v_N - F_g + F_o - F_c) / m.m_kg
-    # on a stop, pressed into it and not rebounding: at rest
-    if (pos >= HALF_STROKE_M and a > 0 and v >= 0) or (pos <= -HALF_STROKE_M and a < 0 and v <= 0):
-        a, v = 0.0, 0.0
-    dP = 0.0
-    if P > gas.p_atm_Pa:
-        V, dV = cylinder_volume(gas, t)  # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
-        dP = (-outflow(gas, P, pos + HALF_STROKE_M) * gas.R_g * gas.T_K - P * dV) / V
-    eo, it_o, ie_o = _coil(u_o, lam_o, mo.R, i_o, params.eddy_R_opener_ohm)
-    ec, it_c, ie_c = _coil(u_c, lam_c, mc.R, i_c, params.eddy_R_closer_ohm)
-    po, pc = u_o * it_o, u_c * it_c
-    return (v, a, eo, ec, dP,
-            po, pc, -po if po < 0.0 else 0.0, -pc if pc < 0.0 else 0.0,
-            mo.R * it_o * it_o, mc.R * it_c * it_c,
-            params.eddy_R_opener_ohm * ie_o * ie_o, params.eddy_R_closer_ohm * ie_c * ie_c,
-            (F_o - F_c) * v)
 
 
 class MagnetChannel:
@@ -145,7 +74,7 @@ class MagnetChannel:
     obs_model : object or None
         The observer's force model (the identified lookup table), None for the controller's LPM.
     lam : float
-        Plant state: the coil's flux linkage [Wb].
+        The coil's flux linkage [Wb]: a view of the plant's state once a :class:`Plant` owns the channel.
     u : float
         The bridge command [V].
     L_ew : float
@@ -160,7 +89,7 @@ class MagnetChannel:
 
     def __init__(self, mag, ctrl, sign, position=None, obs_model=None, R_e=0.0, R_e_ctrl=None):
         self.mag, self.ctrl, self.sign, self.position, self.obs_model = mag, ctrl, sign, position, obs_model
-        self.lam = 0.0
+        self._state, self._k = [0.0], 0  # until a Plant binds the channel to its state vector
         self.u = 0.0
         self.L_ew = getattr(mag, "end_winding_H", 0.0)
         self.R_e = R_e
@@ -168,6 +97,20 @@ class MagnetChannel:
         self.integ_offset = 0.0
         self.integ_t0 = 0.0
         self._last_key, self._last_i = None, 0.0
+
+    @property
+    def lam(self) -> float:
+        """The coil's flux linkage [Wb] (the plant's state)."""
+        return float(self._state[self._k])
+
+    @lam.setter
+    def lam(self, value: float) -> None:
+        self._state[self._k] = value
+
+    def bind(self, state, k: int) -> None:
+        """Make entry ``k`` of the plant's ``state`` vector this coil's flux linkage (its value carried over)."""
+        state[k] = self._state[self._k]
+        self._state, self._k = state, k
 
     def gap(self, x):
         """Return the gap [m] of this magnet at valve position ``x``."""
@@ -201,13 +144,19 @@ class MagnetChannel:
 
 
 class Plant:
-    """The plant's state, its energy accumulators and its event-splitting RK4 step (see the module docstring).
+    """The plant's state vector, its energy accumulators and its event-splitting RK4 step (module docstring).
+
+    The plant owns the state (:data:`STATE_NAMES`, then :data:`ENERGY_NAMES`): the channels' ``lam`` are
+    views of its entries 2 and 3.
 
     Parameters
     ----------
     mech : MechParams
+        The plant's mechanics.
     opener, closer : MagnetChannel
+        The coils (their ``mag`` a :class:`~lpm.magnets.TableMagnet` or :class:`~lpm.magnets.SaturableMagnet`).
     gas : GasParams
+        Cylinder and valve.
     restitution : float
         Coefficient of restitution of both stops (0: plastic).
     """
@@ -216,20 +165,30 @@ class Plant:
                  restitution: float = 0.0):
         self.mech, self.o, self.c, self.gas = mech, opener, closer, gas
         self.restitution = restitution
-        self.params = PlantParams(mech, gas, opener.mag, closer.mag, opener.R_e, closer.R_e)
-        self.x, self.v, self.P = -HALF_STROKE_M, 0.0, gas.p_atm_Pa
+        self.compiled = compiled_available()
+        self._step, _ = kernels(self.compiled)
+        self.params = plant_record(mech, gas, opener.mag, closer.mag, opener.R_e, closer.R_e, arrays=self.compiled)
+        self.s = np.zeros(len(STATE_NAMES) + len(ENERGY_NAMES))
+        self.s[0], self.s[4] = -HALF_STROKE_M, gas.p_atm_Pa
+        opener.bind(self.s, 2)
+        closer.bind(self.s, 3)
         self.t_gas = 0.0  # time since the exhaust valve was commanded open (crank angle of the piston motion)
-        self.energy = [0.0] * len(ENERGY_NAMES)
         self.last_contact = 0  # the stop (+1 open, -1 closed) of the last step's impact
-        # the same step compiled (control.plant_kernel) when both magnets are FEA tables and numba is there
-        self._kernel = PlantKernel(self) if kernel_available((opener.mag, closer.mag)) else None
+
+    x = property(lambda self: float(self.s[0]), lambda self, v: self.s.__setitem__(0, v), doc="Valve position [m].")
+    v = property(lambda self: float(self.s[1]), lambda self, v: self.s.__setitem__(1, v), doc="Velocity [m/s].")
+    P = property(lambda self: float(self.s[4]), lambda self, v: self.s.__setitem__(4, v),
+                 doc="Cylinder pressure [Pa abs].")
+
+    @property
+    def energy(self) -> list:
+        """The energy accumulators [J] (:data:`ENERGY_NAMES`)."""
+        return self.s[len(STATE_NAMES):].tolist()
 
     def set_mechanics(self, mech: MechParams) -> None:
         """Change the plant's mechanics (per-cycle variability)."""
         self.mech = mech
-        self.params = dataclasses.replace(self.params, mech=mech)
-        if self._kernel is not None:
-            self._kernel.set_mechanics(mech)
+        self.params = self.params._replace(mech=plant_record(mech, self.gas, self.o.mag, self.c.mag).mech)
 
     def start_blowdown(self, p_gauge_Pa: float) -> None:
         """Start the blowdown: the exhaust valve is commanded open with the cylinder ``p_gauge_Pa`` above ambient."""
@@ -241,89 +200,19 @@ class Plant:
         self.P = self.gas.p_atm_Pa
 
     def state(self) -> list:
-        """Return the state vector (:data:`STATE_NAMES` then :data:`ENERGY_NAMES`)."""
-        return [self.x, self.v, self.o.lam, self.c.lam, self.P, *self.energy]
-
-    def _set(self, s) -> None:
-        self.x, self.v, self.o.lam, self.c.lam, self.P = s[0], s[1], s[2], s[3], s[4]
-        self.energy = list(s[5:])
-
-    def _rk4(self, s, h, u):
-        params, tg = self.params, self.t_gas
-        return rk4_step(lambda t, y: rhs(t, y, u, params), tg, s, h)
-
-    @staticmethod
-    def _event(s0, s1, u):
-        """Return the first event function crossing zero over the step, as (index, target) or None."""
-        if s1[0] > HALF_STROKE_M and s0[0] < HALF_STROKE_M:
-            return 0, HALF_STROKE_M
-        if s1[0] < -HALF_STROKE_M and s0[0] > -HALF_STROKE_M:
-            return 0, -HALF_STROKE_M
-        for k, uk in ((2, u[0]), (3, u[1])):
-            if s1[k] < 0.0 < s0[k] and uk < 0.0:
-                return k, 0.0
-        return None
-
-    def _locate(self, s0, h, u, k, target):
-        """Step length in (0, h] at which state ``k`` reaches ``target`` (regula falsi on the RK4 step)."""
-        a, fa = 0.0, s0[k] - target
-        b, fb = h, self._rk4(s0, h, u)[k] - target
-        for _ in range(40):
-            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-            c = min(max(c, a + 1e-3 * (b - a)), b - 1e-3 * (b - a))
-            fc = self._rk4(s0, c, u)[k] - target
-            if abs(fc) <= 1e-13 * max(abs(target), 1e-3) or b - a < 1e-15:
-                return c
-            if (fc > 0) == (fa > 0):
-                a, fa = c, fc
-            else:
-                b, fb = c, fc
-        return c
+        """Return a copy of the state vector (:data:`STATE_NAMES` then :data:`ENERGY_NAMES`)."""
+        return self.s.tolist()
 
     def step(self, h, u_o, u_c):
         """Advance ``h`` [s] under the bridge voltages; returns the largest impact velocity in it (else None).
 
         The stop it hit is :attr:`last_contact` (+1 the opener's, -1 the closer's).
         """
-        if self._kernel is not None:
-            s, self.t_gas, impact, contact = self._kernel.step(self.state(), self.t_gas, h, u_o, u_c,
-                                                               self.restitution, REST_VELOCITY)
-            if contact:
-                self.last_contact = contact
-            self._set(s)
-            return impact
-        u = (u_o, u_c)
-        s = self.state()
-        impact = None
-        remaining = h
-        for _ in range(6):  # at most a few events in one step
-            s1 = self._rk4(s, remaining, u)
-            ev = self._event(s, s1, u)
-            if ev is None:
-                s, self.t_gas = s1, self.t_gas + remaining
-                break
-            k, target = ev
-            tau = self._locate(s, remaining, u, k, target)
-            s = self._rk4(s, tau, u)
-            self.t_gas += tau
-            remaining -= tau
-            s[k] = target
-            if k == 0:  # contact: restitution, or plastic
-                v_in = abs(s[1])
-                impact = v_in if impact is None else max(impact, v_in)
-                self.last_contact = 1 if target > 0 else -1
-                v_out = -self.restitution * s[1]
-                s[1] = v_out if abs(v_out) >= REST_VELOCITY else 0.0
-            if remaining <= 1e-15:
-                break
-        # round-off guards: the stops and the diodes
-        s[0] = min(max(s[0], -HALF_STROKE_M), HALF_STROKE_M)
-        if abs(s[0]) == HALF_STROKE_M and s[1] * s[0] > 0:
-            v_in = abs(s[1])
-            impact = v_in if impact is None else max(impact, v_in)
-            self.last_contact = 1 if s[0] > 0 else -1
-            s[1] = 0.0
-        s[2], s[3] = max(s[2], 0.0), max(s[3], 0.0)
-        s[4] = max(s[4], self.gas.p_atm_Pa)
-        self._set(s)
-        return impact
+        # floats throughout: one compiled signature (an int 0 V would compile another)
+        s, self.t_gas, impact, contact = self._step(self.s.copy(), float(self.t_gas), float(h),
+                                                    (float(u_o), float(u_c)), float(self.restitution),
+                                                    REST_VELOCITY, self.params)
+        self.s[:] = s
+        if contact:
+            self.last_contact = contact
+        return None if impact < 0 else impact

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lpm.gas import GasParams, blowdown_opening, curtain_area, cylinder_volume, f1, mass_flow
+from lpm.gas import GasParams, blowdown_opening, cylinder_volume, f1, outflow
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import STROKE_M, TABLE_B2_F1
 
@@ -69,8 +69,7 @@ def fit_f1_stroke(p: GasParams, pressures_bar=(1, 2, 3, 4, 5), opening_time_s=4.
         def rhs(t, y):
             lift = 0.5 * stroke_m * (1 - math.cos(math.pi * min(t, T) / T))
             V, dV = cylinder_volume(p, t)
-            mdot = p.exhaust_valves * mass_flow(p, y[0], curtain_area(p, lift))
-            return [(-mdot * p.R_g * p.T_K - y[0] * dV) / V]
+            return [(-outflow(p, y[0], lift) * p.R_g * p.T_K - y[0] * dV) / V]
         ts = T / math.pi * np.arccos(1 - 2 * grid / stroke_m)  # the times the grid lifts are passed
         sol = solve_ivp(rhs, (0.0, T), [p.p_atm_Pa + pb * 1e5], t_eval=ts, rtol=1e-8, atol=1e-3, max_step=2e-6)
         L.append(grid)

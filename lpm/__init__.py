@@ -9,7 +9,7 @@ from .circuit import CircuitCurve, Waveform, constant_waveform, lpm_curve, peaks
 from .gas import GasParams, blowdown_opening, curtain_area, cylinder_volume, f1, mass_flow
 from .magnets import GapTables, SaturableMagnet, TableMagnet, coenergy_rows
 from .mechanics import TABLE_B2, MechParams, free_response
-from .numerics import bilinear, bilinear_cell, bisect, linear, linear_cell, rk4_step
+from .numerics import bilinear, bilinear_cell, bisect, linear, linear_cell, log_gap_index
 from .saturable import TABLE_B1, SaturableParams, coenergy, dlambda_di, dlambda_dx, flux_linkage, force
 from .textfiles import TextFileError, read_text
 
@@ -19,7 +19,7 @@ __all__ = [
     "GasParams", "blowdown_opening", "curtain_area", "cylinder_volume", "f1", "mass_flow",
     "GapTables", "SaturableMagnet", "TableMagnet", "coenergy_rows",
     "TABLE_B2", "MechParams", "free_response",
-    "bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "rk4_step",
+    "bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "log_gap_index",
     "TextFileError", "read_text",
     "TABLE_B1", "SaturableParams", "coenergy", "dlambda_di", "dlambda_dx", "flux_linkage", "force",
 ]

@@ -44,8 +44,8 @@ from .published import (
     VALVE_AREA_M2,
 )
 
-__all__ = ["GasParams", "gas_force_N", "curtain_area", "mass_flow", "outflow", "cylinder_volume", "blowdown_opening",
-           "f1"]
+__all__ = ["GasParams", "gas_force_N", "curtain_area_m2", "mass_flow_kg_per_s", "outflow", "curtain_area", "mass_flow",
+           "cylinder_volume", "blowdown_opening", "f1"]
 
 
 @dataclass(frozen=True)
@@ -78,39 +78,43 @@ def gas_force_N(p: GasParams, gauge_Pa: float) -> float:
     return p.C_gf * max(gauge_Pa, 0.0) * p.A_v_m2
 
 
-def curtain_area(p: GasParams, lift_m):
-    """Valve curtain flow area [m^2] at valve lift ``lift_m`` (45° seat, Blair)."""
-    d = np.maximum(np.asarray(lift_m, float), 0.0)
-    w = p.d_os_m - p.d_is_m
-    s1 = np.pi * d / math.sqrt(2) * (p.d_is_m + d / 2)
-    s2 = np.pi * (p.d_os_m + p.d_is_m) / 2 * np.sqrt((d - w / 2) ** 2 + (w / 2) ** 2)
-    return np.where(d <= w, s1, s2)
-
-
-def mass_flow(p: GasParams, P, area):
-    """Outflow [kg/s] through ``area`` from pressure ``P`` [Pa abs] to ambient (0 if P <= ambient)."""
-    k = p.k_t
-    ratio = np.maximum(P / p.p_atm_Pa, 1.0)
-    M = np.minimum(np.sqrt(2 / (k - 1) * (ratio ** ((k - 1) / k) - 1)), 1.0)
-    return p.C_d * area * M * P * np.sqrt(k / (p.R_g * p.T_K)) / (1 + (k - 1) * M * M / 2) ** ((k + 1) / (2 * (k - 1)))
-
-
-def outflow(p: GasParams, P: float, lift_m: float) -> float:
-    """Scalar :func:`mass_flow` through :func:`curtain_area` of every exhaust valve [kg/s] (the plant's fast path)."""
-    if P <= p.p_atm_Pa:
-        return 0.0
+def curtain_area_m2(p: GasParams, lift_m: float) -> float:
+    """Valve curtain flow area [m^2] of one valve at lift ``lift_m`` [m] (45° seat, Blair; scalar kernel)."""
     d = lift_m if lift_m > 0.0 else 0.0
     w = p.d_os_m - p.d_is_m
     if d <= w:
-        area = math.pi * d / math.sqrt(2) * (p.d_is_m + d / 2)
-    else:
-        area = math.pi * (p.d_os_m + p.d_is_m) / 2 * math.sqrt((d - w / 2) ** 2 + (w / 2) ** 2)
+        return math.pi * d / math.sqrt(2) * (p.d_is_m + d / 2)
+    return math.pi * (p.d_os_m + p.d_is_m) / 2 * math.sqrt((d - w / 2) ** 2 + (w / 2) ** 2)
+
+
+def mass_flow_kg_per_s(p: GasParams, P: float, area: float, valves: float = 1.0) -> float:
+    """Isentropic outflow [kg/s] through ``valves`` curtains of ``area`` [m^2] from ``P`` [Pa abs] (scalar kernel).
+
+    Zero when ``P`` is at or below ambient; the throat Mach number is capped at 1 (choked flow).
+    """
+    if P <= p.p_atm_Pa:
+        return 0.0
     k = p.k_t
     M = math.sqrt(2 / (k - 1) * ((P / p.p_atm_Pa) ** ((k - 1) / k) - 1))
     if M > 1.0:
         M = 1.0
-    return (p.exhaust_valves * p.C_d * area * M * P * math.sqrt(k / (p.R_g * p.T_K))
+    return (valves * p.C_d * area * M * P * math.sqrt(k / (p.R_g * p.T_K))
             / (1 + (k - 1) * M * M / 2) ** ((k + 1) / (2 * (k - 1))))
+
+
+def outflow(p: GasParams, P: float, lift_m: float) -> float:
+    """Outflow of the cylinder [kg/s] through every exhaust valve at lift ``lift_m`` (the plant's kernel)."""
+    return mass_flow_kg_per_s(p, P, curtain_area_m2(p, lift_m), p.exhaust_valves)
+
+
+def curtain_area(p: GasParams, lift_m):
+    """:func:`curtain_area_m2` element by element over ``lift_m`` [m] (array in, array out)."""
+    return np.vectorize(lambda d: curtain_area_m2(p, float(d)), otypes=[float])(lift_m)
+
+
+def mass_flow(p: GasParams, P, area):
+    """:func:`mass_flow_kg_per_s` of one valve element by element over ``P`` [Pa abs] and ``area`` [m^2]."""
+    return np.vectorize(lambda pp, a: mass_flow_kg_per_s(p, float(pp), float(a)), otypes=[float])(P, area)
 
 
 def cylinder_volume(p: GasParams, t):
@@ -144,8 +148,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
         P, x, v = y
         lift = x + stroke_m / 2
         V, dV = cylinder_volume(p, t)
-        mdot = p.exhaust_valves * mass_flow(p, P, curtain_area(p, lift))
-        dP = (-mdot * p.R_g * p.T_K - P * dV) / V
+        dP = (-outflow(p, P, lift) * p.R_g * p.T_K - P * dV) / V
         Fg = gas_force_N(p, P - p.p_atm_Pa)
         a = (-b * v - k * x + Fv - Fg) / m
         return [dP, v, a]

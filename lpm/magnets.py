@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import lambertw
 
-from .numerics import bilinear_cell
+from .numerics import bilinear_cell, log_gap_index
 from .published import HALF_STROKE_M
-from .saturable import SaturableParams
+from .saturable import SaturableParams, saturable_current_force
 
-__all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows"]
+__all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows", "table_current_force"]
 
 
 class SaturableMagnet:
@@ -71,10 +71,11 @@ class SaturableMagnet:
 
     def current(self, gap, lam):
         """i(gap, lambda) [A]."""
-        if lam <= 0.0:
-            return 0.0
-        r = min(lam / self.psi, 1.0 - 1e-15)
-        return -math.log1p(-r) / self.g(gap)
+        return saturable_current_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, lam)[0]
+
+    def current_force(self, gap, lam):
+        """(i(gap, lambda) [A], F(gap, i) [N]): the plant's kernel :func:`lpm.saturable.saturable_current_force`."""
+        return saturable_current_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, lam)
 
     def force(self, gap, i):
         """Valve-equivalent attraction [N] (times ``lever``)."""
@@ -184,6 +185,21 @@ class GapTables:
     gap_offset_m: float = 0.0
 
 
+def table_current_force(cur_t, F_t, u: float, lam: float, flux_step_Wb: float, n_gap: int, n_lam: int,
+                        current_step_A: float, n_cur: int, lever: float):
+    """(i [A], F [N]) from the tables i(gap, lambda) ``cur_t`` and F(gap, i) ``F_t`` at gap index ``u`` (kernel).
+
+    One gap index serves both lookups; no current or force below zero, both zero for ``lam <= 0``.
+    """
+    if lam <= 0.0:
+        return 0.0, 0.0
+    i = bilinear_cell(cur_t, u, lam / flux_step_Wb, n_gap, n_lam)
+    if i <= 0.0:
+        return 0.0, 0.0
+    F = bilinear_cell(F_t, u, i / current_step_A, n_gap, n_cur)
+    return i, (lever * F if F > 0.0 else 0.0)
+
+
 def _rows(a):
     return [list(map(float, r)) for r in np.asarray(a, float)]
 
@@ -227,8 +243,7 @@ class TableMagnet:
         return TableMagnet(self.tables, self.R, self.end_winding_H, lever)
 
     def _u(self, gap):
-        u = ((math.log(gap + self.off) if gap > self.g0 else self.lg0) - self.lg0) / self.dlg
-        return u if u < self.n_gap - 1.0 else self.n_gap - 1.0
+        return log_gap_index(gap, self.g0, self.lg0, self.dlg, self.off, self.n_gap)
 
     def current(self, gap, lam):
         """i(gap, lambda) [A]."""
@@ -244,14 +259,8 @@ class TableMagnet:
 
     def current_force(self, gap, lam):
         """(i(gap, lambda) [A], F(gap, i) [N]) with one gap index (the plant's fast path)."""
-        if lam <= 0.0:
-            return 0.0, 0.0
-        u = self._u(gap)
-        i = bilinear_cell(self.cur_t, u, lam / self.dl, self.n_gap, self.n_lam)
-        if i <= 0.0:
-            return 0.0, 0.0
-        F = bilinear_cell(self.F_t, u, i / self.di, self.n_gap, self.n_cur)
-        return i, (self.lever * F if F > 0.0 else 0.0)
+        return table_current_force(self.cur_t, self.F_t, self._u(gap), lam, self.dl, self.n_gap, self.n_lam, self.di,
+                                   self.n_cur, self.lever)
 
     def flux(self, gap, i):
         """lambda(gap, i) [Wb]."""

@@ -3,9 +3,11 @@
 * table lookup on regular grids: :func:`bilinear` / :func:`linear` (vectorised, the C header's
   functions) and their scalar twins :func:`bilinear_cell` / :func:`linear_cell`, pure Python for
   the time-domain plant and controller, where a NumPy call per sample would cost more than the
-  arithmetic; ``tests/test_numerics.py`` checks that both paths give the same numbers;
+  arithmetic (the scalar ones are plant kernels, :mod:`lpm.jit`); ``tests/test_numerics.py`` holds both
+  against :class:`scipy.interpolate.RegularGridInterpolator`;
 * :func:`bisect`: the bracket of a monotone function's crossing of a target;
-* :func:`rk4_step`: one classical Runge-Kutta step of ``f(t, y)``.
+* :func:`log_gap_index`: the fractional index on the tables' logarithmic gap axis;
+* :func:`rk4_step_scalar`: one classical Runge-Kutta step of a scalar ``f(t, y)``.
 
 They live on the ground floor because the FEA, the identification and the controller all use
 them; no well-kept library offers a scalar bilinear cell or an RK4 step without per-call overhead
@@ -14,9 +16,11 @@ that would dominate a 50 kHz simulation loop.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["bilinear", "linear", "bilinear_cell", "linear_cell", "bisect", "rk4_step", "rk4_step_scalar"]
+__all__ = ["bilinear", "linear", "bilinear_cell", "linear_cell", "log_gap_index", "bisect", "rk4_step_scalar"]
 
 
 def bilinear(x0, dx, y0, dy, table, x, y):
@@ -90,13 +94,13 @@ def bisect(f, target, lo, hi, iters):
     return lo, hi
 
 
-def rk4_step(f, t, y, h):
-    """One classical fourth-order Runge-Kutta step of ``y' = f(t, y)`` (``y`` a sequence of floats)."""
-    k1 = f(t, y)
-    k2 = f(t + h / 2, [a + h / 2 * b for a, b in zip(y, k1, strict=True)])
-    k3 = f(t + h / 2, [a + h / 2 * b for a, b in zip(y, k2, strict=True)])
-    k4 = f(t + h, [a + h * b for a, b in zip(y, k3, strict=True)])
-    return [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+def log_gap_index(gap: float, gap0: float, log_gap0: float, log_gap_step: float, offset: float, n_gap: int) -> float:
+    """Fractional index of ``gap`` [m] on a gap axis uniform in ln(gap + ``offset``) from ``gap0`` (scalar kernel).
+
+    Gaps below the first clamp to index 0, beyond the last to ``n_gap - 1``.
+    """
+    u = ((math.log(gap + offset) if gap > gap0 else log_gap0) - log_gap0) / log_gap_step
+    return u if u < n_gap - 1.0 else n_gap - 1.0
 
 
 def rk4_step_scalar(f, t, y, h):

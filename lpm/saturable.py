@@ -18,13 +18,15 @@ The force returned is the energy-consistent valve-equivalent force
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .published import HALF_STROKE_M, TABLE_B1_VALUES
 
-__all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di", "dlambda_dx"]
+__all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di", "dlambda_dx",
+           "saturable_current_force"]
 
 
 @dataclass(frozen=True)
@@ -92,3 +94,24 @@ def force(p: SaturableParams, gap_m, i_A):
     i = np.asarray(i_A, float)
     g = p.g(gap_m)
     return p.psi_Wb * p.dg(gap_m) * (1 - (1 + i * g) * np.exp(-i * g)) / g ** 2
+
+
+def saturable_current_force(psi: float, beta: float, off: float, alpha: float, lever: float, gap: float,
+                            lam: float):
+    r"""Return (current [A], force [N]) of the saturable LPM at gap ``gap`` [m] and flux ``lam`` [Wb] (scalar kernel).
+
+    With :math:`d = \mathrm{off} + \max(g, 0)` (``off`` = κ − S/2), :math:`G = \beta/d + \alpha`:
+    :math:`i = -\ln(1 - \lambda/\psi)/G` (4.6 inverted) and the valve-equivalent
+    :math:`F = \mathrm{lever}\,\psi (\beta/d^2)(1 - (1 + iG)e^{-iG})/G^2` (4.18), ``lever`` 1 in the
+    energy-consistent convention.  Both zero for ``lam <= 0``.
+    """
+    if lam <= 0.0:
+        return 0.0, 0.0
+    d = off + (gap if gap > 0.0 else 0.0)
+    g = beta / d + alpha
+    r = min(lam / psi, 1.0 - 1e-15)
+    i = -math.log1p(-r) / g
+    if i <= 0.0:
+        return i, 0.0
+    u = i * g
+    return i, lever * psi * (beta / (d * d)) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)

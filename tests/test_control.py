@@ -251,22 +251,6 @@ def test_plant_eddy_branch_matches_the_issue_4_circuit_model():
 
 
 # -- the compiled plant step (control/plant_kernel.py) -----------------------------------------------------
-def _table_magnet(mag, n_gap=48, n_cur=81, n_lam=81, i_max=40.0, off=20e-6):
-    """The published LPM sampled into FEA-like gap tables (log gap axis from the seat) for a table plant."""
-    from lpm.magnets import GapTables, TableMagnet
-
-    lg = np.linspace(math.log(off), math.log(8e-3 + off), n_gap)
-    g = np.exp(lg) - off
-    ci = np.linspace(0.0, i_max, n_cur)
-    lam = np.array([[mag.flux(gg, i) for i in ci] for gg in g])
-    F = np.array([[mag.force(gg, i) for i in ci] for gg in g])
-    lam_ax = np.linspace(0.0, lam.max(), n_lam)
-    cur = np.array([np.interp(lam_ax, row, ci) for row in lam])
-    tables = GapTables(gap0_m=0.0, log_gap0=lg[0], log_gap_step=float(lg[1] - lg[0]), current_step_A=ci[1],
-                       flux_step_Wb=lam_ax[1], flux=lam, force=F, current=cur, gap_offset_m=off)
-    return TableMagnet(tables, mag.R)
-
-
 def _leaves(d, path=""):
     if isinstance(d, dict):
         for k, v in d.items():
@@ -279,18 +263,18 @@ def _leaves(d, path=""):
 
 
 @pytest.mark.parametrize("kind", ["table", "saturable"])
-def test_the_compiled_plant_step_gives_the_python_plants_simulation(monkeypatch, kind):
-    """A table plant (the published LPM sampled on a log gap grid) and the published LPM itself, two cycles,
-    2 and 4.5 bar, one with a bouncing stop: every number of every stroke record agrees within 1e-10 relative
-    (bit-identical here).
+def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeypatch, kind):
+    """The same kernels interpreted and compiled, closed loop: a table plant (the published LPM sampled on a log
+    gap grid) and the published LPM itself, two cycles, 2 and 4.5 bar, one with a bouncing stop: every number of
+    every stroke record agrees within 1e-10 relative (bit-identical here).
     """
-    from control import plant_kernel
+    from control.plant_kernel import compiled_available
+    from test_plant import table_magnet
 
-    if not plant_kernel.HAVE_NUMBA:
-        pytest.skip("numba is not installed: only the Python plant exists")
+    if not compiled_available():
+        pytest.skip("numba is not installed (or CLAPPER_PLANT=python): only the interpreted plant runs")
     ctrl = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
-    plant = {n: _table_magnet(m) if kind == "table" else SaturableMagnet(m.p, m.R) for n, m in ctrl.items()}
-    assert plant_kernel.available(plant.values())
+    plant = {n: table_magnet(m) if kind == "table" else SaturableMagnet(m.p, m.R) for n, m in ctrl.items()}
     runs = {}
     for mode in ("python", "auto"):
         monkeypatch.setenv("CLAPPER_PLANT", mode)
