@@ -26,6 +26,7 @@ Circuit modes (the H-bridge of SPEC §8): ``"voltage"`` (the coil sees v(t)),
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,7 +41,7 @@ from .driver import secant_predictor
 from .post import field_energy, flux_linkage, maxwell_torque
 from .static import StaticModel, factorize
 
-__all__ = ["TransientResult", "run_transient", "theta_integrate", "conductivity_mass", "static_curve",
+__all__ = ["CoupledProblem", "TransientResult", "run_transient", "theta_step", "conductivity_mass", "static_curve",
            "TABLE_B1_RESISTIVITY"]
 
 #: Effective resistivities of the laminated iron regions [Ω m] (Table B.1, SPEC §3).
@@ -65,37 +66,42 @@ def conductivity_mass(model: StaticModel, resistivity: dict | None = None) -> sp
     return (model.P.T @ M @ model.P).tocsr()
 
 
-def theta_integrate(M, internal, tangent, load, x0, times, theta=1.0, tol=1e-10, maxiter=30, rannacher=0):
-    """Field-only theta-scheme: M x' + internal(x) = load(t) (used by the manufactured tests).
+@dataclass(frozen=True)
+class CoupledProblem:
+    r"""A field coupled to one coil circuit, as one theta step sees it (reduced unknowns ``a``).
 
-    ``rannacher`` > 0 replaces the first step by that many backward-Euler
-    steps of equal size (Rannacher start-up): Crank-Nicolson does not damp
-    the stiff modes of non-smooth data, which otherwise cost it its second order.
-    Returns the states at ``times``.
+    .. math::
+        M\dot a + g(a) = N f\,i,\qquad v = R i + \dot\lambda,\quad \lambda = N d\, f^T a + L i
+
+    Attributes
+    ----------
+    M : sparse matrix
+        Conductivity mass matrix [S m].
+    f : ndarray
+        The coil's source vector per ampere-turn (1/A_side per side, signed).
+    N, d, R, L : float
+        Turns, depth [m], coil resistance [Ω], end-winding inductance [H].
+    internal, tangent : callable
+        ``internal(a)`` = g(a) (the magnetostatic residual without the source) and its Jacobian.
+    theta, tol, maxiter : float, float, int
+        The scheme (1 backward Euler, 1/2 Crank-Nicolson), Newton's tolerance and iteration limit.
     """
-    x = np.array(x0, float)
-    out = [x.copy()]
-    times = np.asarray(times, float)
-    if rannacher and theta != 1.0:
-        sub = np.linspace(times[0], times[1], rannacher + 1)
-        x = theta_integrate(M, internal, tangent, load, x, sub, 1.0, tol, maxiter)[-1]
-        out.append(x.copy())
-        times = times[1:]
-    for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        dt = t1 - t0
-        rhs0 = (1 - theta) * (load(t0) - internal(x))
-        xn = x.copy()
-        lu = None
-        fn = max(np.linalg.norm(M @ xn / dt + rhs0 + theta * load(t1)), 1e-300)
-        for _ in range(maxiter):
-            r = M @ (x - xn) / dt + theta * internal(x) - theta * load(t1) - rhs0
-            if np.linalg.norm(r) <= tol * fn:
-                break
-            if lu is None:
-                lu = factorize((M / dt + theta * tangent(x)).tocsc())
-            x = x - lu.solve(r)
-        out.append(x.copy())
-    return np.array(out)
+
+    M: object
+    f: np.ndarray
+    N: float
+    d: float
+    R: float
+    L: float
+    internal: Callable
+    tangent: Callable
+    theta: float = 1.0
+    tol: float = 1e-8
+    maxiter: int = 25
+
+    def flux_linkage(self, a, i: float) -> float:
+        """Coil flux linkage [Wb] of the reduced potentials ``a`` and current ``i``."""
+        return self.N * self.d * (self.f @ a) + self.L * i
 
 
 @dataclass
@@ -120,11 +126,11 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
     """Integrate the coupled field-circuit problem from rest (a = 0, i = 0); P1 models only."""
     if model.kernel is None:
         raise ValueError("the transient solver needs element_order 1 (P1)")
-    M = conductivity_mass(model, resistivity)
-    f = model.restrict(model.f_coil)
-    N, d, R, L = geom.turns, geom.depth_m, geom.resistance_ohm, geom.end_winding_inductance_H
-    lam_of = lambda x, i: N * d * (f @ x) + L * i  # noqa: E731
-    internal = lambda x: model.restrict(model.residual_full(model.expand(x)))  # noqa: E731
+    prob = CoupledProblem(conductivity_mass(model, resistivity), model.restrict(model.f_coil), geom.turns,
+                          geom.depth_m, geom.resistance_ohm, geom.end_winding_inductance_H,
+                          lambda x: model.restrict(model.residual_full(model.expand(x))),
+                          lambda x: model.tangent_reduced(model.expand(x)), theta, tol, maxiter)
+    M, d, R, L = prob.M, prob.d, prob.R, prob.L
 
     x = np.zeros(model.nred)
     i = 0.0
@@ -137,7 +143,7 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
         rec["t"].append(t)
         rec["v"].append(v)
         rec["i"].append(i)
-        rec["lam"].append(lam_of(x, i))
+        rec["lam"].append(prob.flux_linkage(x, i))
         rec["T"].append(maxwell_torque(model, a))
         rec["pe"].append(pe)
         rec["mode"].append(mode)
@@ -147,14 +153,13 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
     W_in = W_R = W_e = 0.0
     retries = 0
     lu, lu_dt = None, None
-    g_x = internal(x)
+    g_x = prob.internal(x)
     while t < waveform.end_s - 1e-15:
         dt = min(dt_s, waveform.end_s - t)
         if waveform.reverse_after_s is not None and t < waveform.reverse_after_s - 1e-15:
             dt = min(dt, waveform.reverse_after_s - t)  # land exactly on the switching instant
-        step = (M, f, N, d, R, L, internal, model, theta, tol, maxiter)
         x1, i1, g1, it, lu_new, dt, v0, v1, mode_next, n_retry = _diode_aware_step(
-            step, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s)
+            prob, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s)
         retries += n_retry
         lu, lu_dt = lu_new, dt
         xdot = (x1 - x) / dt
@@ -178,16 +183,14 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
                            retries)
 
 
-def _diode_aware_step(step, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s):
+def _diode_aware_step(prob, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_s):
     """One accepted step from t: halve dt while Newton fails; shorten it to the instant the diodes block."""
-    M, f, N, d, R, L, internal, model, theta, tol, maxiter = step
     retries = 0
     while True:
         v0, v1 = waveform(t), waveform(t + dt)
         if mode == "open":
             v0 = v1 = 0.0
-        sol = _step(M, f, N, d, R, L, internal, model, x, i, g_x, dt, theta, v0, v1, mode, tol, maxiter,
-                    lu if lu_dt == dt else None)
+        sol = theta_step(prob, x, i, g_x, dt, v0, v1, mode, lu if lu_dt == dt else None)
         if sol is None:
             retries += 1
             dt *= 0.5
@@ -227,42 +230,49 @@ class _CoupledFactor:
         return self._q
 
 
-def _step(M, f, N, d, R, L, internal, model, xn, i_n, g_n, dt, theta, v0, v1, mode, tol, maxiter, lu):
-    """One theta step; returns (x, i, internal(x), iterations, lu) or None if Newton failed."""
-    lam_n = N * d * (f @ xn) + L * i_n
-    x, i = xn.copy(), (0.0 if mode == "open" else i_n)
+def theta_step(prob: CoupledProblem, xn, i_n: float, g_n, dt: float, v0: float, v1: float, mode: str,
+               lu=None, i1: float = 0.0):
+    """One theta step of ``prob`` from (``xn``, ``i_n``) over ``dt`` [s].
+
+    ``mode``: ``"voltage"`` (the coil sees ``v0`` at the step's start and ``v1`` at its end, each the one-sided
+    value inside the step), ``"open"`` (i = 0) or ``"current"`` (the current is prescribed: ``i_n`` at the
+    start, ``i1`` at the end).  ``g_n`` is ``prob.internal(xn)``; ``lu`` a factorisation to reuse (or None).
+    Returns (x, i, internal(x), Newton iterations, the factorisation) or None if Newton failed.
+    """
+    M, f, N, d, R, L, theta = prob.M, prob.f, prob.N, prob.d, prob.R, prob.L, prob.theta
+    lam_n = prob.flux_linkage(xn, i_n)
+    x, i = xn.copy(), {"open": 0.0, "current": i1}.get(mode, i_n)
     const_a = -(1 - theta) * (g_n - N * f * i_n)
     scale_a = max(np.linalg.norm(M @ xn) / dt + np.linalg.norm(g_n) + np.linalg.norm(N * f) * (abs(i_n) + 1.0), 1e-300)
     scale_c = max(abs(v0) + abs(v1) + R * abs(i_n) + abs(lam_n) / dt, 1e-300)
     fresh = lu is None
     prev = np.inf
-    for it in range(1, maxiter + 1):
-        g = g_n if it == 1 else internal(x)  # the first iterate is x_n, whose internal force is known
+    for it in range(1, prob.maxiter + 1):
+        g = g_n if it == 1 else prob.internal(x)  # the first iterate is x_n, whose internal force is known
         ra = M @ (x - xn) / dt + theta * (g - N * f * i) - const_a
-        if mode == "open":
-            rc = 0.0
+        if mode == "voltage":
+            rc = (prob.flux_linkage(x, i) - lam_n) / dt + R * (theta * i + (1 - theta) * i_n) \
+                - (theta * v1 + (1 - theta) * v0)
         else:
-            lam = N * d * (f @ x) + L * i
-            rc = (lam - lam_n) / dt + R * (theta * i + (1 - theta) * i_n) - (theta * v1 + (1 - theta) * v0)
+            rc = 0.0
         res = max(np.linalg.norm(ra) / scale_a, abs(rc) / scale_c)
-        if res <= tol:
+        if res <= prob.tol:
             return x, i, g, it - 1, lu
         if res > 0.2 * prev and not fresh:
             lu, fresh = None, True  # the reused factorisation contracts too slowly
         if lu is None:
-            lu = _CoupledFactor(factorize((M / dt + theta * model.tangent_reduced(model.expand(x))).tocsc()),
-                                theta * N * f)
+            lu = _CoupledFactor(factorize((M / dt + theta * prob.tangent(x)).tocsc()), theta * N * f)
             fresh = True
         else:
             fresh = False
         p = lu.solve(-ra)
-        if mode == "open":
-            x = x + p
-        else:
+        if mode == "voltage":
             q = lu.q()
             di = (-rc - N * d * (f @ p) / dt) / (N * d * (f @ q) / dt + L / dt + theta * R)
             x = x + p + q * di
             i = i + di
+        else:
+            x = x + p
         prev = res
     return None
 

@@ -104,7 +104,7 @@ def log_gap_index(gap: float, gap0: float, log_gap0: float, log_gap_step: float,
 
 
 def rk4_step_scalar(f, t, y, h):
-    """:func:`rk4_step` for one scalar ``y`` (the same arithmetic, without the sequences): ``f(t, y)`` a float."""
+    """One classical fourth-order Runge-Kutta step of the scalar ``y' = f(t, y)`` over ``h``."""
     k1 = f(t, y)
     k2 = f(t + h / 2, y + h / 2 * k1)
     k3 = f(t + h / 2, y + h / 2 * k2)

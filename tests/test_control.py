@@ -268,8 +268,9 @@ def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeyp
     gap grid) and the published LPM itself, two cycles, 2 and 4.5 bar, one with a bouncing stop: every number of
     every stroke record agrees within 1e-10 relative (bit-identical here).
     """
-    from control.plant_kernel import compiled_available
     from test_plant import table_magnet
+
+    from control.plant_kernel import compiled_available
 
     if not compiled_available():
         pytest.skip("numba is not installed (or CLAPPER_PLANT=python): only the interpreted plant runs")

@@ -105,9 +105,10 @@ def test_the_blowdown_runs_through_every_exhaust_valve():
     lifts = np.linspace(0.0, 8e-3, 17)
     P = np.linspace(1.0e5, 6.0e5, 17)
     np.testing.assert_array_equal(curtain_area(g, lifts), [curtain_area_m2(g, d) for d in lifts])
+    pairs = list(zip(P, lifts, strict=True))
     np.testing.assert_array_equal(mass_flow(g, P, curtain_area(g, lifts)),
-                                  [mass_flow_kg_per_s(g, pp, curtain_area_m2(g, d)) for pp, d in zip(P, lifts)])
-    np.testing.assert_allclose([outflow(g, pp, d) for pp, d in zip(P, lifts)],
+                                  [mass_flow_kg_per_s(g, pp, curtain_area_m2(g, d)) for pp, d in pairs])
+    np.testing.assert_allclose([outflow(g, pp, d) for pp, d in pairs],
                                2 * mass_flow(g, P, curtain_area(g, lifts)), rtol=1e-15)
 
 

@@ -2,6 +2,7 @@
 solution, the RL limit, the energy balance, and bad input.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +15,7 @@ import pipeline
 from fem import LinearMaterial, SolverSettings
 from fem.driver import magnet_model, materials_for
 from fem.post import flux_linkage
-from fem.transient import run_transient, theta_integrate
+from fem.transient import CoupledProblem, run_transient, theta_step
 from fit.eddy import fit_eddy_resistance
 from geometry import MeshSettings, default_opener
 from geometry import regions as R
@@ -45,13 +46,19 @@ def slab():
     return m, b, M.tocsr(), K.tocsr(), f
 
 
-def _integrate(slab, theta, n, t0=0.25, t1=1.0):
+def _integrate(slab, theta, n, t0=0.25, t1=1.0, rannacher=4):
+    """The production theta step (fem.transient.theta_step) with the surface sheet as a prescribed unit current;
+    the first interval in ``rannacher`` backward-Euler substeps (CN does not damp the stiff modes of the
+    initial data, which would cost it its second order)."""
     m, b, M, K, f = slab
-    x0 = _exact(m.p[0], t0)
-    times = np.linspace(t0, t1, n + 1)
-    out = theta_integrate(M, lambda x: K @ x, lambda x: K, lambda t: f, x0, times, theta=theta, tol=1e-13,
-                          rannacher=4)
-    return out[-1]
+    prob = CoupledProblem(M, f, 1.0, 1.0, 0.0, 0.0, lambda x: K @ x, lambda x: K, theta, tol=1e-13, maxiter=30)
+    x = _exact(m.p[0], t0)
+    dt = (t1 - t0) / n
+    steps = [(dataclasses.replace(prob, theta=1.0), dt / rannacher)] * rannacher + [(prob, dt)] * (n - 1)
+    lu = {}
+    for p, h in steps:
+        x, _, _, _, lu[p.theta, h] = theta_step(p, x, 1.0, K @ x, h, 0.0, 0.0, "current", lu.get((p.theta, h)), 1.0)
+    return x
 
 
 def test_theta_scheme_against_the_analytic_diffusion_solution_and_its_time_order(slab):
