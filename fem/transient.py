@@ -187,7 +187,7 @@ def _diode_aware_step(prob, waveform, x, i, g_x, t, dt, mode, lu, lu_dt, min_dt_
     """One accepted step from t: halve dt while Newton fails; shorten it to the instant the diodes block."""
     retries = 0
     while True:
-        v0, v1 = waveform(t), waveform(t + dt)
+        v0, v1 = waveform.after(t), waveform(t + dt)  # the one-sided values inside the step: a reversal at t acts
         if mode == "open":
             v0 = v1 = 0.0
         sol = theta_step(prob, x, i, g_x, dt, v0, v1, mode, lu if lu_dt == dt else None)

@@ -50,8 +50,19 @@ class Waveform:
     label: str = ""
 
     def __call__(self, t: float) -> float:
-        """Voltage [V] at time ``t`` [s]."""
+        """Voltage [V] at time ``t`` [s] (at the reversal instant itself: the value before it)."""
         if self.reverse_after_s is not None and t > self.reverse_after_s + 1e-15:
+            return self.reverse_V
+        return _interp(t, self.t_s, self.v_V)
+
+    def after(self, t: float) -> float:
+        """Voltage [V] just after ``t`` [s]: the reversal's value from its instant on.
+
+        A time step that starts at the reversal sees the reversed voltage over its whole length: a
+        trapezoid (Crank-Nicolson) step must take the one-sided values inside the step, not the average
+        of the voltages before and after the jump.
+        """
+        if self.reverse_after_s is not None and t >= self.reverse_after_s - 1e-15:
             return self.reverse_V
         return _interp(t, self.t_s, self.v_V)
 
@@ -147,11 +158,11 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
     mode = "voltage"
     out = {k: np.zeros(n + 1) for k in ("i", "im", "lam", "F", "v")}
 
-    def rate(lam, tt, mode, im=None):
+    def rate(lam, tt, mode, im=None, v=None):
         im = curve.current(lam) if im is None else im
         if mode == "open":
             return 0.0  # handled by the exact decay below
-        v = waveform(tt)
+        v = waveform(tt) if v is None else v
         if R_e_ohm:
             return (v - R_ohm * im) / (1 + R_ohm / R_e_ohm)
         return v - R_ohm * im
@@ -179,7 +190,11 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
             else:
                 lam = 0.0
             continue
-        new = rk4_step_scalar(lambda tq, y, mode=mode: rate(y, tq, mode), tt, lam, h)
+        # the step's voltage is the one inside it: at its start the value just after tt (a reversal at tt acts
+        # over the whole step), elsewhere v(t), which at the step's end is the value before a jump there
+        v_start = waveform.after(tt)
+        new = rk4_step_scalar(lambda tq, y, mode=mode, t0=tt, v0=v_start: rate(y, tq, mode, v=v0 if tq == t0 else None),
+                              tt, lam, h)
         if mode == "voltage" and waveform.reverse_after_s is not None and tt >= waveform.reverse_after_s:
             i_new, _ = terminal(new, tt + h, mode)
             if i_new <= 0.0:

@@ -19,7 +19,7 @@ from fem.transient import CoupledProblem, run_transient, theta_step
 from fit.eddy import fit_eddy_resistance
 from geometry import MeshSettings, default_opener
 from geometry import regions as R
-from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit, thesis_waveform
+from lpm.circuit import Waveform, constant_waveform, lpm_curve, simulate_circuit, thesis_waveform
 from lpm.saturable import TABLE_B1
 
 SIGMA, NU = 1.0, 1.0  # D = nu / sigma = 1
@@ -88,6 +88,47 @@ def test_without_conductivity_and_with_linear_iron_the_current_is_the_rl_respons
     assert np.max(np.abs(r.i_A - i_rl)) / np.max(i_rl) < 1e-4
     assert r.energy["eddy_loss_J"] == 0.0
     assert abs(r.energy["balance_error"]) < 1e-6
+
+
+@pytest.fixture(scope="module")
+def linear_rl():
+    """The opener at 1 mm with linear iron and no conductivity: a pure RL circuit, L from a static solve."""
+    g = default_opener()
+    lin = LinearMaterial("linear iron", 2000.0)
+    mats = {R.CORE_LEGS: lin, R.CORE_ROOT: lin, R.ARMATURE: lin}
+    model = magnet_model(g, 1.0e-3, MeshSettings(scale=1.6), SolverSettings(), mats)
+    L = flux_linkage(model, model.solve(g.turns * 1.0), g.end_winding_inductance_H) / 1.0
+    return g, model, L
+
+
+def _rl_reversal_exact(t, V, R_, L, t_on):
+    """+V until t_on, then -V while i > 0: i(t) of the RL circuit (the diodes block at zero)."""
+    tau = L / R_
+    i_on = V / R_ * (1 - math.exp(-t_on / tau))
+    up = V / R_ * (1 - np.exp(-t / tau))
+    down = np.maximum(-V / R_ + (i_on + V / R_) * np.exp(-(t - t_on) / tau), 0.0)
+    return np.where(t <= t_on, up, down)
+
+
+@pytest.mark.parametrize("t_on_s", [0.3e-3, 0.3137e-3])  # on a step boundary of every dt below / inside a step
+def test_crank_nicolson_keeps_second_order_through_the_voltage_reversal(linear_rl, t_on_s):
+    """A 42 V pulse and its reversal on the RL circuit: CN's current error after the switch falls as dt^2
+    whether the reversal lands on a step boundary or inside a step (the step is then cut at the switch).
+    A switching step that averaged +V and -V (0 V for one step) left an error of order dt for the whole -V
+    phase.
+    """
+    g, model, L = linear_rl
+    V = 42.0
+    wf = Waveform(np.array([0.0, t_on_s]), np.array([V, V]), reverse_after_s=t_on_s, reverse_V=-V, end_s=0.45e-3)
+    errs = []
+    dts = (20e-6, 10e-6, 5e-6)
+    for dt in dts:
+        r = run_transient(model, g, wf, dt_s=dt, theta=0.5, resistivity={})
+        after = (r.t_s > t_on_s) & (r.i_A > 0)
+        exact = _rl_reversal_exact(r.t_s[after], V, g.resistance_ohm, L, t_on_s)
+        errs.append(np.max(np.abs(r.i_A[after] - exact)))
+    rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(rates - 2.0) < 0.25), (rates, errs)
 
 
 def test_energy_balance_on_the_thesis_test_within_1_percent():
@@ -160,3 +201,19 @@ def test_a_trace_written_without_xarray_reads_back_with_xarray(tmp_path):
             assert np.array_equal(ds[k].values, v) and ds[k].attrs["units"] == u, k
         assert ds.attrs == attrs
     assert [p.name for p in tmp_path.iterdir()] == ["tr.nc"]  # atomic: no temporary left
+
+
+def test_the_hybrid_circuits_rk4_steps_the_reversal_with_the_voltage_inside_the_step():
+    """lpm.circuit.simulate_circuit on a linear coil (L = 10 mH, R = 0.51 ohm) through the thesis pulse: the
+    current matches the exact RL response to 1e-9 of its peak at 10 us steps (RK4 on a linear ODE), which
+    holds only if the step that starts at the reversal sees -V from its first stage.
+    """
+    from lpm.circuit import CircuitCurve
+
+    L, R_, V, t_on = 10e-3, 0.51, 42.0, 1.74e-3
+    i = np.linspace(0.01, 200.0, 2000)
+    curve = CircuitCurve(i, L * i, 0.0 * i)
+    wf = thesis_waveform(V, t_on, end_s=2.5e-3)
+    out = simulate_circuit(curve, R_, wf, dt_s=10e-6)
+    exact = _rl_reversal_exact(out["t"], V, R_, L, t_on)
+    assert np.max(np.abs(out["i"] - exact)) < 1e-9 * np.max(exact), np.max(np.abs(out["i"] - exact))
