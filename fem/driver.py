@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from geometry import MagnetGeometry, MeshSettings, build_mesh
 from geometry import regions as R
 
@@ -13,7 +11,8 @@ from .materials import BHCurve, load_bh_curve
 from .post import PointResult, evaluate_point
 from .static import StaticModel, build_model
 
-__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "solve_gap_sweep", "secant_predictor"]
+__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "continuation", "solve_gap_sweep",
+           "secant_predictor"]
 
 
 @dataclass(frozen=True)
@@ -62,7 +61,7 @@ def solve_point(geom, gap_m, mmf_At, mesh, settings, materials, model=None, a0=N
     """Solve and post-process one point; returns (PointResult, StaticSolution, model)."""
     model = model or magnet_model(geom, gap_m, mesh, settings, materials)
     sol = model.solve(mmf_At, a0, tol=settings.tol)
-    res = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work and sol.converged)
+    res = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work)
     return res, sol, model
 
 
@@ -80,28 +79,43 @@ def secant_predictor(hist: list, m: float):
     return None
 
 
-def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=None):
-    """All MMFs at one gap on one mesh, by continuation in MMF (ascending order).
+def continuation(model: StaticModel, mmfs_At, tol: float, todo=None, seeds=None):
+    """Solve the MMFs of one mesh in ascending order by continuation; yield ``(mmf, solution or exception)``.
 
-    The start of each solve is extrapolated linearly from the two previous
-    solutions (secant predictor), which typically halves the Newton
-    iterations.  A failed point is reported with ``converged=False`` and does
-    not seed its neighbours.
+    The start of each solve is extrapolated from the two previous converged solutions
+    (:func:`secant_predictor`), which typically halves the Newton iterations; if that start fails, the last
+    converged solution is tried.  A failed point (``converged = False``, or an exception, which is yielded)
+    does not seed its neighbours.  ``todo``: the MMFs to solve (default all); the others are skipped, and
+    their ``seeds`` (MMF -> solution vector, e.g. from a cache) serve as predictors exactly as they did when
+    they were computed.
     """
-    model = magnet_model(geom, gap_m, mesh, settings, materials)
-    order = np.argsort(mmfs_At)
-    out: dict[float, PointResult] = {}
     hist: list = []
-    for k in order:
-        m = float(mmfs_At[k])
-        a0 = secant_predictor(hist, m)
-        sol = model.solve(m, a0, tol=settings.tol)
-        if not sol.converged and a0 is not None:
-            sol = model.solve(m, hist[-1][1], tol=settings.tol)
-        res = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work and sol.converged)
+    for m in sorted(mmfs_At):
+        if todo is not None and m not in todo:
+            if seeds and m in seeds:
+                hist.append((m, seeds[m]))
+            continue
+        try:
+            a0 = secant_predictor(hist, m)
+            sol = model.solve(m, a0, tol=tol)
+            if not sol.converged and a0 is not None:
+                sol = model.solve(m, hist[-1][1], tol=tol)
+        except Exception as exc:  # noqa: BLE001 -- reported per point by the caller
+            yield m, exc
+            continue
         if sol.converged:
             hist.append((m, sol.a))
-        out[m] = res
+        yield m, sol
+
+
+def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=None):
+    """All MMFs at one gap on one mesh by :func:`continuation`; returns ({mmf: PointResult}, model)."""
+    model = magnet_model(geom, gap_m, mesh, settings, materials)
+    out: dict[float, PointResult] = {}
+    for m, sol in continuation(model, [float(m) for m in mmfs_At], settings.tol):
+        if isinstance(sol, Exception):
+            raise sol
+        out[m] = evaluate_point(model, sol, geom, virtual_work=settings.virtual_work)
         if on_point is not None:
-            on_point(res)
+            on_point(out[m])
     return out, model

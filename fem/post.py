@@ -36,7 +36,7 @@ from .static import StaticModel, StaticSolution, factorize
 
 __all__ = ["flux_linkage", "coenergy", "maxwell_torque", "maxwell_torque_forms", "maxwell_band", "normal_force",
            "virtual_work_torque", "field_energy", "band_weight",
-           "element_B", "PointResult", "evaluate_point"]
+           "element_B", "PointResult", "raw_point", "scale_point", "evaluate_point"]
 
 
 def flux_linkage(model: StaticModel, sol: StaticSolution, end_winding_H: float = 0.0) -> float:
@@ -162,7 +162,11 @@ def maxwell_band(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> tuple[f
 
 
 def normal_force(model: StaticModel, a: np.ndarray) -> float:
-    """Total force on the armature normal to its face [N], positive closing the gap (band Maxwell stress)."""
+    """Total force on the armature normal to its plate [N], positive toward the poles (band Maxwell stress).
+
+    The band gives the force (F_x, F_y) in the magnet's frame, whose pole faces lie on y = 0; the plate is
+    rotated by the armature angle theta about the pivot, so its normal toward the poles is (-sin theta, cos theta).
+    """
     _, gx, gy = maxwell_band(model, a)
     th = model.md.theta_rad
     return float(-np.sin(th) * gx + np.cos(th) * gy)
@@ -277,24 +281,48 @@ class PointResult:
     converged: bool
 
 
-def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> PointResult:
-    """Post-process one solution into a :class:`PointResult`.
+def raw_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> dict:
+    """Return the turn-independent record of one solved point: what the sweep caches (``fem.cache.RAW_FIELDS``).
 
-    ``force_normal_N`` is the total normal force on the armature and ``resultant_radius_m`` = T / F_n the
-    radius at which it acts, both from the same weighted Maxwell-stress band as the torque.
+    Flux linkages per turn (the 2-D field's, without end windings), the 2-D coenergy, the band torque and,
+    if ``virtual_work`` and the solve converged, the virtual-work torque; Newton's figures.  Turns, the end-
+    winding inductance and the levers only rescale it (:func:`scale_point`), so they never re-solve.
     """
-    T, gx, gy = maxwell_band(model, sol.a)
-    th = model.md.theta_rad
-    F_n = float(-np.sin(th) * gx + np.cos(th) * gy)
-    Tvw, _ = virtual_work_torque(model, sol) if virtual_work else (float("nan"), 0)
-    i = sol.mmf_At / geom.turns
-    return PointResult(
-        gap_mm=model.md.gap_m * 1e3, mmf_At=sol.mmf_At, current_A=i,
-        flux_linkage_Wb=flux_linkage(model, sol, geom.end_winding_inductance_H),
-        sense_flux_linkage_Wb=sense_flux_linkage(model, sol),
-        coenergy_J=coenergy(model, sol.a, sol.mmf_At, geom.end_winding_inductance_H),
-        torque_Nm=T, torque_virtual_work_Nm=Tvw,
-        force_valve_N=T / geom.lever_valve_m, force_magnet_N=T / geom.lever_magnet_m,
-        force_normal_N=F_n, resultant_radius_m=T / F_n if F_n > 0 else float("nan"),
-        newton_iterations=sol.newton_iterations, residual=sol.residual, converged=sol.converged,
-    )
+    vw = float("nan")
+    if virtual_work and sol.converged:
+        vw, _ = virtual_work_torque(model, sol)
+    return {"flux_per_turn_Wb": flux_linkage(model, sol) / geom.turns,
+            "sense_flux_per_turn_Wb": sense_flux_linkage(model, sol) / geom.sense_turns,
+            "coenergy_2d_J": coenergy(model, sol.a), "torque_Nm": maxwell_torque(model, sol.a),
+            "torque_virtual_work_Nm": vw, "newton_iterations": int(sol.newton_iterations),
+            "residual": float(sol.residual), "converged": bool(sol.converged)}
+
+
+def scale_point(raw: dict, geom, mmf_At: float) -> dict:
+    """Return the coil's quantities of a :func:`raw_point` record at ``mmf_At`` (turns, end windings, levers).
+
+    flux_linkage_Wb = N (flux per turn) + L_end i, sense_flux_linkage_Wb = N_fc (its flux per turn),
+    coenergy_J = W'_2D + L_end i^2 / 2, force_valve_N = T / l_v, force_magnet_N = T / l_m.
+    """
+    N, L = geom.turns, geom.end_winding_inductance_H
+    i = mmf_At / N
+    return {"current_A": i, "flux_linkage_Wb": N * raw["flux_per_turn_Wb"] + L * i,
+            "sense_flux_linkage_Wb": geom.sense_turns * raw["sense_flux_per_turn_Wb"],
+            "coenergy_J": raw["coenergy_2d_J"] + 0.5 * L * i * i, "torque_Nm": raw["torque_Nm"],
+            "torque_virtual_work_Nm": raw["torque_virtual_work_Nm"],
+            "force_valve_N": raw["torque_Nm"] / geom.lever_valve_m,
+            "force_magnet_N": raw["torque_Nm"] / geom.lever_magnet_m}
+
+
+def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> PointResult:
+    """Post-process one solution into a :class:`PointResult` (:func:`raw_point` scaled by :func:`scale_point`).
+
+    ``force_normal_N`` is the total normal force on the armature (:func:`normal_force`) and
+    ``resultant_radius_m`` = T / F_n the radius at which it acts, from the same weighted Maxwell-stress band.
+    """
+    raw = raw_point(model, sol, geom, virtual_work)
+    F_n = normal_force(model, sol.a)
+    T = raw["torque_Nm"]
+    return PointResult(gap_mm=model.md.gap_m * 1e3, mmf_At=sol.mmf_At, **scale_point(raw, geom, sol.mmf_At),
+                       force_normal_N=F_n, resultant_radius_m=T / F_n if F_n > 0 else float("nan"),
+                       newton_iterations=sol.newton_iterations, residual=sol.residual, converged=sol.converged)

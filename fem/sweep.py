@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from geometry import MagnetGeometry, MeshSettings
 
 from .cache import MESH_FIELDS, load_points, read_point, remove_stale_temporaries, solve_key, write_point
-from .driver import SolverSettings, magnet_model, secant_predictor
+from .driver import SolverSettings, continuation, magnet_model
 from .grids import Grid
-from .post import coenergy, flux_linkage, maxwell_torque, sense_flux_linkage, virtual_work_torque
+from .post import raw_point
 
 __all__ = ["GapTask", "GapResult", "run_gap", "SweepStats", "sweep", "process_pool", "stop_pool", "start_worker_server"]
 
@@ -88,33 +88,16 @@ def run_gap(task: GapTask, on_point=None) -> GapResult:
     stats = {"nodes": int(md.nodes), "elements": int(md.elements), "gap_layers": int(md.n_layers)}
     digest = _digest(md)
     seeds = task.seeds if task.seed_digest == digest else {}
-    turns = task.geom.turns
-    hist: list = []
     points, errors = {}, {}
-    for m in sorted(task.mmfs):
-        if m not in todo:
-            if m in seeds:
-                hist.append((m, seeds[m]))
-            continue
+    for m, sol in continuation(model, task.mmfs, task.settings.tol, todo, seeds):
         try:
-            a0 = secant_predictor(hist, m)
-            sol = model.solve(m, a0, tol=task.settings.tol)
-            if not sol.converged and a0 is not None:
-                sol = model.solve(m, hist[-1][1], tol=task.settings.tol)
-            vw = float("nan")
-            if task.settings.virtual_work and sol.converged:
-                vw, _ = virtual_work_torque(model, sol)
-            raw = {"flux_per_turn_Wb": flux_linkage(model, sol) / turns,
-                   "sense_flux_per_turn_Wb": sense_flux_linkage(model, sol) / task.geom.sense_turns,
-                   "coenergy_2d_J": coenergy(model, sol.a), "torque_Nm": maxwell_torque(model, sol.a),
-                   "torque_virtual_work_Nm": vw, "newton_iterations": int(sol.newton_iterations),
-                   "residual": float(sol.residual), "converged": bool(sol.converged)}
-            a = sol.a if sol.converged else None
+            if isinstance(sol, Exception):
+                raise sol
+            raw = raw_point(model, sol, task.geom, task.settings.virtual_work)
         except Exception as exc:
             errors[m] = f"{type(exc).__name__}: {exc}"
             continue
-        if a is not None:
-            hist.append((m, a))
+        a = sol.a if sol.converged else None
         points[m] = (raw, a)
         if task.cache_root is not None:
             write_point(task.cache_root, task.key, m, raw, stats, a, digest)

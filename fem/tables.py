@@ -21,6 +21,7 @@ from geometry import MagnetGeometry, MeshSettings, as_dict, geometry_hash
 from .cache import materials_digest
 from .driver import SolverSettings
 from .grids import Grid
+from .post import scale_point
 from .sweep import SweepStats
 
 __all__ = ["VARIABLES", "build_dataset", "software_versions"]
@@ -67,7 +68,7 @@ def build_dataset(magnet: str, geom: MagnetGeometry, mesh: MeshSettings, setting
     v["newton_iterations"] = np.full(shape, -1, np.int32)
     v["converged"] = np.zeros(shape, bool)
     mesh_stats = {k: np.zeros(ng, np.int32) for k in ("nodes", "elements", "gap_layers")}
-    N, L = geom.turns, geom.end_winding_inductance_H
+    N = geom.turns
     for ig, g in enumerate(grid.gap_mm):
         for im, m in enumerate(grid.mmf_At):
             if (g, m) not in pts:
@@ -75,20 +76,13 @@ def build_dataset(magnet: str, geom: MagnetGeometry, mesh: MeshSettings, setting
             raw, st = pts[(g, m)]
             for k in mesh_stats:
                 mesh_stats[k][ig] = st[k]
-            i = m / N
-            v["current_A"][ig, im] = i
             v["newton_iterations"][ig, im] = raw["newton_iterations"]
             v["residual"][ig, im] = raw["residual"]
             v["converged"][ig, im] = raw["converged"]
             if not raw["converged"]:
                 continue
-            v["flux_linkage_Wb"][ig, im] = N * raw["flux_per_turn_Wb"] + L * i
-            v["sense_flux_linkage_Wb"][ig, im] = geom.sense_turns * raw["sense_flux_per_turn_Wb"]
-            v["coenergy_J"][ig, im] = raw["coenergy_2d_J"] + 0.5 * L * i * i
-            v["torque_Nm"][ig, im] = raw["torque_Nm"]
-            v["torque_virtual_work_Nm"][ig, im] = raw["torque_virtual_work_Nm"]
-            v["force_valve_N"][ig, im] = raw["torque_Nm"] / geom.lever_valve_m
-            v["force_magnet_N"][ig, im] = raw["torque_Nm"] / geom.lever_magnet_m
+            for k, val in scale_point(raw, geom, m).items():
+                v[k][ig, im] = val
     for k in range(nm):
         v["current_A"][:, k] = grid.mmf_At[k] / N
     data = {k: (("gap_mm", "mmf_At"), arr, {"units": VARIABLES[k][0], "long_name": VARIABLES[k][1]})
