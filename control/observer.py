@@ -63,7 +63,12 @@ class Observer:
         c = self.f1c
         return max(c[0] + c[1] * L + c[2] * L * L, 0.0)
 
-    def _rate(self, z, y_meas, Fm, Fm_y):
+    def rate(self, z, y_meas, Fm, Fm_y):
+        """Continuous-time rate of the estimate ``z`` = (y, y', gamma) under the measurement ``y_meas`` [m].
+
+        ``Fm(y)`` is the net magnet force [N] at the measured currents, ``Fm_y`` its stiffness dF/dy [N/m];
+        ``y_meas`` None: the model's prediction alone (no correction).
+        """
         m = self.m
         y, v, gamma = z
         if self.gamma_frozen is None:
@@ -88,9 +93,9 @@ class Observer:
         z0 = self.z
         h = 1e-6
         Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
-        r0 = self._rate(z0, y_meas, Fm, Fm_y)
+        r0 = self.rate(z0, y_meas, Fm, Fm_y)
         zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
-        r1 = self._rate(zp, y_meas, Fm, Fm_y)
+        r1 = self.rate(zp, y_meas, Fm, Fm_y)
         z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
         z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
         self.z = z

@@ -32,9 +32,9 @@ from lpm.atomic import atomic_path
 
 from .driver import SolverSettings
 
-__all__ = ["CACHE_VERSION", "POST_ONLY_FIELDS", "RAW_FIELDS", "MESH_FIELDS", "materials_digest", "solve_key",
-           "point_file", "write_point", "read_point", "load_points", "remove_stale_temporaries", "CorruptEntry",
-           "checked_point"]
+__all__ = ["CACHE_VERSION", "POST_ONLY_FIELDS", "NOT_SOLVE_INPUTS", "RAW_FIELDS", "MESH_FIELDS", "materials_digest",
+           "solve_key", "point_file", "write_point", "read_point", "load_points", "remove_stale_temporaries",
+           "CorruptEntry", "checked_point"]
 
 #: Bump when the meaning of a cached point changes (invalidates every cache).
 CACHE_VERSION = 2
@@ -42,6 +42,10 @@ CACHE_VERSION = 2
 #: Geometry values that only scale a solved field into table values.  (The
 #: valve lever is not one: it sets the armature angle gap/l_v of a valve gap.)
 POST_ONLY_FIELDS = ("turns", "sense_turns", "resistance_ohm", "lever_magnet_m", "end_winding_inductance_H")
+#: Settings that do not enter the field solution at all, left out of the key: the magnet's label, the
+#: pivot-clearance bound (a buildability check made before meshing) and the mesh's air size, which the
+#: builder does not use (the air grades from the iron to ``far_size_m``).
+NOT_SOLVE_INPUTS = {"geometry": ("name", "pivot_clearance_m"), "mesh": ("air_size_m",)}
 
 #: What a cached point stores besides its solution vector.
 RAW_FIELDS = ("flux_per_turn_Wb", "sense_flux_per_turn_Wb", "coenergy_2d_J", "torque_Nm", "torque_virtual_work_Nm",
@@ -61,9 +65,16 @@ def materials_digest(materials: dict) -> dict:
 
 def solve_key(geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings, materials: dict,
               gap_mm: float) -> str:
-    """Hash (20 hex digits) of everything the field solution at ``gap_mm`` depends on."""
-    g = {k: v for k, v in as_dict(geom).items() if k not in POST_ONLY_FIELDS and not k.endswith("_material")}
-    blob = json.dumps({"v": CACHE_VERSION, "geometry": g, "mesh": as_dict(mesh),
+    """Hash (20 hex digits) of everything the field solution at ``gap_mm`` depends on, and of nothing else.
+
+    The B-H curves enter by their working tables (:func:`materials_digest`), not by name; the fields of
+    :data:`POST_ONLY_FIELDS` and :data:`NOT_SOLVE_INPUTS` are left out (``tests/test_contracts.py`` checks
+    both directions over every field).
+    """
+    g = {k: v for k, v in as_dict(geom).items()
+         if k not in POST_ONLY_FIELDS and k not in NOT_SOLVE_INPUTS["geometry"] and not k.endswith("_material")}
+    ms = {k: v for k, v in as_dict(mesh).items() if k not in NOT_SOLVE_INPUTS["mesh"]}
+    blob = json.dumps({"v": CACHE_VERSION, "geometry": g, "mesh": ms,
                        "solver": dataclasses.asdict(settings), "materials": materials_digest(materials),
                        "gap_mm": repr(float(gap_mm))}, sort_keys=True, default=repr)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 import pipeline
@@ -106,3 +107,23 @@ def test_ctrl_c_in_the_tables_stage_is_one_line_exit_130(tmp_path, capsys, monke
     rc = pipeline.main(["run", "--quick", "--out", str(tmp_path / "o"), "--workers", "1"])
     err = capsys.readouterr().err
     assert rc == 130 and "run the same command to resume" in err and err.count("\n") == 1
+
+
+def test_the_sensing_coil_links_the_excitation_coils_flux_less_its_end_windings(quick_run):
+    """The sensing-flux identity on the run's real FEA tables: the flux-sensing coil, concentric with the
+    excitation coil at the pole, links its flux, so N_ec/N_fc lambda_fc (what the position table and the
+    plant's sensing table use) equals lambda - L_end i within 1 % at the seat at 1 A and within -5/+6 % up to
+    10 A at every gap (leakage past the sensing coil, fringing at large gaps); saturation at 40 A and more
+    only lowers it."""
+    import xarray as xr
+
+    from fit.identify import fea_table
+
+    for m in ("opener", "closer"):
+        with xr.open_dataset(quick_run / f"fea_{m}.nc") as ds:
+            t = fea_table(ds)
+        ratio = t.sense_Wb / (t.flux_linkage_Wb - t.end_winding_H * t.current_A[None, :])
+        low = t.current_A <= 10.0
+        assert ratio[0, 0] == pytest.approx(1.0, abs=0.01), (m, ratio[0, 0])
+        assert np.all((ratio[:, low] > 0.95) & (ratio[:, low] < 1.06)), (m, ratio)
+        assert np.all(ratio[:, ~low] < 1.06), (m, ratio)
