@@ -1,4 +1,4 @@
-"""``pipeline.py calibrate``: the default geometry against SPEC §3's targets; ``--fit`` refits it."""
+"""``pipeline.py calibrate``: the default geometry against docs/theory.md §3's targets; ``--fit`` refits it."""
 
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ def command(args) -> int:
 
 def register(sub) -> None:
     """Add the ``calibrate`` subcommand."""
-    c = sub.add_parser("calibrate", help="default geometry vs the published LPM (SPEC §3)")
+    c = sub.add_parser("calibrate", help="default geometry vs the published LPM (docs/theory.md §3)")
     c.add_argument("--config")
     c.add_argument("--fit", action="store_true",
                    help=f"refit the shared {', '.join(SHARED)} and per magnet {', '.join(FITTED)} under the "

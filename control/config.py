@@ -57,7 +57,7 @@ CLOSER_SETTINGS = MagnetSettings(ENGAGE_CURRENT_A["closer"], LANDING_TIME_S["clo
 class SimConfig:
     """Controller and sensor settings of the cycle simulation (SI units).
 
-    The defaults are the thesis' where it gives them (SPEC §8, §10) and the project's tuning
+    The defaults are the thesis' where it gives them (docs/theory.md §8, §10) and the project's tuning
     otherwise (see the README's controller design notes).
     """
 

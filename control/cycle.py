@@ -1,4 +1,4 @@
-r"""Multi-cycle simulation of the valve actuator under the thesis' control strategy (SPEC §8, §10).
+r"""Multi-cycle simulation of the valve actuator under the thesis' control strategy (docs/theory.md §8, §10).
 
 One cycle = hold closed (on-off 4.0 ± 0.1 A) → release → energy-based feedforward + observer →
 landing control from 1.5 mm gap → hold open → release → feedforward → landing on the closer →

@@ -1,8 +1,8 @@
-r"""Flatness-based landing control on the saturable LPM (SPEC §10), derived anew (energy-consistent).
+r"""Flatness-based landing control on the saturable LPM (docs/theory.md §10), derived anew (energy-consistent).
 
 The landing magnet's own coordinate ``y`` is the valve travel toward its
 poles, ``y = S/2`` seated (the opener: y = x; the closer: y = -x).  The
-mechanics (SPEC §6) read :math:`m\ddot y = -b\dot y - k y + F_{pre} + F_m(y, i) - F_d`
+mechanics (docs/theory.md §6) read :math:`m\ddot y = -b\dot y - k y + F_{pre} + F_m(y, i) - F_d`
 with :math:`F_{pre} = +F_v` (opener) or :math:`-F_v` (closer) and the
 disturbance :math:`F_d` (the gas force on the opener).  The flat output is y.
 
@@ -19,7 +19,7 @@ and :math:`F_y = \partial F/\partial y|_\lambda = \psi\Phi(u)\,\partial_y(g'/g^2
 .. math:: v = R i + \frac{m\,\dddot y_{cmd} + b\ddot y + k\dot y + \dot F_d - F_y\dot y}{F_\lambda},
    \qquad \dddot y_{cmd} = \dddot y_d - k_2\ddot e - k_1\dot e - k_0 e,
 
-with the error poles of SPEC §10 (-10000, -10000, -1500 rad/s).
+with the error poles of docs/theory.md §10 (-10000, -10000, -1500 rad/s).
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
 
 def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.05, v_supply=SUPPLY_V, n_coef=11,
                        n_eval=160, F_d=0.0, y_end=HALF_STROKE_M):
-    """SLSQP B-spline landing trajectory under the Table 5.1 constraints (SPEC §10).
+    """SLSQP B-spline landing trajectory under the Table 5.1 constraints (docs/theory.md §10).
 
     Equalities: y(0), y'(0), y''(0) from the dynamics with i(0) = i0; y(tf) = ``y_end`` (S/2, or a little
     beyond the seat so that the armature crosses it still moving),

@@ -1,4 +1,4 @@
-"""The H-bridge of one coil, averaged over its 50 kHz PWM period (SPEC §8, Sec. 6.5.14).
+"""The H-bridge of one coil, averaged over its 50 kHz PWM period (docs/theory.md §8, Sec. 6.5.14).
 
 Modes: +V (T1, T2 on), 0 V free-wheel (T2 on), -V (T2 off, the diodes conduct; only while
 i > 0 — the flux cannot go below zero, which is the diodes blocking).  PWM on T1 gives any

@@ -1,4 +1,4 @@
-r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (SPEC §10, Sec. 5.4).
+r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (docs/theory.md §10, Sec. 5.4).
 
 ``profile`` (beyond the thesis: a velocity reference as a function of the gap with a PI
 velocity loop and a force loop on the flux-driven model, :class:`ProfileLanding`),

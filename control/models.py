@@ -67,7 +67,7 @@ def control_magnets(model: IdentifiedModel | None, lever_convention: str = "ener
     ``controller_model``: the controller (its LPM, position table, observer force table, gas shape and
     eddy branch) from a *different* identification than the plant (real model mismatch); default the
     plant's own.  ``lever_convention="thesis"`` multiplies every magnet force the mechanics sees by
-    l_m/l_v as the thesis' (4.19)-(4.20) do; SPEC §3/§12: energy-inconsistent by that factor, offered
+    l_m/l_v as the thesis' (4.19)-(4.20) do; docs/theory.md §3/§12: energy-inconsistent by that factor, offered
     only to reproduce the thesis.
     """
     levers = {m: _lever(m, lever_convention) for m in MAGNETS}

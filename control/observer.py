@@ -1,4 +1,4 @@
-"""Nonlinear disturbance observer of the landing stroke (thesis (5.68)-(5.77), SPEC §10)."""
+"""Nonlinear disturbance observer of the landing stroke (thesis (5.68)-(5.77), docs/theory.md §10)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-r"""The simulation plant: rigid valve-armature, two flux-driven coils, the exhaust blowdown (SPEC §6, §8, §9).
+r"""The simulation plant: rigid valve-armature, two flux-driven coils, the exhaust blowdown (docs/theory.md §6, §8, §9).
 
 State (:data:`STATE_NAMES`): valve position x [m], velocity v [m/s], the coils' flux linkages
 :math:`\lambda_o, \lambda_c` [Wb] and the cylinder pressure P [Pa abs]; input: the two bridge
@@ -9,7 +9,7 @@ exhaust valve was commanded open, the crank angle of the piston motion);
     m\dot v = -b v - k x + F_v - F_g + F_o(x, \lambda_o) - F_c(x, \lambda_c),\qquad
     \dot\lambda = \frac{u - R i_m}{1 + R/R_e}
 
-with the magnet forces valve-equivalent (energy-consistent, SPEC §3), an eddy-current branch
+with the magnet forces valve-equivalent (energy-consistent, docs/theory.md §3), an eddy-current branch
 :math:`R_e` parallel to the magnetising branch (:math:`R_e = 0`: none), the gas force
 :math:`F_g = C_{gf}(P - P_{atm})A_v` and the blowdown of ``lpm.gas``.  At a stroke stop the
 armature stays (velocity and acceleration zero while the net force pushes into the stop).

@@ -1,4 +1,4 @@
-"""The controller's sensors: Hall current, flux-coil integrators, flux-based position (SPEC §7, §8).
+"""The controller's sensors: Hall current, flux-coil integrators, flux-based position (docs/theory.md §7, §8).
 
 * Hall current sensor: the coil's terminal current, optional Gaussian noise and ADC quantisation
   (±50 A full scale); with an identified eddy branch the controller removes it from the reading.

@@ -145,7 +145,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
                                      for m in nominal},
               "pwm": "H-bridge averaged over the 50 kHz PWM period",
-              "force_convention": "energy-consistent (SPEC 3)" if lever_convention == "energy" else
+              "force_convention": "energy-consistent (docs/theory.md §3)" if lever_convention == "energy" else
               "thesis (4.19)-(4.20): magnet forces x l_m/l_v (energy-inconsistent, for comparison only)"}
     return {"config": config, "cycles": [_rename(c) for c in cycles], "summary": summary,
             "energy_per_cycle_J": energy}, tr

@@ -1,4 +1,4 @@
-"""Air-gap x MMF grids of the FEA tables (SPEC §4): the thesis and measurement grids, the quick grid."""
+"""Air-gap x MMF grids of the FEA tables (docs/theory.md §4): the thesis and measurement grids, the quick grid."""
 
 from __future__ import annotations
 
@@ -55,9 +55,9 @@ def make_grid(name, gaps, mmfs, where=None) -> Grid:
 SEAT_GAP_MM = 0.0
 
 GRIDS = {
-    # Table 4.1 (SPEC §4): 20 x 20, and the seat
+    # Table 4.1 (docs/theory.md §4): 20 x 20, and the seat
     "thesis": make_grid("thesis", [SEAT_GAP_MM, *TABLE_4_1_GAPS_MM], list(TABLE_4_1_MMF_AT)),
-    # Table 6.1 (SPEC §4): 45 x 19, and the seat
+    # Table 6.1 (docs/theory.md §4): 45 x 19, and the seat
     "measurement": make_grid("measurement", [SEAT_GAP_MM, *TABLE_6_1_GAPS_MM], list(TABLE_6_1_MMF_AT)),
     # a few gaps x a few MMFs spanning the seat and the saturated small gaps to the open armature
     "quick": make_grid("quick", [SEAT_GAP_MM, 0.02, 0.10, 0.50, 2.00, 8.00], [50, 500, 2000, 5000]),

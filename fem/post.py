@@ -17,7 +17,7 @@ r"""Post-processing of a static solution: flux linkage, coenergy, torque, force,
 
   The two are independent computations; they agree when the field is
   resolved in the air around the armature.
-* Valve-equivalent force :math:`F_v = T/l_v` (SPEC §3, conjugate to the valve
+* Valve-equivalent force :math:`F_v = T/l_v` (docs/theory.md §3, conjugate to the valve
   position) and the force at the poles' resultant radius :math:`F_m = T/l_m`.
 """
 

@@ -33,7 +33,7 @@ VARIABLES = {
     "coenergy_J": ("J", "magnetic coenergy over the stack depth (+ end winding)"),
     "torque_Nm": ("N m", "torque about the pivot closing the gap, weighted Maxwell-stress band"),
     "torque_virtual_work_Nm": ("N m", "torque about the pivot closing the gap, virtual work -dW'/dtheta at constant i"),
-    "force_valve_N": ("N", "valve-equivalent force T / l_v (SPEC 3)"),
+    "force_valve_N": ("N", "valve-equivalent force T / l_v (docs/theory.md §3)"),
     "force_magnet_N": ("N", "force at the poles' resultant radius T / l_m"),
     "current_A": ("A", "coil current N i / N"),
     "newton_iterations": ("1", "Newton iterations of the solve"),

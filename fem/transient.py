@@ -1,4 +1,4 @@
-r"""Transient eddy-current FEA with a voltage-driven stranded coil (SPEC §5).
+r"""Transient eddy-current FEA with a voltage-driven stranded coil (docs/theory.md §5).
 
 .. math::
     \sigma\,\partial_t A_z - \nabla\cdot(\nu\nabla A_z) = \pm N i / A_{side}, \qquad
@@ -16,11 +16,11 @@ is solved by a Schur complement on the single circuit unknown, so only the
 symmetric field block is factorised (reused while Newton contracts fast).
 
 The conductivity of the laminated iron is the *effective* value of Table B.1
-(armature 1/5.0e-3, core 1/2.0e-3 S/m, SPEC §3), taken as given; eddy
+(armature 1/5.0e-3, core 1/2.0e-3 S/m, docs/theory.md §3), taken as given; eddy
 currents are along z with no net-current constraint per region (the 2-D
-massive-conductor model of SPEC §5, ends short-circuited), the armature fixed.
+massive-conductor model of docs/theory.md §5, ends short-circuited), the armature fixed.
 
-Circuit modes (the H-bridge of SPEC §8): ``"voltage"`` (the coil sees v(t)),
+Circuit modes (the H-bridge of docs/theory.md §8): ``"voltage"`` (the coil sees v(t)),
 ``"open"`` (the diodes have blocked: i = 0, the field decays by eddy currents).
 """
 
@@ -44,7 +44,7 @@ from .static import StaticModel, factorize
 __all__ = ["CoupledProblem", "TransientResult", "run_transient", "theta_step", "conductivity_mass", "static_curve",
            "TABLE_B1_RESISTIVITY"]
 
-#: Effective resistivities of the laminated iron regions [Ω m] (Table B.1, SPEC §3).
+#: Effective resistivities of the laminated iron regions [Ω m] (Table B.1, docs/theory.md §3).
 TABLE_B1_RESISTIVITY = {ARMATURE: RESISTIVITY_OHM_M["armature"], CORE_LEGS: RESISTIVITY_OHM_M["core"],
                         CORE_ROOT: RESISTIVITY_OHM_M["core"]}
 

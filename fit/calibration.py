@@ -2,7 +2,7 @@ r"""Calibration of the default actuator to the published electrical behaviour, u
 
 The thesis gives no drawing dimensions.  The default cross-sections are found by fitting dimensions of
 both magnets so that the FEA flux linkage :math:`\lambda(gap, i)` matches the published saturable LPM
-(Table B.1 with (4.6)) at the calibration points of SPEC §3 — the control region, gap <= 2 mm, with
+(Table B.1 with (4.6)) at the calibration points of docs/theory.md §3 — the control region, gap <= 2 mm, with
 0.10 and 0.25 mm at 20 A added for both magnets.  The targets are stated point by point ("within ±20 %
 at every calibration point"), so the fit is **minimax**: with two bound variables :math:`t_\lambda, t_F`,
 
@@ -12,7 +12,7 @@ at every calibration point"), so the fit is **minimax**: with two bound variable
 with the valve force :math:`F = T/l_v` weighted by :data:`FORCE_WEIGHT`: the force follows from the same
 coenergy, but a 2-D section cannot have both the published LPM's unsaturated inductance at 1.5 mm and its
 saturated force near the seat (the first asks for wide pole faces, the second for narrow ones), so the
-force's target (±35 %, SPEC §3) is also a hard constraint.  Buildability enters as **constraints of the
+force's target (±35 %, docs/theory.md §3) is also a hard constraint.  Buildability enters as **constraints of the
 optimiser**, not penalties (derivative-free COBYQA, ``scipy.optimize.minimize``):
 
 * **pivot clearance** — a bound: the inner pole edge lies at least ``pivot_clearance_m`` (default 4 mm)
@@ -48,7 +48,7 @@ from lpm.saturable import force as lpm_force
 __all__ = ["CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "FITTED", "SHARED", "START", "BOUNDS", "FORCE_WEIGHT",
            "RADIUS_TOLERANCE", "FORCE_TOLERANCE", "evaluate", "calibrate", "apply", "report_rows", "CalibrationResult"]
 
-#: (magnet, gap_mm, current_A) of SPEC §3's calibration table, with 0.10 and 0.25 mm at 20 A for both magnets
+#: (magnet, gap_mm, current_A) of docs/theory.md §3's calibration table, with 0.10 and 0.25 mm at 20 A for both magnets
 CALIBRATION_POINTS = [
     ("opener", 0.10, 10.0), ("opener", 0.10, 20.0), ("opener", 0.25, 20.0), ("opener", 0.50, 10.0),
     ("opener", 0.50, 20.0), ("opener", 1.00, 20.0), ("opener", 1.50, 5.5), ("opener", 1.50, 20.0),
@@ -63,7 +63,7 @@ INFORMATIONAL_POINTS = [("opener", 4.00, 20.0), ("opener", 8.00, 40.0), ("closer
 FITTED = ("inner_edge_m", "pole_width_m", "window_width_m", "root_thickness_m", "pole_shoe_m", "pole_shoe_height_m")
 #: Dimensions both magnets share: one armature plate.
 SHARED = ("depth_m", "armature_thickness_m")
-#: The documented start: the SPEC's rough estimate (N = 50, M400-50A, pole width 10-14 mm, depth 120-160 mm)
+#: The documented start (docs/calibration.md): N = 50, M400-50A, pole width 10-14 mm, depth 120-160 mm
 #: with the inner pole edge just outside the pivot clearance and small shoes (not a previous result).
 START = {"depth_m": 0.150, "armature_thickness_m": 9.0e-3, "inner_edge_m": 4.5e-3, "pole_width_m": 13.0e-3,
          "window_width_m": 9.0e-3, "root_thickness_m": 9.0e-3, "pole_shoe_m": 1.0e-3, "pole_shoe_height_m": 1.2e-3}
@@ -72,7 +72,7 @@ BOUNDS = {"depth_m": (0.10, 0.20), "armature_thickness_m": (6e-3, 14e-3), "inner
           "pole_shoe_m": (0.0, 5e-3), "pole_shoe_height_m": (0.6e-3, 1.6e-3)}
 FORCE_WEIGHT = 0.25
 RADIUS_TOLERANCE = 0.15
-#: SPEC §3: the FEA valve force within ±35 % of the published LPM's at every calibration point.
+#: docs/theory.md §3: the FEA valve force within ±35 % of the published LPM's at every calibration point.
 FORCE_TOLERANCE = 0.35
 #: The armature plate reaches this far past the outer pole edge [m], and at least this far past l_v.
 PLATE_OVERHANG_M = 3.0e-3

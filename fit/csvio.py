@@ -177,7 +177,7 @@ def read_force_csv(path, magnet=None, turns=None):
         (cur < 0, lambda k: f"negative current {cur[k]:g} A"),
         (cur > CURRENT_MAX_A, lambda k: f"current {cur[k]:g} A beyond the tables' {CURRENT_MAX_A:g} A"),
         (F < 0, lambda k: f"negative force_N {F[k]:g} (the magnet only attracts; the valve-equivalent force of "
-                          "SPEC 3 is >= 0)"),
+                          "docs/theory.md §3: >= 0)"),
         (F > FORCE_MAX_N, lambda k: f"force_N {F[k]:g} beyond {FORCE_MAX_N:g} N (wrong units?)"),
     ])
     # duplicates: sort by (magnet, gap, current) and compare neighbours; report the later row of the pair

@@ -1,4 +1,4 @@
-"""The eddy-current LPM of one magnet, identified from a transient FEA run (SPEC §5, beyond the thesis).
+"""The eddy-current LPM of one magnet, identified from a transient FEA run (docs/theory.md §5, beyond the thesis).
 
 A coil-referred resistance R_e in parallel with the magnetising branch (``lpm.circuit``):
 fitted to the FEA current trace (:func:`fit_eddy_resistance`), and estimated from the FEA's

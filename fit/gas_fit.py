@@ -1,6 +1,6 @@
 """Refit of the quadratic gas-force shape f1 (4.33)-(4.34) from the compressible-flow blowdown model.
 
-SPEC §12: Table B.2's c-values contradict Sec. 5.8; c1..c3 are refitted from ``lpm.gas`` and both
+docs/theory.md §12: Table B.2's c-values contradict Sec. 5.8; c1..c3 are refitted from ``lpm.gas`` and both
 sets are reported.
 """
 
@@ -44,7 +44,8 @@ def fit_f1(p: GasParams | None = None, pressures_bar=(1, 2, 3, 4, 5), max_lift_m
         "f1_at_4mm": float(f1(c, 4e-3)), "f1_at_8mm": float(f1(c, 8e-3)),
         "table_B2": {"c1": TABLE_B2_F1[0], "c2_per_m": TABLE_B2_F1[1], "c3_per_m2": TABLE_B2_F1[2],
                      "f1_at_4mm": float(f1(TABLE_B2_F1, 4e-3)), "f1_at_8mm": float(f1(TABLE_B2_F1, 8e-3))},
-        "note": ("SPEC §12: Table B.2's c-values give f1(8 mm) = 0.52 and f1(4 mm) = 0.94, contradicting Sec. 5.8 "
+        "note": ("docs/theory.md §12: Table B.2's c-values give f1(8 mm) = 0.52 and f1(4 mm) = 0.94, contradicting "
+                 "Sec. 5.8 "
                  "(f1(4 mm) = 0.01); these are refitted from the compressible-flow model (testbench volume "
                  "60.2 cm^3, air at 293 K, assumed seat diameters 26.0/23.5 mm)."),
         "simulated_shape": {f"{pb}bar": per[pb].tolist() for pb in pressures_bar}, "lift_grid_m": grid.tolist(),

@@ -27,7 +27,7 @@ from .saturable_fit import FitResult, fit_saturable
 __all__ = ["FeaTable", "fea_table", "Identification", "identify_magnet", "fea_force_interpolant",
            "CONTROL_REGION_M", "RECOMMENDED_FIT"]
 
-#: The control region: gaps up to this [m] (SPEC §3, §7).
+#: The control region: gaps up to this [m] (docs/theory.md §3, §7).
 CONTROL_REGION_M = 2.0e-3
 RECOMMENDED_FIT = "control_region"
 
@@ -143,7 +143,7 @@ def identify_magnet(table: FeaTable) -> Identification:
         "published_table_B1": dataclasses.asdict(pub),
         "fits": {k: v.summary() for k, v in fits.items()},
         "recommended": RECOMMENDED_FIT,
-        "convention": "valve gap to the poles; F = dW'/dx (energy-consistent, SPEC 3)",
+        "convention": "valve gap to the poles; F = dW'/dx (energy-consistent, docs/theory.md §3)",
     }
     for k, v in fits.items():
         doc["fits"][k]["relative_to_published"] = {n: getattr(v.params, n) / getattr(pub, n) - 1

@@ -11,7 +11,7 @@ the inverse tables are single-valued.  On regular grids it gives
 * ``position(i, lambda)`` [m], the inverse in the gap: the flux-based position
   sensor of thesis Fig. 5.15 (``fluxdat.h``).  It is built on the flux
   linkage the sensing coil measures, scaled to the excitation coil
-  (:math:`N_{ec}/N_{fc}\,\lambda_{fc}`, SPEC §7 (5.52)), which excludes the
+  (:math:`N_{ec}/N_{fc}\,\lambda_{fc}`, docs/theory.md §7 (5.52)), which excludes the
   end-winding leakage that the coil's own terminal flux linkage contains.
   Its flux axis is **normalised per current row**: r = (lambda - lambda_lo(i)) /
   (lambda_hi(i) - lambda_lo(i)) with lambda_lo/hi the sensed flux at the largest and

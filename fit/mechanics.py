@@ -1,6 +1,6 @@
 r"""Grey-box identification of the valve-armature mechanics from free-release records.
 
-Model (SPEC §6 (4.20), no magnet or gas force): :math:`m\ddot x = -b\dot x - kx + F_v`.
+Model (docs/theory.md §6 (4.20), no magnet or gas force): :math:`m\ddot x = -b\dot x - kx + F_v`.
 An unforced response only fixes :math:`k/m`, :math:`b/m` and :math:`F_v/m`;
 one absolute value — the spring stiffness from a static force measurement
 (thesis Fig. B.3; default Table B.2's k) — must be given, and the others

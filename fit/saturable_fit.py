@@ -1,10 +1,10 @@
-r"""Levenberg-Marquardt fit of the saturable LPM (SPEC §6) to flux-linkage data.
+r"""Levenberg-Marquardt fit of the saturable LPM (docs/theory.md §6) to flux-linkage data.
 
 The model :math:`\lambda = \psi(1 - e^{-i g})`, :math:`g = \beta/(\kappa - x) + \alpha`
 is fitted per magnet to :math:`\lambda(x, i)` from the FEA tables with
 :func:`scipy.optimize.least_squares` (``method="lm"``), optionally jointly
 with the valve force :math:`F = \partial W'/\partial x` of the same coenergy
-(SPEC §3: the FEA counterpart is T/l_v; no extra lever factor).
+(docs/theory.md §3: the FEA counterpart is T/l_v; no extra lever factor).
 
 The unknowns are scaled by their start values so that the four columns of
 the Jacobian have comparable size.  Standard errors come from the Jacobian

@@ -1,7 +1,7 @@
 """Validation of the FEA and LPM forces against a force dataset (measured or otherwise).
 
 The dataset is read by :func:`fit.csvio.read_force_csv`; this module computes the
-per-point errors and their statistics, overall and split at 0.5 mm (SPEC §7, Fig. 7.5).
+per-point errors and their statistics, overall and split at 0.5 mm (docs/theory.md §7, Fig. 7.5).
 """
 
 from __future__ import annotations

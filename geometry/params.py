@@ -1,6 +1,6 @@
 """Parametric description of the hinged (clapper) actuator cross-section.
 
-Conventions (SPEC §3)
+Conventions (docs/theory.md §3)
 ---------------------
 Each magnet is modelled on its own, in a 2-D planar cross-section normal to
 the pivot axis, with the pivot at the origin.  The pole faces of the U-core
@@ -158,7 +158,7 @@ class MagnetGeometry:
         B-H curve names (files ``NAME.csv`` in the materials directory).
     end_winding_inductance_H : float
         Constant end-winding leakage inductance added to the 2-D flux
-        linkage (SPEC §3) [H]; it changes no force.
+        linkage (docs/theory.md §3) [H]; it changes no force.
     """
 
     name: str = "opener"

@@ -1,6 +1,6 @@
 r"""Circuit-level models of one magnet at a fixed gap, and the coil voltage waveforms that drive them.
 
-* **hybrid LPM-FEA** (SPEC §8): :math:`\dot\lambda = v - R i`, the current from
+* **hybrid LPM-FEA** (docs/theory.md §8): :math:`\dot\lambda = v - R i`, the current from
   the static FEA curve :math:`i(\lambda)` at this gap, force from :math:`F(i)`;
 * the same with the **eddy-current LPM**: a resistance :math:`R_e` (referred
   to the coil) in parallel with the magnetising branch.  The magnetising

@@ -1,4 +1,4 @@
-r"""A family of lumped-parameter magnet models beyond the published saturable form (SPEC §6, issue 13).
+r"""A family of lumped-parameter magnet models beyond the published saturable form (docs/theory.md §6, issue 13).
 
 All in the magnet's own coordinate: valve gap ``gap`` to its poles, :math:`d = \kappa - x =
 (\kappa - S/2) + gap`; forces are the energy-consistent valve-equivalent :math:`F = \partial W'/\partial x`
@@ -23,7 +23,7 @@ with the soft saturation knee of silicon steel (exponent 1/2: fitted to the FEA 
 goes there by itself, and then :math:`H = \int h` is closed-form).  From the coenergy
 :math:`W' = \frac{\lambda_m^2}{2P} + \lambda_m h - H(\lambda_m) + \frac12 L_\sigma i^2` the force is
 :math:`F = \frac{\lambda_m^2}{2}\,\frac{\beta/d^2}{P^2}`.  Unsaturated it is the linear LPM
-:math:`\lambda \approx \beta i/(\kappa - x)` (SPEC §6) with iron reluctance, fringing and leakage; saturated,
+:math:`\lambda \approx \beta i/(\kappa - x)` (docs/theory.md §6) with iron reluctance, fringing and leakage; saturated,
 :math:`\lambda_m \to \psi` and the slope is :math:`L_\sigma` — the near-linear slope above saturation that
 the published form has no term for.  The gap offset :math:`\kappa - S/2` and the linear part of the iron
 reluctance cannot be told apart in the unsaturated regime, so the fit fixes the former to the geometry's

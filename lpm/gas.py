@@ -1,15 +1,15 @@
-r"""Exhaust blowdown gas force (SPEC §9, thesis Sec. 4.5) and its quadratic simplification.
+r"""Exhaust blowdown gas force (docs/theory.md §9, thesis Sec. 4.5) and its quadratic simplification.
 
 Compressible-flow model: the cylinder (volume V, optionally driven by the
-piston (4.26)–(4.29) with :math:`\theta_c = \pi N_e t/30 + \theta_o`, SPEC §12)
+piston (4.26)–(4.29) with :math:`\theta_c = \pi N_e t/30 + \theta_o`, docs/theory.md §12)
 empties through the valve curtain.  Isentropic nozzle flow (4.23) with the
-throat Mach number of SPEC §9, capped at 1 (choked flow); isothermal ideal
+throat Mach number of docs/theory.md §9, capped at 1 (choked flow); isothermal ideal
 gas (4.25), so :math:`d(PV)/dt = -\dot m R_g T`.  The valve force pushes the
 valve closed: :math:`F_g = C_{gf}(P - P_{atm})A_v` (4.32) — the gauge
 pressure, so that no force acts once the cylinder is at ambient.
 
 At engine speed the cylinder empties through all its exhaust valves (``exhaust_valves``, 2 for the
-engine's four-valve head, SPEC §9); each valve's force is :math:`F_g` of its own face.
+engine's four-valve head, docs/theory.md §9); each valve's force is :math:`F_g` of its own face.
 
 Curtain area: Blair's frustum for a 45° seat.  Note: the thesis' (4.31)
 prints the two branches the wrong way round (its first branch does not
@@ -65,7 +65,7 @@ class GasParams:
     # piston motion (4.26)-(4.29); rpm = 0 keeps the volume fixed
     rpm: float = 0.0
     #: valves the cylinder blows down through, moving together: 1 on the testbench (one valve on the sealed
-    #: head volume), EXHAUST_VALVES_PER_CYLINDER = 2 in the engine (four-valve head, SPEC §9)
+    #: head volume), EXHAUST_VALVES_PER_CYLINDER = 2 in the engine (four-valve head, docs/theory.md §9)
     exhaust_valves: int = 1
     bore_m: float = BORE_M
     piston_stroke_m: float = 90.0e-3
@@ -121,7 +121,7 @@ def cylinder_volume(p: GasParams, t):
     r"""Cylinder volume [m^3] and its rate [m^3/s] at time ``t`` [s] after the exhaust valve opens.
 
     Fixed head volume for ``rpm = 0``; else the piston motion (4.26)-(4.29) with
-    :math:`\theta_c = \pi N_e t/30 + \theta_o` (SPEC §12).
+    :math:`\theta_c = \pi N_e t/30 + \theta_o` (docs/theory.md §12).
     """
     if p.rpm == 0:
         return p.volume_m3, 0.0
@@ -140,7 +140,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
 
     Returns (t, lift, gauge pressure) until the valve reaches full lift, turns back
     (no magnet catches it here) or ``t_end_s``.
-    ``mech``: the mechanics of SPEC §6 (default Table B.2); x = lift - S/2.
+    ``mech``: the mechanics of docs/theory.md §6 (default Table B.2); x = lift - S/2.
     """
     m, b, k, Fv = mech.m_kg, mech.b_N_s_per_m, mech.k_N_per_m, mech.F_v_N
 

@@ -5,11 +5,11 @@ poles, 0 = seated) and its coil flux linkage :math:`\lambda`:
 
 * ``current(g, lam)`` — the coil current :math:`i(g, \lambda)`,
 * ``force(g, i)`` — the valve-equivalent attraction toward the poles
-  :math:`F = \partial W'/\partial x` (SPEC §3), times ``lever`` (1, or the thesis'
-  l_m/l_v for the comparison convention of SPEC §6),
+  :math:`F = \partial W'/\partial x` (docs/theory.md §3), times ``lever`` (1, or the thesis'
+  l_m/l_v for the comparison convention of docs/theory.md §6),
 * ``flux(g, i)`` — :math:`\lambda(g, i)`, ``coenergy(g, i)`` — :math:`W'(g, i)`.
 
-:class:`SaturableMagnet` is the analytic Ilić-Spong LPM (SPEC §6);
+:class:`SaturableMagnet` is the analytic Ilić-Spong LPM (docs/theory.md §6);
 :class:`TableMagnet` evaluates regular tables on a logarithmic gap axis
 (:class:`GapTables`, built by ``fit`` from the FEA) by bilinear lookup — the
 hybrid LPM-FEA plant, and the identified force table the observer uses.
@@ -31,7 +31,7 @@ __all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows", "tabl
 
 
 class SaturableMagnet:
-    """The saturable LPM in gap coordinates (the form the flatness law of SPEC §10 was derived for).
+    """The saturable LPM in gap coordinates (the form the flatness law of docs/theory.md §10 was derived for).
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
-r"""Mechanics of the rigid valve-armature (SPEC §6, (4.20)) and its free response.
+r"""Mechanics of the rigid valve-armature (docs/theory.md §6, (4.20)) and its free response.
 
 :math:`m\ddot x = -b\dot x - k x + F_v - F_g + F_o - F_c`, x the valve position; the
-magnet forces :math:`F_o, F_c \ge 0` are valve-equivalent (energy-consistent, SPEC §3).
+magnet forces :math:`F_o, F_c \ge 0` are valve-equivalent (energy-consistent, docs/theory.md §3).
 Without magnet and gas forces the response from a release is the damped oscillation of
 :func:`free_response`, which the grey-box identification (``fit.mechanics``) fits.
 """

@@ -1,6 +1,6 @@
-"""Every published number of the thesis the project uses, defined once (SPEC §3, §4, §8–§11).
+"""Every published number of the thesis the project uses, defined once (docs/theory.md §3, §4, §8–§11).
 
-Section and table numbers refer to the thesis (``../shared/reference``).  SI units; a
+Section and table numbers refer to the thesis (see docs/theory.md).  SI units; a
 non-SI quantity carries its unit in its name.  Physical constants (``MU0``, ``P_ATM``)
 live here too, so that every floor of the project takes them from the ground.
 """
@@ -29,7 +29,7 @@ P_ATM = 101325.0
 
 MAGNETS = ("opener", "closer")
 
-# -- the device (SPEC §3) ----------------------------------------------------------------------------------
+# -- the device (docs/theory.md §3) -----------------------------------------------------------------------------------
 STROKE_M = 8.00e-3
 HALF_STROKE_M = STROKE_M / 2
 #: Valve lever l_v: the valve stem meets the armature at this radius from the pivot [m].
@@ -41,7 +41,7 @@ RESISTANCE_OHM = {"opener": 0.51, "closer": 0.46}
 #: Excitation (N_ec) and flux-sensing (N_fc) coil turns (Table B.1).
 EXCITATION_TURNS = 50
 SENSE_TURNS = 10
-#: Effective resistivities of the laminated stacks and of copper [Ω m] (Table B.1; SPEC §3).
+#: Effective resistivities of the laminated stacks and of copper [Ω m] (Table B.1; docs/theory.md §3).
 RESISTIVITY_OHM_M = {"armature": 5.0e-3, "core": 2.0e-3, "copper": 3.0e-8}
 
 #: Table B.1: saturable LPM parameters (psi [Wb], beta [m/A], kappa [m], alpha [1/A]) fitted to the thesis'
@@ -51,23 +51,23 @@ TABLE_B1_VALUES = {
     "closer": {"psi_Wb": 0.1184, "beta_m_per_A": 5.7479e-5, "kappa_m": 4.0700e-3, "alpha_per_A": 3.5562e-3},
 }
 
-#: Table B.2: grey-box identified mechanics (effective mass; SPEC §12 on m_v + I_o/l_v^2);
+#: Table B.2: grey-box identified mechanics (effective mass; docs/theory.md §12 on m_v + I_o/l_v^2);
 #: ``lpm.mechanics.TABLE_B2`` holds them as :class:`~lpm.mechanics.MechParams`.
 TABLE_B2_VALUES = {"m_kg": 0.116, "b_N_s_per_m": 3.390, "k_N_per_m": 117.010e3, "F_v_N": 23.402}
-#: Table B.2's gas-shape coefficients c1 [1], c2 [1/m], c3 [1/m^2] as printed (SPEC §12: inconsistent).
+#: Table B.2's gas-shape coefficients c1 [1], c2 [1/m], c3 [1/m^2] as printed (docs/theory.md §12: inconsistent).
 TABLE_B2_F1 = (0.997, 31.875, -11437.5)
 #: Valve face area A_v [m^2], discharge coefficient C_d and gas-force coefficient C_gf (Table B.2).
 VALVE_AREA_M2 = 5.309e-4
 DISCHARGE_COEFFICIENT = 0.9
 GAS_FORCE_COEFFICIENT = 0.8
 
-# -- cylinder head (Table 6.3, Sec. 6.5.5; Sec. 4.1) ----------------------------------------------------------
+# -- cylinder head (Table 6.3, Sec. 6.5.5; Sec. 4.1) ------------------------------------------------------------------
 HEAD_VOLUME_M3 = 60.2e-6
 BORE_M = 97.00e-3
 #: Sec. 4.1: a four-valve head, two exhaust valves per cylinder (one actuator unit drives two valves).
 EXHAUST_VALVES_PER_CYLINDER = 2
 
-# -- grids (SPEC §4) --------------------------------------------------------------------------------------------
+# -- grids (docs/theory.md §4) ----------------------------------------------------------------------------------------
 #: Table 4.1: the FEA grid, 20 gaps x 20 MMFs.
 TABLE_4_1_GAPS_MM = (0.02, 0.03, 0.05, 0.07, 0.10, 0.13, 0.20, 0.33, 0.49, 0.66, 0.99, 1.32, 1.98, 2.63, 3.29,
                      3.95, 4.61, 5.27, 6.58, 8.00)
@@ -80,12 +80,12 @@ TABLE_6_1_GAPS_MM = (0.02, 0.03, 0.04, 0.05, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18,
 TABLE_6_1_MMF_AT = (50, 100, 150, 200, 250, 300, 350, 400, 450, 500, 600, 700, 800, 900, 1000, 1250, 1500, 1750,
                     2000)
 
-# -- transient test (Sec. 4.3.2, 7.2.2; SPEC §5) ----------------------------------------------------------------
+# -- transient test (Sec. 4.3.2, 7.2.2; docs/theory.md §5) ------------------------------------------------------------
 THESIS_GAPS_MM = (0.50, 0.75, 1.00, 1.50, 2.00)
 THESIS_PULSE_V = 42.0
 THESIS_PULSE_ON_S = 1.74e-3
 
-# -- constraints and controller (Sec. 1.3, 5.2, Ch. 5; SPEC §10) ---------------------------------------------
+# -- constraints and controller (Sec. 1.3, 5.2, Ch. 5; docs/theory.md §10) --------------------------------------------
 SUPPLY_V = 42.0
 CURRENT_LIMIT_A = 40.0
 SEATING_VELOCITY_MAX_M_PER_S = 0.1

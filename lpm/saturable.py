@@ -1,4 +1,4 @@
-r"""Saturable (Ilić-Spong) lumped-parameter magnet model (SPEC §6), vectorised.
+r"""Saturable (Ilić-Spong) lumped-parameter magnet model (docs/theory.md §6), vectorised.
 
 With :math:`g(s) = \beta/(\kappa - s) + \alpha` where :math:`s` is the
 magnet's own position coordinate (valve travel toward its poles; the valve

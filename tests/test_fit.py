@@ -247,7 +247,7 @@ def test_gas_f1_fit_is_a_good_quadratic_and_starts_at_one():
     r = fit_f1()
     assert r["c1"] == pytest.approx(1.0, abs=0.03)
     assert r["rms_residual"] < 0.05
-    assert r["table_B2"]["f1_at_8mm"] == pytest.approx(0.52, abs=0.01)  # SPEC §12's inconsistency
+    assert r["table_B2"]["f1_at_8mm"] == pytest.approx(0.52, abs=0.01)  # docs/theory.md §12's inconsistency
 
 
 # -- the commands -----------------------------------------------------------------

@@ -64,7 +64,7 @@ def test_config_overrides_and_unknown_keys():
 
 
 def test_the_default_actuator_is_buildable():
-    """SPEC §3's buildability constraints on the calibrated defaults: pivot clearance, one armature plate
+    """docs/theory.md §3's buildability constraints on the calibrated defaults: pivot clearance, one armature plate
     for both magnets reaching past the outer poles and the valve lever."""
     from fit.calibration import LEVER_OVERHANG_M, PLATE_OVERHANG_M
 

@@ -1,7 +1,7 @@
 """The one-way house: every package imports only from the floors below it, no package-level cycle, no
 private name across modules, project imports at module level, and modules and functions of readable size.
 
-Floors (SPEC-level architecture, issue 12): lpm -> geometry -> fem -> fit -> control -> cli -> pipeline.py.
+Floors (docs/theory.md §2): lpm -> geometry -> fem -> fit -> control -> cli -> pipeline.py.
 """
 
 import ast

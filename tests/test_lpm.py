@@ -3,8 +3,8 @@ import pytest
 
 from lpm import TABLE_B1, coenergy, dlambda_di, dlambda_dx, flux_linkage, force
 
-# SPEC §3 calibration table (computed there from Table B.1): magnet, gap mm, i A, lambda Wb, F N
-SPEC_POINTS = [
+# docs/theory.md §3 calibration table (computed there from Table B.1): magnet, gap mm, i A, lambda Wb, F N
+CALIBRATION_POINTS = [
     ("opener", 0.10, 10, 0.1325, 1513), ("opener", 0.50, 10, 0.1005, 609), ("opener", 0.50, 20, 0.1264, 1169),
     ("opener", 1.00, 20, 0.1069, 649), ("opener", 1.50, 5.5, 0.0360, 50), ("opener", 1.50, 20, 0.0914, 396),
     ("opener", 2.00, 40, 0.1129, 625), ("closer", 0.50, 20, 0.1037, 1186), ("closer", 1.00, 20, 0.0807, 575),
@@ -13,10 +13,10 @@ SPEC_POINTS = [
 ]
 
 
-@pytest.mark.parametrize("m,gap,i,lam,F", SPEC_POINTS)
+@pytest.mark.parametrize("m,gap,i,lam,F", CALIBRATION_POINTS)
 def test_published_lpm_reproduces_spec_table(m, gap, i, lam, F):
     p = TABLE_B1[m]
-    # the SPEC values are rounded to 4 digits / whole newtons
+    # the reference values are rounded to 4 digits / whole newtons
     assert abs(flux_linkage(p, gap * 1e-3, i) - lam) <= 0.6e-4
     assert abs(force(p, gap * 1e-3, i) - F) <= 0.6
 

@@ -181,7 +181,7 @@ def test_flux_linkage_is_the_current_derivative_of_the_coenergy():
 def test_default_mesh_is_converged(geom, gap_mm):
     """Halving every mesh size changes lambda by < 0.5 % and the torque by < 1 % from the seat to 4 mm.
 
-    At 8 mm (informational in SPEC §3) the calibrated opener's lambda changes by 0.54 % (measured).
+    At 8 mm (informational in docs/theory.md §3) the calibrated opener's lambda changes by 0.54 % (measured).
     """
     mats = materials_for(geom)
     s = SolverSettings(virtual_work=False)
@@ -272,7 +272,7 @@ def test_resultant_radius_of_a_uniform_field_lies_at_the_poles_centroid():
 
 @pytest.mark.slow
 def test_the_default_geometry_meets_the_calibration_targets_at_every_calibration_point():
-    """SPEC §3: lambda within 20 %, valve force within 35 % of the published LPM, and the resultant
+    """docs/theory.md §3: lambda within 20 %, valve force within 35 % of the published LPM, and the resultant
     radius T/F_n within 15 % of l_m, at every calibration point of both default magnets."""
     from fit.calibration import CALIBRATION_POINTS, FORCE_TOLERANCE, RADIUS_TOLERANCE, evaluate
 
