@@ -439,8 +439,7 @@ class CycleSimulation:
         k_new = moved_stiffness(self.mech.k_N_per_m, k_fit, self.k_nominal, len(self.k_history) + 1,
                                 cfg.stiffness_forgetting)
         self.mech = dataclasses.replace(self.mech, k_N_per_m=float(k_new))
-        for law in self.laws.values():
-            law.mech = self.mech
+        self.laws = {sign: law.with_mech(self.mech) for sign, law in self.laws.items()}
         self.k_history.append(k_new)
 
     def _finish_stroke(self, st: Stroke) -> dict:

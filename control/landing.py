@@ -120,6 +120,16 @@ class FlatnessLanding:
         self.nominal = nominal
         self.t_land_s = t_land_s
 
+    def with_mech(self, mech: MechParams) -> FlatnessLanding:
+        """Return this law with the controller's mechanics ``mech`` (an estimated spring): a new value.
+
+        The law's design that depends on the mechanics at construction (the LTI gain) is kept: it was
+        placed on the nominal model.
+        """
+        new = copy.copy(self)
+        new.mech = mech
+        return new
+
     def _acceleration(self, y, yd, lam, F_d):
         m = self.mech
         F, _, _, _ = force_derivatives(self.ctrl, y, lam)

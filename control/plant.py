@@ -83,8 +83,6 @@ class MagnetChannel:
         The plant's eddy-current branch [Ω] (0: none).
     R_e_ctrl : float
         The eddy branch the controller believes in (removes from the Hall reading) [Ω] (0: none).
-    integ_offset, integ_t0 : float
-        The flux-coil integrator's reset offset [Wb] and reset time [s].
     """
 
     def __init__(self, mag, ctrl, sign, position=None, obs_model=None, R_e=0.0, R_e_ctrl=None):
@@ -94,8 +92,6 @@ class MagnetChannel:
         self.L_ew = getattr(mag, "end_winding_H", 0.0)
         self.R_e = R_e
         self.R_e_ctrl = R_e if R_e_ctrl is None else R_e_ctrl
-        self.integ_offset = 0.0
-        self.integ_t0 = 0.0
         self._last_key, self._last_i = None, 0.0
 
     @property

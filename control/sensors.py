@@ -73,7 +73,7 @@ class PositionTable:
 
 
 class Sensors:
-    """The sensor readings of the two coils, with the flux integrators' state in the channels.
+    """The sensor readings of the two coils; the sensors own their state (the flux integrators, the delay lines).
 
     Parameters
     ----------
@@ -91,6 +91,7 @@ class Sensors:
         #: samples the controller's readings lag behind (sensor delay in whole control periods)
         self.delay = int(round(cfg.sensor_delay_s / cfg.dt_control_s)) if cfg.sensing != "ideal" else 0
         self._buf = {}
+        self._integ = {}  # per coil: the flux integrator's reset offset [Wb] and reset time [s]
 
     def sensed(self, coil: MagnetChannel, i: float) -> float:
         """Return the flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
@@ -114,8 +115,7 @@ class Sensors:
 
         Samples taken before the reset stay in the delay line (they are on their way to the controller).
         """
-        coil.integ_offset = believed - self.sensed(coil, coil.current(self.plant.x))
-        coil.integ_t0 = self.clock()
+        self._integ[id(coil)] = (believed - self.sensed(coil, coil.current(self.plant.x)), self.clock())
 
     def tick(self, *coils: MagnetChannel) -> None:
         """Sample ``coils`` at the present instant (once per control period) into the delay lines."""
@@ -143,7 +143,8 @@ class Sensors:
         if cfg.sensing == "ideal":
             return i_m, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
-        lam_m = lam_s + coil.integ_offset + cfg.flux_drift_Wb_per_s * (self.clock() - coil.integ_t0)
+        offset, t0 = self._integ.get(id(coil), (0.0, 0.0))
+        lam_m = lam_s + offset + cfg.flux_drift_Wb_per_s * (self.clock() - t0)
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
