@@ -52,7 +52,7 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 from .config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from .feedforward import current_for_force, feedforward_current
 from .flatness import force_derivatives
-from .hbridge import clip_to_supply, current_limit, diode_block, hold_voltage
+from .hbridge import clip_to_supply, current_limit, hold_voltage
 from .landing import landing_law, nominal_references
 from .observer import Observer
 from .plant import MagnetChannel, Plant
@@ -173,7 +173,7 @@ class CycleSimulation:
         while self.t < t_end - 1e-12:
             i, _ = self.sensors.measure(coil)
             coil.u = hold_voltage(i, coil.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
-            other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
+            other.u = -cfg.supply_V  # discharging: the bridge's diodes block it once the current is zero
             self._advance()
             self._record("hold")
 
@@ -198,26 +198,26 @@ class CycleSimulation:
             on, off = (self.c, self.o) if (catching or n_half % 2 == 0) else (self.o, self.c)
             i_on, lam_on = sens.measure(on)
             on.u = V if i_on < i_pulse_A else 0.0
-            off.u = -V if off.lam > 0.0 else 0.0
-            if off.lam <= 0.0:
+            off.u = -V  # discharging (the diodes block at zero current)
+            if sens.measure(off)[0] <= 0.0:
                 sens.reset(off, 0.0)
-            if on is self.c and not catching and i_on >= cfg.i_sense_min_A:
+            gap = None  # the closer's gap as the controller measures it
+            if on is self.c and i_on >= cfg.i_sense_min_A:
                 gap = (HALF_STROKE_M + p.x) if cfg.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
-                catching = gap is not None and gap <= LANDING_GAP_M
+                catching = catching or (gap is not None and gap <= LANDING_GAP_M)
             imp = self._advance()
-            if imp is not None and p.last_contact < 0:
+            if imp is not None and p.last_contact < 0:  # measured for the record; the controller does not see it
                 impact = imp if impact is None else max(impact, imp)
-                catching = True
-            seated = p.x <= -HALF_STROKE_M and p.v == 0.0
-            t_seat = (t_seat if t_seat is not None else self.t) if (catching and seated) else None
+            seated = catching and gap is not None and gap <= cfg.seated_tolerance_m
+            t_seat = (t_seat if t_seat is not None else self.t) if seated else None
             self._record("init")
             if t_seat is not None and self.t - t_seat >= settle_s:
                 break
-        done = t_seat is not None and p.x <= -HALF_STROKE_M
+        done = t_seat is not None
         if done:
             sens.reset(self.c, sens.seated_flux(self.c, sens.measure(self.c)[0]))
-        return {"initialised": bool(done), "time_s": self.t - t0, "half_periods": int((self.t - t0) / half) + 1,
-                "impact_velocity_m_per_s": impact}
+        return {"initialised": bool(done), "seated": bool(p.x <= -HALF_STROKE_M), "time_s": self.t - t0,
+                "half_periods": int((self.t - t0) / half) + 1, "impact_velocity_m_per_s": impact}
 
     # one stroke -----------------------------------------------------------------------------------------------
     def stroke(self, land: MagnetChannel, other: MagnetChannel, p_bar: float) -> dict:
@@ -313,7 +313,7 @@ class CycleSimulation:
                 and HALF_STROKE_M + s.y < cfg.brake_range_m):
             other.u = cfg.supply_V if cfg.brake_drive else 0.0
         else:
-            other.u = -cfg.supply_V if other.lam > 0.0 else 0.0
+            other.u = -cfg.supply_V  # discharging: the bridge's diodes block it once the current is zero
 
     def _mode_feedforward(self, st: Stroke, s: Sample) -> None:
         """Energy-based feedforward of the landing coil (every 5th sample), braking, engagement at x_lc."""
@@ -408,7 +408,6 @@ class CycleSimulation:
             self._mode_landing(st, s)
         if st.mode == "hold":
             return True
-        st.land.u = diode_block(st.land.u, st.land.lam)
         self._advance()
         self._book(st)
         ideal = cfg.sensing == "ideal"

@@ -101,12 +101,12 @@ def magnet_record(mag, eddy_R_ohm: float = 0.0, arrays: bool = False) -> MagnetR
 
     ``arrays``: the tables as NumPy arrays (for compiled kernels), else as row lists (faster interpreted).
     """
-    if type(mag) is SaturableMagnet:
+    if isinstance(mag, SaturableMagnet):
         one = np.zeros((1, 1)) if arrays else [[0.0]]
         return MagnetRecord(SATURABLE, float(mag.R), float(eddy_R_ohm), float(mag.lever), float(mag.off),
                             float(mag.psi), float(mag.beta), float(mag.alpha), 0.0, 0.0, 1.0, 1, 1.0, 1, 1.0, 1,
                             one, one)
-    if type(mag) is not TableMagnet:
+    if not isinstance(mag, TableMagnet):
         raise TypeError(f"the plant takes TableMagnet or SaturableMagnet magnets, not {type(mag).__name__}")
     cur = np.ascontiguousarray(mag.tables.current, float) if arrays else mag.cur_t
     force = np.ascontiguousarray(mag.tables.force, float) if arrays else mag.F_t

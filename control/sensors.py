@@ -63,6 +63,10 @@ class PositionTable:
         #: (smallest current, largest current, largest gap) of the table
         self.range = (self.c0, float(ax0[-1]), float(np.nanmax(v)))
 
+    def seat_flux(self, i: float) -> float:
+        """Sensed flux [Wb] of the table's seat row (its first gap) at current ``i`` [A] (clamped to the table)."""
+        return linear_cell(self.hi, min(max((i - self.c0) / self.dc, 0.0), self.n - 1.0), self.n)
+
     def __call__(self, i, lam):
         """Gap [m] at coil current ``i`` [A] and sensed flux ``lam`` [Wb] (clamped to the table)."""
         u = min(max((i - self.c0) / self.dc, 0.0), self.n - 1.0)
@@ -100,14 +104,13 @@ class Sensors:
         return coil.lam - coil.L_ew * i
 
     def seated_flux(self, coil: MagnetChannel, i: float) -> float:
-        """Return the controller's belief of the sensed flux when seated at current i.
+        """Return the controller's belief of the sensed flux when seated at current i [A].
 
-        The lookup table when the model has one (the same tables that give the position), else its LPM.
+        From the controller's own model only, never the plant's: the seat row of its position table when it
+        has one (the table that gives the position), else its LPM at gap 0.
         """
         if coil.position is not None:
-            if getattr(coil.mag, "has_sense", False):
-                return coil.mag.sense(0.0, i)
-            return coil.mag.flux(0.0, i) - coil.L_ew * i
+            return coil.position.seat_flux(i)
         return coil.ctrl.flux(0.0, i)
 
     def reset(self, coil: MagnetChannel, believed: float) -> None:
@@ -148,7 +151,8 @@ class Sensors:
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
-        if coil.R_e_ctrl:  # the identified eddy-current LPM: magnetising current from the terminal one and the command
+        if coil.R_e_ctrl and i_q > 0.0:  # the identified eddy-current LPM: magnetising current from the terminal one
+            # and the command (no current: the diodes block, the coil is empty)
             R = coil.ctrl.R
             i_q = max((i_q * (R + coil.R_e_ctrl) - coil.u) / coil.R_e_ctrl, 0.0)
         return i_q, quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)

@@ -213,6 +213,9 @@ def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
         def __call__(self, i, lam):
             return lpm_gap(self.pm, i, lam)
 
+        def seat_flux(self, i):  # the identified flux map's seat row
+            return self.pm.flux(0.0, i)
+
     pos = {m: Sensor(m) for m in R}
     res = {}
     for fc in (True, False):  # the bare law without it: no integral action or bias observer either

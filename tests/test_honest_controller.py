@@ -1,0 +1,153 @@
+"""The controller sees nothing of the plant but its sensors.
+
+A spy on the plant's magnet models and on the plant's state records which function of the project asked;
+the controller's code (the mode machine's decisions, the laws, the feedforward, the observer) must never be
+among them. The sensors (the physics of the Hall sensor and the flux-coil integrator), the H-bridge's own
+current limit, the plant and the bookkeeping of what happened (records, traces, the seat watch) may.
+"""
+
+import sys
+
+import numpy as np
+import pytest
+
+from control.config import SimConfig
+from control.cycle import CycleSimulation, simulate_cycles
+from control.plant import MagnetChannel, Plant
+from control.sensors import PositionTable
+from lpm.gas import GasParams
+from lpm.magnets import GapTables, SaturableMagnet, TableMagnet
+from lpm.mechanics import TABLE_B2
+from lpm.saturable import TABLE_B1
+
+#: (module, function) pairs that may read the plant: sensor physics, the bridge's current limit, the plant
+#: itself, the scenario's initial state, and bookkeeping of the measured outcome.
+ALLOWED = {
+    ("control.sensors", "sensed"), ("control.sensors", "read"), ("control.sensors", "reset"),
+    ("control.cycle", "_advance"), ("control.cycle", "_book"), ("control.cycle", "_record"),
+    ("control.cycle", "_seat_watch"), ("control.cycle", "__init__"), ("control.cycle", "initialise"),
+    ("control.records", "stroke_record"), ("control.cycle", "_finish_stroke"),
+}
+PLANT_MODULES = ("control.plant", "control.plant_kernel", "lpm.")
+
+
+def _consumer():
+    """The first frame outside the plant, the magnet models and this file: who asked."""
+    f = sys._getframe(2)
+    while f is not None:
+        mod = f.f_globals.get("__name__", "")
+        if not mod.startswith(PLANT_MODULES) and mod != __name__:
+            return mod, f.f_code.co_name
+        f = f.f_back
+    return None
+
+
+class Spy:
+    def __init__(self):
+        self.seen = set()
+
+    def note(self):
+        who = _consumer()
+        if who is not None:
+            self.seen.add(who)
+
+
+def _spied_magnet(cls, spy):
+    class Spied(cls):
+        def current(self, *a):
+            spy.note()
+            return super().current(*a)
+
+        def force(self, *a):
+            spy.note()
+            return super().force(*a)
+
+        def flux(self, *a):
+            spy.note()
+            return super().flux(*a)
+
+        def sense(self, *a):
+            spy.note()
+            return super().sense(*a)
+
+        def coenergy(self, *a):
+            spy.note()
+            return super().coenergy(*a)
+
+        def current_force(self, *a):
+            spy.note()
+            return super().current_force(*a)
+
+    return Spied
+
+
+def _sampled(lpm, scale):
+    """An FEA-like table plant sampled from ``lpm`` with its flux ``scale`` d (a different identification)."""
+    off = 20e-6
+    lg = np.linspace(np.log(off), np.log(8e-3 + off), 60)
+    g = np.exp(lg) - off
+    ci = np.linspace(0.0, 40.0, 121)
+    lam = scale * np.array([[lpm.flux(gg, i) for i in ci] for gg in g])
+    F = scale * np.array([[lpm.force(gg, i) for i in ci] for gg in g])
+    lam_ax = np.linspace(0.0, lam.max(), 121)
+    cur = np.array([np.interp(lam_ax, row, ci) for row in lam])
+    return GapTables(0.0, lg[0], float(lg[1] - lg[0]), ci[1], lam_ax[1], lam, F, cur, sense=lam, gap_offset_m=off)
+
+
+@pytest.fixture
+def spy(monkeypatch):
+    s = Spy()
+    for name in ("x", "v", "P"):
+        prop = getattr(Plant, name)
+
+        def getter(self, _p=prop):
+            s.note()
+            return _p.fget(self)
+        monkeypatch.setattr(Plant, name, property(getter, prop.fset))
+    lam = MagnetChannel.lam
+
+    def lam_get(self):
+        s.note()
+        return lam.fget(self)
+    monkeypatch.setattr(MagnetChannel, "lam", property(lam_get, lam.fset))
+    return s
+
+
+def test_the_controller_reads_only_its_sensors_with_a_plant_unlike_its_model(spy, monkeypatch):
+    """A table plant whose flux is 3 % above the controller's LPM (another identification), flux sensing,
+    noise and delay: one cycle at 3 bar, then every consumer of plant data is an allowed one."""
+    monkeypatch.setenv("CLAPPER_PLANT", "python")
+    ctrl = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
+    Spied = _spied_magnet(TableMagnet, spy)
+    plant = {n: Spied(_sampled(m, 1.03), m.R) for n, m in ctrl.items()}
+    cfg = SimConfig(current_noise_A=0.05, flux_noise_Wb=2e-5, adc_bits=12, flux_drift_Wb_per_s=1e-3,
+                    sensor_delay_s=20e-6)
+    cycles, _ = simulate_cycles(plant, ctrl, [3.0], cfg, initialise=True)
+    assert cycles and spy.seen, "the spy saw nothing: it is not wired in"
+    leaks = sorted(spy.seen - ALLOWED)
+    assert not leaks, f"the controller read the plant in {leaks}"
+
+
+def test_the_seated_flux_belief_comes_from_the_controllers_position_table_not_the_plants():
+    """The integrator's reset value at a hold: the seat row of the controller's own position table, whatever the
+    plant's tables say."""
+    from fit.lookup import build_lookup
+    from lpm.saturable import flux_linkage, force
+
+    p = TABLE_B1["opener"]
+    gap = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0]) * 1e-3
+    cur = np.linspace(0.5, 40.0, 40)
+    X, Ic = np.meshgrid(gap, cur, indexing="ij")
+    lt = build_lookup("opener", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=41, n_lam=81,
+                      pos_n_cur=313, pos_n_lam=60, gap_offset_m=0.1042e-3)
+    pos = PositionTable(lt)
+    ctrl = SaturableMagnet(p, 0.51)
+    for scale in (1.0, 1.05):
+        plant = TableMagnet(_sampled(ctrl, scale), 0.51)
+        closer = SaturableMagnet(TABLE_B1["closer"], 0.46)
+        sim = CycleSimulation({"opener": plant, "closer": closer}, {"opener": ctrl, "closer": closer}, SimConfig(),
+                              TABLE_B2, None, GasParams(), {"opener": pos}, {}, False, {})
+        for i in (1.0, 4.0, 7.0):
+            # the controller's LPM at the seat within the table's interpolation (10 gaps x 40 currents: 0.7 % at
+            # 1 A); the plant's tables are 5 % off in the second case
+            assert sim.sensors.seated_flux(sim.o, i) == pytest.approx(float(flux_linkage(p, 0.0, i)), rel=1e-2)
