@@ -138,7 +138,26 @@ def test_monotone_interpolant_reproduces_the_table_and_stays_monotone(opener_loo
     assert np.all(np.diff(lt.current, axis=1) >= -eps)
 
 
-def test_c_header_compiles_and_matches_python(tmp_path):
+def _whole_range_queries(lt, name, rng):
+    """Query points over a table's whole input range: every grid node, every cell's centre, random points, and
+    points beyond every edge (the clamp)."""
+    _, x0, _, x1, _, _ = lt.tables()[name]
+    mid0 = np.sqrt(x0[1:] * x0[:-1]) if x0[0] > 0 else 0.5 * (x0[1:] + x0[:-1])  # the gap axis is logarithmic
+    xa = np.concatenate([x0, mid0, rng.uniform(0.0, 1.3 * x0[-1], 100), [1.5 * x0[-1], 0.5 * x0[0] - 1e-3]])
+    xb = np.concatenate([x1, 0.5 * (x1[1:] + x1[:-1]), rng.uniform(x1[0], x1[-1], 20), [x1[0] - 0.2 * x1[-1],
+                                                                                      1.3 * x1[-1]]])
+    A, B = np.meshgrid(xa, xb, indexing="ij")
+    if name == "position_gap":  # the second axis is the flux normalised per current row: query in sensed flux
+        lo, hi = np.interp(A, x0, lt.pos_lam_lo), np.interp(A, x0, lt.pos_lam_hi)
+        B = lo + B * (hi - lo)
+    return A.ravel(), B.ravel()
+
+
+def test_c_header_equals_the_python_lookup_over_the_whole_input_range(tmp_path):
+    """The C header is the one twin the project keeps (an embedded controller's lookups): compiled, it gives the
+    Python lookups' numbers at every grid node, every cell centre, random points and beyond every edge of
+    each table (the clamp), to 1e-12 relative (the same arithmetic in another compiler).
+    """
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler on this machine (CI installs gcc)")
@@ -148,21 +167,25 @@ def test_c_header_compiles_and_matches_python(tmp_path):
                       pos_n_cur=20, pos_n_lam=60, gap_offset_m=SEAT_OFFSET_M)
     files = write_lookup(lt, str(tmp_path))
     rng = np.random.default_rng(3)
-    q = {"flux_linkage": (rng.uniform(0, 9e-3, 40), rng.uniform(-1, 110, 40)),
-         "force_valve": (rng.uniform(0, 9e-3, 40), rng.uniform(0, 100, 40)),
-         "position_gap": (rng.uniform(0, 12, 40), rng.uniform(0, 0.13, 40))}
-    prog = ['#include <stdio.h>', f'#include "{os.path.basename(files["c_header"])}"', "int main(void) {"]
-    for name, (a, b) in q.items():
-        for x, y in zip(a, b, strict=True):
-            prog.append(f'  printf("%.17g\\n", fluxdat_closer_{name}({float(x)!r}, {float(y)!r}));')
+    names = ("flux_linkage", "force_valve", "position_gap")
+    q = {n: _whole_range_queries(lt, n, rng) for n in names}
+    prog = ['#include <stdio.h>', f'#include "{os.path.basename(files["c_header"])}"', "int main(void) {",
+            "  int k; double a, b;"]
+    for k, n in enumerate(names):
+        prog.append(f'  if (scanf("%d", &k) != 1 || k != {k}) return 1;')
+        prog.append(f'  for (int m = 0; m < {q[n][0].size}; ++m) {{ if (scanf("%lf %lf", &a, &b) != 2) return 2;')
+        prog.append(f'    printf("%.17g\\n", fluxdat_closer_{n}(a, b)); }}')
     prog += ["  return 0;", "}"]
     (tmp_path / "main.c").write_text("\n".join(prog) + "\n")
     subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-O1", "-o", str(tmp_path / "main"), str(tmp_path / "main.c"),
                     "-lm"], check=True, cwd=tmp_path)
-    got = np.array([float(s) for s in subprocess.run([str(tmp_path / "main")], capture_output=True, text=True,
-                                                     check=True).stdout.split()])
-    want = np.concatenate([lt.lookup(n, a, b) for n, (a, b) in q.items()])
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+    stdin = "".join(f"{k}\n" + "".join(f"{float(a)!r} {float(b)!r}\n" for a, b in zip(*q[n], strict=True))
+                    for k, n in enumerate(names))
+    got = np.array([float(s) for s in subprocess.run([str(tmp_path / "main")], input=stdin, capture_output=True,
+                                                     text=True, check=True).stdout.split()])
+    want = np.concatenate([lt.lookup(n, *q[n]) for n in names])
+    assert got.size == want.size > 20000
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15 * np.abs(want).max())
     # and the netCDF carries units
     import xarray as xr
 
