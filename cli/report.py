@@ -8,6 +8,7 @@ import html
 import json
 import os
 
+from control.config import SimConfig
 from fem.tables import software_versions
 from lpm.atomic import write_text_atomic
 from lpm.saturable import TABLE_B1
@@ -68,6 +69,14 @@ def _fea_and_fit(recs: dict) -> list:
     return md
 
 
+def _sensors_line() -> str:
+    """Describe the sensors the controller figures are with (the defaults: a real Hall sensor and integrator)."""
+    c = SimConfig()
+    return (f"Sensors: Hall current noise {c.current_noise_A:g} A, flux-integrator noise {c.flux_noise_Wb:g} Wb and "
+            f"drift {c.flux_drift_Wb_per_s:g} Wb/s, {c.adc_bits}-bit ADCs over +-{c.current_range_A:g} A and "
+            f"+-{c.flux_range_Wb:g} Wb (the defaults; `simulate --noise-free` is the noise-free reference).")
+
+
 def _stats_row(name, s):
     iv, t98, tc = s["impact_velocity_m_per_s"], s["transition_98_s"], s["transition_command_s"]
 
@@ -93,7 +102,8 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
     md += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force.",
            "", f"## Controller simulation ({scfg.controller} landing, observer, energy feedforward, {scfg.sensing} "
                f"sensing, {scfg.supply_V:g} V)",
-           "", f"EVO gauge pressure {scfg.evo_bar} bar, {scfg.cycles} cycles, seed {scfg.seed}. Thesis testbench "
+           "", _sensors_line(), "",
+           f"EVO gauge pressure {scfg.evo_bar} bar, {scfg.cycles} cycles, seed {scfg.seed}. Thesis testbench "
                "(Sec. 7.4): mean impact < 0.1 m/s, sigma 0.06 m/s over 200 cycles, worst 0.17 m/s (alternating "
                "1/5 bar); command-to-impact 4.1-6.2 ms; 98 %-98 % 3.0-4.5 ms; energy not reported.", "",
            "| plant / magnet | landed | impact mean m/s | std | max | command-impact ms | 98-98 mean / max ms "

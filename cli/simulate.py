@@ -8,7 +8,7 @@ import time
 
 from tqdm import tqdm
 
-from control.config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from control.config import CONTROLLERS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from control.figures import simulation_figures
 from control.models import LEVER_CONVENTIONS
 from control.simulation import pressure_sequence, run_simulation
@@ -79,11 +79,13 @@ def _sim_config(args) -> SimConfig:
         pressure_sequence(args.evo_bar, 1, 0)
     except ValueError as exc:
         raise UsageError(f"--evo-bar: {exc}") from None
+    sensors = {"current_noise_A": args.current_noise_A, "flux_noise_Wb": args.flux_noise_Wb,
+               "flux_drift_Wb_per_s": args.flux_drift_Wb_per_s, "adc_bits": args.adc_bits}
+    if getattr(args, "noise_free", False):
+        sensors = dict(NOISE_FREE)
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
-                     current_noise_A=args.current_noise_A, flux_noise_Wb=args.flux_noise_Wb,
-                     flux_drift_Wb_per_s=args.flux_drift_Wb_per_s, adc_bits=args.adc_bits,
                      sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution,
-                     stiffness_estimate=args.stiffness_estimate)
+                     stiffness_estimate=args.stiffness_estimate, **sensors)
 
 
 def _models(args):
@@ -160,6 +162,9 @@ def register(sub) -> None:
     sm.add_argument("--flux-drift-Wb-per-s", type=float, default=c.flux_drift_Wb_per_s,
                     help="flux integrator drift c_fd")
     sm.add_argument("--adc-bits", type=int, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
+    sm.add_argument("--noise-free", action="store_true",
+                    help="noise-free sensors, the reference case: no noise, quantisation or drift (overrides the "
+                         "four sensor flags above)")
     sm.add_argument("--eddy-R-ohm", type=float,
                     help="eddy-current LPM in the plant: parallel resistance [ohm] "
                          "(default: from DIR/transient_summary.json with --model, else none)")

@@ -15,8 +15,8 @@ from lpm.published import (
     SUPPLY_V,
 )
 
-__all__ = ["MagnetSettings", "SimConfig", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS",
-           "CLOSER_SETTINGS"]
+__all__ = ["MagnetSettings", "SimConfig", "NOISE_FREE", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES",
+           "OPENER_SETTINGS", "CLOSER_SETTINGS"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
 #: How the controller's spring stiffness is estimated (``SimConfig.stiffness_estimate``).
@@ -53,6 +53,10 @@ CLOSER_SETTINGS = MagnetSettings(ENGAGE_CURRENT_A["closer"], LANDING_TIME_S["clo
                                  ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
 
 
+#: The sensor settings of :meth:`SimConfig.noise_free`.
+NOISE_FREE = {"current_noise_A": 0.0, "flux_noise_Wb": 0.0, "adc_bits": 0, "flux_drift_Wb_per_s": 0.0}
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Controller and sensor settings of the cycle simulation (SI units).
@@ -69,7 +73,8 @@ class SimConfig:
     hold_s: float = 2e-3
     seated_tolerance_m: float = 1e-6    # the controller holds once the measured position is this close to the seat
     seated_samples: int = 1            # ... for this many samples in a row
-    hold_after_reference: bool = True  # ... and not before the reference's end
+    seated_average_samples: int = 3    # ... the mean of this many measured positions (1: each sample alone)
+    hold_after_reference: bool = False  # ... and not before the reference's end (True: wait for it)
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
     controller: str = "profile"
@@ -83,13 +88,16 @@ class SimConfig:
     brake_range_m: float = 3e-3        # ... spreading the excess over its gap up to this
     brake_drive: bool = True           # ... driving it (+V) up to its braking current, else free-wheeling (0 V)
     i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
-    flux_drift_Wb_per_s: float = 2e-4
-    current_noise_A: float = 0.0
-    flux_noise_Wb: float = 0.0
-    adc_bits: int = 0                  # 0: no quantisation
+    # realistic sensing by default (a Hall sensor, a flux-coil integrator, 12-bit ADCs at the full scales
+    # below); SimConfig.noise_free() is the noise-free reference
+    flux_drift_Wb_per_s: float = 1e-3
+    current_noise_A: float = 0.05
+    flux_noise_Wb: float = 2e-5
+    adc_bits: int = 12                 # 0: no quantisation
     current_range_A: float = 50.0
     flux_range_Wb: float = 0.2
     observer_pole_rad_s: float = 6000.0
+    observer_gas_pole_rad_s: float | None = 3000.0  # the opening's gas estimate's pole (None: observer_pole_rad_s)
     gamma0_bar: float = 1.0
     timeout_s: float = 12e-3
     poles: tuple = FLATNESS_POLES_RAD_S
@@ -118,6 +126,14 @@ class SimConfig:
     stiffness_estimate: str = "landing"
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
+
+    @classmethod
+    def noise_free(cls, **settings) -> SimConfig:
+        """Return the settings with noise-free sensors (no noise, no quantisation, no drift) and ``settings``.
+
+        The reference case a figure with real sensors is compared with; the controller is the same.
+        """
+        return cls(**{**NOISE_FREE, **settings})
 
     def magnet(self, name: str) -> MagnetSettings:
         """Return the settings of ``"opener"`` or ``"closer"``."""

@@ -249,7 +249,7 @@ class CycleSimulation:
         gamma_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
         if sign > 0:
             obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gamma_unit, gas=True,
-                           gamma_max=10 * gamma_unit)
+                           gamma_max=10 * gamma_unit, w_gas=cfg.observer_gas_pole_rad_s)
         else:  # closing: no gas; a force bias of either sign, or order 2
             obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=cfg.bias_observer,
                            gamma_max=cfg.integral_limit_N, gamma_min=-cfg.integral_limit_N)
@@ -352,6 +352,9 @@ class CycleSimulation:
         # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated: by the
         # measured position (the observer's estimate may overshoot the stop), for seated_samples in a row
         y_seat = s.y if s.y_meas is None else s.y_meas
+        if cfg.seated_average_samples > 1:  # the mean of the last measurements: the noise averaged down
+            st.seat_window = (st.seat_window + [y_seat])[-cfg.seated_average_samples:]
+            y_seat = sum(st.seat_window) / len(st.seat_window)
         y_reach = HALF_STROKE_M - cfg.seated_tolerance_m
         if cfg.stiffness_estimate == "landing" and st.opening and s.y_meas is not None and st.y_best < y_reach:
             # until the seat is first reached: a landing that turned back (its measured position 20 um behind its

@@ -14,7 +14,9 @@ class Observer:
     r"""Nonlinear disturbance observer (5.68)–(5.77) in the landing coil's coordinate y.
 
     ``z = (ŷ, ŷ', γ̂)``; :math:`m\ddot y = -b\dot y - ky + F_{pre} + F_m - \gamma f_1(y)`.
-    Gains place the three error poles at ``-w0`` (``l3 = -w0^3 m / f1(ŷ)``); with
+    Gains place the error poles at ``-w0``, ``-w0`` and ``-w_gas`` (default ``w_gas = w0``: a triple pole,
+    ``l3 = -w0^3 m / f1(ŷ)``); a slower ``w_gas`` filters the measurement noise out of the gas (or bias)
+    estimate without slowing the position and velocity estimate down; with
     ``gas=False`` γ is held at zero and the observer is of order 2.  With the constant shape
     ``f1 = (1, 0, 0)`` and ``gamma_min < 0`` the third state is a force bias of either sign (the
     closing stroke's: a wrong spring, preload or force model), which the landing law takes as a known
@@ -22,8 +24,10 @@ class Observer:
     Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
     """
 
-    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf, gamma_min=0.0):
+    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf, gamma_min=0.0,
+                 w_gas=None):
         self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
+        self._poles(w0, w0 if w_gas is None else w_gas)
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
         self.gamma_max, self.gamma_min = gamma_max, gamma_min
         self.gamma_frozen = None  # bias mode: the gas estimate frozen, the third state a force bias
@@ -31,10 +35,18 @@ class Observer:
         # estimate up (it ran from 3 to 5.7 bar and was then clipped to 0 at 5.5 mm lift), so gamma is held
         self.f1_min = 0.2
 
+    def _poles(self, w0, wg):
+        # the error system's characteristic polynomial (s + w0)^2 (s + wg) = s^3 + c2 s^2 + c1 s + c0
+        self.c2, self.c1, self.c0 = 2 * w0 + wg, w0 * w0 + 2 * w0 * wg, w0 * w0 * wg
+
     def to_bias(self, limit_N):
-        """Freeze the gas estimate and make the third state a force bias of either sign (from 0)."""
+        """Freeze the gas estimate and make the third state a force bias of either sign (from 0).
+
+        The bias is estimated at the full observer pole ``w0``: it must be found within the landing.
+        """
         if self.gamma_frozen is not None or not self.gas:
             return
+        self._poles(self.w0, self.w0)
         self.gamma_frozen = self.z[2]
         self.z[2] = 0.0
         self.gamma_max, self.gamma_min = limit_N, -limit_N
@@ -81,11 +93,10 @@ class Observer:
         if y_meas is None:
             return [v, acc, 0.0]
         e = y_meas - y
-        w = self.w0
-        l1 = 3 * w - m.b_N_s_per_m / m.m_kg
+        l1 = self.c2 - m.b_N_s_per_m / m.m_kg
         # the magnets' stiffness at fixed current enters the error dynamics: compensated in l2
-        l2 = 3 * w * w - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
-        l3 = -(w ** 3) * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
+        l2 = self.c1 - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
+        l3 = -self.c0 * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
         return [v + l1 * e, acc + l2 * e, l3 * e]
 
     def update(self, dt, y_meas, Fm):

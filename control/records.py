@@ -34,6 +34,7 @@ class Stroke:
     t_land0: float | None = None
     replans: int = 0
     seated_n: int = 0
+    seat_window: list = field(default_factory=list)  # the last measured positions (seat detection)
     n: int = 0
     impacts: list = field(default_factory=list)
     t_first: float | None = None

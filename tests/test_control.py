@@ -120,7 +120,7 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
     """Free release from the closed stop against a gas force of exactly the observer's form; the
     observer starts at the 1 bar equivalent and must find the true 3.5 bar one.
     """
-    f1c = SimConfig().f1
+    f1c = SimConfig.noise_free().f1
     gas = GasParams()
     gam_true = 3.5e5 * gas.C_gf * gas.A_v_m2
 
@@ -152,7 +152,7 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
                             "just over the 5 um of the honest landing criterion (impacts 0.06 m/s)"))])
 def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing(controller):
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cfg = SimConfig(sensing="flux", controller=controller)
+    cfg = SimConfig.noise_free(sensing="flux", controller=controller)
     cycles, _ = simulate_cycles(mags, mags, [1.0, 5.0, 2.5, 4.0], cfg)
     for c in cycles:
         for d in ("open", "close"):
@@ -170,7 +170,7 @@ def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
     feedforward, no braking), 5 bar stalls the armature or slams it.
     """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cfg = SimConfig(sensing="flux", brake=False)
+    cfg = SimConfig.noise_free(sensing="flux", brake=False)
     never = ((0.0, 50.0), (40.0, 50.0))  # a target engagement velocity no current can reach: minimum current
     cfg = dataclasses.replace(cfg, opener=dataclasses.replace(cfg.opener, v_engage_vs_i=never),
                               closer=dataclasses.replace(cfg.closer, v_engage_vs_i=never))
@@ -184,7 +184,7 @@ def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
     catches and holds it.  Then the first cycle runs from that hold.
     """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cycles, tr = simulate_cycles(mags, mags, [2.0], SimConfig(), initialise=True, trace=True)
+    cycles, tr = simulate_cycles(mags, mags, [2.0], SimConfig.noise_free(), initialise=True, trace=True)
     init = cycles[0]["initialisation"]
     assert init["initialised"] and init["time_s"] < 0.1
     assert init["half_periods"] >= 3  # it took a swing-up, not a single pull from mid-stroke
@@ -219,7 +219,7 @@ def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
     pos = {m: Sensor(m) for m in R}
     res = {}
     for fc in (True, False):  # the bare law without it: no integral action or bias observer either
-        cfg = SimConfig(force_correction=fc, integral=fc, bias_observer=fc)
+        cfg = SimConfig.noise_free(force_correction=fc, integral=fc, bias_observer=fc)
         cycles, _ = simulate_cycles(plant, ctrl, [1.5, 4.5], cfg, positions=pos, observer_forces=plant)
         res[fc] = [c[d]["impact_velocity_m_per_s"] for c in cycles for d in ("open", "close")]
         assert all(c[d]["landed"] for c in cycles for d in ("open", "close"))
@@ -282,7 +282,7 @@ def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeyp
     runs = {}
     for mode in ("python", "auto"):
         monkeypatch.setenv("CLAPPER_PLANT", mode)
-        runs[mode], _ = simulate_cycles(plant, ctrl, [2.0, 4.5], SimConfig(restitution=0.3))
+        runs[mode], _ = simulate_cycles(plant, ctrl, [2.0, 4.5], SimConfig.noise_free(restitution=0.3))
     a, b = dict(_leaves(runs["python"])), dict(_leaves(runs["auto"]))
     assert a.keys() == b.keys()
     assert any(v for k, v in a.items() if k.endswith("bounces"))  # the event path (contacts, rebounds) ran

@@ -145,8 +145,8 @@ def test_the_seated_flux_belief_comes_from_the_controllers_position_table_not_th
     for scale in (1.0, 1.05):
         plant = TableMagnet(_sampled(ctrl, scale), 0.51)
         closer = SaturableMagnet(TABLE_B1["closer"], 0.46)
-        sim = CycleSimulation({"opener": plant, "closer": closer}, {"opener": ctrl, "closer": closer}, SimConfig(),
-                              TABLE_B2, None, GasParams(), {"opener": pos}, {}, False, {})
+        sim = CycleSimulation({"opener": plant, "closer": closer}, {"opener": ctrl, "closer": closer},
+                              SimConfig.noise_free(), TABLE_B2, None, GasParams(), {"opener": pos}, {}, False, {})
         for i in (1.0, 4.0, 7.0):
             # the controller's LPM at the seat within the table's interpolation (10 gaps x 40 currents: 0.7 % at
             # 1 A); the plant's tables are 5 % off in the second case

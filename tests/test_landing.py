@@ -60,8 +60,8 @@ def test_position_table_is_strictly_monotone_down_to_the_seat_and_round_trips_th
 # -- integral action ------------------------------------------------------------------------------------------
 def _stiff_run(integral: bool, cycles=4, controller="flatness"):
     """The published LPM as plant and controller, the plant's spring 10 % stiffer than the controller's."""
-    cfg = SimConfig(integral=integral, bias_observer=integral, landing_bias_observer=None if integral else False,
-                    controller=controller)
+    cfg = SimConfig.noise_free(integral=integral, bias_observer=integral,
+                               landing_bias_observer=None if integral else False, controller=controller)
     doc, _ = run_simulation(cfg, cycles, "random:1:5", stiffness_scale=1.1)
     return doc
 
@@ -93,7 +93,7 @@ def test_the_landing_observer_recovers_a_constant_force_bias_it_was_not_told_abo
     m, F_pre, dF = TABLE_B2, TABLE_B2.F_v_N, 40.0
     gas = 200.0  # the gas force the observer already estimated, frozen at engagement (its shape f1)
     Fm = lambda y: 150.0 + 2.0e4 * (y - 2.5e-3)  # noqa: E731  a pull rising toward the seat [N]
-    obs = Observer(m, F_pre, 6000.0, SimConfig().f1, gas, gas=True, gamma_max=1e4)
+    obs = Observer(m, F_pre, 6000.0, SimConfig.noise_free().f1, gas, gas=True, gamma_max=1e4)
     f1 = obs.f1
     obs.to_bias(300.0)
     assert obs.gamma == gas and obs.z[2] == 0.0
@@ -117,7 +117,7 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     first-order integration on its 2 um grid).  Faster engagements raise the fraction.
     """
     mags = _published()
-    cfg = SimConfig(controller="profile")
+    cfg = SimConfig.noise_free(controller="profile")
     m = TABLE_B2
     law = ProfileLanding(mags["opener"], m, m.F_v_N, cfg, None, 2e-3)
     g0 = 1.5e-3
@@ -146,7 +146,7 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
     """
     mags = _published()
     m = TABLE_B2
-    cfg = SimConfig(controller="profile", profile_seat_gap_m=seat_gap_m)
+    cfg = SimConfig.noise_free(controller="profile", profile_seat_gap_m=seat_gap_m)
     mag = mags["opener"]
     law = ProfileLanding(mag, m, m.F_v_N, cfg, None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
@@ -160,7 +160,8 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
 
 
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
-    law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N, SimConfig(controller="profile"), None, 2e-3)
+    law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N, SimConfig.noise_free(controller="profile"),
+                         None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.7, 0.05, 0.0)
     assert law.rho_used == pytest.approx(1.0) and law.profile(1.5e-3)[0] < 2.7
 
@@ -173,10 +174,10 @@ def test_the_controller_identifies_a_wrong_spring_stiffness_from_the_closing_fli
     option it keeps the nominal k.
     """
     k_true = scale * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig(stiffness_estimate="flight"), 2, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="flight"), 2, "random:1:5", stiffness_scale=scale)
     for c in doc["cycles"]:
         assert c["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3), c["controller_stiffness_N_per_m"]
-    doc, _ = run_simulation(SimConfig(stiffness_estimate="off"), 1, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 1, "random:1:5", stiffness_scale=scale)
     assert doc["cycles"][0]["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m
 
 
@@ -186,7 +187,7 @@ def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_witho
     """
     runs = {}
     for ident in (False, True):
-        cfg = SimConfig(controller="flatness", stiffness_estimate="flight" if ident else "off")
+        cfg = SimConfig.noise_free(controller="flatness", stiffness_estimate="flight" if ident else "off")
         doc, _ = run_simulation(cfg, 4, "random:1:5", stiffness_scale=0.9)
         runs[ident] = [c["opener"] for c in doc["cycles"]]
     assert not any(r["landed"] for r in runs[False]), [r["impact_velocity_m_per_s"] for r in runs[False]]
@@ -203,7 +204,7 @@ def test_the_landing_bias_at_the_seat_moves_the_controller_to_the_plants_spring_
     0.2 %), and the next landings bring it closer.
     """
     k_true = scale * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig(), 3, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(), 3, "random:1:5", stiffness_scale=scale)
     err = [abs(c["controller_stiffness_N_per_m"] / k_true - 1) for c in doc["cycles"]]
     assert err[0] < 0.01 and err[-1] < err[0], err
 
@@ -216,7 +217,7 @@ def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without
     """
     runs = {}
     for est in ("landing", "off"):
-        doc, _ = run_simulation(SimConfig(stiffness_estimate=est), 12, "random:1:5", stiffness_scale=0.9)
+        doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate=est), 12, "random:1:5", stiffness_scale=0.9)
         runs[est] = [c["opener"] for c in doc["cycles"]]
     assert not all(r["landed"] for r in runs["off"])
     assert all(r["landed"] and r["impact_velocity_m_per_s"] < 0.1 for r in runs["landing"]), \
@@ -230,34 +231,35 @@ def test_a_landing_that_turned_back_moves_no_stiffness_and_the_closing_flight_af
     opening lands below 0.1 m/s.  Negative control: with the model's k no opening lands.
     """
     k_true = 0.9 * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig(), 3, "1.0", stiffness_scale=0.9)
+    doc, _ = run_simulation(SimConfig.noise_free(), 3, "1.0", stiffness_scale=0.9)
     c = doc["cycles"]
     assert not c[0]["opener"]["landed"]
     assert c[0]["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3)
     assert all(r["opener"]["landed"] and r["opener"]["impact_velocity_m_per_s"] < 0.1 for r in c[1:]), \
         [(r["opener"]["landed"], r["opener"]["impact_velocity_m_per_s"]) for r in c]
-    off, _ = run_simulation(SimConfig(stiffness_estimate="off"), 3, "1.0", stiffness_scale=0.9)
+    off, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 3, "1.0", stiffness_scale=0.9)
     assert not any(r["opener"]["landed"] for r in off["cycles"])
 
 
 def test_driving_the_releasing_coil_brings_a_low_pressure_opening_to_its_engagement_speed():
     """At 1.0 bar even the minimum landing current predicts too much energy and the closer must brake: driven at
-    +V up to its braking current the opener engages within 0.05 m/s of the 2.3 m/s target (measured 2.31);
-    free-wheeling only, 0.15 m/s or more too fast (measured 2.53).
+    +V up to its braking current the opener engages within 0.03 m/s of the 2.3 m/s target (measured 2.309);
+    free-wheeling only, more than 0.05 m/s too fast (measured 2.377; 2.53 before the gas estimate's pole was
+    lowered to 3000 rad/s against sensor noise, which brings the free-wheeling case closer).
     """
     v = {}
     for drive in (True, False):
-        _, tr = run_simulation(SimConfig(brake_drive=drive), 1, "1.0", trace=True)
+        _, tr = run_simulation(SimConfig.noise_free(brake_drive=drive), 1, "1.0", trace=True)
         x, vel = np.array(tr["x"]), np.array(tr["v"])
         v[drive] = vel[np.argmax(x > HALF_STROKE_M - LANDING_GAP_M)]
     target = OPENER_SETTINGS.v_engage_vs_i[0][1]
-    assert abs(v[True] - target) < 0.05 and v[False] > target + 0.15, v
+    assert abs(v[True] - target) < 0.03 and v[False] > target + 0.05, v
 
 
 # -- honest landings ------------------------------------------------------------------------------------------
 def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continuous():
     # a hold current far below what holds the armature against the spring: it must leave the seat
-    cfg = SimConfig(i_hold_A=0.8, hold_band_A=0.05)
+    cfg = SimConfig.noise_free(i_hold_A=0.8, hold_band_A=0.05)
     mags = _published()
     cycles, tr = simulate_cycles(mags, mags, [2.0, 2.0], cfg, trace=True)
     strokes = [c[d] for c in cycles for d in ("open", "close")]
@@ -272,14 +274,14 @@ def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continu
 
 
 def test_a_bouncing_stop_is_counted_as_bounces():
-    cfg = SimConfig(restitution=0.6)
+    cfg = SimConfig.noise_free(restitution=0.6)
     mags = _published()
     cycles, _ = simulate_cycles(mags, mags, [2.0], cfg)
     rec = [cycles[0][d] for d in ("open", "close")]
     assert all(r["bounces"] > 0 for r in rec), [(r["impacts"], r["impact_velocity_m_per_s"]) for r in rec]
     # the rebounds are slower than the first contact (restitution 0.6), and each bounce is a new contact
     assert all(r["impacts"] == r["bounces"] + 1 for r in rec)
-    plastic, _ = simulate_cycles(mags, mags, [2.0], SimConfig())
+    plastic, _ = simulate_cycles(mags, mags, [2.0], SimConfig.noise_free())
     assert sum(plastic[0][d]["bounces"] for d in ("open", "close")) < sum(r["bounces"] for r in rec)
 
 
@@ -291,7 +293,7 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
     At 10 us RK4 steps (two per control period); at the default single 20 us step the RK4 truncation
     leaves 1.9e-6 of the supply energy (measured, h^4).
     """
-    cfg = SimConfig(substeps=2)
+    cfg = SimConfig.noise_free(substeps=2)
     mags = _published()
     nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg).items()}
     eddy = {"opener": R_e, "closer": R_e}
@@ -317,7 +319,7 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
 
 
 def test_energy_per_cycle_is_reported_with_its_split():
-    doc, _ = run_simulation(SimConfig(), 2, "3")
+    doc, _ = run_simulation(SimConfig.noise_free(), 2, "3")
     e = doc["energy_per_cycle_J"]
     assert set(e) == {"supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J"}
     assert e["supply_J"] > e["copper_J"] > 0 and e["returned_J"] > 0
@@ -327,7 +329,7 @@ def test_energy_per_cycle_is_reported_with_its_split():
 
 @pytest.mark.slow
 def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_over_the_stroke():
-    doc, _ = run_simulation(SimConfig(), 1, "3", rpm=3000.0)
+    doc, _ = run_simulation(SimConfig.noise_free(), 1, "3", rpm=3000.0)
     c = doc["config"]
     assert c["exhaust_valves"] == 2
     shape = c["observer_gas_shape_at_speed"]
@@ -344,7 +346,7 @@ def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optim
     setting or mechanics optimises anew; what a caller does to its copy does not reach the memo."""
     from control import landing as L
 
-    mags, cfg = _published(), SimConfig()
+    mags, cfg = _published(), SimConfig.noise_free()
     L._NOMINAL_MEMO.clear()
     first = nominal_references(mags, TABLE_B2, cfg)
     hits, misses = L.nominal_memo_stats["hits"], L.nominal_memo_stats["misses"]

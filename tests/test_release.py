@@ -27,7 +27,7 @@ def _gas_force_N(p_bar):
 @pytest.mark.parametrize("i_hold_A", [4.0, 2.5])
 @pytest.mark.parametrize("p_bar", [1.0, 5.0])
 def test_simulated_release_lies_between_the_flux_bounds(p_bar, i_hold_A):
-    cfg = dataclasses.replace(SimConfig(), i_hold_A=i_hold_A)
+    cfg = dataclasses.replace(SimConfig.noise_free(), i_hold_A=i_hold_A)
     doc, _ = run_simulation(cfg, 2, str(p_bar))
     band, dt = cfg.hold_band_A, cfg.dt_control_s
     for stroke, holder, opening in (("opener", "closer", True), ("closer", "opener", False)):
