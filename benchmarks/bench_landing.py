@@ -32,6 +32,11 @@ from concurrent.futures import ThreadPoolExecutor
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
+#: Issue 26's combined worst case: another identification in the controller, a hot coil, one control period of
+#: sensor delay, per-cycle preload, damping and EVO spread (plus the spring of each row).
+COMBINED = ["--controller-model", "{DIR2}", "--plant-resistance-scale", "1.4", "--sensor-delay-us", "20",
+            "--preload-sigma", "0.03", "--damping-sigma", "0.2", "--evo-sigma-bar", "0.3"]
+
 ROWS = {  # name: (simulate flags, needs the second model)
     "published": ([], False),
     "nominal_s0": (["--seed", "0"], False),
@@ -48,6 +53,15 @@ ROWS = {  # name: (simulate flags, needs the second model)
     "rpm3000": (["--rpm", "3000"], False),
     "evo5": (["--evo-bar", "5"], False),
     "evo1": (["--evo-bar", "1"], False),
+    # issue 26: the noise-free reference beside the default (realistic) sensing, and deviations combined
+    "noise_free": (["--noise-free"], False),
+    "combined_k0.9": (COMBINED + ["--stiffness-scale", "0.9"], True),
+    "combined_k1.1": (COMBINED + ["--stiffness-scale", "1.1"], True),
+    "rpm3000_k1.1": (["--rpm", "3000", "--stiffness-scale", "1.1"], False),
+    "sag36": (["--plant-supply-V", "36"], False),
+    "gas_Cd0.8": (["--discharge-scale", "0.8"], False),
+    "gas_rpm_+5deg": (["--rpm", "3000", "--discharge-scale", "0.8", "--evo-crank-offset-deg", "5"], False),
+    "gas_rpm_-5deg": (["--rpm", "3000", "--discharge-scale", "0.8", "--evo-crank-offset-deg", "-5"], False),
 }
 
 def _iv(s, m, k):
@@ -73,6 +87,20 @@ TARGETS = [
     (["evo5"], "98-98 <= 4.5 ms", _both(lambda s, m: s[m]["transition_98_s"]["max"] <= 4.5e-3)),
     (["evo5"], "command-to-impact <= 6.2 ms", _both(lambda s, m: s[m]["transition_command_s"]["max"] <= 6.2e-3)),
     (list(ROWS), "peak current <= 40 A", _both(lambda s, m: s[m]["peak_current_A"]["max"] <= 40.0)),
+    # issue 26 (realistic sensing by default)
+    (["combined_k0.9", "combined_k1.1"], "issue 26: >= 99.5 % landed, mean <= 0.08, max <= 0.20 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] >= 0.995 and _iv(s, m, "mean") <= 0.08 and _iv(s, m, "max") <= 0.20)),
+    (["rpm3000_k1.1", "sag36", "gas_Cd0.8", "gas_rpm_+5deg", "gas_rpm_-5deg"],
+     "issue 26: >= 99.5 % landed, max <= 0.15 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] >= 0.995 and _iv(s, m, "max") <= 0.15)),
+    (["nominal_s0", "nominal_s1", "nominal_s2"], "issue 26: sigma <= 0.025 m/s",
+     _both(lambda s, m: _iv(s, m, "std") <= 0.025)),
+    (["evo5"], "issue 26: 5 bar command-to-impact <= 6.2 ms, opener mean <= 0.05",
+     lambda s: s["opener"]["transition_command_s"]["max"] <= 6.2e-3 and _iv(s, "opener", "mean") <= 0.05),
+    (["evo1"], "issue 26: 1 bar command-to-impact <= 4.5 ms",
+     _both(lambda s, m: s[m]["transition_command_s"]["max"] <= 4.5e-3)),
+    (["published"], "issue 26: published model 100 % landed, mean <= 0.05, max <= 0.10",
+     _both(lambda s, m: s[m]["landed_fraction"] == 1.0 and _iv(s, m, "mean") <= 0.05 and _iv(s, m, "max") <= 0.10)),
 ]
 
 
@@ -90,12 +118,12 @@ def _tradeoff_case(job):
     import dataclasses
 
     from control.config import SimConfig
-    from control.simulation import run_simulation
+    from control.simulation import Scenario, run_simulation
     from fit.io import load_model
 
     model_dir, over, evo, n, k = job
     cfg = dataclasses.replace(SimConfig(), **over)
-    doc, _ = run_simulation(cfg, n, evo, model=load_model(model_dir), stiffness_scale=k)
+    doc, _ = run_simulation(cfg, n, evo, model=load_model(model_dir), scenario=Scenario(stiffness_scale=k))
     return doc["summary"]
 
 
@@ -208,7 +236,7 @@ def main():
         sys.exit(2)
     print("\ntargets:")
     for rows, what, ok in TARGETS:
-        got = [n for n in rows if n in res and n != "published"]
+        got = [n for n in rows if n in res and (n != "published" or rows == ["published"])]
         if got:
             met = [n for n in got if ok(res[n][0])]
             print(f"  {what:48s} {'met' if len(met) == len(got) else 'MISSED'} ({len(met)}/{len(got)} rows: "

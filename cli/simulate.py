@@ -11,7 +11,7 @@ from tqdm import tqdm
 from control.config import CONTROLLERS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from control.figures import simulation_figures
 from control.models import LEVER_CONVENTIONS
-from control.simulation import pressure_sequence, run_simulation
+from control.simulation import Scenario, pressure_sequence, run_simulation
 from control.study import thesis_comparison
 from fit.io import ModelError, load_model
 from lpm.atomic import save_figure, write_text_atomic
@@ -71,10 +71,12 @@ def _sim_config(args) -> SimConfig:
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     check("--adc-bits", args.adc_bits, integer=True)
     for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
-                 "--evo-sigma-bar", "--restitution"):
+                 "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
+    if args.plant_supply_V is not None:
+        check("--plant-supply-V", args.plant_supply_V)
     try:
         pressure_sequence(args.evo_bar, 1, 0)
     except ValueError as exc:
@@ -115,12 +117,14 @@ def command(args) -> int:
         if emit(res, args.json):
             print(res["markdown"])
         return 0
+    scenario = Scenario(rpm=args.rpm, stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale,
+                        plant_resistance_scale=args.plant_resistance_scale, preload_sigma=args.preload_sigma,
+                        damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar,
+                        plant_supply_V=args.plant_supply_V, discharge_scale=args.discharge_scale,
+                        evo_crank_offset_deg=args.evo_crank_offset_deg)
     doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model, progress=not args.json,
-                         rpm=args.rpm, stiffness_scale=args.stiffness_scale, damping_scale=args.damping_scale,
-                         initialise=args.initialise, lever_convention=args.lever_convention,
-                         eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model,
-                         plant_resistance_scale=args.plant_resistance_scale, preload_sigma=args.preload_sigma,
-                         damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar)
+                         scenario=scenario, initialise=args.initialise, lever_convention=args.lever_convention,
+                         eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model)
     if emit(doc, args.json):
         for m, s in doc["summary"].items():
             iv = s["impact_velocity_m_per_s"]
@@ -179,6 +183,12 @@ def register(sub) -> None:
     sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
     sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
     sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
+    sm.add_argument("--plant-supply-V", type=float, default=None,
+                    help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
+    sm.add_argument("--discharge-scale", type=float, default=1.0,
+                    help="the plant's blowdown discharge coefficient x this; the observer keeps its gas shape")
+    sm.add_argument("--evo-crank-offset-deg", type=float, default=0.0,
+                    help="the plant's crank angle at EVO shifted by this [deg] (engine speed); the observer keeps its")
     sm.add_argument("--stiffness-estimate", choices=STIFFNESS_ESTIMATES, default="landing",
                     help="the controller's spring stiffness: moved by each opener landing's force bias at the seat "
                          "(landing, default), identified from each closing flight (flight), or the model's (off)")

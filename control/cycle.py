@@ -205,9 +205,8 @@ class CycleSimulation:
             if on is self.c and i_on >= cfg.i_sense_min_A:
                 gap = (HALF_STROKE_M + p.x) if cfg.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
                 catching = catching or (gap is not None and gap <= LANDING_GAP_M)
-            imp = self._advance()
-            if imp is not None and p.last_contact < 0:  # measured for the record; the controller does not see it
-                impact = imp if impact is None else max(impact, imp)
+            imp = self._advance()  # the impact: measured for the record; the controller does not see it
+            impact = max(impact or 0.0, imp) if (imp is not None and p.last_contact < 0) else impact
             seated = catching and gap is not None and gap <= cfg.seated_tolerance_m
             t_seat = (t_seat if t_seat is not None else self.t) if seated else None
             self._record("init")
@@ -456,7 +455,7 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
                     mech: MechParams = TABLE_B2, plant_mech: MechParams | None = None, gas: GasParams | None = None,
                     positions: dict | None = None, observer_forces: dict | None = None, nominal: dict | None = None,
                     trace=False, progress=None, initialise=False, eddy_R_ohm: dict | None = None,
-                    ctrl_eddy_R_ohm: dict | None = None, cycle_mechanics=None):
+                    ctrl_eddy_R_ohm: dict | None = None, cycle_mechanics=None, supply_scale: float = 1.0):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
 
     ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
@@ -465,7 +464,8 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     ``nominal``: the SLSQP references from :func:`control.landing.nominal_references` (computed here if
     None); ``positions``: per magnet the position table, else the LPM inverse; ``observer_forces``: per
     magnet the observer's force table; ``cycle_mechanics(n)``: the plant's mechanics of cycle n (per-cycle
-    variability), else ``plant_mech`` throughout.  Returns (per-cycle records, trace dict or None).
+    variability), else ``plant_mech`` throughout; ``supply_scale``: the bridge's actual supply over the one
+    the controller assumes (a sag it does not know).  Returns (per-cycle records, trace dict or None).
     """
     cfg = cfg or SimConfig()
     if cfg.controller not in CONTROLLERS:
@@ -479,6 +479,7 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
         nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
     sim = CycleSimulation(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {},
                           observer_forces or {}, trace, nominal, eddy_R_ohm, ctrl_eddy_R_ohm)
+    sim.plant.supply_scale = supply_scale
     cycles = []
     init = sim.initialise() if initialise else None
     sim.hold(sim.c, sim.o, cfg.hold_s)

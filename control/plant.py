@@ -41,6 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from lpm.gas import GasParams
+from lpm.jit import entry_point
 from lpm.mechanics import MechParams
 from lpm.published import HALF_STROKE_M
 
@@ -97,11 +98,11 @@ class MagnetChannel:
     @property
     def lam(self) -> float:
         """The coil's flux linkage [Wb] (the plant's state)."""
-        return float(self._state[self._k])
+        return self._state[self._k]
 
     @lam.setter
     def lam(self, value: float) -> None:
-        self._state[self._k] = value
+        self._state[self._k] = float(value)
 
     def bind(self, state, k: int) -> None:
         """Make entry ``k`` of the plant's ``state`` vector this coil's flux linkage (its value carried over)."""
@@ -162,24 +163,27 @@ class Plant:
         self.mech, self.o, self.c, self.gas = mech, opener, closer, gas
         self.restitution = restitution
         self.compiled = compiled_available()
-        self._step, _ = kernels(self.compiled)
+        self._kernel, _ = kernels(self.compiled)
+        self._step = None  # the kernel's entry point for this plant's argument types, found at the first step
         self.params = plant_record(mech, gas, opener.mag, closer.mag, opener.R_e, closer.R_e, arrays=self.compiled)
-        self.s = np.zeros(len(STATE_NAMES) + len(ENERGY_NAMES))
+        self.s = [0.0] * (len(STATE_NAMES) + len(ENERGY_NAMES))  # floats: the control loop reads them often
         self.s[0], self.s[4] = -HALF_STROKE_M, gas.p_atm_Pa
         opener.bind(self.s, 2)
         closer.bind(self.s, 3)
         self.t_gas = 0.0  # time since the exhaust valve was commanded open (crank angle of the piston motion)
+        #: the bridge's actual supply over the one the controller commands with (1: as assumed; a sag < 1)
+        self.supply_scale = 1.0
         self.last_contact = 0  # the stop (+1 open, -1 closed) of the last step's impact
 
-    x = property(lambda self: float(self.s[0]), lambda self, v: self.s.__setitem__(0, v), doc="Valve position [m].")
-    v = property(lambda self: float(self.s[1]), lambda self, v: self.s.__setitem__(1, v), doc="Velocity [m/s].")
-    P = property(lambda self: float(self.s[4]), lambda self, v: self.s.__setitem__(4, v),
+    x = property(lambda self: self.s[0], lambda self, v: self.s.__setitem__(0, float(v)), doc="Valve position [m].")
+    v = property(lambda self: self.s[1], lambda self, v: self.s.__setitem__(1, float(v)), doc="Velocity [m/s].")
+    P = property(lambda self: self.s[4], lambda self, v: self.s.__setitem__(4, float(v)),
                  doc="Cylinder pressure [Pa abs].")
 
     @property
     def energy(self) -> list:
         """The energy accumulators [J] (:data:`ENERGY_NAMES`)."""
-        return self.s[len(STATE_NAMES):].tolist()
+        return self.s[len(STATE_NAMES):]
 
     def set_mechanics(self, mech: MechParams) -> None:
         """Change the plant's mechanics (per-cycle variability)."""
@@ -197,7 +201,7 @@ class Plant:
 
     def state(self) -> list:
         """Return a copy of the state vector (:data:`STATE_NAMES` then :data:`ENERGY_NAMES`)."""
-        return self.s.tolist()
+        return list(self.s)
 
     def step(self, h, u_o, u_c):
         """Advance ``h`` [s] under the bridge voltages; returns the largest impact velocity in it (else None).
@@ -205,10 +209,13 @@ class Plant:
         The stop it hit is :attr:`last_contact` (+1 the opener's, -1 the closer's).
         """
         # floats throughout: one compiled signature (an int 0 V would compile another)
-        s, self.t_gas, impact, contact = self._step(self.s.copy(), float(self.t_gas), float(h),
-                                                    (float(u_o), float(u_c)), float(self.restitution),
-                                                    REST_VELOCITY, self.params)
-        self.s[:] = s
+        k = self.supply_scale  # the bridge's PWM duty u/V_assumed at its actual supply
+        args = (np.array(self.s), float(self.t_gas), float(h), (float(u_o) * k, float(u_c) * k),
+                float(self.restitution), REST_VELOCITY, self.params)
+        if self._step is None:
+            self._step = entry_point(self._kernel, *args)
+        s, self.t_gas, impact, contact = self._step(*args)  # the kernel returns a new state array
+        self.s[:] = s.tolist()
         if contact:
             self.last_contact = contact
         return None if impact < 0 else impact

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,7 +22,43 @@ from .landing import nominal_references
 from .models import control_magnets
 from .stats import energy_per_cycle, summarise
 
-__all__ = ["pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
+__all__ = ["Scenario", "pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """How the plant differs from the controller's model: the mismatch a controller figure is measured under.
+
+    The controller never sees these values; it keeps its model (mechanics of Table B.2, the identified
+    magnets, its gas shape, a 42 V supply).
+
+    Attributes
+    ----------
+    rpm : float
+        Engine speed [1/min]: the piston motion and both exhaust valves (0: the testbench's fixed volume).
+    stiffness_scale, damping_scale, plant_resistance_scale : float
+        The plant's spring, damping and coil resistance times these.
+    preload_sigma, damping_sigma, evo_sigma_bar : float
+        Per-cycle spread (normal, from the seed) of the preload and damping (relative) and of the EVO pressure
+        [bar].
+    plant_supply_V : float or None
+        The bridge's actual supply [V] (a sag the controller does not know); None: the controller's.
+    discharge_scale : float
+        The plant's blowdown discharge coefficient C_d times this (a gas-model error).
+    evo_crank_offset_deg : float
+        The plant's crank angle at EVO shifted by this [deg] (matters at engine speed only).
+    """
+
+    rpm: float = 0.0
+    stiffness_scale: float = 1.0
+    damping_scale: float = 1.0
+    plant_resistance_scale: float = 1.0
+    preload_sigma: float = 0.0
+    damping_sigma: float = 0.0
+    evo_sigma_bar: float = 0.0
+    plant_supply_V: float | None = None
+    discharge_scale: float = 1.0
+    evo_crank_offset_deg: float = 0.0
 
 
 #: EVO gauge pressures of the study: 1-5 bar (Sec. 7.4); a spec may span 0-10 bar.
@@ -79,21 +116,23 @@ def _scaled_resistance(mags: dict, scale: float) -> dict:
     return out
 
 
-def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None, rpm=0.0,
-                   stiffness_scale=1.0, damping_scale=1.0, progress=None, trace=False, initialise=False,
-                   lever_convention="energy", eddy_R_ohm=None, controller_model: IdentifiedModel | None = None,
-                   plant_resistance_scale=1.0, preload_sigma=0.0, damping_sigma=0.0, evo_sigma_bar=0.0):
+def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None,
+                   controller_model: IdentifiedModel | None = None, scenario: Scenario = Scenario(),
+                   lever_convention: str = "energy", eddy_R_ohm=None, progress=None, trace: bool = False,
+                   initialise: bool = False):
     """Run the cycles; returns (the JSON document, the time series for the figures or None).
 
     ``model``: the identified model (plant from its FEA tables, the identified LPM in the controller), or
     None for the published LPM as both.  ``controller_model``: the controller from another identification.
-    ``eddy_R_ohm``: a resistance [Ω] for both magnets, a dict per magnet, or None for the model's own
-    (none for the published LPM).  Plant imperfections: ``plant_resistance_scale`` (the controller keeps
-    its nominal R), ``stiffness_scale``/``damping_scale``, and per cycle a relative spread
-    ``preload_sigma``/``damping_sigma`` of F_v and b and ``evo_sigma_bar`` of the EVO pressure (normal,
-    from the seed).  ``rpm`` > 0: the piston motion and the engine's exhaust valves, with the observer's
-    gas shape refitted over the whole stroke at that speed.  ``progress(n)`` after each cycle.
+    ``scenario``: how the plant differs from the controller's model (:class:`Scenario`).  ``eddy_R_ohm``: a
+    resistance [Ω] for both magnets, a dict per magnet, or None for the model's own (none for the published
+    LPM).  At engine speed the observer's gas shape is refitted over the whole stroke from the *nominal* gas
+    model (the controller's), not the plant's.  ``progress(n)`` after each cycle.
     """
+    sc = scenario
+    rpm, stiffness_scale, damping_scale = sc.rpm, sc.stiffness_scale, sc.damping_scale
+    preload_sigma, damping_sigma, evo_sigma_bar = sc.preload_sigma, sc.damping_sigma, sc.evo_sigma_bar
+    plant_resistance_scale = sc.plant_resistance_scale
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
     var_rng = np.random.default_rng([cfg.seed, 1])  # variability: its own stream, the pressures unchanged
     if evo_sigma_bar:
@@ -104,10 +143,12 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
         eddy_R_ohm = mags.eddy_R_ohm
     eddy = {m: eddy_R_ohm for m in ("opener", "closer")} if isinstance(eddy_R_ohm, (int, float)) else eddy_R_ohm
     ctrl_eddy = mags.ctrl_eddy_R_ohm if controller_model is not None else eddy
-    gas = GasParams(rpm=rpm, exhaust_valves=EXHAUST_VALVES_PER_CYLINDER if rpm > 0 else 1)
+    nominal_gas = GasParams(rpm=rpm, exhaust_valves=EXHAUST_VALVES_PER_CYLINDER if rpm > 0 else 1)
+    gas = dataclasses.replace(nominal_gas, C_d=nominal_gas.C_d * sc.discharge_scale,
+                              theta0_rad=nominal_gas.theta0_rad + math.radians(sc.evo_crank_offset_deg))
     gas_shape = None
     if rpm > 0:
-        gas_shape = fit_f1_stroke(gas)
+        gas_shape = fit_f1_stroke(nominal_gas)
         cfg = dataclasses.replace(cfg, f1=(gas_shape["c1"], gas_shape["c2_per_m"], gas_shape["c3_per_m2"]))
     elif mags.f1 is not None:
         cfg = dataclasses.replace(cfg, f1=mags.f1)
@@ -126,7 +167,8 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
                                  mech, plant_mech, gas, mags.positions, mags.observer_forces,
                                  {k: v[0] for k, v in nominal.items()}, trace=trace, progress=progress,
                                  initialise=initialise, eddy_R_ohm=eddy, ctrl_eddy_R_ohm=ctrl_eddy,
-                                 cycle_mechanics=per_cycle)
+                                 cycle_mechanics=per_cycle,
+                                 supply_scale=(sc.plant_supply_V or cfg.supply_V) / cfg.supply_V)
     summary = summarise(cycles)
     energy = energy_per_cycle(cycles)
     config = {"model": mags.description, "model_dir": model.source if model is not None else None,
@@ -137,7 +179,8 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "eddy_current_lpm_R_ohm": eddy, "controller_eddy_R_ohm": ctrl_eddy,
               "stiffness_scale": stiffness_scale, "damping_scale": damping_scale,
               "plant_resistance_scale": plant_resistance_scale, "preload_sigma": preload_sigma,
-              "damping_sigma": damping_sigma, "plant_mechanics": dataclasses.asdict(plant_mech),
+              "damping_sigma": damping_sigma, "scenario": dataclasses.asdict(sc),
+              "plant_mechanics": dataclasses.asdict(plant_mech),
               "controller_mechanics": dataclasses.asdict(mech),
               "controller_model": {m: {"form": form_of(mags.ctrl[m].p), **dataclasses.asdict(mags.ctrl[m].p)}
                                    for m in mags.ctrl},

@@ -20,7 +20,7 @@ import os
 import types
 from collections.abc import Callable, Sequence
 
-__all__ = ["HAVE_NUMBA", "compile_kernels"]
+__all__ = ["HAVE_NUMBA", "compile_kernels", "entry_point"]
 
 #: Whether numba can be imported (found without importing it).
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
@@ -79,3 +79,19 @@ def compile_kernels(functions: Sequence[Callable], cache_root: str | None = None
         ns.update(out)
     _compiled[key] = out
     return out
+
+
+def entry_point(kernel: Callable, *args) -> Callable:
+    """Return a callable for ``kernel`` at the argument types of ``args``, without the dispatcher's type resolution.
+
+    A numba dispatcher types its arguments on every call; for the plant's nested records that costs ~12 us, three
+    times the step itself.  The compiled overload's entry point takes the same arguments (of the same types:
+    every later call must pass values typed like ``args``).  An interpreted kernel is returned as it is.
+    """
+    overloads = getattr(kernel, "overloads", None)
+    if overloads is None:
+        return kernel
+    import numba
+
+    kernel(*args)  # compiles (or loads) the overload for these types
+    return overloads[tuple(numba.typeof(a) for a in args)].entry_point

@@ -151,3 +151,35 @@ def test_the_seated_flux_belief_comes_from_the_controllers_position_table_not_th
             # the controller's LPM at the seat within the table's interpolation (10 gaps x 40 currents: 0.7 % at
             # 1 A); the plant's tables are 5 % off in the second case
             assert sim.sensors.seated_flux(sim.o, i) == pytest.approx(float(flux_linkage(p, 0.0, i)), rel=1e-2)
+
+
+def test_a_supply_sag_reaches_the_plant_and_not_the_controller():
+    """The bridge's actual supply scales what the plant gets (its PWM duty is the controller's u / 42 V): with
+    36 V a +42 V command raises the flux at (36 V - R i), the controller's own command stays 42 V."""
+    from lpm.published import HALF_STROKE_M
+
+    R = 0.46
+    ch_o = MagnetChannel(SaturableMagnet(TABLE_B1["opener"], 0.51), None, 1)
+    ch_c = MagnetChannel(SaturableMagnet(TABLE_B1["closer"], R), None, -1)
+    p = Plant(TABLE_B2, ch_o, ch_c, GasParams())
+    p.x = -HALF_STROKE_M  # held on the closer's poles by the spring and preload
+    rate = {}
+    for scale in (1.0, 36.0 / 42.0):
+        p.s[3], p.supply_scale = 0.0, scale
+        p.step(1e-6, 0.0, 42.0)
+        rate[scale] = p.c.lam / 1e-6
+    # over 1 us the coil current is still tiny: R i costs 1e-4 of the rate at most
+    assert rate[1.0] == pytest.approx(42.0, rel=1e-4) and rate[36.0 / 42.0] == pytest.approx(36.0, rel=1e-4)
+
+
+def test_at_engine_speed_the_observer_keeps_the_nominal_gas_model_whatever_the_plants_blowdown():
+    """A gas-model error (the plant's discharge coefficient x 0.8, EVO 5 degrees late) changes the plant's
+    blowdown but not the observer's gas shape, which is fitted from the controller's nominal gas model."""
+    from control.simulation import Scenario, run_simulation
+
+    shapes = []
+    for sc in (Scenario(rpm=3000.0), Scenario(rpm=3000.0, discharge_scale=0.8, evo_crank_offset_deg=5.0)):
+        doc, _ = run_simulation(SimConfig.noise_free(), 1, "3", scenario=sc)
+        shapes.append(doc["config"]["observer_gas_shape_at_speed"])
+        assert doc["config"]["scenario"]["discharge_scale"] == sc.discharge_scale
+    assert shapes[0] == shapes[1]

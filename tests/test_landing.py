@@ -15,7 +15,7 @@ from control.cycle import CycleSimulation, simulate_cycles
 from control.landing import ProfileLanding, nominal_references
 from control.observer import Observer
 from control.plant import ENERGY_NAMES
-from control.simulation import run_simulation
+from control.simulation import Scenario, run_simulation
 from fit.lookup import TableInterpolant, build_lookup
 from lpm.gas import GasParams
 from lpm.magnets import SaturableMagnet
@@ -62,7 +62,7 @@ def _stiff_run(integral: bool, cycles=4, controller="flatness"):
     """The published LPM as plant and controller, the plant's spring 10 % stiffer than the controller's."""
     cfg = SimConfig.noise_free(integral=integral, bias_observer=integral,
                                landing_bias_observer=None if integral else False, controller=controller)
-    doc, _ = run_simulation(cfg, cycles, "random:1:5", stiffness_scale=1.1)
+    doc, _ = run_simulation(cfg, cycles, "random:1:5", scenario=Scenario(stiffness_scale=1.1))
     return doc
 
 
@@ -174,10 +174,12 @@ def test_the_controller_identifies_a_wrong_spring_stiffness_from_the_closing_fli
     option it keeps the nominal k.
     """
     k_true = scale * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="flight"), 2, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="flight"), 2, "random:1:5",
+                            scenario=Scenario(stiffness_scale=scale))
     for c in doc["cycles"]:
         assert c["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3), c["controller_stiffness_N_per_m"]
-    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 1, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 1, "random:1:5",
+                            scenario=Scenario(stiffness_scale=scale))
     assert doc["cycles"][0]["controller_stiffness_N_per_m"] == TABLE_B2.k_N_per_m
 
 
@@ -188,7 +190,7 @@ def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_witho
     runs = {}
     for ident in (False, True):
         cfg = SimConfig.noise_free(controller="flatness", stiffness_estimate="flight" if ident else "off")
-        doc, _ = run_simulation(cfg, 4, "random:1:5", stiffness_scale=0.9)
+        doc, _ = run_simulation(cfg, 4, "random:1:5", scenario=Scenario(stiffness_scale=0.9))
         runs[ident] = [c["opener"] for c in doc["cycles"]]
     assert not any(r["landed"] for r in runs[False]), [r["impact_velocity_m_per_s"] for r in runs[False]]
     later = runs[True][1:]  # the first opening comes before any closing flight
@@ -204,7 +206,7 @@ def test_the_landing_bias_at_the_seat_moves_the_controller_to_the_plants_spring_
     0.2 %), and the next landings bring it closer.
     """
     k_true = scale * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig.noise_free(), 3, "random:1:5", stiffness_scale=scale)
+    doc, _ = run_simulation(SimConfig.noise_free(), 3, "random:1:5", scenario=Scenario(stiffness_scale=scale))
     err = [abs(c["controller_stiffness_N_per_m"] / k_true - 1) for c in doc["cycles"]]
     assert err[0] < 0.01 and err[-1] < err[0], err
 
@@ -217,7 +219,8 @@ def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without
     """
     runs = {}
     for est in ("landing", "off"):
-        doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate=est), 12, "random:1:5", stiffness_scale=0.9)
+        doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate=est), 12, "random:1:5",
+                                scenario=Scenario(stiffness_scale=0.9))
         runs[est] = [c["opener"] for c in doc["cycles"]]
     assert not all(r["landed"] for r in runs["off"])
     assert all(r["landed"] and r["impact_velocity_m_per_s"] < 0.1 for r in runs["landing"]), \
@@ -231,13 +234,14 @@ def test_a_landing_that_turned_back_moves_no_stiffness_and_the_closing_flight_af
     opening lands below 0.1 m/s.  Negative control: with the model's k no opening lands.
     """
     k_true = 0.9 * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig.noise_free(), 3, "1.0", stiffness_scale=0.9)
+    doc, _ = run_simulation(SimConfig.noise_free(), 3, "1.0", scenario=Scenario(stiffness_scale=0.9))
     c = doc["cycles"]
     assert not c[0]["opener"]["landed"]
     assert c[0]["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3)
     assert all(r["opener"]["landed"] and r["opener"]["impact_velocity_m_per_s"] < 0.1 for r in c[1:]), \
         [(r["opener"]["landed"], r["opener"]["impact_velocity_m_per_s"]) for r in c]
-    off, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 3, "1.0", stiffness_scale=0.9)
+    off, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 3, "1.0",
+                            scenario=Scenario(stiffness_scale=0.9))
     assert not any(r["opener"]["landed"] for r in off["cycles"])
 
 
@@ -329,7 +333,7 @@ def test_energy_per_cycle_is_reported_with_its_split():
 
 @pytest.mark.slow
 def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_over_the_stroke():
-    doc, _ = run_simulation(SimConfig.noise_free(), 1, "3", rpm=3000.0)
+    doc, _ = run_simulation(SimConfig.noise_free(), 1, "3", scenario=Scenario(rpm=3000.0))
     c = doc["config"]
     assert c["exhaust_valves"] == 2
     shape = c["observer_gas_shape_at_speed"]
