@@ -99,6 +99,7 @@ class SimConfig:
     observer_pole_rad_s: float = 6000.0
     observer_gas_pole_rad_s: float | None = 3000.0  # the opening's gas estimate's pole (None: observer_pole_rad_s)
     gamma0_bar: float = 1.0
+    gas_planning_margin_bar: float = 2.0  # the feedforward plans with the gas estimate less this (pessimistic)
     timeout_s: float = 12e-3
     poles: tuple = FLATNESS_POLES_RAD_S
     f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])

@@ -47,7 +47,7 @@ import numpy as np
 
 from lpm.gas import GasParams
 from lpm.mechanics import TABLE_B2, MechParams
-from lpm.published import HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
+from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
 from .config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from .feedforward import current_for_force, feedforward_current
@@ -239,16 +239,14 @@ class CycleSimulation:
         return self._finish_stroke(st)
 
     def _start_stroke(self, land, other, p_bar) -> Stroke:
-        cfg, mech, gas = self.cfg, self.mech, self.gas
+        cfg, mech = self.cfg, self.mech
         sign = land.sign
         name = "opener" if sign > 0 else "closer"
         F_pre = sign * mech.F_v_N
         if sign > 0:
             self.plant.start_blowdown(p_bar * 1e5)
-        gamma_unit = gas.C_gf * 1e5 * gas.A_v_m2  # gamma of 1 bar
-        if sign > 0:
-            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * gamma_unit, gas=True,
-                           gamma_max=10 * gamma_unit, w_gas=cfg.observer_gas_pole_rad_s)
+            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * GAMMA_PER_BAR_N, gas=True,
+                           gamma_max=10 * GAMMA_PER_BAR_N, w_gas=cfg.observer_gas_pole_rad_s)
         else:  # closing: no gas; a force bias of either sign, or order 2
             obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=cfg.bias_observer,
                            gamma_max=cfg.integral_limit_N, gamma_min=-cfg.integral_limit_N)
@@ -320,9 +318,11 @@ class CycleSimulation:
         st.mode = "feedforward"
         ms = cfg.magnet(st.name)
         if st.n % 5 == 0:
-            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd,
-                                                  s.gamma if st.opening else 0.0, cfg.f1, ms.i_engage_A,
-                                                  cfg.i_limit_A, st.v_target)
+            # planned on a pessimistic gas estimate (less gas than estimated: the stroke comes in faster), so
+            # that the estimate's noise errs toward braking, which the landing law can recover from
+            gas = max(s.gamma - cfg.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
+            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd, gas, cfg.f1,
+                                                  ms.i_engage_A, cfg.i_limit_A, st.v_target)
             st.brake = (cfg.brake and excess > 0.0 and st.t_moved is not None
                         and self.t - st.t_moved >= cfg.brake_after_s)
             if st.brake:
@@ -445,7 +445,7 @@ class CycleSimulation:
 
     def _finish_stroke(self, st: Stroke) -> dict:
         self._estimate_stiffness(st)
-        rec = stroke_record(st, self.plant, self.gas.C_gf * 1e5 * self.gas.A_v_m2, self.cfg.liftoff_tolerance_m)
+        rec = stroke_record(st, self.plant, GAMMA_PER_BAR_N, self.cfg.liftoff_tolerance_m)
         if st.opening:
             self.plant.end_blowdown()
         return rec

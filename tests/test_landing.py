@@ -198,6 +198,11 @@ def test_with_the_identified_stiffness_the_softer_spring_opening_lands_and_witho
         [(r["landed"], r["impact_velocity_m_per_s"]) for r in later]
 
 
+#: The mechanism tests below plan with the gas estimate as it is: the pessimistic planning margin (the default)
+#: would itself rescue the low-pressure openings their negative controls need to fail.
+EXACT_GAS = {"gas_planning_margin_bar": 0.0}
+
+
 # -- the spring moved by the landing's force bias at the seat (the default) ------------------------------------
 @pytest.mark.parametrize("scale", [0.9, 1.1])
 def test_the_landing_bias_at_the_seat_moves_the_controller_to_the_plants_spring_stiffness(scale):
@@ -219,7 +224,7 @@ def test_with_the_landing_stiffness_estimate_the_softer_spring_lands_and_without
     """
     runs = {}
     for est in ("landing", "off"):
-        doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate=est), 12, "random:1:5",
+        doc, _ = run_simulation(SimConfig.noise_free(stiffness_estimate=est, **EXACT_GAS), 12, "random:1:5",
                                 scenario=Scenario(stiffness_scale=0.9))
         runs[est] = [c["opener"] for c in doc["cycles"]]
     assert not all(r["landed"] for r in runs["off"])
@@ -234,13 +239,13 @@ def test_a_landing_that_turned_back_moves_no_stiffness_and_the_closing_flight_af
     opening lands below 0.1 m/s.  Negative control: with the model's k no opening lands.
     """
     k_true = 0.9 * TABLE_B2.k_N_per_m
-    doc, _ = run_simulation(SimConfig.noise_free(), 3, "1.0", scenario=Scenario(stiffness_scale=0.9))
+    doc, _ = run_simulation(SimConfig.noise_free(**EXACT_GAS), 3, "1.0", scenario=Scenario(stiffness_scale=0.9))
     c = doc["cycles"]
     assert not c[0]["opener"]["landed"]
     assert c[0]["controller_stiffness_N_per_m"] == pytest.approx(k_true, rel=2e-3)
     assert all(r["opener"]["landed"] and r["opener"]["impact_velocity_m_per_s"] < 0.1 for r in c[1:]), \
         [(r["opener"]["landed"], r["opener"]["impact_velocity_m_per_s"]) for r in c]
-    off, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off"), 3, "1.0",
+    off, _ = run_simulation(SimConfig.noise_free(stiffness_estimate="off", **EXACT_GAS), 3, "1.0",
                             scenario=Scenario(stiffness_scale=0.9))
     assert not any(r["opener"]["landed"] for r in off["cycles"])
 
@@ -253,7 +258,7 @@ def test_driving_the_releasing_coil_brings_a_low_pressure_opening_to_its_engagem
     """
     v = {}
     for drive in (True, False):
-        _, tr = run_simulation(SimConfig.noise_free(brake_drive=drive), 1, "1.0", trace=True)
+        _, tr = run_simulation(SimConfig.noise_free(brake_drive=drive, **EXACT_GAS), 1, "1.0", trace=True)
         x, vel = np.array(tr["x"]), np.array(tr["v"])
         v[drive] = vel[np.argmax(x > HALF_STROKE_M - LANDING_GAP_M)]
     target = OPENER_SETTINGS.v_engage_vs_i[0][1]
@@ -372,3 +377,17 @@ def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optim
     n = L.nominal_memo_stats["misses"]
     nominal_references(mags, dataclasses.replace(TABLE_B2, k_N_per_m=1.1 * TABLE_B2.k_N_per_m), cfg)
     assert L.nominal_memo_stats["misses"] == n + 1
+
+
+@pytest.mark.slow
+def test_planning_on_a_pessimistic_gas_estimate_keeps_the_noisy_low_pressure_openings_landing():
+    """Real sensors (the defaults), published LPM, spring 10 % softer, 20 cycles at 1-2 bar: the gas estimate's noise
+    (+-2 bar) makes some openings come in too fast when the feedforward plans with the estimate as it is (75 %
+    landed, 1.6 m/s measured); planned with 2 bar less, every opening lands below 0.1 m/s (measured 0.071)."""
+    res = {}
+    for margin in (2.0, 0.0):
+        doc, _ = run_simulation(SimConfig(gas_planning_margin_bar=margin), 20, "random:1:2",
+                                scenario=Scenario(stiffness_scale=0.9))
+        res[margin] = doc["summary"]["opener"]
+    assert res[2.0]["landed_fraction"] == 1.0 and res[2.0]["impact_velocity_m_per_s"]["max"] < 0.1, res[2.0]
+    assert res[0.0]["landed_fraction"] < 0.95, res[0.0]
