@@ -44,6 +44,7 @@ RANGES = {
     "--evo-sigma-bar": (0.0, 5.0, "bar", "spread of the EVO pressure per cycle"),
     "--restitution": (0.0, 0.95, "1", "0: plastic stops"),
     "--plant-supply-V": (0.1, 500.0, "V", "the bridge's actual supply; the controller assumes --supply-V"),
+    "--hold-ms": (0.1, 100.0, "ms", "the dwell between strokes (cost grows with it)"),
     "--discharge-scale": (0.1, 3.0, "1", "the plant's blowdown discharge coefficient x this"),
     "--evo-crank-offset-deg": (-90.0, 90.0, "deg", "the plant's crank angle at EVO shifted (engine speed)"),
     "--k-N-per-m": (1e3, 1e7, "N/m", ""),

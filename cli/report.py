@@ -92,6 +92,7 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
     """Report sections of the transient check and the controller simulation."""
     md = ["", f"## Transient eddy-current FEA vs hybrid and LPM ({tcfg.magnet}, {tcfg.voltage_V:g} V for "
               f"{tcfg.on_ms:g} ms with reversal)", "",
+          "Models against this project's transient FEA (relative to the FEA):", "",
           "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | LPM | eddy loss mJ | energy balance |",
           "|---|---|---|---|---|---|---|---|"]
     for c in recs["transient"]["info"]["cases"]:
@@ -99,7 +100,9 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
                   f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
                   f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
                   f"{c['energy_balance_error']:.1e} |")
-    md += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force.",
+    md += ["", "The thesis' own figures compare its models with its testbench measurement, not with an FEA, so they "
+               "are not comparable with the table above (Sec. 7.2.2, 0.50 mm): hybrid model +14 % peak current, "
+               "LPM -15 % peak force against the measurement.",
            "", f"## Controller simulation ({scfg.controller} landing, observer, energy feedforward, {scfg.sensing} "
                f"sensing, {scfg.supply_V:g} V)",
            "", _sensors_line(), "",

@@ -71,7 +71,7 @@ def _sim_config(args) -> SimConfig:
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     check("--adc-bits", args.adc_bits, integer=True)
     for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
-                 "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg"):
+                 "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg", "--hold-ms"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
@@ -87,6 +87,7 @@ def _sim_config(args) -> SimConfig:
         sensors = dict(NOISE_FREE)
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
                      sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution,
+                     hold_s=args.hold_ms * 1e-3,
                      stiffness_estimate=args.stiffness_estimate, **sensors)
 
 
@@ -183,6 +184,8 @@ def register(sub) -> None:
     sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
     sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
     sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
+    sm.add_argument("--hold-ms", type=float, default=c.hold_s * 1e3,
+                    help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
     sm.add_argument("--plant-supply-V", type=float, default=None,
                     help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
     sm.add_argument("--discharge-scale", type=float, default=1.0,

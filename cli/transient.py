@@ -48,7 +48,9 @@ def transient_case(job) -> dict:
 
 
 def _table(results) -> str:
-    lines = ["| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
+    lines = ["Models against this project's transient FEA (hybrid: the static tables with the circuit ODE; LPM: the "
+             "identified model):", "",
+             "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['gap_mm']:.2f} | {r['peak_current_A']:.3f} | "
@@ -57,7 +59,9 @@ def _table(results) -> str:
                      f"{r['hybrid']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
                      f"{r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
                      f"{r['eddy_loss_J'] * 1e3:.2f} | {r['energy_balance_error']:.1e} |")
-    lines += ["", "Thesis (0.50 mm): hybrid +14 % peak current, LPM -15 % peak force."]
+    lines += ["", "The thesis' own figures compare its models with its testbench measurement, not with an FEA, so they "
+           "are not comparable with the table above (Sec. 7.2.2, 0.50 mm): hybrid model +14 % peak current, "
+           "LPM -15 % peak force against the measurement."]
     return "\n".join(lines) + "\n"
 
 
