@@ -53,31 +53,15 @@ class Spy:
 
 
 def _spied_magnet(cls, spy):
-    class Spied(cls):
-        def current(self, *a):
+    """A subclass of the magnet model ``cls`` whose every model method tells ``spy`` who called it."""
+    def spied(name):
+        def method(self, *a):
             spy.note()
-            return super().current(*a)
+            return getattr(super(Spied, self), name)(*a)
+        return method
 
-        def force(self, *a):
-            spy.note()
-            return super().force(*a)
-
-        def flux(self, *a):
-            spy.note()
-            return super().flux(*a)
-
-        def sense(self, *a):
-            spy.note()
-            return super().sense(*a)
-
-        def coenergy(self, *a):
-            spy.note()
-            return super().coenergy(*a)
-
-        def current_force(self, *a):
-            spy.note()
-            return super().current_force(*a)
-
+    Spied = type("Spied", (cls,), {n: spied(n) for n in ("current", "force", "flux", "sense", "coenergy",
+                                                             "current_force")})
     return Spied
 
 

@@ -75,21 +75,6 @@ def test_theta_scheme_against_the_analytic_diffusion_solution_and_its_time_order
         assert np.max(np.abs(_integrate(slab, theta, 16) - exact)) == pytest.approx(errs[0], rel=0.2)
 
 
-def test_without_conductivity_and_with_linear_iron_the_current_is_the_rl_response():
-    g = default_opener()
-    lin = LinearMaterial("linear iron", 2000.0)
-    mats = {R.CORE_LEGS: lin, R.CORE_ROOT: lin, R.ARMATURE: lin}
-    model = magnet_model(g, 1.0e-3, MeshSettings(scale=1.6), SolverSettings(), mats)
-    L = flux_linkage(model, model.solve(g.turns * 1.0), g.end_winding_inductance_H) / 1.0
-    tau = L / g.resistance_ohm
-    V, T = 42.0, 2e-3
-    r = run_transient(model, g, constant_waveform(V, T), dt_s=10e-6, theta=0.5, resistivity={})
-    i_rl = V / g.resistance_ohm * (1 - np.exp(-r.t_s / tau))
-    assert np.max(np.abs(r.i_A - i_rl)) / np.max(i_rl) < 1e-4
-    assert r.energy["eddy_loss_J"] == 0.0
-    assert abs(r.energy["balance_error"]) < 1e-6
-
-
 @pytest.fixture(scope="module")
 def linear_rl():
     """The opener at 1 mm with linear iron and no conductivity: a pure RL circuit, L from a static solve."""
@@ -99,6 +84,17 @@ def linear_rl():
     model = magnet_model(g, 1.0e-3, MeshSettings(scale=1.6), SolverSettings(), mats)
     L = flux_linkage(model, model.solve(g.turns * 1.0), g.end_winding_inductance_H) / 1.0
     return g, model, L
+
+
+def test_without_conductivity_and_with_linear_iron_the_current_is_the_rl_response(linear_rl):
+    g, model, L = linear_rl
+    tau = L / g.resistance_ohm
+    V, T = 42.0, 2e-3
+    r = run_transient(model, g, constant_waveform(V, T), dt_s=10e-6, theta=0.5, resistivity={})
+    i_rl = V / g.resistance_ohm * (1 - np.exp(-r.t_s / tau))
+    assert np.max(np.abs(r.i_A - i_rl)) / np.max(i_rl) < 1e-4
+    assert r.energy["eddy_loss_J"] == 0.0
+    assert abs(r.energy["balance_error"]) < 1e-6
 
 
 def _rl_reversal_exact(t, V, R_, L, t_on):
