@@ -65,6 +65,20 @@ def _spied_magnet(cls, spy):
     return Spied
 
 
+def _lpm_lookup(name):
+    """The lookup tables of the published LPM of ``name`` (the controller's model of an identification)."""
+    from fit.lookup import build_lookup
+    from lpm.saturable import flux_linkage, force
+
+    p = TABLE_B1[name]
+    gap = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0]) * 1e-3
+    cur = np.linspace(0.5, 40.0, 40)
+    X, Ic = np.meshgrid(gap, cur, indexing="ij")
+    off = p.kappa_m - 4e-3
+    return build_lookup(name, gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=41, n_lam=81,
+                        pos_n_cur=313, pos_n_lam=60, gap_offset_m=off)
+
+
 def _sampled(lpm, scale):
     """An FEA-like table plant sampled from ``lpm`` with its flux ``scale`` d (a different identification)."""
     off = 20e-6
@@ -106,7 +120,8 @@ def test_the_controller_reads_only_its_sensors_with_a_plant_unlike_its_model(spy
     plant = {n: Spied(_sampled(m, 1.03), m.R) for n, m in ctrl.items()}
     cfg = SimConfig(current_noise_A=0.05, flux_noise_Wb=2e-5, adc_bits=12, flux_drift_Wb_per_s=1e-3,
                     sensor_delay_s=20e-6)
-    cycles, _ = simulate_cycles(plant, ctrl, [3.0], cfg, initialise=True)
+    positions = {n: PositionTable(_lpm_lookup(n)) for n in ctrl}  # the controller's own position tables
+    cycles, _ = simulate_cycles(plant, ctrl, [3.0], cfg, initialise=True, positions=positions)
     assert cycles and spy.seen, "the spy saw nothing: it is not wired in"
     leaks = sorted(spy.seen - ALLOWED)
     assert not leaks, f"the controller read the plant in {leaks}"
@@ -115,15 +130,10 @@ def test_the_controller_reads_only_its_sensors_with_a_plant_unlike_its_model(spy
 def test_the_seated_flux_belief_comes_from_the_controllers_position_table_not_the_plants():
     """The integrator's reset value at a hold: the seat row of the controller's own position table, whatever the
     plant's tables say."""
-    from fit.lookup import build_lookup
-    from lpm.saturable import flux_linkage, force
+    from lpm.saturable import flux_linkage
 
     p = TABLE_B1["opener"]
-    gap = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0]) * 1e-3
-    cur = np.linspace(0.5, 40.0, 40)
-    X, Ic = np.meshgrid(gap, cur, indexing="ij")
-    lt = build_lookup("opener", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=41, n_lam=81,
-                      pos_n_cur=313, pos_n_lam=60, gap_offset_m=0.1042e-3)
+    lt = _lpm_lookup("opener")
     pos = PositionTable(lt)
     ctrl = SaturableMagnet(p, 0.51)
     for scale in (1.0, 1.05):
