@@ -71,12 +71,15 @@ def _sim_config(args) -> SimConfig:
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     check("--adc-bits", args.adc_bits, integer=True)
     for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
-                 "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg", "--hold-ms"):
+                 "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg", "--hold-ms",
+                 "--pre-release-ms", "--pre-release-A"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
     if args.plant_supply_V is not None:
         check("--plant-supply-V", args.plant_supply_V)
+    if args.release_V is not None:
+        check("--release-V", args.release_V)
     try:
         pressure_sequence(args.evo_bar, 1, 0)
     except ValueError as exc:
@@ -87,7 +90,8 @@ def _sim_config(args) -> SimConfig:
         sensors = dict(NOISE_FREE)
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
                      sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution,
-                     hold_s=args.hold_ms * 1e-3,
+                     hold_s=args.hold_ms * 1e-3, pre_release_s=args.pre_release_ms * 1e-3,
+                     pre_release_A=args.pre_release_A, release_V=args.release_V,
                      stiffness_estimate=args.stiffness_estimate, **sensors)
 
 
@@ -186,6 +190,13 @@ def register(sub) -> None:
     sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
     sm.add_argument("--hold-ms", type=float, default=c.hold_s * 1e3,
                     help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
+    sm.add_argument("--pre-release-ms", type=float, default=c.pre_release_s * 1e3,
+                    help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
+    sm.add_argument("--pre-release-A", type=float, default=c.pre_release_A,
+                    help="the hold current of that last part [A]; its pull must still beat the spring's push")
+    sm.add_argument("--release-V", type=float, default=None,
+                    help="a separate discharge path: the releasing coil discharges at this voltage [V] "
+                         "(default: the bridge's -V, the supply)")
     sm.add_argument("--plant-supply-V", type=float, default=None,
                     help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
     sm.add_argument("--discharge-scale", type=float, default=1.0,

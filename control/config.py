@@ -71,6 +71,9 @@ class SimConfig:
     i_hold_A: float = HOLD_CURRENT_A
     hold_band_A: float = HOLD_BAND_A
     hold_s: float = 2e-3
+    pre_release_s: float = 0.0         # the last part of a hold before the next (known) event, held lower ...
+    pre_release_A: float = HOLD_CURRENT_A  # ... at this current (its pull must still beat the spring's push)
+    release_V: float | None = None     # the releasing coil's discharge voltage (None: the bridge's -V, the supply)
     seated_tolerance_m: float = 1e-6    # the controller holds once the measured position is this close to the seat
     seated_samples: int = 1            # ... for this many samples in a row
     seated_average_samples: int = 3    # ... the mean of this many measured positions (1: each sample alone)
@@ -127,6 +130,11 @@ class SimConfig:
     stiffness_estimate: str = "landing"
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
     restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
+
+    @property
+    def discharge_V(self) -> float:
+        """The voltage [V] a coil discharges at: ``release_V`` (a separate discharge path), else the supply."""
+        return self.release_V or self.supply_V
 
     @classmethod
     def noise_free(cls, **settings) -> SimConfig:

@@ -2,11 +2,10 @@ r"""Multi-cycle simulation of the valve actuator under the thesis' control strat
 
 One cycle = hold closed (on-off 4.0 ± 0.1 A) → release → energy-based feedforward + observer →
 landing control from 1.5 mm gap → hold open → release → feedforward → landing on the closer →
-hold closed (Fig. 5.2), at the 50 kHz control rate.  The pieces live in their own modules:
-the plant (``control.plant``), the H-bridge (``control.hbridge``), the sensors
-(``control.sensors``), the observer (``control.observer``), the feedforward
-(``control.feedforward``) and the landing laws (``control.landing``).  This module is the mode
-machine: one small method per mode of a stroke.
+hold closed (Fig. 5.2), at the 50 kHz control rate.  The pieces live in their own modules: the plant
+(``control.plant``), the H-bridge (``control.hbridge``), the sensors (``control.sensors``), the observer
+(``control.observer``), the feedforward (``control.feedforward``) and the landing laws (``control.landing``).
+This module is the mode machine: one small method per mode of a stroke.
 
 * **Energy-based feedforward** (5.55)–(5.67), the same energy balance for both strokes; the landing
   coil's current never below the engagement current (5.5 A opener, 7.0 A closer: the coil must carry
@@ -167,13 +166,14 @@ class CycleSimulation:
 
     # holds and the initialisation ---------------------------------------------------------------------------
     def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
-        """Hold ``coil`` at the hold current for ``duration`` [s]; ``other`` discharges (-V until its flux is 0)."""
-        cfg = self.cfg
-        t_end = self.t + duration
+        """Hold ``coil`` ``duration`` [s] (the last ``pre_release_s`` at ``pre_release_A``); ``other`` discharges."""
+        cfg, t_end = self.cfg, self.t + duration
         while self.t < t_end - 1e-12:
             i, _ = self.sensors.measure(coil)
-            coil.u = hold_voltage(i, coil.u, cfg.i_hold_A, cfg.hold_band_A, cfg.supply_V)
-            other.u = -cfg.supply_V  # discharging: the bridge's diodes block it once the current is zero
+            pre = t_end - self.t <= cfg.pre_release_s + 1e-12  # the ECU knows the next event: hold it lower
+            coil.u = hold_voltage(i, coil.u, cfg.pre_release_A if pre else cfg.i_hold_A, cfg.hold_band_A,
+                                  cfg.supply_V, cfg.discharge_V if pre else 0.0)
+            other.u = -cfg.discharge_V  # discharging: the bridge's diodes block it once the current is zero
             self._advance()
             self._record("hold")
 
@@ -252,7 +252,7 @@ class CycleSimulation:
                            gamma_max=cfg.integral_limit_N, gamma_min=-cfg.integral_limit_N)
         obs.pin(-HALF_STROKE_M)
         self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
-        other.u = -cfg.supply_V
+        other.u = -cfg.discharge_V
         land.u = 0.0
         ms = cfg.magnet(name)
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
@@ -310,7 +310,7 @@ class CycleSimulation:
                 and HALF_STROKE_M + s.y < cfg.brake_range_m):
             other.u = cfg.supply_V if cfg.brake_drive else 0.0
         else:
-            other.u = -cfg.supply_V  # discharging: the bridge's diodes block it once the current is zero
+            other.u = -cfg.discharge_V  # discharging: the bridge's diodes block it once the current is zero
 
     def _mode_feedforward(self, st: Stroke, s: Sample) -> None:
         """Energy-based feedforward of the landing coil (every 5th sample), braking, engagement at x_lc."""

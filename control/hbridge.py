@@ -29,10 +29,14 @@ def current_limit(u_V: float, i_A: float, limit_A: float, supply_V: float) -> fl
     return u_V
 
 
-def hold_voltage(i_A: float, u_prev_V: float, i_hold_A: float, band_A: float, supply_V: float) -> float:
-    """On-off hold regulation: +V below ``i_hold_A - band_A``, 0 V (free-wheel) above ``i_hold_A + band_A``."""
+def hold_voltage(i_A: float, u_prev_V: float, i_hold_A: float, band_A: float, supply_V: float,
+                 discharge_V: float = 0.0) -> float:
+    """On-off hold regulation: +V below ``i_hold_A - band_A``, 0 V or ``-discharge_V`` above ``i_hold_A + band_A``.
+
+    Free-wheeling (0 V) keeps the current; ``-discharge_V`` brings it down fast to a lower hold level.
+    """
     if i_A < i_hold_A - band_A:
         return supply_V
     if i_A > i_hold_A + band_A:
-        return 0.0
+        return -discharge_V
     return u_prev_V

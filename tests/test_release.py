@@ -55,3 +55,14 @@ def test_release_bounds_follow_the_gas_load_and_reject_a_push_that_never_release
     assert release_delay_bounds(mag, 1e5, 4.0, 42.0)["t_max_s"] == 0.0
     with pytest.raises(ValueError, match="never releases"):
         release_delay_bounds(mag, -1.0, 4.0, 42.0)
+
+
+def test_a_faster_discharge_path_shortens_the_release_in_proportion():
+    """--release-V: the holding coil's flux falls at the discharge voltage, so at 84 V the 5-bar release takes about
+    half the 42 V one (the bound scales as 1/V; measured within 15 %); the landing is unaffected."""
+    rel = {}
+    for v in (None, 84.0):
+        doc, _ = run_simulation(dataclasses.replace(SimConfig.noise_free(), release_V=v), 1, "5")
+        rel[v] = doc["cycles"][0]["opener"]["release_s"]
+        assert doc["cycles"][0]["opener"]["landed"]
+    assert rel[84.0] / rel[None] == pytest.approx(0.5, abs=0.075), rel
