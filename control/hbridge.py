@@ -38,5 +38,5 @@ def hold_voltage(i_A: float, u_prev_V: float, i_hold_A: float, band_A: float, su
     if i_A < i_hold_A - band_A:
         return supply_V
     if i_A > i_hold_A + band_A:
-        return -discharge_V
+        return -discharge_V if discharge_V else 0.0
     return u_prev_V

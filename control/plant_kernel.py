@@ -29,7 +29,7 @@ from lpm.magnets import SaturableMagnet, TableMagnet, table_current_force
 from lpm.mechanics import MechParams
 from lpm.numerics import bilinear_cell, log_gap_index
 from lpm.published import HALF_STROKE_M
-from lpm.saturable import saturable_current_force
+from lpm.saturable import saturable_current_force, saturable_force
 
 __all__ = ["TABLE", "SATURABLE", "N_STATE", "KERNELS", "GasRecord", "MechRecord", "MagnetRecord", "PlantRecord",
            "gas_record", "magnet_record", "plant_record", "current_force", "coil", "rhs", "rk4", "step", "kernels",
@@ -261,7 +261,7 @@ def step(s, t: float, h: float, u, restitution: float, rest_velocity: float, par
 
 
 #: Every function the step calls, in this module and below it (compiled together).
-KERNELS = (bilinear_cell, log_gap_index, table_current_force, saturable_current_force, gas_force_N,
+KERNELS = (bilinear_cell, log_gap_index, table_current_force, saturable_force, saturable_current_force, gas_force_N,
            cylinder_volume, curtain_area_m2, mass_flow_kg_per_s, outflow, current_force, coil, rhs, rk4, _event,
            _locate, step)
 

@@ -25,7 +25,7 @@ from scipy.special import lambertw
 
 from .numerics import bilinear_cell, log_gap_index
 from .published import HALF_STROKE_M
-from .saturable import SaturableParams, saturable_current_force
+from .saturable import SaturableParams, saturable_current_force, saturable_force
 
 __all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows", "table_current_force"]
 
@@ -79,11 +79,7 @@ class SaturableMagnet:
 
     def force(self, gap, i):
         """Valve-equivalent attraction [N] (times ``lever``)."""
-        if i <= 0.0:
-            return 0.0
-        g = self.g(gap)
-        u = i * g
-        return self.lever * self.psi * self.gp(gap) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
+        return saturable_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, i)
 
     def coenergy(self, gap, i):
         """W'(gap, i) [J]."""

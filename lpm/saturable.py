@@ -26,7 +26,7 @@ import numpy as np
 from .published import HALF_STROKE_M, TABLE_B1_VALUES
 
 __all__ = ["SaturableParams", "TABLE_B1", "flux_linkage", "coenergy", "force", "dlambda_di", "dlambda_dx",
-           "saturable_current_force"]
+           "saturable_current_force", "saturable_force"]
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,17 @@ def saturable_current_force(psi: float, beta: float, off: float, alpha: float, l
     g = beta / d + alpha
     r = min(lam / psi, 1.0 - 1e-15)
     i = -math.log1p(-r) / g
+    return i, saturable_force(psi, beta, off, alpha, lever, gap, i)
+
+
+def saturable_force(psi: float, beta: float, off: float, alpha: float, lever: float, gap: float, i: float) -> float:
+    """Return the valve-equivalent force [N] (4.18) of the saturable LPM at gap ``gap`` [m] and current ``i`` [A].
+
+    The scalar kernel of :func:`force` (zero for ``i <= 0``); ``lever`` 1 in the energy-consistent convention.
+    """
     if i <= 0.0:
-        return i, 0.0
+        return 0.0
+    d = off + (gap if gap > 0.0 else 0.0)
+    g = beta / d + alpha
     u = i * g
-    return i, lever * psi * (beta / (d * d)) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
+    return lever * psi * (beta / (d * d)) * (-math.expm1(-u) - u * math.exp(-u)) / (g * g)
