@@ -20,6 +20,7 @@ from .config import SimConfig
 from .cycle import simulate_cycles
 from .landing import nominal_references
 from .models import control_magnets
+from .release import seat_push_N
 from .stats import energy_per_cycle, summarise
 
 __all__ = ["Scenario", "pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
@@ -185,6 +186,10 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "controller_model": {m: {"form": form_of(mags.ctrl[m].p), **dataclasses.asdict(mags.ctrl[m].p)}
                                    for m in mags.ctrl},
               "sim": dataclasses.asdict(cfg),
+              # the controller model's pull at the seat at the lowest hold current over the spring's push off it
+              # (without gas): below 0 the armature would leave the seat before the release
+              "holding_margin_N": {m: mags.ctrl[m].force(0.0, min(cfg.i_hold_A, cfg.pre_release_A) - cfg.hold_band_A)
+                                   - seat_push_N(mech, m == "closer") for m in mags.ctrl},
               "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
                                      for m in nominal},
               "pwm": "H-bridge averaged over the 50 kHz PWM period",

@@ -66,3 +66,20 @@ def test_a_faster_discharge_path_shortens_the_release_in_proportion():
         rel[v] = doc["cycles"][0]["opener"]["release_s"]
         assert doc["cycles"][0]["opener"]["landed"]
     assert rel[84.0] / rel[None] == pytest.approx(0.5, abs=0.075), rel
+
+
+def test_the_holding_margin_is_the_pull_at_the_lowest_hold_current_over_the_springs_push():
+    """simulate.json's holding_margin_N: the controller model's seat pull at the bottom of the hold band (or of the
+    pre-release level) less k S/2 -/+ F_v; at 1.2 A pre-release the published closer could no longer hold."""
+    from control.release import seat_push_N
+    from lpm.magnets import SaturableMagnet
+    from lpm.mechanics import TABLE_B2
+    from lpm.saturable import TABLE_B1
+
+    for level, holds in ((2.0, True), (1.2, False)):
+        cfg = SimConfig.noise_free(pre_release_s=0.5e-3, pre_release_A=level)
+        doc, _ = run_simulation(cfg, 1, "3")
+        margin = doc["config"]["holding_margin_N"]["closer"]
+        pull = SaturableMagnet(TABLE_B1["closer"], 0.46).force(0.0, level - cfg.hold_band_A)
+        assert margin == pytest.approx(pull - seat_push_N(TABLE_B2, True), rel=1e-12)
+        assert (margin > 0) == holds, margin
