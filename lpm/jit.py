@@ -71,7 +71,10 @@ def compile_kernels(functions: Sequence[Callable], cache_root: str | None = None
             ns = dict(f.__globals__)
             clone = types.FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
             clone.__qualname__, clone.__module__, clone.__doc__ = f.__qualname__, f.__module__, f.__doc__
-            out[f.__name__] = numba.njit(cache=True, nogil=True)(clone)
+            try:
+                out[f.__name__] = numba.njit(cache=True, nogil=True)(clone)
+            except RuntimeError:  # no writable cache location (a read-only install): compile every process
+                out[f.__name__] = numba.njit(nogil=True)(clone)
             namespaces.append(ns)
     finally:
         numba.config.CACHE_DIR = saved
