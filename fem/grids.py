@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 from geometry import GAP_MAX_M, GAP_MIN_M
 from lpm.published import TABLE_4_1_GAPS_MM, TABLE_4_1_MMF_AT, TABLE_6_1_GAPS_MM, TABLE_6_1_MMF_AT
 
-__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM"]
+__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM", "KNEE_MMF_AT"]
 
 
 class GridError(ValueError):
@@ -38,7 +39,7 @@ def make_grid(name, gaps, mmfs, where=None) -> Grid:
         for v in vals:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise GridError(f"{where}: {label} value {v!r} is not a finite number")
-        dup = sorted({v for v in vals if list(vals).count(v) > 1})
+        dup = sorted(v for v, n in Counter(vals).items() if n > 1)  # linear in the list's length
         if dup:
             raise GridError(f"{where}: duplicate {label} value {dup[0]:g}")
     lo, hi = GAP_MIN_M * 1e3, GAP_MAX_M * 1e3
@@ -53,10 +54,17 @@ def make_grid(name, gaps, mmfs, where=None) -> Grid:
 
 #: The seat (valve gap 0, the armature on its stops at the residual magnetic gap) is the first gap of every grid.
 SEAT_GAP_MM = 0.0
+#: MMFs [A-turns] the default grid adds to Table 4.1 below 400 A-turns (1.5-7 A, the holding and landing
+#: currents): Table 4.1 jumps 50 -> 100 -> 200 -> 300 across the iron's saturation knee near the seat, where
+#: its tables were off by up to 5 % in flux and 9.5 % in force at held-out points (0.04-0.085 mm, 1.5-4.5 A);
+#: with these, 0.44 % and 0.89 % (``tests/test_tables.py``).
+KNEE_MMF_AT = (75.0, 125.0, 150.0, 175.0, 250.0, 350.0)
 
 GRIDS = {
-    # Table 4.1 (docs/theory.md §4): 20 x 20, and the seat
-    "thesis": make_grid("thesis", [SEAT_GAP_MM, *TABLE_4_1_GAPS_MM], list(TABLE_4_1_MMF_AT)),
+    # Table 4.1 (docs/theory.md §4): 20 x 20 and the seat, refined across the saturation knee: 21 x 26
+    "thesis": make_grid("thesis", [SEAT_GAP_MM, *TABLE_4_1_GAPS_MM], [*TABLE_4_1_MMF_AT, *KNEE_MMF_AT]),
+    # Table 4.1 exactly as published, and the seat
+    "table-4.1": make_grid("table-4.1", [SEAT_GAP_MM, *TABLE_4_1_GAPS_MM], list(TABLE_4_1_MMF_AT)),
     # Table 6.1 (docs/theory.md §4): 45 x 19, and the seat
     "measurement": make_grid("measurement", [SEAT_GAP_MM, *TABLE_6_1_GAPS_MM], list(TABLE_6_1_MMF_AT)),
     # a few gaps x a few MMFs spanning the seat and the saturated small gaps to the open armature

@@ -242,3 +242,45 @@ def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_p
     save_figure(F.force_vs_gap(ds), str(tmp_path / "f.png"))
     save_figure(F.flux_vs_current(ds), str(tmp_path / "l.png"))
     assert os.path.getsize(tmp_path / "f.png") > 10_000
+
+
+@pytest.mark.slow
+def test_the_default_grid_resolves_the_saturation_knee_near_the_seat():
+    """Held-out FEA points near the seat (0.04, 0.06, 0.085 mm x 1.5-4.5 A, the holding and landing currents)
+    against the plant's interpolation (fit.lookup.TableInterpolant, monotone PCHIP) of tables on the default
+    grid's MMFs: within 1 % in flux and 2 % in force (measured 0.44 / 0.89 % on this coarse mesh). Table 4.1's
+    MMFs alone (the negative control) jump 100 -> 200 A-turns across the knee: 4.9 / 9.5 %."""
+    import numpy as np
+
+    from fem.driver import SolverSettings, continuation, magnet_model, materials_for
+    from fem.grids import GRIDS
+    from fem.post import raw_point, scale_point
+    from fit.lookup import TableInterpolant
+    from geometry import MeshSettings, default_opener
+
+    geom, mesh, st = default_opener(), MeshSettings(scale=1.6), SolverSettings(virtual_work=False)
+    mats = materials_for(geom)
+    gaps = (0.0, 0.02, 0.03, 0.05, 0.07, 0.10, 0.13)  # the default grid's gaps up to 0.13 mm
+    held = [(g, i) for g in (0.04, 0.06, 0.085) for i in (1.5, 2.2, 2.7, 3.5, 4.5)]
+
+    def point(model, sol, m):
+        sc = scale_point(raw_point(model, sol, geom, False), geom, m)
+        return sc["flux_linkage_Wb"], sc["force_valve_N"]
+
+    ref = {}
+    for g, i in held:
+        model = magnet_model(geom, g * 1e-3, mesh, st, mats)
+        ref[g, i] = point(model, model.solve(i * geom.turns), i * geom.turns)
+    worst = {}
+    for name in ("thesis", "table-4.1"):
+        mmfs = GRIDS[name].mmf_At
+        tab = np.zeros((2, len(gaps), len(mmfs)))
+        for k, g in enumerate(gaps):
+            model = magnet_model(geom, g * 1e-3, mesh, st, mats)
+            for j, (m, sol) in enumerate(continuation(model, mmfs, st.tol)):
+                tab[:, k, j] = point(model, sol, m)
+        L, F = (TableInterpolant(np.array(gaps) * 1e-3, np.array(mmfs) / geom.turns, t) for t in tab)
+        worst[name] = (max(abs(float(L(g * 1e-3, i)[0]) / ref[g, i][0] - 1) for g, i in held),
+                       max(abs(float(F(g * 1e-3, i)[0]) / ref[g, i][1] - 1) for g, i in held))
+    assert worst["thesis"][0] < 0.01 and worst["thesis"][1] < 0.02, worst
+    assert worst["table-4.1"][0] > 0.03 and worst["table-4.1"][1] > 0.06, worst
