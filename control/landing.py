@@ -24,6 +24,7 @@ import hashlib
 import math
 import pickle
 from collections import OrderedDict
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from .config import CONTROLLERS, SimConfig
 from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
 
 __all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding", "PILanding", "LTILanding",
-           "landing_law"]
+           "LandingLaw", "landing_law"]
 
 
 #: Nominal references already optimised in this process: inputs digest -> result (see nominal_references).
@@ -119,6 +120,7 @@ class FlatnessLanding:
         self.K = gains(cfg.poles)
         self.nominal = nominal
         self.t_land_s = t_land_s
+        self.tf = t_land_s  # the planned landing time; start() sets the reference's
 
     def with_mech(self, mech: MechParams) -> FlatnessLanding:
         """Return this law with the controller's mechanics ``mech`` (an estimated spring): a new value.
@@ -416,7 +418,30 @@ class ProfileLanding(FlatnessLanding):
         return u
 
 
-def landing_law(kind, ctrl, mech, F_pre, cfg, nominal, t_land_s):
+@runtime_checkable
+class LandingLaw(Protocol):
+    """What the mode machine asks of a landing law (every law of :data:`~control.config.CONTROLLERS`).
+
+    ``start`` plans from the engagement state, ``voltage`` is the command at time ``t`` after engagement,
+    ``replan`` a new gentle approach, ``tf`` the planned landing time; ``with_mech`` returns the law for other
+    controller mechanics (a new value: the cycle never writes into a law from outside).
+    """
+
+    name: str
+    tf: float
+
+    def start(self, y: float, yd: float, lam: float, F_d: float) -> None: ...  # noqa: D102
+
+    def replan(self, y: float, yd: float, lam: float, F_d: float, t_span: float) -> None: ...  # noqa: D102
+
+    def voltage(self, t: float, y: float, yd: float, lam: float, i: float, F_d: float,  # noqa: D102
+                y_meas: float | None = None) -> float: ...
+
+    def with_mech(self, mech: MechParams) -> LandingLaw: ...  # noqa: D102
+
+
+def landing_law(kind: str, ctrl, mech: MechParams, F_pre: float, cfg: SimConfig, nominal, t_land_s: float
+                ) -> LandingLaw:
     """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
     if kind == "flatness":
         return FlatnessLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)

@@ -391,3 +391,15 @@ def test_planning_on_a_pessimistic_gas_estimate_keeps_the_noisy_low_pressure_ope
         res[margin] = doc["summary"]["opener"]
     assert res[2.0]["landed_fraction"] == 1.0 and res[2.0]["impact_velocity_m_per_s"]["max"] < 0.1, res[2.0]
     assert res[0.0]["landed_fraction"] < 0.95, res[0.0]
+
+
+@pytest.mark.parametrize("kind", ["profile", "flatness", "pi", "lti-linear", "lti-saturable"])
+def test_every_landing_law_is_a_landing_law_and_with_mech_returns_a_new_value(kind):
+    from control.landing import LandingLaw, landing_law
+
+    mech = TABLE_B2
+    law = landing_law(kind, _published()["opener"], mech, mech.F_v_N, SimConfig.noise_free(), None, 2e-3)
+    assert isinstance(law, LandingLaw)
+    stiffer = dataclasses.replace(mech, k_N_per_m=1.1 * mech.k_N_per_m)
+    new = law.with_mech(stiffer)
+    assert new is not law and new.mech == stiffer and law.mech == mech  # the old law is untouched
