@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from lpm.mechanics import MechParams
 from lpm.published import HALF_STROKE_M
@@ -24,8 +25,8 @@ class Observer:
     Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
     """
 
-    def __init__(self, mech: MechParams, F_pre, w0, f1, gamma0=0.0, gas=True, gamma_max=math.inf, gamma_min=0.0,
-                 w_gas=None):
+    def __init__(self, mech: MechParams, F_pre: float, w0: float, f1: tuple, gamma0: float = 0.0, gas: bool = True,
+                 gamma_max: float = math.inf, gamma_min: float = 0.0, w_gas: float | None = None):
         self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
         self._poles(w0, w0 if w_gas is None else w_gas)
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
@@ -39,7 +40,7 @@ class Observer:
         # the error system's characteristic polynomial (s + w0)^2 (s + wg) = s^3 + c2 s^2 + c1 s + c0
         self.c2, self.c1, self.c0 = 2 * w0 + wg, w0 * w0 + 2 * w0 * wg, w0 * w0 * wg
 
-    def to_bias(self, limit_N):
+    def to_bias(self, limit_N: float) -> None:
         """Freeze the gas estimate and make the third state a force bias of either sign (from 0).
 
         The bias is estimated at the full observer pole ``w0``: it must be found within the landing.
@@ -61,13 +62,13 @@ class Observer:
         """The gas estimate γ̂ [N] (frozen in bias mode)."""
         return self.z[2] if self.gamma_frozen is None else self.gamma_frozen
 
-    def disturbance(self, y):
+    def disturbance(self, y: float) -> float:
         """Return the estimated disturbance force [N] at y: γ̂ f1(y), plus the bias in bias mode."""
         if self.gamma_frozen is None:
             return self.z[2] * self.f1(y)
         return self.gamma_frozen * self.f1(y) + self.z[2]
 
-    def f1(self, y):
+    def f1(self, y: float) -> float:
         """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""
         if not self.gas:
             return 0.0
@@ -75,7 +76,7 @@ class Observer:
         c = self.f1c
         return max(c[0] + c[1] * L + c[2] * L * L, 0.0)
 
-    def rate(self, z, y_meas, Fm, Fm_y):
+    def rate(self, z: list, y_meas: float | None, Fm: Callable[[float], float], Fm_y: float) -> list:
         """Continuous-time rate of the estimate ``z`` = (y, y', gamma) under the measurement ``y_meas`` [m].
 
         ``Fm(y)`` is the net magnet force [N] at the measured currents, ``Fm_y`` its stiffness dF/dy [N/m];
@@ -99,7 +100,7 @@ class Observer:
         l3 = -self.c0 * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
         return [v + l1 * e, acc + l2 * e, l3 * e]
 
-    def update(self, dt, y_meas, Fm):
+    def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float]) -> None:
         """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held)."""
         z0 = self.z
         h = 1e-6
@@ -111,6 +112,6 @@ class Observer:
         z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
         self.z = z
 
-    def pin(self, y):
+    def pin(self, y: float) -> None:
         """On the starting stop: the observer's model has no contact force, so hold it at rest there."""
         self.z[0], self.z[1] = y, 0.0

@@ -86,7 +86,8 @@ class MagnetChannel:
         The eddy branch the controller believes in (removes from the Hall reading) [Ω] (0: none).
     """
 
-    def __init__(self, mag, ctrl, sign, position=None, obs_model=None, R_e=0.0, R_e_ctrl=None):
+    def __init__(self, mag, ctrl, sign: int, position=None, obs_model=None, R_e: float = 0.0,
+                 R_e_ctrl: float | None = None):
         self.mag, self.ctrl, self.sign, self.position, self.obs_model = mag, ctrl, sign, position, obs_model
         self._state, self._k = [0.0], 0  # until a Plant binds the channel to its state vector
         self.u = 0.0
@@ -104,23 +105,23 @@ class MagnetChannel:
     def lam(self, value: float) -> None:
         self._state[self._k] = float(value)
 
-    def bind(self, state, k: int) -> None:
+    def bind(self, state: list, k: int) -> None:
         """Make entry ``k`` of the plant's ``state`` vector this coil's flux linkage (its value carried over)."""
         state[k] = self._state[self._k]
         self._state, self._k = state, k
 
-    def gap(self, x):
+    def gap(self, x: float) -> float:
         """Return the gap [m] of this magnet at valve position ``x``."""
         return HALF_STROKE_M - self.sign * x
 
-    def current(self, x):
+    def current(self, x: float) -> float:
         """Magnetising current [A] (what makes flux and force); remembered for the last (x, lambda) asked."""
         key = (x, self.lam)
         if key != self._last_key:
             self._last_key, self._last_i = key, self.mag.current(self.gap(x), self.lam)
         return self._last_i
 
-    def terminal_current(self, x, i_m=None):
+    def terminal_current(self, x: float, i_m: float | None = None) -> float:
         """Return the coil terminal current [A].
 
         The magnetising current ``i_m`` (computed if not given) plus the eddy branch's (u - R i_m)/(R + R_e).
@@ -130,7 +131,7 @@ class MagnetChannel:
             i += (self.u - self.mag.R * i) / (self.mag.R + self.R_e)
         return i
 
-    def stored_energy(self, x):
+    def stored_energy(self, x: float) -> float:
         """Return the magnetic energy stored in the coil's field [J]: lambda i - W'(gap, i)."""
         i = self.current(x)
         return self.lam * i - self.mag.coenergy(self.gap(x), i) if self.lam > 0.0 else 0.0
@@ -203,7 +204,7 @@ class Plant:
         """Return a copy of the state vector (:data:`STATE_NAMES` then :data:`ENERGY_NAMES`)."""
         return list(self.s)
 
-    def step(self, h, u_o, u_c):
+    def step(self, h: float, u_o: float, u_c: float) -> float | None:
         """Advance ``h`` [s] under the bridge voltages; returns the largest impact velocity in it (else None).
 
         The stop it hit is :attr:`last_contact` (+1 the opener's, -1 the closer's).

@@ -229,11 +229,11 @@ class LeakageMagnet(SaturableMagnet):
         """Return the same magnet with another force factor."""
         return LeakageMagnet(self.p, self.R, lever)
 
-    def flux(self, gap, i):
+    def flux(self, gap: float, i: float):
         """lambda(gap, i) [Wb]."""
         return self.psi * (1.0 - math.exp(-i * self.g(gap))) + self.L * i
 
-    def current(self, gap, lam):
+    def current(self, gap: float, lam: float):
         """i(gap, lambda) [A]: Newton on the concave, increasing lambda(i) from the left."""
         if lam <= 0.0:
             return 0.0
@@ -247,16 +247,16 @@ class LeakageMagnet(SaturableMagnet):
                 break
         return i
 
-    def coenergy(self, gap, i):
+    def coenergy(self, gap: float, i: float):
         """W'(gap, i) [J]."""
         return SaturableMagnet.coenergy(self, gap, i) + 0.5 * self.L * i * i
 
-    def dflux_di(self, gap, i):
+    def dflux_di(self, gap: float, i: float):
         """D lambda / d i [H]."""
         g = self.g(gap)
         return self.psi * g * math.exp(-i * g) + self.L
 
-    def force_flux_derivatives(self, y, lam):
+    def force_flux_derivatives(self, y: float, lam: float):
         """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb], and i [A]."""
         gap = max(HALF_STROKE_M - y, 0.0)
         i = self.current(gap, lam)
@@ -273,11 +273,11 @@ class LeakageMagnet(SaturableMagnet):
         s = self.lever
         return s * F, s * (F_y - F_i * lam_y / lam_i), s * F_i / lam_i, i
 
-    def current_for_force(self, gap, F):
+    def current_for_force(self, gap: float, F: float):
         """Return the current [A] that makes the force F at ``gap`` (Lambert W_-1); NaN if unreachable."""
         return SaturableMagnet.current_for_force(self, gap, F)
 
-    def gap_from(self, i, lam):
+    def gap_from(self, i: float, lam: float):
         """Return the gap [m] at which current i [A] links lambda [Wb] (the position inverse (5.54))."""
         g = -math.log1p(-min(max(lam - self.L * i, 0.0) / self.psi, 1 - 1e-12)) / i
         return self.beta / max(g - self.alpha, 1e-9) - self.off
@@ -299,7 +299,7 @@ class TwoReluctanceMagnet:
         """Return the same magnet with another force factor."""
         return TwoReluctanceMagnet(self.p, self.R, lever)
 
-    def _d(self, gap):
+    def _d(self, gap: float):
         return self.off + (gap if gap > 0.0 else 0.0)
 
     def _h(self, lm):
@@ -319,7 +319,7 @@ class TwoReluctanceMagnet:
         """i(gap, lambda_m) [A]: explicit."""
         return lm / (self.beta / self._d(gap) + self.fringe) + self._h(lm)
 
-    def main_flux(self, gap, i):
+    def main_flux(self, gap: float, i: float):
         """lambda_m(gap, i) [Wb] (Newton from above)."""
         if i <= 0.0:
             return 0.0
@@ -332,7 +332,7 @@ class TwoReluctanceMagnet:
                 break
         return lm
 
-    def _main_from_total(self, gap, lam):
+    def _main_from_total(self, gap: float, lam: float):
         """lambda_m with lambda_m + L i(lambda_m) = lambda (Newton from above: convex, increasing)."""
         if lam <= 0.0:
             return 0.0
@@ -346,38 +346,38 @@ class TwoReluctanceMagnet:
                 break
         return lm
 
-    def flux(self, gap, i):
+    def flux(self, gap: float, i: float):
         """lambda(gap, i) [Wb]."""
         return self.main_flux(gap, i) + self.L * i
 
-    def current(self, gap, lam):
+    def current(self, gap: float, lam: float):
         """i(gap, lambda) [A]."""
         return self.main_current(gap, self._main_from_total(gap, lam)) if lam > 0.0 else 0.0
 
-    def force(self, gap, i):
+    def force(self, gap: float, i: float):
         """Valve-equivalent attraction [N] (times ``lever``)."""
         if i <= 0.0:
             return 0.0
         lm = self.main_flux(gap, i)
         return self.lever * 0.5 * lm * lm * self._K(self._d(gap))
 
-    def coenergy(self, gap, i):
+    def coenergy(self, gap: float, i: float):
         """W'(gap, i) [J]."""
         lm, d = self.main_flux(gap, i), self._d(gap)
         H = float(_H(self.p, lm))
         return lm * lm / (2 * (self.beta / d + self.fringe)) + lm * self._h(lm) - H + 0.5 * self.L * i * i
 
-    def dflux_di(self, gap, i):
+    def dflux_di(self, gap: float, i: float):
         """D lambda / d i [H]."""
         lm = self.main_flux(gap, i)
         return 1.0 / (1.0 / (self.beta / self._d(gap) + self.fringe) + self._dh(lm)) + self.L
 
-    def dflux_dy(self, gap, i):
+    def dflux_dy(self, gap: float, i: float):
         """D lambda / d y at fixed current [Wb/m] (y toward the poles)."""
         lm, d = self.main_flux(gap, i), self._d(gap)
         return lm * self._K(d) / (1.0 / (self.beta / d + self.fringe) + self._dh(lm))
 
-    def force_flux_derivatives(self, y, lam):
+    def force_flux_derivatives(self, y: float, lam: float):
         """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb], and i [A]."""
         gap = max(HALF_STROKE_M - y, 0.0)
         d = self._d(gap)
@@ -393,14 +393,14 @@ class TwoReluctanceMagnet:
         F_y = lm * K * (self.L * lm * K / den) + 0.5 * lm * lm * dK_dy
         return s * F, s * F_y, s * F_lam, i
 
-    def current_for_force(self, gap, F):
+    def current_for_force(self, gap: float, F: float):
         """Return the current [A] that makes the force F at ``gap`` (explicit); NaN if unreachable."""
         if F <= 0:
             return 0.0
         lm = math.sqrt(2 * F / (self.lever * self._K(self._d(gap))))
         return self.main_current(gap, lm) if lm < self.psi else float("nan")
 
-    def gap_from(self, i, lam):
+    def gap_from(self, i: float, lam: float):
         """Return the gap [m] at which current i [A] links lambda [Wb] (explicit in the main flux)."""
         lm = min(max(lam - self.L * i, 1e-12), self.psi * (1 - 1e-12))
         P = lm / max(i - self._h(lm), 1e-12)

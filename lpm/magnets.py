@@ -56,47 +56,47 @@ class SaturableMagnet:
         return SaturableMagnet(self.p, self.R, lever)
 
     # gaps below zero do not exist (the armature is on the poles); estimates that stray there are clamped
-    def g(self, gap):
+    def g(self, gap: float):
         """G = beta/(kappa - x) + alpha [1/A]."""
         return self.beta / (self.off + (gap if gap > 0.0 else 0.0)) + self.alpha
 
-    def gp(self, gap):
+    def gp(self, gap: float):
         """dg/dx = beta/(kappa - x)^2 [1/(A m)]."""
         d = self.off + (gap if gap > 0.0 else 0.0)
         return self.beta / (d * d)
 
-    def flux(self, gap, i):
+    def flux(self, gap: float, i: float):
         """lambda(gap, i) [Wb]."""
         return self.psi * (1.0 - math.exp(-i * self.g(gap)))
 
-    def current(self, gap, lam):
+    def current(self, gap: float, lam: float):
         """i(gap, lambda) [A]."""
         return saturable_current_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, lam)[0]
 
-    def current_force(self, gap, lam):
+    def current_force(self, gap: float, lam: float):
         """(i(gap, lambda) [A], F(gap, i) [N]): the plant's kernel :func:`lpm.saturable.saturable_current_force`."""
         return saturable_current_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, lam)
 
-    def force(self, gap, i):
+    def force(self, gap: float, i: float):
         """Valve-equivalent attraction [N] (times ``lever``)."""
         return saturable_force(self.psi, self.beta, self.off, self.alpha, self.lever, gap, i)
 
-    def coenergy(self, gap, i):
+    def coenergy(self, gap: float, i: float):
         """W'(gap, i) [J]."""
         g = self.g(gap)
         return self.psi * (i + math.expm1(-i * g) / g)
 
-    def dflux_di(self, gap, i):
+    def dflux_di(self, gap: float, i: float):
         """D lambda / d i [H]."""
         g = self.g(gap)
         return self.psi * g * math.exp(-i * g)
 
-    def dflux_dy(self, gap, i):
+    def dflux_dy(self, gap: float, i: float):
         """D lambda / d y at fixed current [Wb/m] (y toward the poles)."""
         g = self.g(gap)
         return self.psi * i * self.gp(gap) * math.exp(-i * g)
 
-    def current_for_force(self, gap, F):
+    def current_for_force(self, gap: float, F: float):
         """Return the current [A] that makes the force F [N] at ``gap`` (Lambert W_-1); NaN if unreachable.
 
         With Phi(u) = 1 - (1 + u) e^{-u} = F g^2 / (psi g'), u = -1 - W_{-1}(-(1 - Phi)/e) (the lower branch:
@@ -111,7 +111,7 @@ class SaturableMagnet:
         u = -1.0 - lambertw(-(1.0 - phi) / math.e, -1).real
         return u / g
 
-    def force_flux_derivatives(self, y, lam):
+    def force_flux_derivatives(self, y: float, lam: float):
         """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb] (closed form), and i [A].
 
         ``y`` is the magnet's own coordinate (valve travel toward its poles, S/2 seated).
@@ -130,7 +130,7 @@ class SaturableMagnet:
         s = self.lever
         return s * F, s * F_y, s * F_lam, u / g
 
-    def gap_from(self, i, lam):
+    def gap_from(self, i: float, lam: float):
         """Closed-form position (5.54) [m]: the gap at which current i [A] links lambda [Wb]."""
         g = -math.log1p(-min(max(lam, 0.0) / self.psi, 1 - 1e-12)) / i
         return self.beta / max(g - self.alpha, 1e-9) - self.off
@@ -238,34 +238,34 @@ class TableMagnet:
         """Return the same tables with another force factor."""
         return TableMagnet(self.tables, self.R, self.end_winding_H, lever)
 
-    def _u(self, gap):
+    def _u(self, gap: float):
         return log_gap_index(gap, self.g0, self.lg0, self.dlg, self.off, self.n_gap)
 
-    def current(self, gap, lam):
+    def current(self, gap: float, lam: float):
         """i(gap, lambda) [A]."""
         if lam <= 0.0:
             return 0.0
         return max(bilinear_cell(self.cur_t, self._u(gap), lam / self.dl, self.n_gap, self.n_lam), 0.0)
 
-    def force(self, gap, i):
+    def force(self, gap: float, i: float):
         """Valve-equivalent attraction [N] (times ``lever``)."""
         if i <= 0.0:
             return 0.0
         return self.lever * max(bilinear_cell(self.F_t, self._u(gap), i / self.di, self.n_gap, self.n_cur), 0.0)
 
-    def current_force(self, gap, lam):
+    def current_force(self, gap: float, lam: float):
         """(i(gap, lambda) [A], F(gap, i) [N]) with one gap index (the plant's fast path)."""
         return table_current_force(self.cur_t, self.F_t, self._u(gap), lam, self.dl, self.n_gap, self.n_lam, self.di,
                                    self.n_cur, self.lever)
 
-    def flux(self, gap, i):
+    def flux(self, gap: float, i: float):
         """lambda(gap, i) [Wb]."""
         return bilinear_cell(self.lam_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
-    def coenergy(self, gap, i):
+    def coenergy(self, gap: float, i: float):
         """W'(gap, i) [J]."""
         return bilinear_cell(self.W_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
 
-    def sense(self, gap, i):
+    def sense(self, gap: float, i: float):
         """Sensing-coil flux linkage times N_ec/N_fc [Wb] (what the flux-based position table inverts)."""
         return bilinear_cell(self.S_t, self._u(gap), i / self.di, self.n_gap, self.n_cur)
