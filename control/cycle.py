@@ -88,7 +88,7 @@ class CycleSimulation:
     """
 
     def __init__(self, plant_magnets, ctrl_magnets, cfg: SimConfig, mech, plant_mech, gas, positions,
-                 observer_forces, trace, nominal, eddy_R_ohm=None, ctrl_eddy_R_ohm=None):
+                 observer_forces, trace, nominal, eddy_R_ohm=None, ctrl_eddy_R_ohm=None, supply_scale=1.0):
         self.cfg, self.mech, self.gas = cfg, mech, gas
         eddy = eddy_R_ohm or {}
         ce = eddy if ctrl_eddy_R_ohm is None else ctrl_eddy_R_ohm
@@ -98,7 +98,7 @@ class CycleSimulation:
         self.c = MagnetChannel(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"),
                                observer_forces.get("closer"), float(eddy.get("closer") or 0.0),
                                float(ce.get("closer") or 0.0))
-        self.plant = Plant(plant_mech or mech, self.o, self.c, gas, restitution=cfg.restitution)
+        self.plant = Plant(plant_mech or mech, self.o, self.c, gas, cfg.restitution, supply_scale)
         self.t = 0.0
         self.sensors = Sensors(cfg, self.plant, lambda: self.t)
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
@@ -478,8 +478,7 @@ def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig |
     if nominal is None:
         nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
     sim = CycleSimulation(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {},
-                          observer_forces or {}, trace, nominal, eddy_R_ohm, ctrl_eddy_R_ohm)
-    sim.plant.supply_scale = supply_scale
+                          observer_forces or {}, trace, nominal, eddy_R_ohm, ctrl_eddy_R_ohm, supply_scale)
     cycles = []
     init = sim.initialise() if initialise else None
     sim.hold(sim.c, sim.o, cfg.hold_s)

@@ -45,7 +45,7 @@ from lpm.jit import entry_point
 from lpm.mechanics import MechParams
 from lpm.published import HALF_STROKE_M
 
-from .plant_kernel import PlantRecord, compiled_available, kernels, plant_record, rhs
+from .plant_kernel import PlantRecord, compiled_available, kernels, mech_record, plant_record, rhs
 
 __all__ = ["STATE_NAMES", "ENERGY_NAMES", "PlantRecord", "plant_record", "rhs", "Plant", "MagnetChannel",
            "REST_VELOCITY"]
@@ -157,10 +157,12 @@ class Plant:
         Cylinder and valve.
     restitution : float
         Coefficient of restitution of both stops (0: plastic).
+    supply_scale : float
+        The bridge's actual supply over the one the controller commands with (a sag it does not know: < 1).
     """
 
     def __init__(self, mech: MechParams, opener: MagnetChannel, closer: MagnetChannel, gas: GasParams,
-                 restitution: float = 0.0):
+                 restitution: float = 0.0, supply_scale: float = 1.0):
         self.mech, self.o, self.c, self.gas = mech, opener, closer, gas
         self.restitution = restitution
         self.compiled = compiled_available()
@@ -173,7 +175,7 @@ class Plant:
         closer.bind(self.s, 3)
         self.t_gas = 0.0  # time since the exhaust valve was commanded open (crank angle of the piston motion)
         #: the bridge's actual supply over the one the controller commands with (1: as assumed; a sag < 1)
-        self.supply_scale = 1.0
+        self.supply_scale = supply_scale
         self.last_contact = 0  # the stop (+1 open, -1 closed) of the last step's impact
 
     x = property(lambda self: self.s[0], lambda self, v: self.s.__setitem__(0, float(v)), doc="Valve position [m].")
@@ -189,7 +191,7 @@ class Plant:
     def set_mechanics(self, mech: MechParams) -> None:
         """Change the plant's mechanics (per-cycle variability)."""
         self.mech = mech
-        self.params = self.params._replace(mech=plant_record(mech, self.gas, self.o.mag, self.c.mag).mech)
+        self.params = self.params._replace(mech=mech_record(mech))
 
     def start_blowdown(self, p_gauge_Pa: float) -> None:
         """Start the blowdown: the exhaust valve is commanded open with the cylinder ``p_gauge_Pa`` above ambient."""

@@ -32,8 +32,8 @@ from lpm.published import HALF_STROKE_M
 from lpm.saturable import saturable_current_force, saturable_force
 
 __all__ = ["TABLE", "SATURABLE", "N_STATE", "KERNELS", "GasRecord", "MechRecord", "MagnetRecord", "PlantRecord",
-           "gas_record", "magnet_record", "plant_record", "current_force", "coil", "rhs", "rk4", "step", "kernels",
-           "compiled_available"]
+           "gas_record", "mech_record", "magnet_record", "plant_record", "current_force", "coil", "rhs", "rk4", "step",
+           "kernels", "compiled_available"]
 
 TABLE, SATURABLE = 0, 1
 #: Length of the state vector: 5 physical states and 9 energy accumulators (``control.plant``).
@@ -115,12 +115,15 @@ def magnet_record(mag, eddy_R_ohm: float = 0.0, arrays: bool = False) -> MagnetR
                         float(mag.di), int(mag.n_cur), cur, force)
 
 
+def mech_record(mech: MechParams) -> MechRecord:
+    """Return the :class:`MechRecord` of the mechanics ``mech``."""
+    return MechRecord(float(mech.m_kg), float(mech.b_N_s_per_m), float(mech.k_N_per_m), float(mech.F_v_N))
+
+
 def plant_record(mech: MechParams, gas: GasParams, opener, closer, eddy_R_opener_ohm: float = 0.0,
                  eddy_R_closer_ohm: float = 0.0, arrays: bool = False) -> PlantRecord:
     """Return the :class:`PlantRecord` of the plant's mechanics, gas and magnets (see :func:`magnet_record`)."""
-    return PlantRecord(MechRecord(float(mech.m_kg), float(mech.b_N_s_per_m), float(mech.k_N_per_m),
-                                  float(mech.F_v_N)),
-                       gas_record(gas), magnet_record(opener, eddy_R_opener_ohm, arrays),
+    return PlantRecord(mech_record(mech), gas_record(gas), magnet_record(opener, eddy_R_opener_ohm, arrays),
                        magnet_record(closer, eddy_R_closer_ohm, arrays))
 
 
