@@ -89,7 +89,7 @@ def _sim_config(args) -> SimConfig:
     if getattr(args, "noise_free", False):
         sensors = dict(NOISE_FREE)
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
-                     sensor_delay_s=args.sensor_delay_us * 1e-6, restitution=args.restitution,
+                     sensor_delay_s=args.sensor_delay_us * 1e-6,
                      hold_s=args.hold_ms * 1e-3, pre_release_s=args.pre_release_ms * 1e-3,
                      pre_release_A=args.pre_release_A, release_V=args.release_V,
                      stiffness_estimate=args.stiffness_estimate, **sensors)
@@ -126,7 +126,7 @@ def command(args) -> int:
                         plant_resistance_scale=args.plant_resistance_scale, preload_sigma=args.preload_sigma,
                         damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar,
                         plant_supply_V=args.plant_supply_V, discharge_scale=args.discharge_scale,
-                        evo_crank_offset_deg=args.evo_crank_offset_deg)
+                        evo_crank_offset_deg=args.evo_crank_offset_deg, restitution=args.restitution)
     doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model, progress=not args.json,
                          scenario=scenario, initialise=args.initialise, lever_convention=args.lever_convention,
                          eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model)

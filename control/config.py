@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from lpm.published import (
     CONTROL_PERIOD_S,
@@ -15,8 +16,9 @@ from lpm.published import (
     SUPPLY_V,
 )
 
-__all__ = ["MagnetSettings", "SimConfig", "NOISE_FREE", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES",
-           "OPENER_SETTINGS", "CLOSER_SETTINGS"]
+__all__ = ["MagnetSettings", "SimConfig", "BridgeSettings", "HoldSettings", "SensorSettings", "ObserverSettings",
+           "FeedforwardSettings", "LawSettings", "ReferenceSettings", "LandingSettings", "StiffnessSettings",
+           "NOISE_FREE", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
 #: How the controller's spring stiffness is estimated (``SimConfig.stiffness_estimate``).
@@ -53,16 +55,143 @@ CLOSER_SETTINGS = MagnetSettings(ENGAGE_CURRENT_A["closer"], LANDING_TIME_S["clo
                                  ((7.0, 2.3), (11.0, 2.3), (15.0, 2.1), (20.0, 1.8)))
 
 
+# The settings of each component of the control loop: what it is given (a slice of SimConfig, built by it).
+@dataclass(frozen=True)
+class BridgeSettings:
+    """The H-bridge and the control period: supply [V], discharge voltage [V], current limit [A], period [s]."""
+
+    supply_V: float
+    discharge_V: float
+    i_limit_A: float
+    dt_control_s: float
+    substeps: int
+
+
+@dataclass(frozen=True)
+class HoldSettings:
+    """The on-off hold: current [A] and band [A], duration [s], the lower current of its last part."""
+
+    i_hold_A: float
+    hold_band_A: float
+    hold_s: float
+    pre_release_s: float
+    pre_release_A: float
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """The sensors (``control.sensors``): Hall and flux-integrator noise, drift, ADCs, delay, sensing mode."""
+
+    sensing: str
+    current_noise_A: float
+    flux_noise_Wb: float
+    flux_drift_Wb_per_s: float
+    adc_bits: int
+    current_range_A: float
+    flux_range_Wb: float
+    delay_periods: int      # whole control periods the readings lag
+    seed: int
+    i_sense_min_A: float    # the flux-based position needs this much current
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """The observer (``control.observer``): poles [rad/s], initial gas amplitude [bar], bias estimates."""
+
+    pole_rad_s: float
+    gas_pole_rad_s: float | None
+    gamma0_bar: float
+    closing_bias: bool      # the closing stroke's observer estimates a force bias
+    landing_bias: bool      # the opener's landing freezes the gas estimate and estimates a force bias
+    bias_limit_N: float
+
+
+@dataclass(frozen=True)
+class FeedforwardSettings:
+    """The energy-based feedforward and the releasing coil's braking (``control.feedforward``)."""
+
+    gas_planning_margin_bar: float
+    brake: bool
+    brake_after_s: float
+    brake_range_m: float
+    brake_drive: bool
+    i_limit_A: float
+    supply_V: float
+
+
+@dataclass(frozen=True)
+class LawSettings:
+    """The landing laws' settings (``control.landing``): poles, reference end, integral action, profile gains."""
+
+    poles: tuple
+    v_final_m_per_s: float
+    overtravel_m: float
+    integral: bool
+    integral_gain_N_per_m_s: float
+    integral_limit_N: float
+    supply_V: float
+    seated_tolerance_m: float
+    profile_velocity_gain_per_s: float
+    profile_force_gain_per_s: float
+    profile_slew_fraction: float
+    profile_force_floor: float
+    profile_seat_gap_m: float
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    """What the nominal SLSQP references depend on besides the model (``control.landing.nominal_references``)."""
+
+    v_final_m_per_s: float
+    supply_V: float
+    voltage_fraction: float
+    overtravel_m: float
+    opener: MagnetSettings
+    closer: MagnetSettings
+
+    def magnet(self, name: str) -> MagnetSettings:
+        """Return the settings of ``"opener"`` or ``"closer"``."""
+        return self.opener if name == "opener" else self.closer
+
+
+@dataclass(frozen=True)
+class LandingSettings:
+    """The landing mode of the stroke: sensing floor, seat detection, re-planning, timeout, lift-off watch."""
+
+    i_bias_A: float
+    seated_tolerance_m: float
+    seated_samples: int
+    seated_average_samples: int
+    hold_after_reference: bool
+    replan_after_s: float
+    replan_time_s: float
+    max_replans: int
+    force_correction: bool
+    timeout_s: float
+    liftoff_tolerance_m: float
+
+
+@dataclass(frozen=True)
+class StiffnessSettings:
+    """The closed-loop spring estimate (``control.stiffness``): which strokes, and the forgetting weight."""
+
+    estimate: str
+    forgetting: float
+
+
 #: The sensor settings of :meth:`SimConfig.noise_free`.
 NOISE_FREE = {"current_noise_A": 0.0, "flux_noise_Wb": 0.0, "adc_bits": 0, "flux_drift_Wb_per_s": 0.0}
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Controller and sensor settings of the cycle simulation (SI units).
+    """Controller and sensor settings of the cycle simulation (SI units), flat as the command line has them.
 
     The defaults are the thesis' where it gives them (docs/theory.md §8, §10) and the project's tuning
-    otherwise (see the README's controller design notes).
+    otherwise (see the README's controller design notes).  Each component of the loop is given its own
+    slice (:attr:`bridge`, :attr:`hold`, :attr:`sensors`, :attr:`observer`, :attr:`feedforward`, :attr:`law`,
+    :attr:`reference`, :attr:`landing`, :attr:`stiffness`), never the whole.  The controller's model data
+    (its gas shape, its magnets) is not here: it is the controller's model (``control.models``).
     """
 
     supply_V: float = SUPPLY_V
@@ -105,7 +234,6 @@ class SimConfig:
     gas_planning_margin_bar: float = 2.0  # the feedforward plans with the gas estimate less this (pessimistic)
     timeout_s: float = 12e-3
     poles: tuple = FLATNESS_POLES_RAD_S
-    f1: tuple = (1.009, -55.9, -19980.0)   # the observer's gas shape (c1, c2 [1/m], c3 [1/m^2])
     seed: int = 0
     force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
     integral: bool = True              # the landing law's integral action on the tracking error (a force bias)
@@ -129,7 +257,65 @@ class SimConfig:
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
-    restitution: float = 0.0           # stops: coefficient of restitution (0: plastic)
+
+    @cached_property
+    def bridge(self) -> BridgeSettings:
+        """The H-bridge's settings."""
+        return BridgeSettings(self.supply_V, self.discharge_V, self.i_limit_A, self.dt_control_s, self.substeps)
+
+    @cached_property
+    def hold(self) -> HoldSettings:
+        """The hold's settings."""
+        return HoldSettings(self.i_hold_A, self.hold_band_A, self.hold_s, self.pre_release_s, self.pre_release_A)
+
+    @cached_property
+    def sensors(self) -> SensorSettings:
+        """The sensors' settings (no delay with ``sensing="ideal"``)."""
+        delay = int(round(self.sensor_delay_s / self.dt_control_s)) if self.sensing != "ideal" else 0
+        return SensorSettings(self.sensing, self.current_noise_A, self.flux_noise_Wb, self.flux_drift_Wb_per_s,
+                              self.adc_bits, self.current_range_A, self.flux_range_Wb, delay, self.seed,
+                              self.i_sense_min_A)
+
+    @cached_property
+    def observer(self) -> ObserverSettings:
+        """The observer's settings (``landing_bias_observer`` None resolved: with the profile law)."""
+        lbo = self.landing_bias_observer
+        return ObserverSettings(self.observer_pole_rad_s, self.observer_gas_pole_rad_s, self.gamma0_bar,
+                                self.bias_observer, bool(lbo or (lbo is None and self.controller == "profile")),
+                                self.integral_limit_N)
+
+    @cached_property
+    def feedforward(self) -> FeedforwardSettings:
+        """The feedforward's and the braking's settings."""
+        return FeedforwardSettings(self.gas_planning_margin_bar, self.brake, self.brake_after_s, self.brake_range_m,
+                                   self.brake_drive, self.i_limit_A, self.supply_V)
+
+    @cached_property
+    def law(self) -> LawSettings:
+        """The landing laws' settings."""
+        return LawSettings(self.poles, self.v_final_m_per_s, self.overtravel_m, self.integral,
+                           self.integral_gain_N_per_m_s, self.integral_limit_N, self.supply_V, self.seated_tolerance_m,
+                           self.profile_velocity_gain_per_s, self.profile_force_gain_per_s, self.profile_slew_fraction,
+                           self.profile_force_floor, self.profile_seat_gap_m)
+
+    @cached_property
+    def reference(self) -> ReferenceSettings:
+        """The nominal references' settings."""
+        return ReferenceSettings(self.v_final_m_per_s, self.supply_V, self.reference_voltage_fraction,
+                                 self.overtravel_m, self.opener, self.closer)
+
+    @cached_property
+    def landing(self) -> LandingSettings:
+        """The landing mode's settings."""
+        return LandingSettings(self.i_bias_A, self.seated_tolerance_m, self.seated_samples,
+                               self.seated_average_samples, self.hold_after_reference, self.replan_after_s,
+                               self.replan_time_s, self.max_replans, self.force_correction, self.timeout_s,
+                               self.liftoff_tolerance_m)
+
+    @cached_property
+    def stiffness(self) -> StiffnessSettings:
+        """The spring estimate's settings."""
+        return StiffnessSettings(self.stiffness_estimate, self.stiffness_forgetting)
 
     @property
     def discharge_V(self) -> float:

@@ -44,8 +44,6 @@ import math
 
 import numpy as np
 
-from lpm.gas import GasParams
-from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
 from .config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
@@ -53,6 +51,7 @@ from .feedforward import current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
 from .landing import landing_law, nominal_references
+from .models import ControllerModel, PlantModel
 from .observer import Observer
 from .plant import MagnetChannel, Plant
 from .records import Sample, Stroke, stroke_record
@@ -70,39 +69,31 @@ class CycleSimulation:
 
     Parameters
     ----------
-    plant_magnets, ctrl_magnets : dict
-        Per magnet the plant's model and the controller's LPM (``lpm.magnets``).
+    plant : PlantModel
+        The simulated actuator (its magnets, mechanics, gas, eddy branch, supply sag, stops).
+    controller : ControllerModel
+        What the controller knows (its LPMs, mechanics, position and force tables, gas shape, eddy branch).
     cfg : SimConfig
-    mech, plant_mech : MechParams
-        The controller's and the plant's mechanics.
-    gas : GasParams
-    positions, observer_forces : dict
-        Per magnet the position table and the observer's force model (absent: the LPM's).
+        The settings; each component is given its own slice.
     trace : bool
         Record the time series (for the figures).
-    nominal : dict
-        Per magnet the nominal SLSQP reference.
-    eddy_R_ohm, ctrl_eddy_R_ohm : dict or None
-        Per magnet the plant's eddy-current branch [Ω], and the one the controller believes in (default:
-        the plant's).
     """
 
-    def __init__(self, plant_magnets, ctrl_magnets, cfg: SimConfig, mech, plant_mech, gas, positions,
-                 observer_forces, trace, nominal, eddy_R_ohm=None, ctrl_eddy_R_ohm=None, supply_scale=1.0):
-        self.cfg, self.mech, self.gas = cfg, mech, gas
-        eddy = eddy_R_ohm or {}
-        ce = eddy if ctrl_eddy_R_ohm is None else ctrl_eddy_R_ohm
-        self.o = MagnetChannel(plant_magnets["opener"], ctrl_magnets["opener"], +1, positions.get("opener"),
-                               observer_forces.get("opener"), float(eddy.get("opener") or 0.0),
-                               float(ce.get("opener") or 0.0))
-        self.c = MagnetChannel(plant_magnets["closer"], ctrl_magnets["closer"], -1, positions.get("closer"),
-                               observer_forces.get("closer"), float(eddy.get("closer") or 0.0),
-                               float(ce.get("closer") or 0.0))
-        self.plant = Plant(plant_mech or mech, self.o, self.c, gas, cfg.restitution, supply_scale)
+    def __init__(self, plant: PlantModel, controller: ControllerModel, cfg: SimConfig, trace: bool = False):
+        self.cfg, self.gas_shape, mech = cfg, controller.gas_shape, controller.mech
+        self.mech = mech  # the controller's mechanics: its spring moves with the closed-loop estimate
+        pe, ce = plant.eddy_R_ohm or {}, controller.eddy_R_ohm or {}
+        self.o, self.c = (MagnetChannel(plant.magnets[n], controller.magnets[n], s, controller.positions.get(n),
+                                        controller.observer_forces.get(n), float(pe.get(n) or 0.0),
+                                        float(ce.get(n) or 0.0)) for n, s in (("opener", 1), ("closer", -1)))
+        self.plant = Plant(plant.mech, self.o, self.c, plant.gas, plant.restitution, plant.supply_scale)
         self.t = 0.0
-        self.sensors = Sensors(cfg, self.plant, lambda: self.t)
+        self.sensors = Sensors(cfg.sensors, self.plant, lambda: self.t)
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
-        self.laws = {s: landing_law(cfg.controller, coil.ctrl, mech, s * mech.F_v_N, cfg, nominal.get(name),
+        nominal = controller.nominal
+        if nominal is None:
+            nominal = {k: v[0] for k, v in nominal_references(controller.magnets, mech, cfg.reference).items()}
+        self.laws = {s: landing_law(cfg.controller, coil.ctrl, mech, s * mech.F_v_N, cfg.law, nominal.get(name),
                                     cfg.magnet(name).t_land_s)
                      for s, coil, name in ((1, self.o, "opener"), (-1, self.c, "closer"))}
         # start seated on the closer, holding at 4 A, integrators reset there
@@ -131,17 +122,17 @@ class CycleSimulation:
 
     def _advance(self):
         """One control period: the current limit per substep, ``substeps`` plant steps; the impact velocity or None."""
-        cfg, p = self.cfg, self.plant
-        h = cfg.dt_control_s / cfg.substeps
+        br, p = self.cfg.bridge, self.plant
+        h = br.dt_control_s / br.substeps
         impact = None
         u_cmd = (self.o.u, self.c.u)
-        for _ in range(cfg.substeps):
+        for _ in range(br.substeps):
             for coil, u in zip((self.o, self.c), u_cmd, strict=True):
-                coil.u = current_limit(u, coil.current(p.x), cfg.i_limit_A, cfg.supply_V)
+                coil.u = current_limit(u, coil.current(p.x), br.i_limit_A, br.supply_V)
             r = p.step(h, self.o.u, self.c.u)
             if r is not None:
                 impact = r if impact is None else max(impact, r)
-        self.t += cfg.dt_control_s
+        self.t += br.dt_control_s
         self.sensors.tick(self.o, self.c)
         if self._watch is not None:
             self._seat_watch(self._watch, impact)
@@ -159,7 +150,7 @@ class CycleSimulation:
             return
         lift = HALF_STROKE_M - yy
         st.max_lift = max(st.max_lift, lift)
-        off = lift > self.cfg.liftoff_tolerance_m
+        off = lift > self.cfg.landing.liftoff_tolerance_m
         if off and not st.off_seat:
             st.lift_offs += 1
         st.off_seat = off
@@ -167,13 +158,13 @@ class CycleSimulation:
     # holds and the initialisation ---------------------------------------------------------------------------
     def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
         """Hold ``coil`` ``duration`` [s] (the last ``pre_release_s`` at ``pre_release_A``); ``other`` discharges."""
-        cfg, t_end = self.cfg, self.t + duration
+        hs, br, t_end = self.cfg.hold, self.cfg.bridge, self.t + duration
         while self.t < t_end - 1e-12:
             i, _ = self.sensors.measure(coil)
-            pre = t_end - self.t <= cfg.pre_release_s + 1e-12  # the ECU knows the next event: hold it lower
-            coil.u = hold_voltage(i, coil.u, cfg.pre_release_A if pre else cfg.i_hold_A, cfg.hold_band_A,
-                                  cfg.supply_V, cfg.discharge_V if pre else 0.0)
-            other.u = -cfg.discharge_V  # discharging: the bridge's diodes block it once the current is zero
+            pre = t_end - self.t <= hs.pre_release_s + 1e-12  # the ECU knows the next event: hold it lower
+            coil.u = hold_voltage(i, coil.u, hs.pre_release_A if pre else hs.i_hold_A, hs.hold_band_A,
+                                  br.supply_V, br.discharge_V if pre else 0.0)
+            other.u = -br.discharge_V  # discharging: the bridge's diodes block it once the current is zero
             self._advance()
             self._record("hold")
 
@@ -186,7 +177,7 @@ class CycleSimulation:
         keeps pulling until it is seated (``settle_s`` at the stop), then holds (4 A).  Returns a record.
         """
         cfg, p, m, sens = self.cfg, self.plant, self.mech, self.sensors
-        V = cfg.supply_V
+        V = cfg.bridge.supply_V
         p.x, p.v = m.F_v_N / m.k_N_per_m, 0.0
         self.o.lam = self.c.lam = 0.0
         sens.reset(self.o, 0.0)
@@ -202,8 +193,8 @@ class CycleSimulation:
             if sens.measure(off)[0] <= 0.0:
                 sens.reset(off, 0.0)
             gap = None  # the closer's gap as the controller measures it
-            if on is self.c and i_on >= cfg.i_sense_min_A:
-                gap = (HALF_STROKE_M + p.x) if cfg.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
+            if on is self.c and i_on >= cfg.sensors.i_sense_min_A:
+                gap = (HALF_STROKE_M + p.x) if cfg.sensors.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
                 catching = catching or (gap is not None and gap <= LANDING_GAP_M)
             imp = self._advance()  # the impact: measured for the record; the controller does not see it
             impact = max(impact or 0.0, imp) if (imp is not None and p.last_contact < 0) else impact
@@ -226,12 +217,12 @@ class CycleSimulation:
         holds for ``hold_s`` while the seat is watched.
         """
         st = self._start_stroke(land, other, p_bar)
-        while self.t - st.t_cmd < self.cfg.timeout_s:
+        while self.t - st.t_cmd < self.cfg.landing.timeout_s:
             if self._stroke_step(st):
                 break
         st.t_hold = self.t
         self._reset_seated(land)
-        self.hold(land, other, self.cfg.hold_s)
+        self.hold(land, other, self.cfg.hold.hold_s)
         self._watch = None
         # at the end of the hold the armature has sat on the seat (if it landed): the integrator is reset to
         # the seated flux again, so an early belief at the hold's start does not carry into the next stroke
@@ -239,22 +230,22 @@ class CycleSimulation:
         return self._finish_stroke(st)
 
     def _start_stroke(self, land, other, p_bar) -> Stroke:
-        cfg, mech = self.cfg, self.mech
+        os_, mech = self.cfg.observer, self.mech
         sign = land.sign
         name = "opener" if sign > 0 else "closer"
         F_pre = sign * mech.F_v_N
         if sign > 0:
             self.plant.start_blowdown(p_bar * 1e5)
-            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, cfg.f1, cfg.gamma0_bar * GAMMA_PER_BAR_N, gas=True,
-                           gamma_max=10 * GAMMA_PER_BAR_N, w_gas=cfg.observer_gas_pole_rad_s)
+            obs = Observer(mech, F_pre, os_.pole_rad_s, self.gas_shape, os_.gamma0_bar * GAMMA_PER_BAR_N, gas=True,
+                           gamma_max=10 * GAMMA_PER_BAR_N, w_gas=os_.gas_pole_rad_s)
         else:  # closing: no gas; a force bias of either sign, or order 2
-            obs = Observer(mech, F_pre, cfg.observer_pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=cfg.bias_observer,
-                           gamma_max=cfg.integral_limit_N, gamma_min=-cfg.integral_limit_N)
+            obs = Observer(mech, F_pre, os_.pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=os_.closing_bias,
+                           gamma_max=os_.bias_limit_N, gamma_min=-os_.bias_limit_N)
         obs.pin(-HALF_STROKE_M)
         self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
-        other.u = -cfg.discharge_V
+        other.u = -self.cfg.bridge.discharge_V
         land.u = 0.0
-        ms = cfg.magnet(name)
+        ms = self.cfg.magnet(name)
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
         st = Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
                      v_target=lambda i: float(np.interp(i, vt_i, vt_v)), energy0=list(self.plant.energy),
@@ -262,14 +253,48 @@ class CycleSimulation:
         self._watch = st
         return st
 
+    def _stroke_step(self, st: Stroke) -> bool:
+        """One control period of a transition: measure, control, step, record; True once the controller holds."""
+        s = self._measure(st)
+        st.land.u, st.other.u = self._control(st, s)
+        if st.mode == "hold":
+            return True
+        self._advance()
+        self._book(st)
+        if self.cfg.sensors.sensing == "ideal":
+            self._record(st.mode)
+        else:
+            self._record(st.mode, s.y, st.sign, s.yd, s.y_meas)
+        return False
+
+    # measure ---------------------------------------------------------------------------------------------------
+    def _measure(self, st: Stroke) -> Sample:
+        """Read the sensors, measure the position, update the observer: what the controller knows now."""
+        sens = self.sensors
+        i_l, lam_l = sens.measure(st.land)
+        i_o, lam_o = sens.measure(st.other)
+        y_meas = self._measured_position(st, i_l, lam_l, i_o, lam_o)
+        if st.other.u < 0 and i_o <= 0.0:  # the releasing coil is empty: its integrator is known to read zero
+            sens.reset(st.other, 0.0)
+        y, yd = self._observe(st, y_meas, i_l, i_o)
+        obs = st.observer
+        s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
+        if (self._flight_wanted and st.sign < 0 and st.moved and st.mode == "feedforward"
+                and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
+            # the closing flight, free of gas: measured position and the known magnet forces
+            lc, oc = st.land.force_model(), st.other.force_model()
+            Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
+            st.flight.append((self.t, y_meas, Fm))
+        return s
+
     def _measured_position(self, st: Stroke, i_l, lam_l, i_o, lam_o):
         """Measure the landing coordinate from the coil nearest the armature among those with enough current."""
-        cfg = self.cfg
-        if cfg.sensing == "ideal":
+        ss = self.cfg.sensors
+        if ss.sensing == "ideal":
             return st.sign * self.plant.x
         y_meas, best = None, math.inf
         for coil, i_m, lam_m, s_ in ((st.land, i_l, lam_l, 1), (st.other, i_o, lam_o, -1)):
-            if i_m >= cfg.i_sense_min_A:
+            if i_m >= ss.i_sense_min_A:
                 g_est = self.sensors.gap_from(coil, i_m, lam_m)
                 if g_est is not None and g_est < best:
                     best, y_meas = g_est, s_ * (HALF_STROKE_M - g_est)
@@ -285,10 +310,21 @@ class CycleSimulation:
         else:
             if not st.moved:
                 st.moved, st.t_moved = True, self.t
-            obs.update(self.cfg.dt_control_s, y_meas, Fm)
-        if self.cfg.sensing == "ideal":
+            obs.update(self.cfg.bridge.dt_control_s, y_meas, Fm)
+        if self.cfg.sensors.sensing == "ideal":
             return st.sign * self.plant.x, st.sign * self.plant.v
         return obs.z[0], obs.z[1]
+
+    # control: the mode machine, each mode a function of the sample that returns a command ------------------------
+    def _control(self, st: Stroke, s: Sample) -> tuple[float, float]:
+        """Return the bridge commands (landing coil, releasing coil) [V] of this sample; moves ``st.mode`` on."""
+        u_other = self._releasing_voltage(st, s)
+        u_land = st.land.u
+        if st.mode in ("release", "feedforward"):
+            u_land = self._feedforward_voltage(st, s)
+        if st.mode == "landing":
+            u_land = self._landing_voltage(st, s)
+        return u_land, u_other
 
     def _force_error(self, st: Stroke, y, lam, i_l, i_o):
         """Return the force the landing law treats as a known disturbance.
@@ -299,63 +335,61 @@ class CycleSimulation:
         """
         land, other = st.land, st.other
         F = other.force_model().force(HALF_STROKE_M + y, i_o)
-        if land.obs_model is not None and self.cfg.force_correction:
+        if land.obs_model is not None and self.cfg.landing.force_correction:
             F += force_derivatives(land.ctrl, y, lam)[0] - land.obs_model.force(HALF_STROKE_M - y, i_l)
         return F
 
-    def _releasing_coil(self, st: Stroke, s: Sample) -> None:
-        """Discharge the releasing coil at -V, or free-wheel it to brake while the energy is in excess."""
-        other, cfg = st.other, self.cfg
+    def _releasing_voltage(self, st: Stroke, s: Sample) -> float:
+        """Return the releasing coil's command: discharge at -V, or drive (free-wheel) it to brake an excess."""
+        ff = self.cfg.feedforward
         if (st.mode == "feedforward" and st.brake and st.moved and s.i_o < st.i_brake
-                and HALF_STROKE_M + s.y < cfg.brake_range_m):
-            other.u = cfg.supply_V if cfg.brake_drive else 0.0
-        else:
-            other.u = -cfg.discharge_V  # discharging: the bridge's diodes block it once the current is zero
+                and HALF_STROKE_M + s.y < ff.brake_range_m):
+            return ff.supply_V if ff.brake_drive else 0.0
+        return -self.cfg.bridge.discharge_V  # discharging: the bridge's diodes block it once the current is zero
 
-    def _mode_feedforward(self, st: Stroke, s: Sample) -> None:
-        """Energy-based feedforward of the landing coil (every 5th sample), braking, engagement at x_lc."""
-        cfg, mech = self.cfg, self.mech
+    def _feedforward_voltage(self, st: Stroke, s: Sample) -> float:
+        """Return the energy-based feedforward's command (replanned every 5th sample), braking; engage at x_lc."""
+        ff, mech = self.cfg.feedforward, self.mech
         st.mode = "feedforward"
-        ms = cfg.magnet(st.name)
+        ms = self.cfg.magnet(st.name)
         if st.n % 5 == 0:
             # planned on a pessimistic gas estimate (less gas than estimated: the stroke comes in faster), so
             # that the estimate's noise errs toward braking, which the landing law can recover from
-            gas = max(s.gamma - cfg.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
-            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd, gas, cfg.f1,
-                                                  ms.i_engage_A, cfg.i_limit_A, st.v_target)
-            st.brake = (cfg.brake and excess > 0.0 and st.t_moved is not None
-                        and self.t - st.t_moved >= cfg.brake_after_s)
+            gas = max(s.gamma - ff.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
+            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd, gas,
+                                                  self.gas_shape, ms.i_engage_A, ff.i_limit_A, st.v_target)
+            st.brake = (ff.brake and excess > 0.0 and st.t_moved is not None
+                        and self.t - st.t_moved >= ff.brake_after_s)
             if st.brake:
                 # the pull that takes the excess out before the releasing coil is 3 mm away
                 gap_o = HALF_STROKE_M + s.y
-                F_brake = excess / max(cfg.brake_range_m - gap_o, 0.2e-3)
-                st.i_brake = current_for_force(st.other.force_model(), gap_o, F_brake, cfg.i_limit_A)
-        st.land.u = cfg.supply_V if s.i_l < st.i_ff else 0.0
-        if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or cfg.sensing == "ideal"):
+                F_brake = excess / max(ff.brake_range_m - gap_o, 0.2e-3)
+                st.i_brake = current_for_force(st.other.force_model(), gap_o, F_brake, ff.i_limit_A)
+        u = ff.supply_V if s.i_l < st.i_ff else 0.0
+        if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or self.cfg.sensors.sensing == "ideal"):
             st.mode = "landing"
-            lbo = cfg.landing_bias_observer
-            if lbo or (lbo is None and cfg.controller == "profile"):
-                st.observer.to_bias(cfg.integral_limit_N)
+            if self.cfg.observer.landing_bias:
+                st.observer.to_bias(self.cfg.observer.bias_limit_N)
             st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
             st.t_land0 = self.t
+        return u
 
-    def _mode_landing(self, st: Stroke, s: Sample) -> None:
-        """Apply the landing law (current floor i_bias); hold once seated by the measurement, re-plan if late."""
-        cfg = self.cfg
+    def _landing_voltage(self, st: Stroke, s: Sample) -> float:
+        """Return the landing law's command (floor i_bias); hold once seated by the measurement, re-plan if late."""
+        ls, V = self.cfg.landing, self.cfg.bridge.supply_V
         F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
         tl = self.t - st.t_land0
-        u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d, s.y_meas), cfg.supply_V)
-        if s.i_l < cfg.i_bias_A:  # the sensing floor: enough current for the flux-based position
-            u = max(u, cfg.supply_V)
-        st.land.u = u
+        u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d, s.y_meas), V)
+        if s.i_l < ls.i_bias_A:  # the sensing floor: enough current for the flux-based position
+            u = max(u, V)
         # the law tracks the reference's end point (y = S/2 at the seating velocity) until seated: by the
         # measured position (the observer's estimate may overshoot the stop), for seated_samples in a row
         y_seat = s.y if s.y_meas is None else s.y_meas
-        if cfg.seated_average_samples > 1:  # the mean of the last measurements: the noise averaged down
-            st.seat_window = (st.seat_window + [y_seat])[-cfg.seated_average_samples:]
+        if ls.seated_average_samples > 1:  # the mean of the last measurements: the noise averaged down
+            st.seat_window = (st.seat_window + [y_seat])[-ls.seated_average_samples:]
             y_seat = sum(st.seat_window) / len(st.seat_window)
-        y_reach = HALF_STROKE_M - cfg.seated_tolerance_m
-        if cfg.stiffness_estimate == "landing" and st.opening and s.y_meas is not None and st.y_best < y_reach:
+        y_reach = HALF_STROKE_M - ls.seated_tolerance_m
+        if self.cfg.stiffness.estimate == "landing" and st.opening and s.y_meas is not None and st.y_best < y_reach:
             # until the seat is first reached: a landing that turned back (its measured position 20 um behind its
             # best) was not tracked, its bias estimate is not a spring's and moves no stiffness
             st.y_best = max(st.y_best, s.y_meas)
@@ -363,16 +397,18 @@ class CycleSimulation:
             if st.observer.gamma_frozen is not None and tl > 0.2e-3:
                 st.bias_samples.append((s.y, st.observer.bias))  # the observer has had 0.2 ms to find the bias
         st.seated_n = st.seated_n + 1 if y_seat >= y_reach else 0
-        early = s.y_meas is not None and not cfg.hold_after_reference
-        if st.seated_n >= cfg.seated_samples and (tl > st.law.tf or early):
+        early = s.y_meas is not None and not ls.hold_after_reference
+        if st.seated_n >= ls.seated_samples and (tl > st.law.tf or early):
             st.mode = "hold"
-        elif tl > st.law.tf + cfg.replan_after_s:
-            if st.replans < cfg.max_replans:
-                st.law.replan(s.y, s.yd, s.lam_l, F_d, cfg.replan_time_s)
+        elif tl > st.law.tf + ls.replan_after_s:
+            if st.replans < ls.max_replans:
+                st.law.replan(s.y, s.yd, s.lam_l, F_d, ls.replan_time_s)
                 st.t_land0, st.replans = self.t, st.replans + 1
             else:
                 st.mode = "hold"
+        return u
 
+    # bookkeeping -------------------------------------------------------------------------------------------------
     def _book(self, st: Stroke) -> None:
         """Peak current, the release and the 98 % crossings of one control period."""
         p = self.plant
@@ -386,36 +422,6 @@ class CycleSimulation:
         if st.t98b is None and yy >= POSITION_98_M:
             st.t98b = self.t
 
-    def _stroke_step(self, st: Stroke) -> bool:
-        """One control period of a transition; True once the controller holds (its estimate says seated)."""
-        cfg, sens = self.cfg, self.sensors
-        i_l, lam_l = sens.measure(st.land)
-        i_o, lam_o = sens.measure(st.other)
-        y_meas = self._measured_position(st, i_l, lam_l, i_o, lam_o)
-        if st.other.u < 0 and i_o <= 0.0:
-            sens.reset(st.other, 0.0)
-        y, yd = self._observe(st, y_meas, i_l, i_o)
-        obs = st.observer
-        s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
-        if (self._flight_wanted and st.sign < 0 and st.moved and st.mode == "feedforward"
-                and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
-            # the closing flight, free of gas: measured position and the known magnet forces
-            lc, oc = st.land.force_model(), st.other.force_model()
-            Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
-            st.flight.append((self.t, y_meas, Fm))
-        self._releasing_coil(st, s)
-        if st.mode in ("release", "feedforward"):
-            self._mode_feedforward(st, s)
-        if st.mode == "landing":
-            self._mode_landing(st, s)
-        if st.mode == "hold":
-            return True
-        self._advance()
-        self._book(st)
-        ideal = cfg.sensing == "ideal"
-        self._record(st.mode, None if ideal else y, st.sign, None if ideal else yd, None if ideal else y_meas)
-        return False
-
     def _reset_seated(self, coil: MagnetChannel) -> None:
         """Reset ``coil``'s flux integrator to the seated belief at its present current (the thesis resets at holds)."""
         sens = self.sensors
@@ -423,69 +429,55 @@ class CycleSimulation:
 
     def _estimate_stiffness(self, st: Stroke) -> None:
         """Move the controller's spring stiffness by this stroke's estimate (``control.stiffness``)."""
-        cfg = self.cfg
-        if st.opening and cfg.stiffness_estimate == "landing":
+        ks = self.cfg.stiffness
+        if st.opening and ks.estimate == "landing":
             # a landing that turned back moves nothing itself; the closing flight after it is fitted instead
             self._flight_wanted = not st.tracked
             if not st.tracked:
                 return
             k_fit = landing_stiffness(st.bias_samples, self.mech.k_N_per_m)
-        elif not st.opening and (cfg.stiffness_estimate == "flight" or self._flight_wanted):
+        elif not st.opening and (ks.estimate == "flight" or self._flight_wanted):
             k_fit = flight_stiffness(st.flight, self.mech, st.observer.F_pre)
-            self._flight_wanted = cfg.stiffness_estimate == "flight"
+            self._flight_wanted = ks.estimate == "flight"
         else:
             return
         if k_fit is None:
             return
-        k_new = moved_stiffness(self.mech.k_N_per_m, k_fit, self.k_nominal, len(self.k_history) + 1,
-                                cfg.stiffness_forgetting)
+        k_new = moved_stiffness(self.mech.k_N_per_m, k_fit, self.k_nominal, len(self.k_history) + 1, ks.forgetting)
         self.mech = dataclasses.replace(self.mech, k_N_per_m=float(k_new))
         self.laws = {sign: law.with_mech(self.mech) for sign, law in self.laws.items()}
         self.k_history.append(k_new)
 
     def _finish_stroke(self, st: Stroke) -> dict:
         self._estimate_stiffness(st)
-        rec = stroke_record(st, self.plant, GAMMA_PER_BAR_N, self.cfg.liftoff_tolerance_m)
+        rec = stroke_record(st, self.plant, GAMMA_PER_BAR_N, self.cfg.landing.liftoff_tolerance_m)
         if st.opening:
             self.plant.end_blowdown()
         return rec
 
 
-def simulate_cycles(plant_magnets, ctrl_magnets, pressures_bar, cfg: SimConfig | None = None,
-                    mech: MechParams = TABLE_B2, plant_mech: MechParams | None = None, gas: GasParams | None = None,
-                    positions: dict | None = None, observer_forces: dict | None = None, nominal: dict | None = None,
-                    trace=False, progress=None, initialise=False, eddy_R_ohm: dict | None = None,
-                    ctrl_eddy_R_ohm: dict | None = None, cycle_mechanics=None, supply_scale: float = 1.0):
+def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_bar, cfg: SimConfig | None = None, *,
+                    trace: bool = False, progress=None, initialise: bool = False):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
 
-    ``initialise``: start from rest at the spring equilibrium and swing the armature closed first
-    (its record is the first cycle's ``initialisation``).  ``eddy_R_ohm``: per magnet the eddy-current
-    LPM's parallel resistance in the plant, or None (``ctrl_eddy_R_ohm``: the controller's belief).
-    ``nominal``: the SLSQP references from :func:`control.landing.nominal_references` (computed here if
-    None); ``positions``: per magnet the position table, else the LPM inverse; ``observer_forces``: per
-    magnet the observer's force table; ``cycle_mechanics(n)``: the plant's mechanics of cycle n (per-cycle
-    variability), else ``plant_mech`` throughout; ``supply_scale``: the bridge's actual supply over the one
-    the controller assumes (a sag it does not know).  Returns (per-cycle records, trace dict or None).
+    ``plant``: the simulated actuator; ``controller``: what the controller knows of it.  ``initialise``:
+    start from rest at the spring equilibrium and swing the armature closed first (its record is the first
+    cycle's ``initialisation``).  ``progress(n)`` after each cycle.  Returns (per-cycle records, trace dict
+    or None).
     """
     cfg = cfg or SimConfig()
-    if cfg.controller not in CONTROLLERS:
-        raise ValueError(f"controller {cfg.controller!r}: choose one of {', '.join(CONTROLLERS)}")
-    if cfg.stiffness_estimate not in STIFFNESS_ESTIMATES:
-        raise ValueError(f"stiffness_estimate {cfg.stiffness_estimate!r}: "
-                         f"choose one of {', '.join(STIFFNESS_ESTIMATES)}")
-    if cfg.sensing not in SENSING:
-        raise ValueError(f"sensing {cfg.sensing!r}: choose one of {', '.join(SENSING)}")
-    if nominal is None:
-        nominal = {k: v[0] for k, v in nominal_references(ctrl_magnets, mech, cfg).items()}
-    sim = CycleSimulation(plant_magnets, ctrl_magnets, cfg, mech, plant_mech, gas or GasParams(), positions or {},
-                          observer_forces or {}, trace, nominal, eddy_R_ohm, ctrl_eddy_R_ohm, supply_scale)
+    for name, value, choices in (("controller", cfg.controller, CONTROLLERS), ("sensing", cfg.sensing, SENSING),
+                                 ("stiffness_estimate", cfg.stiffness_estimate, STIFFNESS_ESTIMATES)):
+        if value not in choices:
+            raise ValueError(f"{name} {value!r}: choose one of {', '.join(choices)}")
+    sim = CycleSimulation(plant, controller, cfg, trace)
     cycles = []
     init = sim.initialise() if initialise else None
     sim.hold(sim.c, sim.o, cfg.hold_s)
     for n, p_bar in enumerate(pressures_bar):
         rec = {"cycle": n, "evo_bar": float(p_bar)}
-        if cycle_mechanics is not None:
-            mech_n = cycle_mechanics(n)
+        if plant.cycle_mechanics is not None:
+            mech_n = plant.cycle_mechanics(n)
             sim.plant.set_mechanics(mech_n)
             rec["plant_mechanics"] = {"F_v_N": mech_n.F_v_N, "b_N_s_per_m": mech_n.b_N_s_per_m}
         if n == 0 and init is not None:

@@ -32,7 +32,7 @@ from lpm.mechanics import TABLE_B2, MechParams
 from lpm.numerics import bisect
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
 
-from .config import CONTROLLERS, SimConfig
+from .config import CONTROLLERS, LawSettings, ReferenceSettings, SimConfig
 from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
 
 __all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding", "PILanding", "LTILanding",
@@ -46,20 +46,16 @@ NOMINAL_MEMO_SIZE = 32
 nominal_memo_stats = {"hits": 0, "misses": 0}
 
 
-def _nominal_key(ctrl_magnets, mech, cfg) -> str | None:
-    """Digest of everything the nominal references depend on, or None if the inputs do not pickle.
-
-    It must name every input :func:`nominal_references` passes to the optimisation.
-    """
-    parts = (ctrl_magnets, mech, cfg.v_final_m_per_s, cfg.supply_V, cfg.reference_voltage_fraction, cfg.overtravel_m,
-             cfg.opener, cfg.closer)
+def _nominal_key(ctrl_magnets, mech, ref: ReferenceSettings) -> str | None:
+    """Digest of everything the nominal references depend on, or None if the inputs do not pickle."""
+    parts = (ctrl_magnets, mech, ref)
     try:
         return hashlib.sha256(pickle.dumps(parts, protocol=pickle.HIGHEST_PROTOCOL)).hexdigest()
     except Exception:  # whatever stops pickling (a closure, a C handle, a custom reducer): no memo, no error
         return None
 
 
-def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig | None = None) -> dict:
+def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, ref: ReferenceSettings | None = None) -> dict:
     """SLSQP reference per magnet from the nominal engagement state (Table 5.1 constraints).
 
     The optimisation is a deterministic function of the controller's magnets, the mechanics and the landing
@@ -68,8 +64,8 @@ def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig
     digest of the pickled inputs, so equal bytes mean equal inputs; inputs that do not pickle are computed
     every time.
     """
-    cfg = cfg or SimConfig()
-    key = _nominal_key(ctrl_magnets, mech, cfg)
+    ref = ref or SimConfig().reference
+    key = _nominal_key(ctrl_magnets, mech, ref)
     if key is not None and key in _NOMINAL_MEMO:
         _NOMINAL_MEMO.move_to_end(key)
         nominal_memo_stats["hits"] += 1
@@ -78,12 +74,11 @@ def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, cfg: SimConfig
     out = {}
     for name in MAGNETS:
         F_pre = (1 if name == "opener" else -1) * mech.F_v_N
-        ms = cfg.magnet(name)
-        ref, info = optimise_reference(ctrl_magnets[name], mech, F_pre, HALF_STROKE_M - LANDING_GAP_M,
-                                       ms.v_engage_m_per_s, ms.i_engage_A, ms.t_land_s, v_final=cfg.v_final_m_per_s,
-                                       v_supply=cfg.supply_V * cfg.reference_voltage_fraction, n_eval=80,
-                                       y_end=HALF_STROKE_M + cfg.overtravel_m)
-        out[name] = (ref, info)
+        ms = ref.magnet(name)
+        out[name] = optimise_reference(ctrl_magnets[name], mech, F_pre, HALF_STROKE_M - LANDING_GAP_M,
+                                       ms.v_engage_m_per_s, ms.i_engage_A, ms.t_land_s, v_final=ref.v_final_m_per_s,
+                                       v_supply=ref.supply_V * ref.voltage_fraction, n_eval=80,
+                                       y_end=HALF_STROKE_M + ref.overtravel_m)
     if key is not None:
         _NOMINAL_MEMO[key] = copy.deepcopy(out)
         while len(_NOMINAL_MEMO) > NOMINAL_MEMO_SIZE:
@@ -115,9 +110,10 @@ class FlatnessLanding:
 
     name = "flatness"
 
-    def __init__(self, ctrl, mech, F_pre, cfg: SimConfig, nominal: Reference | None, t_land_s: float):
-        self.ctrl, self.mech, self.F_pre, self.cfg = ctrl, mech, F_pre, cfg
-        self.K = gains(cfg.poles)
+    def __init__(self, ctrl, mech: MechParams, F_pre: float, settings: LawSettings, nominal: Reference | None,
+                 t_land_s: float):
+        self.ctrl, self.mech, self.F_pre, self.settings = ctrl, mech, F_pre, settings
+        self.K = gains(settings.poles)
         self.nominal = nominal
         self.t_land_s = t_land_s
         self.tf = t_land_s  # the planned landing time; start() sets the reference's
@@ -143,7 +139,8 @@ class FlatnessLanding:
         if self.nominal is not None:
             self.ref = CorrectedReference(self.nominal, y, yd, a0)
         else:
-            self.ref = quintic(y, yd, a0, HALF_STROKE_M + self.cfg.overtravel_m, self.cfg.v_final_m_per_s, 0.0,
+            st = self.settings
+            self.ref = quintic(y, yd, a0, HALF_STROKE_M + st.overtravel_m, st.v_final_m_per_s, 0.0,
                                self.t_land_s)
         self.tf = self.ref.tf
         self.F_I, self.t_prev = 0.0, 0.0
@@ -154,7 +151,8 @@ class FlatnessLanding:
         The integral force is kept (it is what the model lacked); time restarts at 0.
         """
         a0 = self._acceleration(y, yd, lam, F_d + self.F_I)
-        self.ref = quintic(y, yd, a0, HALF_STROKE_M + self.cfg.overtravel_m, self.cfg.v_final_m_per_s, 0.0, t_span)
+        st = self.settings
+        self.ref = quintic(y, yd, a0, HALF_STROKE_M + st.overtravel_m, st.v_final_m_per_s, 0.0, t_span)
         self.tf = t_span
         self.t_prev = 0.0
 
@@ -164,13 +162,13 @@ class FlatnessLanding:
         ``y`` is the *measured* position when there is one: the observer's estimate carries the model's bias.
         """
         old = self.F_I
-        if not self.cfg.integral:
+        if not self.settings.integral:
             return old, old, 0.0
         e = y_ref - y
         dt = max(t - self.t_prev, 0.0)
         self.t_prev = t
-        lim = self.cfg.integral_limit_N
-        self.F_I = min(max(old + self.cfg.integral_gain_N_per_m_s * e * dt, -lim), lim)
+        lim = self.settings.integral_limit_N
+        self.F_I = min(max(old + self.settings.integral_gain_N_per_m_s * e * dt, -lim), lim)
         return old, self.F_I, e
 
     def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
@@ -178,7 +176,7 @@ class FlatnessLanding:
         r = self.ref(t)  # once per sample: each evaluation is eight spline calls
         old, new, e = self._integral_step(t, y if y_meas is None else y_meas, r[0])
         u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), r, F_d + new, 0.0, self.K)
-        if abs(u) > self.cfg.supply_V and (u > 0) == (e > 0) and new != old:
+        if abs(u) > self.settings.supply_V and (u > 0) == (e > 0) and new != old:
             # the bridge saturates in the direction the integral pushes: conditional integration (anti-windup)
             self.F_I = old
             u, _ = control_voltage(self.ctrl, self.mech, self.F_pre, y, yd, max(lam, 1e-9), r, F_d + old,
@@ -270,7 +268,7 @@ class LTILanding(FlatnessLanding):
         B = np.array([0.0, 0.0, 1.0 / Li])
         # Ackermann (single input; repeated poles are fine)
         Cm = np.column_stack([B, A @ B, A @ A @ B])
-        coeffs = np.poly(np.array(self.cfg.poles))
+        coeffs = np.poly(np.array(self.settings.poles))
         phi = A @ A @ A + coeffs[1] * A @ A + coeffs[2] * A + coeffs[3] * np.eye(3)
         return np.array([0.0, 0.0, 1.0]) @ np.linalg.solve(Cm, phi)
 
@@ -324,7 +322,7 @@ class ProfileLanding(FlatnessLanding):
 
     def __init__(self, *a, **k):
         super().__init__(*a, **k)
-        c = self.cfg
+        c = self.settings
         self.K_v, self.K_F = c.profile_velocity_gain_per_s, c.profile_force_gain_per_s
         self.K_i = self.K_v * self.K_v / 4.0
         self.rho, self.floor = c.profile_slew_fraction, c.profile_force_floor
@@ -333,7 +331,7 @@ class ProfileLanding(FlatnessLanding):
 
     def start(self, y, yd, lam, F_d):
         """Plan the profile from the engagement state (y [m], dy/dt [m/s]); reset the integral force."""
-        cfg, m, c = self.cfg, self.mech, self.ctrl
+        cfg, m, c = self.settings, self.mech, self.ctrl
         g0 = max(HALF_STROKE_M - y, 1e-6)
         vf = cfg.v_final_m_per_s
         v0 = max(yd, vf)
@@ -393,7 +391,7 @@ class ProfileLanding(FlatnessLanding):
 
     def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
         """Coil voltage command [V] (see the class docstring)."""
-        m, cfg = self.mech, self.cfg
+        m, cfg = self.mech, self.settings
         vs, dvdg = self.profile(HALF_STROKE_M - y)
         ev = vs - yd
         dt = max(t - self.t_prev, 0.0)
@@ -440,15 +438,15 @@ class LandingLaw(Protocol):
     def with_mech(self, mech: MechParams) -> LandingLaw: ...  # noqa: D102
 
 
-def landing_law(kind: str, ctrl, mech: MechParams, F_pre: float, cfg: SimConfig, nominal, t_land_s: float
+def landing_law(kind: str, ctrl, mech: MechParams, F_pre: float, settings: LawSettings, nominal, t_land_s: float
                 ) -> LandingLaw:
     """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
     if kind == "flatness":
-        return FlatnessLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+        return FlatnessLanding(ctrl, mech, F_pre, settings, nominal, t_land_s)
     if kind == "profile":
-        return ProfileLanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+        return ProfileLanding(ctrl, mech, F_pre, settings, nominal, t_land_s)
     if kind == "pi":
-        return PILanding(ctrl, mech, F_pre, cfg, nominal, t_land_s)
+        return PILanding(ctrl, mech, F_pre, settings, nominal, t_land_s)
     if kind in ("lti-linear", "lti-saturable"):
-        return LTILanding(ctrl, mech, F_pre, cfg, nominal, t_land_s, linear=(kind == "lti-linear"))
+        return LTILanding(ctrl, mech, F_pre, settings, nominal, t_land_s, linear=(kind == "lti-linear"))
     raise ValueError(f"controller {kind!r}: choose one of {', '.join(CONTROLLERS)}")

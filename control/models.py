@@ -9,19 +9,84 @@ mismatch as in the thesis.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from fit.model import IdentifiedModel, lookup_gap_tables
 from lpm.forms import magnet_for
+from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet, TableMagnet
+from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import LEVER_MAGNET_M, LEVER_VALVE_M, MAGNETS, RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
 
 from .sensors import PositionTable
 
-__all__ = ["ControlMagnets", "control_magnets", "LEVER_CONVENTIONS"]
+__all__ = ["ControlMagnets", "control_magnets", "LEVER_CONVENTIONS", "PlantModel", "ControllerModel"]
 
 LEVER_CONVENTIONS = ("energy", "thesis")
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """The simulated actuator: what the plant is, which the controller never reads (only its sensors do).
+
+    Attributes
+    ----------
+    magnets : dict
+        Per magnet the plant's model (``lpm.magnets``: FEA tables or an LPM).
+    mech : MechParams
+        The plant's mechanics.
+    gas : GasParams
+        Cylinder, valve and engine speed of the blowdown.
+    eddy_R_ohm : dict or None
+        Per magnet the eddy-current branch [Ω] (None or 0: none).
+    supply_scale : float
+        The bridge's actual supply over the one the controller assumes (a sag it does not know: < 1).
+    restitution : float
+        Coefficient of restitution of the stops (0: plastic).
+    cycle_mechanics : callable or None
+        ``cycle_mechanics(n)``: the plant's mechanics of cycle n (per-cycle spread), else ``mech`` throughout.
+    """
+
+    magnets: dict
+    mech: MechParams = TABLE_B2
+    gas: GasParams = field(default_factory=GasParams)
+    eddy_R_ohm: dict | None = None
+    supply_scale: float = 1.0
+    restitution: float = 0.0
+    cycle_mechanics: Callable[[int], MechParams] | None = None
+
+
+@dataclass(frozen=True)
+class ControllerModel:
+    """What the controller knows of the actuator: its own model, never the plant's (docs/theory.md §8).
+
+    Attributes
+    ----------
+    magnets : dict
+        Per magnet the controller's LPM (any form of ``lpm.forms``).
+    mech : MechParams
+        Its mechanics (the nominal; the closed-loop spring estimate moves the controller's copy).
+    positions : dict
+        Per magnet the flux-based position table (absent: the LPM's inverse).
+    observer_forces : dict
+        Per magnet the observer's and feedforward's force table (absent: the LPM).
+    gas_shape : tuple
+        The observer's gas-force shape f1 (c1, c2 [1/m], c3 [1/m^2]).
+    eddy_R_ohm : dict or None
+        Per magnet the eddy branch it removes from the Hall reading [Ω] (None: none).
+    nominal : dict or None
+        Per magnet the nominal SLSQP reference (None: optimised from the above when the simulation starts).
+    """
+
+    magnets: dict
+    mech: MechParams = TABLE_B2
+    positions: dict = field(default_factory=dict)
+    observer_forces: dict = field(default_factory=dict)
+    gas_shape: tuple = TESTBENCH_F1
+    eddy_R_ohm: dict | None = None
+    nominal: dict | None = None
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,9 @@
   (:class:`PositionTable`, the exported ``fluxdat.h`` lookup), or the controller LPM's closed-form
   inverse (5.54) (:func:`lpm_gap`).
 * ``sensing="ideal"``: the plant's own current and sensed flux (the laser reference — comparison only).
-* Sensor delay: with ``SimConfig.sensor_delay_s`` the controller's readings are that many whole control
-  periods old (a delay line filled by :meth:`Sensors.tick` once per period).
+* Sensor delay: with ``SimConfig.sensor_delay_s`` (``SensorSettings.delay_periods``) the controller's
+  readings are that many whole control periods old (a delay line filled by :meth:`Sensors.tick` once per
+  period).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 from lpm.numerics import bilinear_cell, linear_cell
 from lpm.published import STROKE_M
 
-from .config import SimConfig
+from .config import SensorSettings
 from .plant import MagnetChannel
 
 __all__ = ["quantise", "lpm_gap", "PositionTable", "Sensors"]
@@ -81,19 +82,19 @@ class Sensors:
 
     Parameters
     ----------
-    cfg : SimConfig
-        Noise, drift, ADC and sensing settings.
+    settings : SensorSettings
+        Noise, drift, ADC, delay and sensing settings.
     plant : control.plant.Plant
         The plant whose position the sensors see.
     clock : callable
         Returns the simulation time [s].
     """
 
-    def __init__(self, cfg: SimConfig, plant, clock):
-        self.cfg, self.plant, self.clock = cfg, plant, clock
-        self.rng = np.random.default_rng(cfg.seed)
+    def __init__(self, settings: SensorSettings, plant, clock):
+        self.settings, self.plant, self.clock = settings, plant, clock
+        self.rng = np.random.default_rng(settings.seed)
         #: samples the controller's readings lag behind (sensor delay in whole control periods)
-        self.delay = int(round(cfg.sensor_delay_s / cfg.dt_control_s)) if cfg.sensing != "ideal" else 0
+        self.delay = settings.delay_periods
         self._buf = {}
         self._integ = {}  # per coil: the flux integrator's reset offset [Wb] and reset time [s]
 
@@ -139,7 +140,7 @@ class Sensors:
 
     def read(self, coil: MagnetChannel) -> tuple[float, float]:
         """(Hall current [A], integrated sensed flux [Wb]) of ``coil`` at the present instant."""
-        cfg = self.cfg
+        cfg = self.settings
         i_m = coil.current(self.plant.x)
         lam_s = self.sensed(coil, i_m)
         i = coil.terminal_current(self.plant.x, i_m)  # what the Hall sensor sees

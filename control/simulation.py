@@ -12,14 +12,14 @@ import numpy as np
 from fit.gas_fit import fit_f1_stroke
 from fit.model import IdentifiedModel
 from lpm.forms import form_of
-from lpm.gas import GasParams
+from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.mechanics import TABLE_B2
 from lpm.published import EXHAUST_VALVES_PER_CYLINDER
 
 from .config import SimConfig
 from .cycle import simulate_cycles
 from .landing import nominal_references
-from .models import control_magnets
+from .models import ControllerModel, PlantModel, control_magnets
 from .release import seat_push_N
 from .stats import energy_per_cycle, summarise
 
@@ -48,6 +48,8 @@ class Scenario:
         The plant's blowdown discharge coefficient C_d times this (a gas-model error).
     evo_crank_offset_deg : float
         The plant's crank angle at EVO shifted by this [deg] (matters at engine speed only).
+    restitution : float
+        The stops' coefficient of restitution (0: plastic; the controller's model has none).
     """
 
     rpm: float = 0.0
@@ -60,6 +62,7 @@ class Scenario:
     plant_supply_V: float | None = None
     discharge_scale: float = 1.0
     evo_crank_offset_deg: float = 0.0
+    restitution: float = 0.0
 
 
 #: EVO gauge pressures of the study: 1-5 bar (Sec. 7.4); a spec may span 0-10 bar.
@@ -117,6 +120,18 @@ def _scaled_resistance(mags: dict, scale: float) -> dict:
     return out
 
 
+def _cycle_mechanics(plant_mech, sc: Scenario, rng, n_cycles: int):
+    """Return the plant's mechanics of cycle n with the scenario's spread of preload and damping, or None."""
+    if not (sc.preload_sigma or sc.damping_sigma):
+        return None
+    draws = rng.standard_normal((n_cycles, 2))
+
+    def per_cycle(n):
+        return dataclasses.replace(plant_mech, F_v_N=plant_mech.F_v_N * (1 + sc.preload_sigma * draws[n, 0]),
+                                   b_N_s_per_m=plant_mech.b_N_s_per_m * max(1 + sc.damping_sigma * draws[n, 1], 0.0))
+    return per_cycle
+
+
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None,
                    controller_model: IdentifiedModel | None = None, scenario: Scenario = Scenario(),
                    lever_convention: str = "energy", eddy_R_ohm=None, progress=None, trace: bool = False,
@@ -131,56 +146,46 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
     model (the controller's), not the plant's.  ``progress(n)`` after each cycle.
     """
     sc = scenario
-    rpm, stiffness_scale, damping_scale = sc.rpm, sc.stiffness_scale, sc.damping_scale
-    preload_sigma, damping_sigma, evo_sigma_bar = sc.preload_sigma, sc.damping_sigma, sc.evo_sigma_bar
-    plant_resistance_scale = sc.plant_resistance_scale
     pressures = pressure_sequence(evo_spec, n_cycles, cfg.seed)
     var_rng = np.random.default_rng([cfg.seed, 1])  # variability: its own stream, the pressures unchanged
-    if evo_sigma_bar:
+    if sc.evo_sigma_bar:
         lo, hi = PRESSURE_RANGE_BAR
-        pressures = [float(min(max(p + evo_sigma_bar * var_rng.standard_normal(), lo), hi)) for p in pressures]
+        pressures = [float(min(max(p + sc.evo_sigma_bar * var_rng.standard_normal(), lo), hi)) for p in pressures]
     mags = control_magnets(model, lever_convention, controller_model)
     if eddy_R_ohm is None:
         eddy_R_ohm = mags.eddy_R_ohm
     eddy = {m: eddy_R_ohm for m in ("opener", "closer")} if isinstance(eddy_R_ohm, (int, float)) else eddy_R_ohm
     ctrl_eddy = mags.ctrl_eddy_R_ohm if controller_model is not None else eddy
-    nominal_gas = GasParams(rpm=rpm, exhaust_valves=EXHAUST_VALVES_PER_CYLINDER if rpm > 0 else 1)
+    nominal_gas = GasParams(rpm=sc.rpm, exhaust_valves=EXHAUST_VALVES_PER_CYLINDER if sc.rpm > 0 else 1)
     gas = dataclasses.replace(nominal_gas, C_d=nominal_gas.C_d * sc.discharge_scale,
                               theta0_rad=nominal_gas.theta0_rad + math.radians(sc.evo_crank_offset_deg))
-    gas_shape = None
-    if rpm > 0:
+    gas_shape, f1 = None, mags.f1 or TESTBENCH_F1
+    if sc.rpm > 0:  # the controller's gas shape over the whole stroke, from its (nominal) gas model
         gas_shape = fit_f1_stroke(nominal_gas)
-        cfg = dataclasses.replace(cfg, f1=(gas_shape["c1"], gas_shape["c2_per_m"], gas_shape["c3_per_m2"]))
-    elif mags.f1 is not None:
-        cfg = dataclasses.replace(cfg, f1=mags.f1)
+        f1 = (gas_shape["c1"], gas_shape["c2_per_m"], gas_shape["c3_per_m2"])
     mech = TABLE_B2
-    plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * stiffness_scale,
-                                     b_N_s_per_m=mech.b_N_s_per_m * damping_scale)
-    per_cycle = None
-    if preload_sigma or damping_sigma:
-        draws = var_rng.standard_normal((n_cycles, 2))
-
-        def per_cycle(n):
-            return dataclasses.replace(plant_mech, F_v_N=plant_mech.F_v_N * (1 + preload_sigma * draws[n, 0]),
-                                       b_N_s_per_m=plant_mech.b_N_s_per_m * max(1 + damping_sigma * draws[n, 1], 0.0))
-    nominal = nominal_references(mags.ctrl, mech, cfg)
-    cycles, tr = simulate_cycles(_scaled_resistance(mags.plant, plant_resistance_scale), mags.ctrl, pressures, cfg,
-                                 mech, plant_mech, gas, mags.positions, mags.observer_forces,
-                                 {k: v[0] for k, v in nominal.items()}, trace=trace, progress=progress,
-                                 initialise=initialise, eddy_R_ohm=eddy, ctrl_eddy_R_ohm=ctrl_eddy,
-                                 cycle_mechanics=per_cycle,
-                                 supply_scale=(sc.plant_supply_V or cfg.supply_V) / cfg.supply_V)
+    plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * sc.stiffness_scale,
+                                     b_N_s_per_m=mech.b_N_s_per_m * sc.damping_scale)
+    nominal = nominal_references(mags.ctrl, mech, cfg.reference)
+    plant = PlantModel(_scaled_resistance(mags.plant, sc.plant_resistance_scale), plant_mech, gas, eddy,
+                       (sc.plant_supply_V or cfg.supply_V) / cfg.supply_V, sc.restitution,
+                       _cycle_mechanics(plant_mech, sc, var_rng, n_cycles))
+    controller = ControllerModel(mags.ctrl, mech, mags.positions, mags.observer_forces, f1, ctrl_eddy,
+                                 {k: v[0] for k, v in nominal.items()})
+    cycles, tr = simulate_cycles(plant, controller, pressures, cfg, trace=trace, progress=progress,
+                                 initialise=initialise)
     summary = summarise(cycles)
     energy = energy_per_cycle(cycles)
     config = {"model": mags.description, "model_dir": model.source if model is not None else None,
               "controller_model_dir": controller_model.source if controller_model is not None else None,
-              "cycles": n_cycles, "evo_bar": evo_spec, "evo_sigma_bar": evo_sigma_bar, "rpm": rpm,
+              "cycles": n_cycles, "evo_bar": evo_spec, "evo_sigma_bar": sc.evo_sigma_bar, "rpm": sc.rpm,
               "exhaust_valves": gas.exhaust_valves, "observer_gas_shape_at_speed": gas_shape,
+              "observer_gas_shape": list(f1),
               "initialisation": cycles[0].get("initialisation") if cycles else None,
               "eddy_current_lpm_R_ohm": eddy, "controller_eddy_R_ohm": ctrl_eddy,
-              "stiffness_scale": stiffness_scale, "damping_scale": damping_scale,
-              "plant_resistance_scale": plant_resistance_scale, "preload_sigma": preload_sigma,
-              "damping_sigma": damping_sigma, "scenario": dataclasses.asdict(sc),
+              "stiffness_scale": sc.stiffness_scale, "damping_scale": sc.damping_scale,
+              "plant_resistance_scale": sc.plant_resistance_scale, "preload_sigma": sc.preload_sigma,
+              "damping_sigma": sc.damping_sigma, "scenario": dataclasses.asdict(sc),
               "plant_mechanics": dataclasses.asdict(plant_mech),
               "controller_mechanics": dataclasses.asdict(mech),
               "controller_model": {m: {"form": form_of(mags.ctrl[m].p), **dataclasses.asdict(mags.ctrl[m].p)}

@@ -39,7 +39,7 @@ def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = N
     plant = Plant(plant_mech or mech, o, c, GasParams())
     plant.x, plant.v = sign * y0, sign * v0
     land.lam = plant_mag.flux(HALF_STROKE_M - y0, i0)
-    law = landing_law(cfg.controller, ctrl_mag, mech, F_pre, cfg, nominal, cfg.magnet(magnet).t_land_s)
+    law = landing_law(cfg.controller, ctrl_mag, mech, F_pre, cfg.law, nominal, cfg.magnet(magnet).t_land_s)
     law.start(y0, v0, land.lam, 0.0)
     dt, h = cfg.dt_control_s, cfg.dt_control_s / cfg.substeps
     t, peak, V, y_max = 0.0, 0.0, cfg.supply_V, y0
@@ -85,7 +85,7 @@ def thesis_comparison(model: IdentifiedModel | None = None, magnet="opener") -> 
     rows = []
     for supply in (500.0, SUPPLY_V):
         cfg0 = dataclasses.replace(base, supply_V=supply)
-        nom = nominal_references(ctrl, mech, cfg0)[magnet][0]
+        nom = nominal_references(ctrl, mech, cfg0.reference)[magnet][0]
         for label, dv, pm in cases:
             if supply == 500.0 and label != "nominal":
                 continue

@@ -45,7 +45,13 @@ from .published import (
 )
 
 __all__ = ["GasParams", "gas_force_N", "curtain_area_m2", "mass_flow_kg_per_s", "outflow", "curtain_area", "mass_flow",
-           "cylinder_volume", "blowdown_opening", "f1"]
+           "cylinder_volume", "blowdown_opening", "f1", "TESTBENCH_F1"]
+
+#: The gas-force shape f1 (c1, c2 [1/m], c3 [1/m^2]) of the testbench blowdown, refitted from this module's
+#: compressible-flow model by ``fit.gas_fit.fit_f1`` and rounded (Table B.2's c-values contradict the thesis'
+#: own figure, docs/theory.md §12): the observer's and the feedforward's gas model unless an identification
+#: or the engine speed gives another.
+TESTBENCH_F1 = (1.009, -55.9, -19980.0)
 
 
 @dataclass(frozen=True)

@@ -12,11 +12,12 @@ from scipy.integrate import solve_ivp
 from control.config import SimConfig
 from control.cycle import simulate_cycles
 from control.flatness import flat_current, flat_states, optimise_reference
+from control.models import ControllerModel, PlantModel
 from control.observer import Observer
 from control.plant import MagnetChannel, Plant
 from control.sensors import lpm_gap
 from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit
-from lpm.gas import GasParams
+from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import HALF_STROKE_M as S2
@@ -120,7 +121,7 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
     """Free release from the closed stop against a gas force of exactly the observer's form; the
     observer starts at the 1 bar equivalent and must find the true 3.5 bar one.
     """
-    f1c = SimConfig.noise_free().f1
+    f1c = TESTBENCH_F1
     gas = GasParams()
     gam_true = 3.5e5 * gas.C_gf * gas.A_v_m2
 
@@ -153,7 +154,7 @@ def test_observer_converges_to_the_true_gas_amplitude_on_a_noiseless_plant():
 def test_a_short_multi_cycle_run_lands_every_cycle_softly_with_flux_sensing(controller):
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
     cfg = SimConfig.noise_free(sensing="flux", controller=controller)
-    cycles, _ = simulate_cycles(mags, mags, [1.0, 5.0, 2.5, 4.0], cfg)
+    cycles, _ = simulate_cycles(PlantModel(mags), ControllerModel(mags), [1.0, 5.0, 2.5, 4.0], cfg)
     for c in cycles:
         for d in ("open", "close"):
             r = c[d]
@@ -174,7 +175,7 @@ def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
     never = ((0.0, 50.0), (40.0, 50.0))  # a target engagement velocity no current can reach: minimum current
     cfg = dataclasses.replace(cfg, opener=dataclasses.replace(cfg.opener, v_engage_vs_i=never),
                               closer=dataclasses.replace(cfg.closer, v_engage_vs_i=never))
-    cycles, _ = simulate_cycles(mags, mags, [5.0], cfg)
+    cycles, _ = simulate_cycles(PlantModel(mags), ControllerModel(mags), [5.0], cfg)
     r = cycles[0]["open"]
     assert not r["landed"] or r["impact_velocity_m_per_s"] > 0.1
 
@@ -184,7 +185,8 @@ def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
     catches and holds it.  Then the first cycle runs from that hold.
     """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cycles, tr = simulate_cycles(mags, mags, [2.0], SimConfig.noise_free(), initialise=True, trace=True)
+    cycles, tr = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0], SimConfig.noise_free(),
+                                initialise=True, trace=True)
     init = cycles[0]["initialisation"]
     assert init["initialised"] and init["time_s"] < 0.1
     assert init["half_periods"] >= 3  # it took a swing-up, not a single pull from mid-stroke
@@ -220,7 +222,8 @@ def test_the_force_table_correction_rescues_the_landing_under_model_mismatch():
     res = {}
     for fc in (True, False):  # the bare law without it: no integral action or bias observer either
         cfg = SimConfig.noise_free(force_correction=fc, integral=fc, bias_observer=fc)
-        cycles, _ = simulate_cycles(plant, ctrl, [1.5, 4.5], cfg, positions=pos, observer_forces=plant)
+        cycles, _ = simulate_cycles(PlantModel(plant), ControllerModel(ctrl, positions=pos, observer_forces=plant),
+                                    [1.5, 4.5], cfg)
         res[fc] = [c[d]["impact_velocity_m_per_s"] for c in cycles for d in ("open", "close")]
         assert all(c[d]["landed"] for c in cycles for d in ("open", "close"))
     assert max(res[True]) < 0.1
@@ -282,7 +285,8 @@ def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeyp
     runs = {}
     for mode in ("python", "auto"):
         monkeypatch.setenv("CLAPPER_PLANT", mode)
-        runs[mode], _ = simulate_cycles(plant, ctrl, [2.0, 4.5], SimConfig.noise_free(restitution=0.3))
+        runs[mode], _ = simulate_cycles(PlantModel(plant, restitution=0.3), ControllerModel(ctrl), [2.0, 4.5],
+                                        SimConfig.noise_free())
     a, b = dict(_leaves(runs["python"])), dict(_leaves(runs["auto"]))
     assert a.keys() == b.keys()
     assert any(v for k, v in a.items() if k.endswith("bounces"))  # the event path (contacts, rebounds) ran

@@ -21,7 +21,7 @@ from fit.lookup import TableInterpolant, build_lookup
 from fit.mechanics import IdentificationError, identify_mechanics
 from fit.saturable_fit import PARAM_NAMES, fit_saturable
 from fit.validate import example_path
-from lpm.gas import GasParams, curtain_area, mass_flow
+from lpm.gas import TESTBENCH_F1, GasParams, curtain_area, mass_flow
 from lpm.mechanics import TABLE_B2, free_response
 from lpm.numerics import bilinear
 from lpm.saturable import TABLE_B1, coenergy, flux_linkage, force
@@ -269,6 +269,8 @@ def test_gas_model_curtain_area_and_choking():
 def test_gas_f1_fit_is_a_good_quadratic_and_starts_at_one():
     r = fit_f1()
     assert r["c1"] == pytest.approx(1.0, abs=0.03)
+    # the controller's default shape is this fit, rounded
+    assert (r["c1"], r["c2_per_m"], r["c3_per_m2"]) == pytest.approx(TESTBENCH_F1, rel=2e-3)
     assert r["rms_residual"] < 0.05
     assert r["table_B2"]["f1_at_8mm"] == pytest.approx(0.52, abs=0.01)  # docs/theory.md §12's inconsistency
 

@@ -13,6 +13,7 @@ import pytest
 
 from control.config import SimConfig
 from control.cycle import CycleSimulation, simulate_cycles
+from control.models import ControllerModel, PlantModel
 from control.plant import MagnetChannel, Plant
 from control.sensors import PositionTable
 from lpm.gas import GasParams
@@ -121,7 +122,8 @@ def test_the_controller_reads_only_its_sensors_with_a_plant_unlike_its_model(spy
     cfg = SimConfig(current_noise_A=0.05, flux_noise_Wb=2e-5, adc_bits=12, flux_drift_Wb_per_s=1e-3,
                     sensor_delay_s=20e-6)
     positions = {n: PositionTable(_lpm_lookup(n)) for n in ctrl}  # the controller's own position tables
-    cycles, _ = simulate_cycles(plant, ctrl, [3.0], cfg, initialise=True, positions=positions)
+    cycles, _ = simulate_cycles(PlantModel(plant), ControllerModel(ctrl, positions=positions), [3.0], cfg,
+                                initialise=True)
     assert cycles and spy.seen, "the spy saw nothing: it is not wired in"
     leaks = sorted(spy.seen - ALLOWED)
     assert not leaks, f"the controller read the plant in {leaks}"
@@ -139,8 +141,10 @@ def test_the_seated_flux_belief_comes_from_the_controllers_position_table_not_th
     for scale in (1.0, 1.05):
         plant = TableMagnet(_sampled(ctrl, scale), 0.51)
         closer = SaturableMagnet(TABLE_B1["closer"], 0.46)
-        sim = CycleSimulation({"opener": plant, "closer": closer}, {"opener": ctrl, "closer": closer},
-                              SimConfig.noise_free(), TABLE_B2, None, GasParams(), {"opener": pos}, {}, False, {})
+        sim = CycleSimulation(PlantModel({"opener": plant, "closer": closer}),
+                              ControllerModel({"opener": ctrl, "closer": closer}, positions={"opener": pos},
+                                              nominal={}),
+                              SimConfig.noise_free())
         for i in (1.0, 4.0, 7.0):
             # the controller's LPM at the seat within the table's interpolation (10 gaps x 40 currents: 0.7 % at
             # 1 A); the plant's tables are 5 % off in the second case
@@ -177,3 +181,15 @@ def test_at_engine_speed_the_observer_keeps_the_nominal_gas_model_whatever_the_p
         shapes.append(doc["config"]["observer_gas_shape_at_speed"])
         assert doc["config"]["scenario"]["discharge_scale"] == sc.discharge_scale
     assert shapes[0] == shapes[1]
+
+
+@pytest.mark.parametrize("ctrl_eddy", [None, {"closer": 3000.0}])
+def test_the_controller_believes_only_its_own_models_eddy_branch(ctrl_eddy):
+    """The Hall reading is corrected by the eddy branch of the controller's model, never the plant's: a controller
+    model without one (another identification that has no transient run) corrects nothing."""
+    mags = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
+    plant = PlantModel(mags, eddy_R_ohm={"opener": 4275.0, "closer": 4000.0})
+    sim = CycleSimulation(plant, ControllerModel(mags, eddy_R_ohm=ctrl_eddy, nominal={}), SimConfig.noise_free())
+    assert (sim.o.R_e, sim.c.R_e) == (4275.0, 4000.0)
+    expected = ctrl_eddy or {}
+    assert (sim.o.R_e_ctrl, sim.c.R_e_ctrl) == (expected.get("opener", 0.0), expected.get("closer", 0.0))

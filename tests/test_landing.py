@@ -13,11 +13,12 @@ import pytest
 from control.config import OPENER_SETTINGS, SimConfig
 from control.cycle import CycleSimulation, simulate_cycles
 from control.landing import ProfileLanding, nominal_references
+from control.models import ControllerModel, PlantModel
 from control.observer import Observer
 from control.plant import ENERGY_NAMES
 from control.simulation import Scenario, run_simulation
 from fit.lookup import TableInterpolant, build_lookup
-from lpm.gas import GasParams
+from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, RESISTANCE_OHM
@@ -93,7 +94,7 @@ def test_the_landing_observer_recovers_a_constant_force_bias_it_was_not_told_abo
     m, F_pre, dF = TABLE_B2, TABLE_B2.F_v_N, 40.0
     gas = 200.0  # the gas force the observer already estimated, frozen at engagement (its shape f1)
     Fm = lambda y: 150.0 + 2.0e4 * (y - 2.5e-3)  # noqa: E731  a pull rising toward the seat [N]
-    obs = Observer(m, F_pre, 6000.0, SimConfig.noise_free().f1, gas, gas=True, gamma_max=1e4)
+    obs = Observer(m, F_pre, 6000.0, TESTBENCH_F1, gas, gas=True, gamma_max=1e4)
     f1 = obs.f1
     obs.to_bias(300.0)
     assert obs.gamma == gas and obs.z[2] == 0.0
@@ -119,7 +120,7 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     mags = _published()
     cfg = SimConfig.noise_free(controller="profile")
     m = TABLE_B2
-    law = ProfileLanding(mags["opener"], m, m.F_v_N, cfg, None, 2e-3)
+    law = ProfileLanding(mags["opener"], m, m.F_v_N, cfg.law, None, 2e-3)
     g0 = 1.5e-3
     law.start(HALF_STROKE_M - g0, v0, 0.05, 0.0)
     assert law.profile(g0)[0] == pytest.approx(v0, rel=0.01)
@@ -148,7 +149,7 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
     m = TABLE_B2
     cfg = SimConfig.noise_free(controller="profile", profile_seat_gap_m=seat_gap_m)
     mag = mags["opener"]
-    law = ProfileLanding(mag, m, m.F_v_N, cfg, None, 2e-3)
+    law = ProfileLanding(mag, m, m.F_v_N, cfg.law, None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
     y = HALF_STROKE_M - 5e-6
     spring = m.k_N_per_m * y - m.F_v_N
@@ -160,8 +161,8 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
 
 
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
-    law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N, SimConfig.noise_free(controller="profile"),
-                         None, 2e-3)
+    law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N,
+                         SimConfig.noise_free(controller="profile").law, None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.7, 0.05, 0.0)
     assert law.rho_used == pytest.approx(1.0) and law.profile(1.5e-3)[0] < 2.7
 
@@ -270,7 +271,7 @@ def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continu
     # a hold current far below what holds the armature against the spring: it must leave the seat
     cfg = SimConfig.noise_free(i_hold_A=0.8, hold_band_A=0.05)
     mags = _published()
-    cycles, tr = simulate_cycles(mags, mags, [2.0, 2.0], cfg, trace=True)
+    cycles, tr = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0, 2.0], cfg, trace=True)
     strokes = [c[d] for c in cycles for d in ("open", "close")]
     assert any(r["lift_offs"] > 0 for r in strokes), [r["lift_offs"] for r in strokes]
     failed = [r for r in strokes if r["lift_offs"] > 0]
@@ -283,14 +284,14 @@ def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continu
 
 
 def test_a_bouncing_stop_is_counted_as_bounces():
-    cfg = SimConfig.noise_free(restitution=0.6)
+    cfg = SimConfig.noise_free()
     mags = _published()
-    cycles, _ = simulate_cycles(mags, mags, [2.0], cfg)
+    cycles, _ = simulate_cycles(PlantModel(mags, restitution=0.6), ControllerModel(mags), [2.0], cfg)
     rec = [cycles[0][d] for d in ("open", "close")]
     assert all(r["bounces"] > 0 for r in rec), [(r["impacts"], r["impact_velocity_m_per_s"]) for r in rec]
     # the rebounds are slower than the first contact (restitution 0.6), and each bounce is a new contact
     assert all(r["impacts"] == r["bounces"] + 1 for r in rec)
-    plastic, _ = simulate_cycles(mags, mags, [2.0], SimConfig.noise_free())
+    plastic, _ = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0], SimConfig.noise_free())
     assert sum(plastic[0][d]["bounces"] for d in ("open", "close")) < sum(r["bounces"] for r in rec)
 
 
@@ -304,9 +305,10 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
     """
     cfg = SimConfig.noise_free(substeps=2)
     mags = _published()
-    nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg).items()}
+    nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg.reference).items()}
     eddy = {"opener": R_e, "closer": R_e}
-    sim = CycleSimulation(mags, mags, cfg, TABLE_B2, None, GasParams(), {}, {}, False, nominal, eddy)
+    sim = CycleSimulation(PlantModel(mags, eddy_R_ohm=eddy), ControllerModel(mags, eddy_R_ohm=eddy, nominal=nominal),
+                          cfg)
     p = sim.plant
 
     def stored():
@@ -343,7 +345,7 @@ def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_ov
     assert c["exhaust_valves"] == 2
     shape = c["observer_gas_shape_at_speed"]
     assert shape["fit_lift_range_m"] == [0.0, 0.008] and shape["f1_at_full_lift"] > 0.1
-    assert tuple(c["sim"]["f1"]) == (shape["c1"], shape["c2_per_m"], shape["c3_per_m2"])
+    assert tuple(c["observer_gas_shape"]) == (shape["c1"], shape["c2_per_m"], shape["c3_per_m2"])
     one = dataclasses.replace(GasParams(rpm=3000.0), exhaust_valves=1)
     from fit.gas_fit import fit_f1_stroke
 
@@ -357,14 +359,16 @@ def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optim
 
     mags, cfg = _published(), SimConfig.noise_free()
     L._NOMINAL_MEMO.clear()
-    first = nominal_references(mags, TABLE_B2, cfg)
+    first = nominal_references(mags, TABLE_B2, cfg.reference)
     hits, misses = L.nominal_memo_stats["hits"], L.nominal_memo_stats["misses"]
-    again = nominal_references(_published(), TABLE_B2, dataclasses.replace(cfg, seed=7))  # the seed is not an input
+    # another SimConfig (its seed differs) with the same reference settings: the seed is not an input
+    again = nominal_references(_published(), TABLE_B2, dataclasses.replace(cfg, seed=7).reference)
     assert (L.nominal_memo_stats["hits"], L.nominal_memo_stats["misses"]) == (hits + 1, misses)
     again["opener"][1]["nit"] = -1
-    assert nominal_references(mags, TABLE_B2, cfg)["opener"][1] == first["opener"][1]  # the change did not leak
+    # the change did not leak
+    assert nominal_references(mags, TABLE_B2, cfg.reference)["opener"][1] == first["opener"][1]
     L._NOMINAL_MEMO.clear()
-    fresh = nominal_references(mags, TABLE_B2, cfg)
+    fresh = nominal_references(mags, TABLE_B2, cfg.reference)
     assert L.nominal_memo_stats["misses"] == misses + 1
     for name in ("opener", "closer"):
         for t in np.linspace(0.0, first[name][0].tf, 50):
@@ -372,10 +376,11 @@ def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optim
     assert first["opener"][1] == fresh["opener"][1]
     for other in (dataclasses.replace(cfg, v_final_m_per_s=0.05), dataclasses.replace(cfg, supply_V=36.0)):
         n = L.nominal_memo_stats["misses"]
-        nominal_references(mags, TABLE_B2, other)
+        nominal_references(mags, TABLE_B2, other.reference)
         assert L.nominal_memo_stats["misses"] == n + 1
     n = L.nominal_memo_stats["misses"]
-    nominal_references(mags, dataclasses.replace(TABLE_B2, k_N_per_m=1.1 * TABLE_B2.k_N_per_m), cfg)
+    nominal_references(mags, dataclasses.replace(TABLE_B2, k_N_per_m=1.1 * TABLE_B2.k_N_per_m),
+                       cfg.reference)
     assert L.nominal_memo_stats["misses"] == n + 1
 
 
@@ -398,7 +403,7 @@ def test_every_landing_law_is_a_landing_law_and_with_mech_returns_a_new_value(ki
     from control.landing import LandingLaw, landing_law
 
     mech = TABLE_B2
-    law = landing_law(kind, _published()["opener"], mech, mech.F_v_N, SimConfig.noise_free(), None, 2e-3)
+    law = landing_law(kind, _published()["opener"], mech, mech.F_v_N, SimConfig.noise_free().law, None, 2e-3)
     assert isinstance(law, LandingLaw)
     stiffer = dataclasses.replace(mech, k_N_per_m=1.1 * mech.k_N_per_m)
     new = law.with_mech(stiffer)
