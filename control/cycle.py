@@ -58,6 +58,7 @@ from .records import Sample, Stroke, stroke_record
 from .release import RELEASE_GAP_M
 from .sensors import Sensors
 from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
+from .view import MagnetView
 
 __all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
 
@@ -83,19 +84,22 @@ class CycleSimulation:
         self.cfg, self.gas_shape, mech = cfg, controller.gas_shape, controller.mech
         self.mech = mech  # the controller's mechanics: its spring moves with the closed-loop estimate
         pe, ce = plant.eddy_R_ohm or {}, controller.eddy_R_ohm or {}
-        self.o, self.c = (MagnetChannel(plant.magnets[n], controller.magnets[n], s, controller.positions.get(n),
-                                        controller.observer_forces.get(n), float(pe.get(n) or 0.0),
-                                        float(ce.get(n) or 0.0)) for n, s in (("opener", 1), ("closer", -1)))
+        self.o, self.c = (MagnetChannel(plant.magnets[n], s, float(pe.get(n) or 0.0))
+                          for n, s in (("opener", 1), ("closer", -1)))
+        #: per coil sign the controller's model of the magnet (its own identification's, never the plant's)
+        self.views = {s: MagnetView(controller.magnets[n], s, controller.positions.get(n),
+                                    controller.observer_forces.get(n), float(ce.get(n) or 0.0))
+                      for n, s in (("opener", 1), ("closer", -1))}
         self.plant = Plant(plant.mech, self.o, self.c, plant.gas, plant.restitution, plant.supply_scale)
         self.t = 0.0
-        self.sensors = Sensors(cfg.sensors, self.plant, lambda: self.t)
+        self.sensors = Sensors(cfg.sensors, self.plant, lambda: self.t, self.views)
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
         nominal = controller.nominal
         if nominal is None:
             nominal = {k: v[0] for k, v in nominal_references(controller.magnets, mech, cfg.reference).items()}
-        self.laws = {s: landing_law(cfg.controller, coil.ctrl, mech, s * mech.F_v_N, cfg.law, nominal.get(name),
-                                    cfg.magnet(name).t_land_s)
-                     for s, coil, name in ((1, self.o, "opener"), (-1, self.c, "closer"))}
+        self.laws = {s: landing_law(cfg.controller, self.views[s].ctrl, mech, s * mech.F_v_N, cfg.law,
+                                    nominal.get(name), cfg.magnet(name).t_land_s)
+                     for s, name in ((1, "opener"), (-1, "closer"))}
         # start seated on the closer, holding at 4 A, integrators reset there
         self.plant.x = -HALF_STROKE_M
         self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
@@ -247,9 +251,9 @@ class CycleSimulation:
         land.u = 0.0
         ms = self.cfg.magnet(name)
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
-        st = Stroke(land=land, other=other, name=name, sign=sign, t_cmd=self.t, observer=obs, law=self.laws[sign],
-                     v_target=lambda i: float(np.interp(i, vt_i, vt_v)), energy0=list(self.plant.energy),
-                     i_ff=ms.i_engage_A)
+        st = Stroke(land=land, other=other, view=self.views[sign], other_view=self.views[-sign], name=name, sign=sign,
+                    t_cmd=self.t, observer=obs, law=self.laws[sign], v_target=lambda i: float(np.interp(i, vt_i, vt_v)),
+                    energy0=list(self.plant.energy), i_ff=ms.i_engage_A)
         self._watch = st
         return st
 
@@ -282,7 +286,7 @@ class CycleSimulation:
         if (self._flight_wanted and st.sign < 0 and st.moved and st.mode == "feedforward"
                 and y_meas is not None and abs(y_meas) < HALF_STROKE_M - 0.3e-3):
             # the closing flight, free of gas: measured position and the known magnet forces
-            lc, oc = st.land.force_model(), st.other.force_model()
+            lc, oc = st.view.force_model(), st.other_view.force_model()
             Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
             st.flight.append((self.t, y_meas, Fm))
         return s
@@ -303,7 +307,7 @@ class CycleSimulation:
     def _observe(self, st: Stroke, y_meas, i_l, i_o):
         """Update the observer; returns the controller's (y, y')."""
         obs = st.observer
-        lc, oc = st.land.force_model(), st.other.force_model()
+        lc, oc = st.view.force_model(), st.other_view.force_model()
         Fm = lambda yy: lc.force(HALF_STROKE_M - yy, i_l) - oc.force(HALF_STROKE_M + yy, i_o)  # noqa: E731
         if not st.moved and (y_meas is None or y_meas <= -HALF_STROKE_M + 50e-6):
             obs.pin(-HALF_STROKE_M)  # still on the starting stop (or not yet measurable there)
@@ -333,10 +337,10 @@ class CycleSimulation:
         LPM force F(y, lambda) exceeds the table's F(y, i) at the measured current — so the acceleration
         the law predicts is the table's, while its flat maps and derivatives stay the LPM's.
         """
-        land, other = st.land, st.other
-        F = other.force_model().force(HALF_STROKE_M + y, i_o)
-        if land.obs_model is not None and self.cfg.landing.force_correction:
-            F += force_derivatives(land.ctrl, y, lam)[0] - land.obs_model.force(HALF_STROKE_M - y, i_l)
+        view = st.view
+        F = st.other_view.force_model().force(HALF_STROKE_M + y, i_o)
+        if view.obs_model is not None and self.cfg.landing.force_correction:
+            F += force_derivatives(view.ctrl, y, lam)[0] - view.obs_model.force(HALF_STROKE_M - y, i_l)
         return F
 
     def _releasing_voltage(self, st: Stroke, s: Sample) -> float:
@@ -356,7 +360,7 @@ class CycleSimulation:
             # planned on a pessimistic gas estimate (less gas than estimated: the stroke comes in faster), so
             # that the estimate's noise errs toward braking, which the landing law can recover from
             gas = max(s.gamma - ff.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
-            st.i_ff, excess = feedforward_current(st.land.force_model(), mech, st.sign, s.y, s.yd, gas,
+            st.i_ff, excess = feedforward_current(st.view.force_model(), mech, st.sign, s.y, s.yd, gas,
                                                   self.gas_shape, ms.i_engage_A, ff.i_limit_A, st.v_target)
             st.brake = (ff.brake and excess > 0.0 and st.t_moved is not None
                         and self.t - st.t_moved >= ff.brake_after_s)
@@ -364,7 +368,7 @@ class CycleSimulation:
                 # the pull that takes the excess out before the releasing coil is 3 mm away
                 gap_o = HALF_STROKE_M + s.y
                 F_brake = excess / max(ff.brake_range_m - gap_o, 0.2e-3)
-                st.i_brake = current_for_force(st.other.force_model(), gap_o, F_brake, ff.i_limit_A)
+                st.i_brake = current_for_force(st.other_view.force_model(), gap_o, F_brake, ff.i_limit_A)
         u = ff.supply_V if s.i_l < st.i_ff else 0.0
         if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or self.cfg.sensors.sensing == "ideal"):
             st.mode = "landing"

@@ -60,40 +60,32 @@ REST_VELOCITY = 1e-3
 
 
 class MagnetChannel:
-    """One magnet as the simulation sees it: the plant's model and flux state, the controller's view.
+    """One coil of the plant: its magnet model, its flux state and its bridge voltage.
+
+    What the controller believes of the magnet is not here (``control.view.MagnetView``).
 
     Attributes
     ----------
     mag : object
         Plant magnet model (``current``, ``force``, ``flux``; the hybrid plant's FEA tables or an LPM).
-    ctrl : object
-        The controller's LPM (any form of ``lpm.forms``).
     sign : int
         +1 opener (pulls toward +x), -1 closer.
-    position : PositionTable or None
-        The flux-based position sensor's table, None for the LPM inverse (5.54).
-    obs_model : object or None
-        The observer's force model (the identified lookup table), None for the controller's LPM.
     lam : float
         The coil's flux linkage [Wb]: a view of the plant's state once a :class:`Plant` owns the channel.
     u : float
-        The bridge command [V].
+        The bridge voltage [V].
     L_ew : float
         End-winding leakage the flux coil does not see [H].
     R_e : float
-        The plant's eddy-current branch [Ω] (0: none).
-    R_e_ctrl : float
-        The eddy branch the controller believes in (removes from the Hall reading) [Ω] (0: none).
+        The eddy-current branch [Ω] (0: none).
     """
 
-    def __init__(self, mag, ctrl, sign: int, position=None, obs_model=None, R_e: float = 0.0,
-                 R_e_ctrl: float | None = None):
-        self.mag, self.ctrl, self.sign, self.position, self.obs_model = mag, ctrl, sign, position, obs_model
+    def __init__(self, mag, sign: int, R_e: float = 0.0):
+        self.mag, self.sign = mag, sign
         self._state, self._k = [0.0], 0  # until a Plant binds the channel to its state vector
         self.u = 0.0
         self.L_ew = getattr(mag, "end_winding_H", 0.0)
         self.R_e = R_e
-        self.R_e_ctrl = R_e if R_e_ctrl is None else R_e_ctrl
         self._last_key, self._last_i = None, 0.0
 
     @property
@@ -135,10 +127,6 @@ class MagnetChannel:
         """Return the magnetic energy stored in the coil's field [J]: lambda i - W'(gap, i)."""
         i = self.current(x)
         return self.lam * i - self.mag.coenergy(self.gap(x), i) if self.lam > 0.0 else 0.0
-
-    def force_model(self):
-        """Return the model the observer and the feedforward use: the identified force table, else the LPM."""
-        return self.obs_model or self.ctrl
 
 
 class Plant:

@@ -8,6 +8,7 @@ from lpm.published import HALF_STROKE_M
 
 from .observer import Observer
 from .plant import ENERGY_NAMES, MagnetChannel
+from .view import MagnetView
 
 __all__ = ["Stroke", "Sample", "stroke_record"]
 
@@ -18,6 +19,8 @@ class Stroke:
 
     land: MagnetChannel
     other: MagnetChannel
+    view: MagnetView        # the controller's model of the landing magnet ...
+    other_view: MagnetView  # ... and of the releasing one
     name: str
     sign: int
     t_cmd: float

@@ -26,6 +26,7 @@ from lpm.published import STROKE_M
 
 from .config import SensorSettings
 from .plant import MagnetChannel
+from .view import MagnetView
 
 __all__ = ["quantise", "lpm_gap", "PositionTable", "Sensors"]
 
@@ -88,10 +89,13 @@ class Sensors:
         The plant whose position the sensors see.
     clock : callable
         Returns the simulation time [s].
+    views : dict
+        Per coil sign (+1 opener, -1 closer) the controller's :class:`~control.view.MagnetView`: how a reading
+        is turned into a position, and what the controller believes the seated flux and the eddy branch are.
     """
 
-    def __init__(self, settings: SensorSettings, plant, clock):
-        self.settings, self.plant, self.clock = settings, plant, clock
+    def __init__(self, settings: SensorSettings, plant, clock, views: dict[int, MagnetView]):
+        self.settings, self.plant, self.clock, self.views = settings, plant, clock, views
         self.rng = np.random.default_rng(settings.seed)
         #: samples the controller's readings lag behind (sensor delay in whole control periods)
         self.delay = settings.delay_periods
@@ -110,9 +114,10 @@ class Sensors:
         From the controller's own model only, never the plant's: the seat row of its position table when it
         has one (the table that gives the position), else its LPM at gap 0.
         """
-        if coil.position is not None:
-            return coil.position.seat_flux(i)
-        return coil.ctrl.flux(0.0, i)
+        view = self.views[coil.sign]
+        if view.position is not None:
+            return view.position.seat_flux(i)
+        return view.ctrl.flux(0.0, i)
 
     def reset(self, coil: MagnetChannel, believed: float) -> None:
         """Flux integrator reset: from now on it reads ``believed`` plus the change of the true flux.
@@ -152,18 +157,20 @@ class Sensors:
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
-        if coil.R_e_ctrl and i_q > 0.0:  # the identified eddy-current LPM: magnetising current from the terminal one
+        view = self.views[coil.sign]
+        if view.R_e and i_q > 0.0:  # the identified eddy-current LPM: magnetising current from the terminal one
             # and the command (no current: the diodes block, the coil is empty)
-            R = coil.ctrl.R
-            i_q = max((i_q * (R + coil.R_e_ctrl) - coil.u) / coil.R_e_ctrl, 0.0)
+            R = view.ctrl.R
+            i_q = max((i_q * (R + view.R_e) - coil.u) / view.R_e, 0.0)
         return i_q, quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)
 
     def gap_from(self, coil: MagnetChannel, i: float, lam: float):
         """Flux-based gap [m] of one coil, or None outside the position table (current range, far edge)."""
-        if coil.position is not None:
-            g = coil.position(i, lam)
-            lo, hi, g_max = coil.position.range
+        view = self.views[coil.sign]
+        if view.position is not None:
+            g = view.position(i, lam)
+            lo, hi, g_max = view.position.range
             if not (lo <= i <= hi) or g >= 0.98 * g_max:
                 return None
             return min(max(g, 0.0), STROKE_M)
-        return min(max(lpm_gap(coil.ctrl, i, lam), 0.0), STROKE_M)
+        return min(max(lpm_gap(view.ctrl, i, lam), 0.0), STROKE_M)

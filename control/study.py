@@ -33,8 +33,8 @@ def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = N
     cfg = cfg or SimConfig()
     sign = 1 if magnet == "opener" else -1
     F_pre = sign * mech.F_v_N
-    land = MagnetChannel(plant_mag, ctrl_mag, sign)
-    other = MagnetChannel(SaturableMagnet(ctrl_mag.p, ctrl_mag.R), ctrl_mag, -sign)
+    land = MagnetChannel(plant_mag, sign)
+    other = MagnetChannel(SaturableMagnet(ctrl_mag.p, ctrl_mag.R), -sign)
     o, c = (land, other) if sign > 0 else (other, land)
     plant = Plant(plant_mech or mech, o, c, GasParams())
     plant.x, plant.v = sign * y0, sign * v0

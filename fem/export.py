@@ -28,7 +28,7 @@ INTERPOLATION = ("monotone cubic (PCHIP) interpolation of H(B) through the liste
 
 
 def problem_dict(model: StaticModel, sol: StaticSolution, geom, result: dict) -> dict:
-    """Self-contained description of the solved problem (docs/theory.md §4, issue 2 contract)."""
+    """Self-contained description of the solved problem: what an independent solver needs (docs/theory.md §4)."""
     region_kind = {}
     for name in model.mesh.subdomains:
         if name in model.materials:

@@ -1,4 +1,4 @@
-r"""A family of lumped-parameter magnet models beyond the published saturable form (docs/theory.md §6, issue 13).
+r"""A family of lumped-parameter magnet models beyond the published saturable form (docs/theory.md §6).
 
 All in the magnet's own coordinate: valve gap ``gap`` to its poles, :math:`d = \kappa - x =
 (\kappa - S/2) + gap`; forces are the energy-consistent valve-equivalent :math:`F = \partial W'/\partial x`

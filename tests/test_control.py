@@ -84,8 +84,8 @@ def test_flat_maps_fed_through_the_plant_reproduce_the_trajectory(landing):
 
 def _plant(mech, mags=None, R_e_closer=0.0):
     mags = mags or {m: SaturableMagnet(TABLE_B1[m], 0.5) for m in ("opener", "closer")}
-    o = MagnetChannel(mags["opener"], mags["opener"], +1)
-    c = MagnetChannel(mags["closer"], mags["closer"], -1, R_e=R_e_closer)
+    o = MagnetChannel(mags["opener"], +1)
+    c = MagnetChannel(mags["closer"], -1, R_e=R_e_closer)
     return Plant(mech, o, c, GasParams())
 
 

@@ -157,8 +157,8 @@ def test_a_supply_sag_reaches_the_plant_and_not_the_controller():
     from lpm.published import HALF_STROKE_M
 
     R = 0.46
-    ch_o = MagnetChannel(SaturableMagnet(TABLE_B1["opener"], 0.51), None, 1)
-    ch_c = MagnetChannel(SaturableMagnet(TABLE_B1["closer"], R), None, -1)
+    ch_o = MagnetChannel(SaturableMagnet(TABLE_B1["opener"], 0.51), 1)
+    ch_c = MagnetChannel(SaturableMagnet(TABLE_B1["closer"], R), -1)
     p = Plant(TABLE_B2, ch_o, ch_c, GasParams())
     p.x = -HALF_STROKE_M  # held on the closer's poles by the spring and preload
     rate = {}
@@ -192,4 +192,4 @@ def test_the_controller_believes_only_its_own_models_eddy_branch(ctrl_eddy):
     sim = CycleSimulation(plant, ControllerModel(mags, eddy_R_ohm=ctrl_eddy, nominal={}), SimConfig.noise_free())
     assert (sim.o.R_e, sim.c.R_e) == (4275.0, 4000.0)
     expected = ctrl_eddy or {}
-    assert (sim.o.R_e_ctrl, sim.c.R_e_ctrl) == (expected.get("opener", 0.0), expected.get("closer", 0.0))
+    assert (sim.views[1].R_e, sim.views[-1].R_e) == (expected.get("opener", 0.0), expected.get("closer", 0.0))
