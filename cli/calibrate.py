@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -17,7 +18,7 @@ from fit.calibration import (
 )
 from lpm.published import MAGNETS
 
-from .config import load_config
+from .config import Config, load_config
 from .ranges import check
 
 __all__ = ["register", "command", "calibration_report"]
@@ -35,7 +36,7 @@ def _summary(rows: list[dict]) -> dict:
     }
 
 
-def calibration_report(cfg, refit: bool = False, verbose: bool = False, max_evaluations: int = 450) -> dict:
+def calibration_report(cfg: Config, refit: bool = False, verbose: bool = False, max_evaluations: int = 450) -> dict:
     """Every calibration and informational point (FEA vs the published LPM) and the target summary.
 
     With ``refit`` the calibration runs first (from its documented start) and its values are reported.
@@ -57,7 +58,7 @@ def calibration_report(cfg, refit: bool = False, verbose: bool = False, max_eval
     return {"points": rows, "summary": _summary(rows), **out}
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``calibrate``."""
     cfg = load_config(args.config)
     check("--max-evaluations", args.max_evaluations, integer=True)
@@ -73,7 +74,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``calibrate`` subcommand."""
     c = sub.add_parser("calibrate", help="default geometry vs the published LPM (docs/theory.md §3)")
     c.add_argument("--config")

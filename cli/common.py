@@ -20,7 +20,7 @@ __all__ = ["Parser", "emit", "gap_m", "writable_dir", "connect", "parse_points",
 class Parser(argparse.ArgumentParser):
     """argparse with its errors as :class:`UsageError` (one line, exit 2)."""
 
-    def error(self, message):  # one line, exit 2
+    def error(self, message: str):  # one line, exit 2
         """Raise the argparse error as a :class:`UsageError`."""
         raise UsageError(f"{self.prog}: {message}")
 

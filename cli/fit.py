@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 
@@ -43,7 +44,7 @@ def fit_stage(datasets: dict, out: str):
     return summary, idents, tables, gas
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``fit``."""
     magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
     datasets = {m: read_table(args.tables, m) for m in magnets}
@@ -63,7 +64,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``fit`` subcommand."""
     f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")

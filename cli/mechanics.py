@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from fit.csvio import DataError, read_release_csv
@@ -14,7 +15,7 @@ from .ranges import check
 __all__ = ["register", "command"]
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``identify-mechanics``."""
     check("--k-N-per-m", args.k_N_per_m)
     try:
@@ -33,7 +34,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``identify-mechanics`` subcommand."""
     im = sub.add_parser("identify-mechanics", help="m, b, F_v from free-release records (k given)")
     im.add_argument("--data", required=True, help="CSV: t_s, x_m[, v_m_per_s][, record]")

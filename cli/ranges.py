@@ -61,7 +61,7 @@ def describe(name: str) -> str:
     return f"[{lo:g}, {hi:g}] {unit}"
 
 
-def check(name: str, value, integer: bool = False):
+def check(name: str, value: float, integer: bool = False):
     """Return ``value`` if it is a finite number in the range of ``name``; else raise :class:`UsageError`."""
     lo, hi, unit, why = RANGES[name]
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)

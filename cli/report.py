@@ -9,9 +9,13 @@ import json
 import os
 
 from control.config import SimConfig
+from fem.grids import Grid
 from fem.tables import software_versions
 from lpm.atomic import write_text_atomic
 from lpm.saturable import TABLE_B1
+
+from .config import Config, SimulateSettings, TransientSettings
+from .stages import Stages
 
 __all__ = ["write_report", "markdown_to_html"]
 
@@ -80,7 +84,7 @@ def _sensors_line() -> str:
 def _stats_row(name, s):
     iv, t98, tc = s["impact_velocity_m_per_s"], s["transition_98_s"], s["transition_command_s"]
 
-    def f(d, k, scale=1.0, fmt=".3f"):
+    def f(d: dict, k: str, scale: float = 1.0, fmt: str = ".3f"):
         return "-" if d[k] is None else format(d[k] * scale, fmt)
 
     return (f"| {name} | {s['landed_fraction']:.1%} | {f(iv, 'mean')} | {f(iv, 'std')} | {f(iv, 'max')} | "
@@ -162,7 +166,8 @@ def markdown_to_html(md: list, out: str) -> str:
             + "\n".join(body) + "</body></html>\n")
 
 
-def write_report(out, cfg, grid, stages, recs: dict, tcfg, scfg, wall_s: float) -> dict:
+def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, tcfg: TransientSettings,
+                 scfg: SimulateSettings, wall_s: float) -> dict:
     """Write report.md and report.html from the run's stage records; returns their paths."""
     figs = _figures(out, recs["validate"])
     times = ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())

@@ -9,10 +9,12 @@ the run and leaves the earlier stages' results in place.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import os
 import time
+from collections.abc import Callable
 
 from control.config import SimConfig
 from fem.cache import materials_digest
@@ -30,7 +32,7 @@ from lpm.circuit import thesis_waveform
 from lpm.published import MAGNETS
 
 from .common import connect, writable_dir
-from .config import load_config
+from .config import Config, load_config
 from .errors import UsageError
 from .fit import fit_stage
 from .ranges import check
@@ -194,7 +196,7 @@ class _Deferred:
     """The executor of a run without worker processes: a task runs when its result is asked for."""
 
     class _Task:
-        def __init__(self, fn, args):
+        def __init__(self, fn: Callable, args: tuple):
             self.fn, self.args, self.done = fn, args, None
 
         def result(self):
@@ -202,11 +204,12 @@ class _Deferred:
                 self.done = (self.fn(*self.args),)
             return self.done[0]
 
-    def submit(self, fn, *args):
+    def submit(self, fn: Callable, *args):
         return self._Task(fn, args)
 
 
-def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict:
+def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None = None,
+            scheduler: str | None = None) -> dict:
     """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time)."""
     t_start = time.perf_counter()
     grid = GRIDS["quick" if quick else "thesis"]
@@ -240,7 +243,7 @@ def run_all(cfg, out: str, *, quick=False, workers=None, scheduler=None) -> dict
     return {"out": out, "stages": stages.ran, "report": report, "wall_time_s": round(time.perf_counter() - t_start, 2)}
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``run``."""
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
@@ -255,7 +258,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
     r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
                                    "controller simulations -> report")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
@@ -14,6 +15,7 @@ from control.models import LEVER_CONVENTIONS
 from control.simulation import Scenario, pressure_sequence, run_simulation
 from control.study import thesis_comparison
 from fit.io import ModelError, load_model
+from fit.model import IdentifiedModel
 from lpm.atomic import save_figure, write_text_atomic
 
 from .common import emit, writable_dir
@@ -28,8 +30,8 @@ FIGURE_FILES = {"traces": "simulate_traces.png", "phase_plane": "simulate_phase_
 _DEFAULTS = SimulateSettings()
 
 
-def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, model=None, progress=False,
-                   **options) -> dict:
+def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, model: IdentifiedModel | None = None,
+                   progress: bool = False, **options) -> dict:
     """Run the cycles on ``model`` (None: the published LPM), write ``simulate.json`` and the figures.
 
     ``options`` go to :func:`control.simulation.run_simulation`.  Returns the JSON document.
@@ -54,7 +56,7 @@ def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, mo
     return doc
 
 
-def comparison_stage(out: str, model=None) -> dict:
+def comparison_stage(out: str, model: IdentifiedModel | None = None) -> dict:
     """Run the Sec. 5.4.6 study; write ``simulate_thesis_comparison.md`` and return the result."""
     res = thesis_comparison(model)
     path = os.path.join(out, "simulate_thesis_comparison.md")
@@ -112,7 +114,7 @@ def _models(args):
     return model, ctrl
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study)."""
     cfg = _sim_config(args)
     model, ctrl_model = _models(args)
@@ -147,7 +149,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``simulate`` subcommand (defaults from :class:`~cli.config.SimulateSettings` and ``SimConfig``)."""
     d, c = _DEFAULTS, SimConfig()
     sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")

@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable
 
 from lpm.atomic import write_text_atomic
 
@@ -46,7 +47,7 @@ class Stages:
         rec = self.done.get(name)
         return bool(rec and rec["inputs"] == inputs and all(os.path.exists(p) for p in rec["outputs"]))
 
-    def run(self, name: str, inputs: str, compute, load=None):
+    def run(self, name: str, inputs: str, compute: Callable[[], dict], load: Callable[[], dict] | None = None):
         """Return (record, value) of stage ``name``.
 
         ``compute()`` -> (outputs, info, value) unless the stage is current, in which case the value is

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import time
@@ -10,14 +11,14 @@ from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 
 from .common import gap_m
-from .config import load_config
+from .config import Config, load_config
 from .ranges import check
 
 __all__ = ["register", "command", "solve_static"]
 
 
-def solve_static(cfg, magnet: str, gap_mm: float, mmf_At: float, *, mesh_scale=1.0, boundary=None,
-                 element_order=None, export=None) -> dict:
+def solve_static(cfg: Config, magnet: str, gap_mm: float, mmf_At: float, *, mesh_scale: float = 1.0,
+                 boundary: str | None = None, element_order: int | None = None, export: str | None = None) -> dict:
     """Solve one point of ``magnet`` and return its JSON summary (exporting the problem to ``export``)."""
     settings = cfg.solver
     if boundary:
@@ -39,7 +40,7 @@ def solve_static(cfg, magnet: str, gap_mm: float, mmf_At: float, *, mesh_scale=1
     return out
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``static``; exit status 1 if Newton did not converge."""
     gap_m(args.gap_mm)
     check("--mmf-At", args.mmf_At)
@@ -57,7 +58,7 @@ def command(args) -> int:
     return 0 if out["converged"] else 1
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``static`` subcommand."""
     s = sub.add_parser("static", help="one nonlinear magnetostatic solve")
     s.add_argument("--magnet", required=True, choices=["opener", "closer"])

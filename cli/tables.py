@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import os
 import sys
 import threading
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 
 from tqdm import tqdm
@@ -13,7 +15,7 @@ from tqdm import tqdm
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 from fem.figures import field, flux_vs_current, force_vs_gap, geometry_mesh
-from fem.grids import GRIDS, GridError
+from fem.grids import GRIDS, Grid, GridError
 from fem.io import load_grid_file, write_tables
 from fem.sweep import process_pool, stop_pool, sweep
 from fem.tables import build_dataset
@@ -21,7 +23,7 @@ from lpm.atomic import save_figure
 from lpm.published import MAGNETS
 
 from .common import connect, emit, parse_points, writable_dir
-from .config import load_config
+from .config import Config, load_config
 from .errors import UsageError
 from .ranges import check
 
@@ -84,15 +86,15 @@ def _pool_pays(grid, n_field: int, n_magnets: int) -> bool:
 class _Inline:
     """The executor when there is no process pool: runs each task at once (a finished future)."""
 
-    def submit(self, fn, *args, **kw):
+    def submit(self, fn: Callable, *args, **kw):
         fut = Future()
         fut.set_result(fn(*args, **kw))
         return fut
 
 
-def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, client=None, scheduler: str = "",
-                field_points=(), vtu: bool = False, quiet: bool = True, serial_if_small: bool = False, pool=None,
-                want_datasets: bool = True):
+def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: int = 1, client=None,
+                scheduler: str = "", field_points: Sequence[tuple[float, float]] = (), vtu: bool = False,
+                quiet: bool = True, serial_if_small: bool = False, pool=None, want_datasets: bool = True):
     """Sweep ``grid`` for each magnet into the cache of ``out``; write the tables and figures.
 
     ``materials``: magnet -> region curves.  ``serial_if_small``: run in this process when the work would not
@@ -125,7 +127,7 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
         field_futs = {name: [tasks.submit(_field_task, name, cfg.actuator.magnet(name), cfg, mats[name], g, m, out,
                                           vtu, k == 0) for k, (g, m) in enumerate(points)] for name in mats}
 
-        def one_magnet(k, name):
+        def one_magnet(k: int, name: str):
             geom = cfg.actuator.magnet(name)
             with tqdm(total=grid.size, desc=f"FEA {name}", unit="pt", disable=quiet, file=sys.stderr,
                       position=k) as bar:
@@ -170,7 +172,7 @@ def make_tables(cfg, grid, out: str, materials: dict, *, workers: int = 1, clien
     return summary, datasets
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``tables``; exit 1 if a point did not converge, 130 on Ctrl-C."""
     cfg = load_config(args.config)
     try:
@@ -205,7 +207,7 @@ def command(args) -> int:
     return 1 if bad else 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``tables`` subcommand."""
     t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
     t.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import os
+from collections.abc import Sequence
 
 from fem.driver import magnet_model, materials_for
 from fem.io import WaveformError, read_waveform, write_trace
@@ -12,11 +14,11 @@ from fem.sweep import process_pool
 from fit.eddy import compare_case
 from fit.figures import transient_comparison
 from lpm.atomic import save_figure, write_text_atomic
-from lpm.circuit import constant_waveform, thesis_waveform
+from lpm.circuit import Waveform, constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
 from .common import emit, gap_m, writable_dir
-from .config import TransientSettings, load_config
+from .config import Config, TransientSettings, load_config
 from .errors import UsageError
 from .ranges import check
 
@@ -25,7 +27,7 @@ __all__ = ["register", "command", "transient_stage", "transient_case", "transien
 _DEFAULTS = TransientSettings()
 
 
-def transient_case(job) -> dict:
+def transient_case(job: tuple) -> dict:
     """One transient comparison (a picklable job for the process pool); writes its netCDF trace and PNG."""
     cfg, magnet, gap_mm, waveform, dt_s, theta, out = job
     geom = cfg.actuator.magnet(magnet)
@@ -65,7 +67,8 @@ def _table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
-def transient_jobs(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str) -> list:
+def transient_jobs(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform: Waveform, dt_s: float, theta: float,
+                   out: str) -> list:
     """Return the picklable :func:`transient_case` jobs of ``transient_stage``, one per gap."""
     return [(cfg, magnet, g, waveform, dt_s, theta, out) for g in gaps_mm]
 
@@ -83,8 +86,8 @@ def transient_summary(results: list, magnet: str, out: str, table: bool = False)
     return summary
 
 
-def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: float, out: str, workers: int = 1,
-                    table: bool = False) -> dict:
+def transient_stage(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform: Waveform, dt_s: float, theta: float,
+                    out: str, workers: int = 1, table: bool = False) -> dict:
     """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return :func:`transient_summary`."""
     jobs = transient_jobs(cfg, magnet, gaps_mm, waveform, dt_s, theta, out)
     if len(jobs) > 1 and workers > 1:
@@ -95,7 +98,7 @@ def transient_stage(cfg, magnet: str, gaps_mm, waveform, dt_s: float, theta: flo
     return transient_summary(results, magnet, out, table)
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``transient``."""
     for flag, val in (("--dt-us", args.dt_us), ("--on-ms", args.on_ms), ("--end-ms", args.end_ms),
                       ("--voltage-V", args.voltage_V)):
@@ -136,7 +139,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``transient`` subcommand."""
     d = _DEFAULTS
     tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import itertools
 import os
@@ -18,7 +19,7 @@ from lpm.atomic import atomic_path, save_figure
 from lpm.forms import form_force as lpm_force
 
 from .common import emit, read_table, writable_dir
-from .config import load_config
+from .config import Config, load_config
 from .errors import UsageError
 
 __all__ = ["register", "command", "validate_stage"]
@@ -47,7 +48,8 @@ def _write_columns(path: str, cols: dict, chunk: int = 20000) -> None:
             fh.write((fmt * len(part[0])) % tuple(itertools.chain.from_iterable(zip(*part, strict=True))))
 
 
-def validate_stage(cfg, points: dict, name: str, out: str, *, tables: dict | None = None, lpm: dict | None = None):
+def validate_stage(cfg: Config, points: dict, name: str, out: str, *, tables: dict | None = None,
+                   lpm: dict | None = None):
     """Compare ``points`` (``fit.csvio.read_force_csv``) with the FEA and the LPM; write the CSV and error map.
 
     ``tables``: magnet -> FeaTable (None: new static solves); ``lpm``: magnet -> (parameters, source).
@@ -72,7 +74,7 @@ def validate_stage(cfg, points: dict, name: str, out: str, *, tables: dict | Non
             "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
 
 
-def command(args) -> int:
+def command(args: argparse.Namespace) -> int:
     """Run ``validate``."""
     cfg = load_config(args.config)
     measured = args.measured or example_path()
@@ -96,7 +98,7 @@ def command(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``validate`` subcommand."""
     v = sub.add_parser("validate", help="force data vs FEA tables and LPM")
     v.add_argument("--measured", help="CSV: gap_mm, current_A or mmf_At, force_N[, magnet] "

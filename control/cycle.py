@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -172,7 +173,7 @@ class CycleSimulation:
             self._advance()
             self._record("hold")
 
-    def initialise(self, i_pulse_A=10.0, max_s=0.15, settle_s=0.3e-3) -> dict:
+    def initialise(self, i_pulse_A: float = 10.0, max_s: float = 0.15, settle_s: float = 0.3e-3) -> dict:
         """Swing the armature from rest onto the closer (initialisation, Fig. 5.2).
 
         From rest at the spring equilibrium, alternate closer and
@@ -460,8 +461,9 @@ class CycleSimulation:
         return rec
 
 
-def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_bar, cfg: SimConfig | None = None, *,
-                    trace: bool = False, progress=None, initialise: bool = False):
+def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_bar: Sequence[float],
+                    cfg: SimConfig | None = None, *, trace: bool = False, progress: Callable[[int], None] | None = None,
+                    initialise: bool = False):
     """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
 
     ``plant``: the simulated actuator; ``controller``: what the controller knows of it.  ``initialise``:

@@ -9,8 +9,11 @@ much* energy, the releasing coil must take the excess out (an addition to the th
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
+from lpm.magnets import MagnetModel
 from lpm.mechanics import MechParams
 from lpm.numerics import bisect
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M
@@ -38,7 +41,8 @@ def _excess(ctrl, mech, y, yd, W_path, i, v_target):
     return 0.5 * mech.m_kg * yd * yd + W - ke_target
 
 
-def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
+def energy_excess(ctrl: MagnetModel, mech: MechParams, sign: int, y: float, yd: float, gamma: float, f1: tuple,
+                  i: float, v_target: float | Callable[[float], float]):
     """Predicted kinetic energy at the landing point minus ½ m v_target(i)² [J], constant landing current i.
 
     ``ctrl``: the landing coil's model (``coenergy(gap, i)``); ``y``, ``yd``: the landing coordinate [m]
@@ -47,7 +51,8 @@ def energy_excess(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i, v_target):
     return _excess(ctrl, mech, y, yd, _path_work(mech, sign, y, yd, gamma, f1), i, v_target)
 
 
-def feedforward_current(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i_min, i_max, v_target):
+def feedforward_current(ctrl: MagnetModel, mech: MechParams, sign: int, y: float, yd: float, gamma: float, f1: tuple,
+                        i_min: float, i_max: float, v_target: float | Callable[[float], float]):
     """Energy-based feedforward (5.55)–(5.67): (landing-coil current [A], predicted excess at ``i_min`` [J]).
 
     The current solves the energy balance to the landing point (bisection on the
@@ -67,7 +72,7 @@ def feedforward_current(ctrl, mech: MechParams, sign, y, yd, gamma, f1, i_min, i
     return hi, ex
 
 
-def current_for_force(model, gap, F, i_max):
+def current_for_force(model: MagnetModel, gap: float, F: float, i_max: float):
     """Find the current [A] at which ``model`` pulls with ``F`` [N] at ``gap`` [m] (bisection; i_max if unreachable)."""
     if model.force(gap, i_max) <= F:
         return i_max

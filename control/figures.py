@@ -29,7 +29,7 @@ def _end_of_cycles(tr, n_show):
     return tr["t"][k_end]
 
 
-def traces(tr, cycles):
+def traces(tr: dict | None, cycles: list[dict]):
     """Position, velocity, currents and cylinder pressure of the first two cycles, modes shaded (Fig. 5.3)."""
     t = np.asarray(tr["t"])
     n_show = min(2, len(cycles))
@@ -67,7 +67,7 @@ def traces(tr, cycles):
     return fig
 
 
-def phase_plane(tr, cycles):
+def phase_plane(tr: dict | None, cycles: list[dict]):
     """Velocity over position of every stroke outside the holds, opener and closer apart, impacts marked (Fig. 7.23)."""
     fig = new_figure(figsize=(6.5, 4.5), dpi=110)
     ax = fig.subplots()
@@ -98,7 +98,7 @@ def phase_plane(tr, cycles):
 PRESSURE_CLASSES = (("1 bar", 0.0, 2.0), ("3 bar", 2.0, 4.0), ("5 bar", 4.0, np.inf))
 
 
-def impact_histograms(cycles):
+def impact_histograms(cycles: list[dict]):
     """Impact-velocity histograms per magnet and EVO pressure class (1, 3, 5 bar: Fig. 7.26-7.28)."""
     fig = new_figure(figsize=(11, 6), dpi=110)
     ax = fig.subplots(2, len(PRESSURE_CLASSES), sharey=True, sharex=True)
@@ -121,7 +121,7 @@ def impact_histograms(cycles):
     return fig
 
 
-def simulation_figures(tr, cycles) -> dict:
+def simulation_figures(tr: dict | None, cycles: list[dict]) -> dict:
     """{file key: Figure} of one simulation: ``traces``, ``phase_plane``, ``histograms``."""
     return {"traces": traces(tr, cycles), "phase_plane": phase_plane(tr, cycles),
             "histograms": impact_histograms(cycles)}

@@ -25,11 +25,13 @@ with the error poles of docs/theory.md §10 (-10000, -10000, -1500 rad/s).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.interpolate import BSpline
 from scipy.optimize import minimize
 
+from lpm.magnets import MagnetModel
 from lpm.mechanics import MechParams
 from lpm.published import FLATNESS_POLES_RAD_S, HALF_STROKE_M, SUPPLY_V
 
@@ -37,13 +39,13 @@ __all__ = ["flat_current", "flat_states", "control_voltage", "force_derivatives"
            "optimise_reference", "Reference"]
 
 
-def gains(poles=FLATNESS_POLES_RAD_S):
+def gains(poles: tuple = FLATNESS_POLES_RAD_S):
     """Coefficients (k2, k1, k0) of the error polynomial with the given poles [rad/s]."""
     p = [-q for q in poles]
     return (p[0] + p[1] + p[2], p[0] * p[1] + p[0] * p[2] + p[1] * p[2], p[0] * p[1] * p[2])
 
 
-def flat_current(mag, y, F_req):
+def flat_current(mag: MagnetModel, y: float, F_req: float):
     """Return the current [A] that makes the force F_req at position y (the magnet's flat map); NaN if unreachable.
 
     The saturable form inverts in closed form by Lambert W_-1, the two-reluctance form explicitly.
@@ -51,12 +53,14 @@ def flat_current(mag, y, F_req):
     return mag.current_for_force(HALF_STROKE_M - y, F_req)
 
 
-def force_derivatives(mag, y, lam):
+def force_derivatives(mag: MagnetModel, y: float, lam: float):
     """F [N], dF/dy at fixed lambda [N/m], dF/dlambda at fixed y [N/Wb], and i [A] of the magnet's LPM."""
     return mag.force_flux_derivatives(y, lam)
 
 
-def control_voltage(mag, mech: MechParams, F_pre, y, yd, lam, ref, F_d=0.0, F_d_dot=0.0, K=None):
+def control_voltage(mag: MagnetModel, mech: MechParams, F_pre: float, y: float, yd: float, lam: float,
+                    ref: Callable[[float], tuple], F_d: float = 0.0, F_d_dot: float = 0.0,
+                    K: tuple[float, float, float] | None = None):
     """Flatness-based voltage for the state (y, y', lambda) tracking ``ref`` = (y, y', y'', y''')_d."""
     K = K or gains()
     F, F_y, F_lam, i = force_derivatives(mag, y, lam)
@@ -69,7 +73,8 @@ def control_voltage(mag, mech: MechParams, F_pre, y, yd, lam, ref, F_d=0.0, F_d_
     return mag.R * i + num / F_lam, i
 
 
-def flat_states(mag, mech: MechParams, F_pre, ref, F_d=0.0, F_d_dot=0.0):
+def flat_states(mag: MagnetModel, mech: MechParams, F_pre: float, ref: Callable[[float], tuple], F_d: float = 0.0,
+                F_d_dot: float = 0.0):
     """(i, lambda, v) of the reference point ``ref`` = (y, y', y'', y''') through the flat maps."""
     y, yd, ydd, yddd = ref
     F_req = mech.m_kg * ydd + mech.b_N_s_per_m * yd + mech.k_N_per_m * y - F_pre + F_d
@@ -95,7 +100,7 @@ class Reference:
         return (float(self.s(t)), float(self.d[0](t)), float(self.d[1](t)), float(self.d[2](t)))
 
 
-def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
+def quintic(y0: float, v0: float, a0: float, y1: float, v1: float, a1: float, tf: float) -> Reference:
     """Build the quintic with the given end states (as a degree-5 Bezier spline)."""
     T = tf
     c = [y0, y0 + v0 * T / 5, y0 + 2 * v0 * T / 5 + a0 * T * T / 20,
@@ -104,8 +109,9 @@ def quintic(y0, v0, a0, y1, v1, a1, tf) -> Reference:
     return Reference(BSpline(knots, np.array(c), 5), T)
 
 
-def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.05, v_supply=SUPPLY_V, n_coef=11,
-                       n_eval=160, F_d=0.0, y_end=HALF_STROKE_M):
+def optimise_reference(mag: MagnetModel, mech: MechParams, F_pre: float, y0: float, v0: float, i0: float, tf: float,
+                       v_final: float = 0.05, v_supply: float = SUPPLY_V, n_coef: int = 11, n_eval: int = 160,
+                       F_d: float = 0.0, y_end: float = HALF_STROKE_M):
     """SLSQP B-spline landing trajectory under the Table 5.1 constraints (docs/theory.md §10).
 
     Equalities: y(0), y'(0), y''(0) from the dynamics with i(0) = i0; y(tf) = ``y_end`` (S/2, or a little
@@ -126,15 +132,15 @@ def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.0
     te = np.linspace(0, tf, n_eval)
     scale = 1e-3
 
-    def spl(c):
+    def spl(c: np.ndarray):
         return BSpline(knots, np.asarray(c) * scale, k)
 
-    def evals(c):
+    def evals(c: np.ndarray):
         s = spl(c)
         d = [s.derivative(j)(te) for j in (1, 2, 3)]
         return s(te), d[0], d[1], d[2]
 
-    def voltages(c):
+    def voltages(c: np.ndarray):
         y, yd, ydd, yddd = evals(c)
         out = np.empty(te.size)
         for j in range(te.size):
@@ -142,11 +148,11 @@ def optimise_reference(mag, mech: MechParams, F_pre, y0, v0, i0, tf, v_final=0.0
             out[j] = v if np.isfinite(v) else 1e6
         return out
 
-    def freq(c):
+    def freq(c: np.ndarray):
         y, yd, ydd, _ = evals(c)
         return mech.m_kg * ydd + mech.b_N_s_per_m * yd + mech.k_N_per_m * y - F_pre + F_d
 
-    def ends(c):
+    def ends(c: np.ndarray):
         s = spl(c)
         return np.array([s(0) - y0, s.derivative(1)(0) - v0, (s.derivative(2)(0) - a0) * 1e-3, s(tf) - y_end,
                          s.derivative(1)(tf) - v_final, s.derivative(2)(tf) * 1e-3]) / np.array(

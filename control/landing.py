@@ -28,6 +28,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from lpm.magnets import MagnetModel
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.numerics import bisect
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
@@ -55,7 +56,7 @@ def _nominal_key(ctrl_magnets, mech, ref: ReferenceSettings) -> str | None:
         return None
 
 
-def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, ref: ReferenceSettings | None = None) -> dict:
+def nominal_references(ctrl_magnets: dict, mech: MechParams = TABLE_B2, ref: ReferenceSettings | None = None) -> dict:
     """SLSQP reference per magnet from the nominal engagement state (Table 5.1 constraints).
 
     The optimisation is a deterministic function of the controller's magnets, the mechanics and the landing
@@ -89,7 +90,7 @@ def nominal_references(ctrl_magnets, mech: MechParams = TABLE_B2, ref: Reference
 class CorrectedReference:
     """Nominal optimised reference plus a quintic that removes the engagement-state mismatch by the seat."""
 
-    def __init__(self, nominal: Reference, y0, v0, a0):
+    def __init__(self, nominal: Reference, y0: float, v0: float, a0: float):
         self.n = nominal
         self.tf = nominal.tf
         r0 = nominal(0.0)
@@ -110,8 +111,8 @@ class FlatnessLanding:
 
     name = "flatness"
 
-    def __init__(self, ctrl, mech: MechParams, F_pre: float, settings: LawSettings, nominal: Reference | None,
-                 t_land_s: float):
+    def __init__(self, ctrl: MagnetModel, mech: MechParams, F_pre: float, settings: LawSettings,
+                 nominal: Reference | None, t_land_s: float):
         self.ctrl, self.mech, self.F_pre, self.settings = ctrl, mech, F_pre, settings
         self.K = gains(settings.poles)
         self.nominal = nominal
@@ -133,7 +134,7 @@ class FlatnessLanding:
         F, _, _, _ = force_derivatives(self.ctrl, y, lam)
         return (F - m.b_N_s_per_m * yd - m.k_N_per_m * y + self.F_pre - F_d) / m.m_kg
 
-    def start(self, y, yd, lam, F_d):
+    def start(self, y: float, yd: float, lam: float, F_d: float):
         """Engage at y [m], dy/dt [m/s], lambda [Wb] with the known disturbance ``F_d`` [N]."""
         a0 = self._acceleration(y, yd, lam, F_d)
         if self.nominal is not None:
@@ -145,7 +146,7 @@ class FlatnessLanding:
         self.tf = self.ref.tf
         self.F_I, self.t_prev = 0.0, 0.0
 
-    def replan(self, y, yd, lam, F_d, t_span):
+    def replan(self, y: float, yd: float, lam: float, F_d: float, t_span: float):
         """Plan a new gentle approach from the present state: a quintic to the seat at the seating velocity.
 
         The integral force is kept (it is what the model lacked); time restarts at 0.
@@ -171,7 +172,7 @@ class FlatnessLanding:
         self.F_I = min(max(old + self.settings.integral_gain_N_per_m_s * e * dt, -lim), lim)
         return old, self.F_I, e
 
-    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+    def voltage(self, t: float, y: float, yd: float, lam: float, i: float, F_d: float, y_meas: float | None = None):
         """Coil voltage command [V] at time ``t`` [s] after engagement (with the integral force on F_d)."""
         r = self.ref(t)  # once per sample: each evaluation is eight spline calls
         old, new, e = self._integral_step(t, y if y_meas is None else y_meas, r[0])
@@ -192,7 +193,7 @@ class PILanding(FlatnessLanding):
 
     name = "pi"
 
-    def __init__(self, *a, kp_A_per_m=4000.0, ki_A_per_m_s=2.0e6, w_c=8000.0, **k):
+    def __init__(self, *a, kp_A_per_m: float = 4000.0, ki_A_per_m_s: float = 2.0e6, w_c: float = 8000.0, **k):
         super().__init__(*a, **k)
         self.kp, self.ki, self.wc = kp_A_per_m, ki_A_per_m_s, w_c
 
@@ -206,7 +207,7 @@ class PILanding(FlatnessLanding):
         super().replan(*a)
         self.t_prev = 0.0
 
-    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+    def voltage(self, t: float, y: float, yd: float, lam: float, i: float, F_d: float, y_meas: float | None = None):
         """PI voltage [V]: flat-map current plus position PI, through a proportional current loop."""
         r = self.ref(t)
         i_ref, _, v_ref = flat_states(self.ctrl, self.mech, self.F_pre, r, F_d)
@@ -228,7 +229,7 @@ class LTILanding(FlatnessLanding):
     ``linear=True`` uses the unsaturated limit of the LPM, lambda = psi (beta/(kappa - x) + alpha) i.
     """
 
-    def __init__(self, *a, linear=False, **k):
+    def __init__(self, *a, linear: bool = False, **k):
         super().__init__(*a, **k)
         self.linear = linear
         self.name = "lti-linear" if linear else "lti-saturable"
@@ -272,7 +273,7 @@ class LTILanding(FlatnessLanding):
         phi = A @ A @ A + coeffs[1] * A @ A + coeffs[2] * A + coeffs[3] * np.eye(3)
         return np.array([0.0, 0.0, 1.0]) @ np.linalg.solve(Cm, phi)
 
-    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+    def voltage(self, t: float, y: float, yd: float, lam: float, i: float, F_d: float, y_meas: float | None = None):
         """State-feedback voltage [V] about the reference's flat states (with the integral force on F_d)."""
         r = self.ref(t)
         F_d = F_d + self._integral_step(t, y if y_meas is None else y_meas, r[0])[1]
@@ -329,7 +330,7 @@ class ProfileLanding(FlatnessLanding):
         self.seat_gap = c.profile_seat_gap_m
         self.a_dec = 0.0
 
-    def start(self, y, yd, lam, F_d):
+    def start(self, y: float, yd: float, lam: float, F_d: float):
         """Plan the profile from the engagement state (y [m], dy/dt [m/s]); reset the integral force."""
         cfg, m, c = self.settings, self.mech, self.ctrl
         g0 = max(HALF_STROKE_M - y, 1e-6)
@@ -375,12 +376,12 @@ class ProfileLanding(FlatnessLanding):
         self.tf = float(np.trapezoid(1.0 / vq, gq))
         self.F_I, self.t_prev = 0.0, 0.0
 
-    def replan(self, y, yd, lam, F_d, t_span):
+    def replan(self, y: float, yd: float, lam: float, F_d: float, t_span: float):
         """Not seated in time: the profile is a function of the gap and stays; only the clock restarts."""
         self.tf = t_span
         self.t_prev = 0.0
 
-    def profile(self, g):
+    def profile(self, g: float):
         """(v*, dv*/dg) at the gap g [m]."""
         g = max(g, 0.0)
         if g >= self._gc:
@@ -389,7 +390,7 @@ class ProfileLanding(FlatnessLanding):
         vs = float(np.interp(g, self._g, self._v))
         return vs, float(np.interp(g, self._g, self._d)) / vs
 
-    def voltage(self, t, y, yd, lam, i, F_d, y_meas=None):
+    def voltage(self, t: float, y: float, yd: float, lam: float, i: float, F_d: float, y_meas: float | None = None):
         """Coil voltage command [V] (see the class docstring)."""
         m, cfg = self.mech, self.settings
         vs, dvdg = self.profile(HALF_STROKE_M - y)
@@ -438,8 +439,8 @@ class LandingLaw(Protocol):
     def with_mech(self, mech: MechParams) -> LandingLaw: ...  # noqa: D102
 
 
-def landing_law(kind: str, ctrl, mech: MechParams, F_pre: float, settings: LawSettings, nominal, t_land_s: float
-                ) -> LandingLaw:
+def landing_law(kind: str, ctrl: MagnetModel, mech: MechParams, F_pre: float, settings: LawSettings,
+                nominal: Reference | None, t_land_s: float) -> LandingLaw:
     """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
     if kind == "flatness":
         return FlatnessLanding(ctrl, mech, F_pre, settings, nominal, t_land_s)

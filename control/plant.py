@@ -42,6 +42,7 @@ import numpy as np
 
 from lpm.gas import GasParams
 from lpm.jit import entry_point
+from lpm.magnets import MagnetModel
 from lpm.mechanics import MechParams
 from lpm.published import HALF_STROKE_M
 
@@ -80,7 +81,7 @@ class MagnetChannel:
         The eddy-current branch [Ω] (0: none).
     """
 
-    def __init__(self, mag, sign: int, R_e: float = 0.0):
+    def __init__(self, mag: MagnetModel, sign: int, R_e: float = 0.0):
         self.mag, self.sign = mag, sign
         self._state, self._k = [0.0], 0  # until a Plant binds the channel to its state vector
         self.u = 0.0

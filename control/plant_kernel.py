@@ -96,7 +96,7 @@ def gas_record(gas: GasParams) -> tuple:
     return GasRecord(*(float(getattr(gas, f)) for f in GasRecord._fields))
 
 
-def magnet_record(mag, eddy_R_ohm: float = 0.0, arrays: bool = False) -> MagnetRecord:
+def magnet_record(mag: SaturableMagnet | TableMagnet, eddy_R_ohm: float = 0.0, arrays: bool = False) -> MagnetRecord:
     """Return the record of a :class:`~lpm.magnets.TableMagnet` or :class:`~lpm.magnets.SaturableMagnet`.
 
     ``arrays``: the tables as NumPy arrays (for compiled kernels), else as row lists (faster interpreted).
@@ -120,8 +120,9 @@ def mech_record(mech: MechParams) -> MechRecord:
     return MechRecord(float(mech.m_kg), float(mech.b_N_s_per_m), float(mech.k_N_per_m), float(mech.F_v_N))
 
 
-def plant_record(mech: MechParams, gas: GasParams, opener, closer, eddy_R_opener_ohm: float = 0.0,
-                 eddy_R_closer_ohm: float = 0.0, arrays: bool = False) -> PlantRecord:
+def plant_record(mech: MechParams, gas: GasParams, opener: SaturableMagnet | TableMagnet,
+                 closer: SaturableMagnet | TableMagnet, eddy_R_opener_ohm: float = 0.0, eddy_R_closer_ohm: float = 0.0,
+                 arrays: bool = False) -> PlantRecord:
     """Return the :class:`PlantRecord` of the plant's mechanics, gas and magnets (see :func:`magnet_record`)."""
     return PlantRecord(mech_record(mech), gas_record(gas), magnet_record(opener, eddy_R_opener_ohm, arrays),
                        magnet_record(closer, eddy_R_closer_ohm, arrays))
@@ -147,7 +148,7 @@ def coil(u: float, lam: float, R: float, i_m: float, R_e: float):
     return u - R * i_m, i_m, 0.0
 
 
-def rhs(t: float, x, u, params: PlantRecord):
+def rhs(t: float, x: np.ndarray, u: tuple[float, float], params: PlantRecord):
     """Time derivative of the plant state ``x`` (``control.plant.STATE_NAMES``, then the energy accumulators).
 
     ``t`` [s]: time since the exhaust valve was commanded open (the crank angle of the piston motion);
@@ -181,7 +182,7 @@ def rhs(t: float, x, u, params: PlantRecord):
     return out
 
 
-def rk4(t: float, s, h: float, u, params: PlantRecord):
+def rk4(t: float, s: np.ndarray, h: float, u: tuple[float, float], params: PlantRecord):
     """One classical fourth-order Runge-Kutta step of :func:`rhs` from state ``s`` at ``t`` over ``h`` [s]."""
     k1 = rhs(t, s, u, params)
     k2 = rhs(t + h / 2, s + h / 2 * k1, u, params)
@@ -221,7 +222,8 @@ def _locate(t: float, s0, h: float, u, params: PlantRecord, k: int, target: floa
     return c
 
 
-def step(s, t: float, h: float, u, restitution: float, rest_velocity: float, params: PlantRecord):
+def step(s: np.ndarray, t: float, h: float, u: tuple[float, float], restitution: float, rest_velocity: float,
+         params: PlantRecord):
     """Advance the state ``s`` (array) at gas time ``t`` over ``h`` [s] under ``u`` = (u_o, u_c) [V].
 
     Events inside the step (a stop, a coil's flux reaching zero under a negative command) are located, the

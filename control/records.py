@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from lpm.published import HALF_STROKE_M
 
 from .observer import Observer
-from .plant import ENERGY_NAMES, MagnetChannel
+from .plant import ENERGY_NAMES, MagnetChannel, Plant
 from .view import MagnetView
 
 __all__ = ["Stroke", "Sample", "stroke_record"]
@@ -74,7 +74,7 @@ class Sample:
     F_gas: float
 
 
-def stroke_record(st: Stroke, plant, gamma_unit: float, liftoff_tolerance_m: float) -> dict:
+def stroke_record(st: Stroke, plant: Plant, gamma_unit: float, liftoff_tolerance_m: float) -> dict:
     """Return the JSON record of a finished stroke (the transition and the hold after it).
 
     Landed: the armature reached the seat, never left it by more than ``liftoff_tolerance_m`` after the first

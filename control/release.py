@@ -17,6 +17,7 @@ a higher voltage does.
 
 from __future__ import annotations
 
+from lpm.magnets import MagnetModel
 from lpm.mechanics import MechParams
 from lpm.numerics import bisect
 from lpm.published import HALF_STROKE_M
@@ -37,7 +38,7 @@ def seat_push_N(mech: MechParams, opening: bool, gas_N: float = 0.0) -> float:
     return mech.k_N_per_m * HALF_STROKE_M - mech.F_v_N
 
 
-def release_delay_bounds(magnet, push_N: float, i_hold_A: float, supply_V: float) -> dict:
+def release_delay_bounds(magnet: MagnetModel, push_N: float, i_hold_A: float, supply_V: float) -> dict:
     """Bounds on the delay [s] from the release command until the holding pull at the seat falls to ``push_N``.
 
     ``magnet``: the holding magnet's model (``flux(gap, i)``, ``force(gap, i)``, ``R``); ``i_hold_A``: the

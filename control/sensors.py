@@ -18,14 +18,17 @@
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
+from fit.lookup import LookupTables
+from lpm.magnets import MagnetModel
 from lpm.numerics import bilinear_cell, linear_cell
 from lpm.published import STROKE_M
 
 from .config import SensorSettings
-from .plant import MagnetChannel
+from .plant import MagnetChannel, Plant
 from .view import MagnetView
 
 __all__ = ["quantise", "lpm_gap", "PositionTable", "Sensors"]
@@ -39,7 +42,7 @@ def quantise(val: float, full_scale: float, bits: int) -> float:
     return round(val / q) * q
 
 
-def lpm_gap(ctrl, i: float, lam: float) -> float:
+def lpm_gap(ctrl: MagnetModel, i: float, lam: float) -> float:
     """Position from the controller's LPM inverse [m] ((5.54) for the saturable form: g = -ln(1 - lam/psi)/i)."""
     return ctrl.gap_from(i, lam)
 
@@ -56,7 +59,7 @@ class PositionTable:
         The magnet's lookup tables (only the position table and its row bounds are used).
     """
 
-    def __init__(self, lookup):
+    def __init__(self, lookup: LookupTables):
         ax0, ax1, v = lookup.pos_cur, lookup.pos_r, lookup.position
         self.c0, self.dc, self.n = float(ax0[0]), float(ax0[1] - ax0[0]), len(ax0)
         self.r0, self.dr, self.nr = float(ax1[0]), float(ax1[1] - ax1[0]), len(ax1)
@@ -94,7 +97,8 @@ class Sensors:
         is turned into a position, and what the controller believes the seated flux and the eddy branch are.
     """
 
-    def __init__(self, settings: SensorSettings, plant, clock, views: dict[int, MagnetView]):
+    def __init__(self, settings: SensorSettings, plant: Plant, clock: Callable[[], float],
+                 views: dict[int, MagnetView]):
         self.settings, self.plant, self.clock, self.views = settings, plant, clock, views
         self.rng = np.random.default_rng(settings.seed)
         #: samples the controller's readings lag behind (sensor delay in whole control periods)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,7 +127,7 @@ def _cycle_mechanics(plant_mech, sc: Scenario, rng, n_cycles: int):
         return None
     draws = rng.standard_normal((n_cycles, 2))
 
-    def per_cycle(n):
+    def per_cycle(n: int):
         return dataclasses.replace(plant_mech, F_v_N=plant_mech.F_v_N * (1 + sc.preload_sigma * draws[n, 0]),
                                    b_N_s_per_m=plant_mech.b_N_s_per_m * max(1 + sc.damping_sigma * draws[n, 1], 0.0))
     return per_cycle
@@ -134,8 +135,8 @@ def _cycle_mechanics(plant_mech, sc: Scenario, rng, n_cycles: int):
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None,
                    controller_model: IdentifiedModel | None = None, scenario: Scenario = Scenario(),
-                   lever_convention: str = "energy", eddy_R_ohm=None, progress=None, trace: bool = False,
-                   initialise: bool = False):
+                   lever_convention: str = "energy", eddy_R_ohm: float | dict | None = None,
+                   progress: Callable[[int], None] | None = None, trace: bool = False, initialise: bool = False):
     """Run the cycles; returns (the JSON document, the time series for the figures or None).
 
     ``model``: the identified model (plant from its FEA tables, the identified LPM in the controller), or

@@ -19,7 +19,7 @@ def _stats(vals):
             "max": float(v.max())}
 
 
-def summarise(cycles) -> dict:
+def summarise(cycles: list[dict]) -> dict:
     """Per magnet: {quantity: {mean, std, p95, max}}, the landed fraction and the failed cycles."""
     out = {}
     for direction, magnet in (("open", "opener"), ("close", "closer")):
@@ -33,7 +33,7 @@ def summarise(cycles) -> dict:
     return out
 
 
-def energy_per_cycle(cycles) -> dict:
+def energy_per_cycle(cycles: list[dict]) -> dict:
     """Mean energy per cycle [J] (both strokes, each with the hold after it), split by :data:`ENERGY_PARTS`."""
     per = {k: [sum(c[d]["energy"][k] for d in ("open", "close")) for c in cycles] for k in ENERGY_PARTS}
     return {k: (float(np.mean(v)) if v else None) for k, v in per.items()}

@@ -28,7 +28,7 @@ from lpm.published import HALF_STROKE_M
 __all__ = ["flight_stiffness", "landing_stiffness", "moved_stiffness"]
 
 
-def flight_stiffness(flight, mech: MechParams, F_pre: float) -> float | None:
+def flight_stiffness(flight: list[tuple[float, float, float]], mech: MechParams, F_pre: float) -> float | None:
     """Spring stiffness [N/m] fitted to one closing flight, or None if it is too short.
 
     ``flight``: (t [s], measured y [m], net magnet force [N]) from release to engagement, 0.3 mm off either
@@ -44,7 +44,7 @@ def flight_stiffness(flight, mech: MechParams, F_pre: float) -> float | None:
         return None
     t = t - t[0]
 
-    def cum(f):
+    def cum(f: np.ndarray):
         return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
 
     lhs = y - cum(cum(F_pre + Fm)) / mech.m_kg + mech.b_N_s_per_m * cum(y - y[0]) / mech.m_kg
@@ -53,7 +53,7 @@ def flight_stiffness(flight, mech: MechParams, F_pre: float) -> float | None:
     return float(sol[2])
 
 
-def landing_stiffness(bias_samples, k_N_per_m: float) -> float | None:
+def landing_stiffness(bias_samples: list[tuple[float, float]], k_N_per_m: float) -> float | None:
     """Spring stiffness [N/m] the landing's force bias implies, or None if the landing gave too little.
 
     ``bias_samples``: (estimated y [m], the observer's force bias [N]) over the landing, from 0.2 ms after

@@ -10,7 +10,7 @@ import dataclasses
 
 from fit.model import IdentifiedModel
 from lpm.gas import GasParams
-from lpm.magnets import SaturableMagnet
+from lpm.magnets import MagnetModel, SaturableMagnet
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M, SUPPLY_V
 
@@ -24,8 +24,9 @@ from .plant import MagnetChannel, Plant
 __all__ = ["land_from", "thesis_comparison", "THESIS_5_4_6"]
 
 
-def land_from(plant_mag, ctrl_mag, magnet, y0, v0, i0, cfg: SimConfig | None = None, mech: MechParams = TABLE_B2,
-              plant_mech: MechParams | None = None, nominal: Reference | None = None, t_end_s=6e-3):
+def land_from(plant_mag: MagnetModel, ctrl_mag: MagnetModel, magnet: str, y0: float, v0: float, i0: float,
+              cfg: SimConfig | None = None, mech: MechParams = TABLE_B2, plant_mech: MechParams | None = None,
+              nominal: Reference | None = None, t_end_s: float = 6e-3):
     """Landing law alone from a full-state engagement (Sec. 5.4.6 study).
 
     Returns (impact velocity [m/s] or None if the armature never seats, peak current [A], closest gap [m]).
@@ -70,7 +71,7 @@ THESIS_5_4_6 = {
 }
 
 
-def thesis_comparison(model: IdentifiedModel | None = None, magnet="opener") -> dict:
+def thesis_comparison(model: IdentifiedModel | None = None, magnet: str = "opener") -> dict:
     """Tabulate the Sec. 5.4.6 study: each landing law at 500 V and 42 V under the thesis' perturbations."""
     mags = control_magnets(model)
     plant, ctrl, desc = mags.plant, mags.ctrl, mags.description

@@ -24,6 +24,7 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -97,7 +98,7 @@ def _checksum(arrays: dict) -> str:
     return h.hexdigest()
 
 
-def write_point(cache_root: str, key: str, mmf: float, raw: dict, mesh_stats: dict, a, digest: str) -> None:
+def write_point(cache_root: str, key: str, mmf: float, raw: dict, mesh_stats: dict, a: np.ndarray, digest: str) -> None:
     """Store one finished point (atomically), with its key, MMF and a checksum of the content."""
     path = point_file(cache_root, key, mmf)
     os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -108,7 +109,7 @@ def write_point(cache_root: str, key: str, mmf: float, raw: dict, mesh_stats: di
         np.savez(fh, checksum=np.array(_checksum(arrays)), **arrays)
 
 
-def remove_stale_temporaries(cache_root: str, keys, age_s: float = 60.0) -> None:
+def remove_stale_temporaries(cache_root: str, keys: Iterable[str], age_s: float = 60.0) -> None:
     """Delete temporary files a killed run (SIGKILL) may have left; never a finished point."""
     now = time.time()
     for key in keys:
@@ -151,7 +152,7 @@ def checked_point(cache_root: str, key: str, mmf: float):
     return raw, stats, (a if a.size else None), str(arrays["mesh_digest"])
 
 
-def read_point(cache_root: str, key: str, mmf: float, on_corrupt=None):
+def read_point(cache_root: str, key: str, mmf: float, on_corrupt: Callable[[str, Exception], None] | None = None):
     """(raw, mesh_stats, a, digest) of a cached point, or None if absent or untrustworthy.
 
     An untrustworthy entry is removed (so that it is recomputed) and reported to ``on_corrupt(message)``.
@@ -168,7 +169,7 @@ def read_point(cache_root: str, key: str, mmf: float, on_corrupt=None):
         return None
 
 
-def load_points(cache_root: str, keys: dict, gaps_mm, mmfs_At) -> dict:
+def load_points(cache_root: str, keys: dict, gaps_mm: Sequence[float], mmfs_At: Sequence[float]) -> dict:
     """{(gap, mmf): (raw, stats)} of every cached point of the grid (``keys``: gap -> key)."""
     out = {}
     for g in gaps_mm:

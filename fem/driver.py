@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from geometry import MagnetGeometry, MeshSettings, build_mesh
 from geometry import regions as R
@@ -41,7 +44,7 @@ def materials_for(geom: MagnetGeometry, materials_dir: str | None = None) -> dic
     """Region name -> B-H curve for the three iron regions of ``geom``."""
     cache: dict[str, BHCurve] = {}
 
-    def get(name):
+    def get(name: str):
         if name not in cache:
             cache[name] = load_bh_curve(name, materials_dir)
         return cache[name]
@@ -57,7 +60,8 @@ def magnet_model(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings, setting
     return build_model(md, geom, materials, order=settings.element_order, boundary=settings.boundary)
 
 
-def solve_point(geom, gap_m, mmf_At, mesh, settings, materials, model=None, a0=None):
+def solve_point(geom: MagnetGeometry, gap_m: float, mmf_At: float, mesh: MeshSettings, settings: SolverSettings,
+                materials: dict, model: StaticModel | None = None, a0: np.ndarray | None = None):
     """Solve and post-process one point; returns (PointResult, StaticSolution, model)."""
     model = model or magnet_model(geom, gap_m, mesh, settings, materials)
     sol = model.solve(mmf_At, a0, tol=settings.tol)
@@ -79,7 +83,8 @@ def secant_predictor(hist: list, m: float):
     return None
 
 
-def continuation(model: StaticModel, mmfs_At, tol: float, todo=None, seeds=None):
+def continuation(model: StaticModel, mmfs_At: Sequence[float], tol: float, todo: Iterable[float] | None = None,
+                 seeds: dict | None = None):
     """Solve the MMFs of one mesh in ascending order by continuation; yield ``(mmf, solution or exception)``.
 
     The start of each solve is extrapolated from the two previous converged solutions
@@ -108,7 +113,8 @@ def continuation(model: StaticModel, mmfs_At, tol: float, todo=None, seeds=None)
         yield m, sol
 
 
-def solve_gap_sweep(geom, gap_m, mmfs_At, mesh, settings, materials, on_point=None):
+def solve_gap_sweep(geom: MagnetGeometry, gap_m: float, mmfs_At: Sequence[float], mesh: MeshSettings,
+                    settings: SolverSettings, materials: dict, on_point: Callable | None = None):
     """All MMFs at one gap on one mesh by :func:`continuation`; returns ({mmf: PointResult}, model)."""
     model = magnet_model(geom, gap_m, mesh, settings, materials)
     out: dict[float, PointResult] = {}

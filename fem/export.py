@@ -15,6 +15,7 @@ import tempfile
 import numpy as np
 
 from geometry import regions as R
+from geometry.params import MagnetGeometry
 from lpm.atomic import save_figure
 
 from .figures import field
@@ -27,7 +28,7 @@ INTERPOLATION = ("monotone cubic (PCHIP) interpolation of H(B) through the liste
                  "beyond the last point dH/dB = 1/mu0")
 
 
-def problem_dict(model: StaticModel, sol: StaticSolution, geom, result: dict) -> dict:
+def problem_dict(model: StaticModel, sol: StaticSolution, geom: MagnetGeometry, result: dict) -> dict:
     """Self-contained description of the solved problem: what an independent solver needs (docs/theory.md §4)."""
     region_kind = {}
     for name in model.mesh.subdomains:
@@ -74,7 +75,7 @@ def problem_dict(model: StaticModel, sol: StaticSolution, geom, result: dict) ->
     return d
 
 
-def export_problem(directory: str, model: StaticModel, sol: StaticSolution, geom, result: dict,
+def export_problem(directory: str, model: StaticModel, sol: StaticSolution, geom: MagnetGeometry, result: dict,
                    plot: bool = True) -> list[str]:
     """Write mesh.msh, problem.json, solution.vtu (and field.png) into ``directory``."""
     import meshio

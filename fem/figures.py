@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import xarray as xr
 
 from geometry import regions as R
 from lpm.figure import fixed_layout, new_figure
@@ -16,7 +17,7 @@ __all__ = ["force_vs_gap", "flux_vs_current", "field", "geometry_mesh"]
 
 
 
-def force_vs_gap(ds):
+def force_vs_gap(ds: xr.Dataset):
     """Valve-equivalent force vs gap for each MMF, log axes (thesis Fig. 7.1, 7.3)."""
     import matplotlib
 
@@ -37,7 +38,7 @@ def force_vs_gap(ds):
     return fig
 
 
-def flux_vs_current(ds):
+def flux_vs_current(ds: xr.Dataset):
     """Flux linkage vs current for each gap (magnetisation curves)."""
     import matplotlib
 

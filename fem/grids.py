@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from geometry import GAP_MAX_M, GAP_MIN_M
@@ -30,7 +31,7 @@ class Grid:
         return len(self.gap_mm) * len(self.mmf_At)
 
 
-def make_grid(name, gaps, mmfs, where=None) -> Grid:
+def make_grid(name: str, gaps: Sequence[float], mmfs: Sequence[float], where: str | None = None) -> Grid:
     """Build a validated :class:`Grid`; ``where`` names the source in error messages."""
     where = where or f"grid {name!r}"
     for label, vals in (("gap_mm", gaps), ("mmf_At", mmfs)):

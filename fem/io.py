@@ -8,6 +8,7 @@ import os
 import tomllib
 
 import numpy as np
+import xarray as xr
 
 from lpm.atomic import atomic_path
 from lpm.circuit import Waveform
@@ -20,7 +21,7 @@ __all__ = ["read_toml", "load_grid_file", "write_tables", "read_tables", "read_w
            "write_trace"]
 
 
-def read_toml(path: str, label: str, error=ValueError) -> dict:
+def read_toml(path: str, label: str, error: type[Exception] = ValueError) -> dict:
     """Read the TOML file ``path`` (UTF-8, BOM stripped).
 
     A file that cannot be read, is not UTF-8 or does not parse raises ``error`` with one line naming
@@ -47,7 +48,7 @@ def load_grid_file(path: str) -> Grid:
     return make_grid(str(name), raw["gap_mm"], raw["mmf_At"], where=f"grid file {path}")
 
 
-def write_tables(ds, out_dir: str) -> dict:
+def write_tables(ds: xr.Dataset, out_dir: str) -> dict:
     """Write ``fea_<magnet>.nc`` and ``fea_<magnet>.csv`` atomically; returns the paths."""
     magnet = ds.attrs["magnet"]
     nc = os.path.join(out_dir, f"fea_{magnet}.nc")
@@ -81,7 +82,7 @@ WAVEFORM_MAX_V = 500.0
 WAVEFORM_MAX_S = 0.1
 
 
-def read_waveform(path) -> Waveform:
+def read_waveform(path: str) -> Waveform:
     """Piecewise-linear v(t) from a CSV with columns t_s, v_V (time strictly increasing)."""
     try:
         text = read_text(path, "waveform")

@@ -10,6 +10,11 @@ element gradients and the CSR pattern once and then assembles by one
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from skfem import MeshTri
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -45,7 +50,7 @@ def _grad_xy(Gt, at):
 class P1Kernel:
     """Element gradients, areas and the reduced CSR pattern of a P1 triangle mesh."""
 
-    def __init__(self, mesh, red: np.ndarray, nred: int):
+    def __init__(self, mesh: MeshTri, red: np.ndarray, nred: int):
         p, t = mesh.p, mesh.t
         self.t = t
         self._geometry(p)
@@ -114,7 +119,7 @@ class P1Kernel:
         gx, gy = _grad_xy(self._Gt, a[self.t])
         return np.stack((gx, gy), axis=1), gx * gx + gy * gy
 
-    def element_rows(self, g, nu, d) -> np.ndarray:
+    def element_rows(self, g: np.ndarray, nu: np.ndarray, d: np.ndarray | None) -> np.ndarray:
         """Element tangent matrices as 9 contiguous rows (9, m): row 3 i + j is entry (i, j) of every element.
 
         Entry (i, j) = area (nu G_i.G_j + (d (G_i.g)) (G_j.g)), in that order of operations.
@@ -131,11 +136,11 @@ class P1Kernel:
                 out[3 * i + j] = self.area * (nu * self._GG[3 * i + j] + dG[i] * Gg[j])
         return out
 
-    def element_matrices(self, g, nu, d):
+    def element_matrices(self, g: np.ndarray, nu: np.ndarray, d: np.ndarray | None):
         """Element tangent matrices, shape (m, 3, 3)."""
         return self.element_rows(g, nu, d).T.reshape(-1, 3, 3)
 
-    def tangent(self, g, nu, d) -> sp.csc_matrix:
+    def tangent(self, g: np.ndarray, nu: np.ndarray, d: np.ndarray | None) -> sp.csc_matrix:
         """Reduced tangent matrix P^T K P (CSR pattern fixed at construction)."""
         Ke = self.element_rows(g, nu, d).ravel()
         vals = np.bincount(self.inv, weights=Ke[self._valid_rows], minlength=self.nnz)

@@ -96,7 +96,7 @@ def backend() -> str:
     return "pardiso"
 
 
-def factorize(K):
+def factorize(K: sp.spmatrix):
     """Factorise the symmetric positive definite matrix ``K``; returns an object with ``solve(b)``."""
     K = sp.csc_matrix(K)
     if backend() == "pardiso":

@@ -32,6 +32,7 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import PchipInterpolator
 
 from lpm.published import MU0, NU0
@@ -119,7 +120,7 @@ class BHCurve:
         hpn = float(raw.derivative()(Bn))
         tau = self.tail_T
 
-        def smooth(b):
+        def smooth(b: ArrayLike):
             b = np.asarray(b, float)
             out = raw(np.minimum(b, Bn))
             d = np.maximum(b - Bn, 0.0)
@@ -149,19 +150,19 @@ class BHCurve:
         """Last B [T] of the working table; slope 1/mu0 beyond it."""
         return float(self._Bw[-1])
 
-    def H(self, b):
+    def H(self, b: ArrayLike):
         """Field strength H(B) [A/m] for flux density magnitude ``b`` [T]."""
         b = np.asarray(b, float)
         be, he = self._Bw[-1], self._Hw[-1]
         return np.where(b <= be, self._h(np.minimum(b, be)), he + (b - be) * NU0)
 
-    def dH(self, b):
+    def dH(self, b: ArrayLike):
         """Differential reluctivity dH/dB [A/(m T)]."""
         b = np.asarray(b, float)
         be = self._Bw[-1]
         return np.where(b <= be, self._dh(np.minimum(b, be)), NU0)
 
-    def energy_density(self, b):
+    def energy_density(self, b: ArrayLike):
         r"""Return the stored energy density :math:`w(B) = \int_0^B H\,dB` [J/m^3]."""
         b = np.asarray(b, float)
         be, he = self._Bw[-1], self._Hw[-1]
@@ -169,12 +170,12 @@ class BHCurve:
         d = np.maximum(b - be, 0.0)
         return np.where(b <= be, self._w(np.minimum(b, be)), we + he * d + 0.5 * NU0 * d * d)
 
-    def coenergy_density(self, b):
+    def coenergy_density(self, b: ArrayLike):
         r"""Coenergy density :math:`w'(H) = B H - w(B)` [J/m^3]."""
         b = np.asarray(b, float)
         return b * self.H(b) - self.energy_density(b)
 
-    def nu_d(self, b2, with_d=True):
+    def nu_d(self, b2: ArrayLike, with_d: bool = True):
         r"""Reluctivity :math:`\nu` [m/H] and tangent coefficient :math:`d = (H' - \nu)/B^2` at :math:`B^2` [T^2].
 
         ``with_d=False``: d is None (a residual needs only nu; H' is a second spline evaluation).
@@ -245,12 +246,12 @@ class LinearMaterial:
     name: str
     mu_r: float
 
-    def nu_d(self, b2, with_d=True):
+    def nu_d(self, b2: ArrayLike, with_d: bool = True):
         """Constant reluctivity [m/H] and zero tangent coefficient (None with ``with_d=False``)."""
         b2 = np.asarray(b2, float)
         return np.full(b2.shape, NU0 / self.mu_r), (np.zeros(b2.shape) if with_d else None)
 
-    def coenergy_density(self, b):
+    def coenergy_density(self, b: ArrayLike):
         """B^2 / (2 mu) [J/m^3]."""
         return 0.5 * NU0 / self.mu_r * np.asarray(b, float) ** 2
 

@@ -29,6 +29,7 @@ import numpy as np
 from skfem import Basis, ElementTriP1, Functional
 
 from geometry import regions as R
+from geometry.params import MagnetGeometry
 from lpm.published import NU0
 
 from . import forms
@@ -123,7 +124,7 @@ def _band_kernel(model: StaticModel, a: np.ndarray, pivot):
     return float(d * np.sum(w * (-y * sx + x * sy))), float(d * np.sum(w * sx)), float(d * np.sum(w * sy))
 
 
-def maxwell_torque(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
+def maxwell_torque(model: StaticModel, a: np.ndarray, pivot: tuple[float, float] = (0.0, 0.0)) -> float:
     """Weighted-band Maxwell-stress torque about ``pivot`` [N m], positive closing the gap."""
     if model.kernel is not None:
         return _band_kernel(model, a, pivot)[0]
@@ -137,14 +138,15 @@ def _band_bases(model: StaticModel, a: np.ndarray):
     return basis, basis.interpolate(a), b1.interpolate(band_weight(model))
 
 
-def maxwell_torque_forms(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> float:
+def maxwell_torque_forms(model: StaticModel, a: np.ndarray, pivot: tuple[float, float] = (0.0, 0.0)) -> float:
     """Assemble the same torque with the readable skfem form (any element order)."""
     basis, A, ph = _band_bases(model, a)
     val = forms.maxwell_torque_density.assemble(basis, A=A, phi=ph, nu0=NU0, xp=pivot[0], yp=pivot[1])
     return float(model.coil.depth_m * val)
 
 
-def maxwell_band(model: StaticModel, a: np.ndarray, pivot=(0.0, 0.0)) -> tuple[float, float, float]:
+def maxwell_band(model: StaticModel, a: np.ndarray,
+                 pivot: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float]:
     """Weighted-band torque [N m] and the band force vector (Gx, Gy) [N] on the armature.
 
     (Gx, Gy) carries the sign convention of the torque: a force G at radius r, normal to the armature,
@@ -209,7 +211,8 @@ def field_energy(model: StaticModel, a: np.ndarray) -> float:
 
 
 def virtual_work_torque(model: StaticModel, sol: StaticSolution, rel_step: float = 2e-3,
-                        pivot=(0.0, 0.0), tol: float = 1e-10, method: str = "fixed_potential") -> tuple[float, int]:
+                        pivot: tuple[float, float] = (0.0, 0.0), tol: float = 1e-10,
+                        method: str = "fixed_potential") -> tuple[float, int]:
     r"""Torque closing the gap [N m] as :math:`-dW'/d\theta` at constant current, and the extra iterations.
 
     ``method="fixed_potential"`` (default, P1): Coulomb's virtual work.  The
@@ -281,7 +284,7 @@ class PointResult:
     converged: bool
 
 
-def raw_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> dict:
+def raw_point(model: StaticModel, sol: StaticSolution, geom: MagnetGeometry, virtual_work: bool = True) -> dict:
     """Return the turn-independent record of one solved point: what the sweep caches (``fem.cache.RAW_FIELDS``).
 
     Flux linkages per turn (the 2-D field's, without end windings), the 2-D coenergy, the band torque and,
@@ -298,7 +301,7 @@ def raw_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool 
             "residual": float(sol.residual), "converged": bool(sol.converged)}
 
 
-def scale_point(raw: dict, geom, mmf_At: float) -> dict:
+def scale_point(raw: dict, geom: MagnetGeometry, mmf_At: float) -> dict:
     """Return the coil's quantities of a :func:`raw_point` record at ``mmf_At`` (turns, end windings, levers).
 
     flux_linkage_Wb = N (flux per turn) + L_end i, sense_flux_linkage_Wb = N_fc (its flux per turn),
@@ -314,7 +317,8 @@ def scale_point(raw: dict, geom, mmf_At: float) -> dict:
             "force_magnet_N": raw["torque_Nm"] / geom.lever_magnet_m}
 
 
-def evaluate_point(model: StaticModel, sol: StaticSolution, geom, virtual_work: bool = True) -> PointResult:
+def evaluate_point(model: StaticModel, sol: StaticSolution, geom: MagnetGeometry,
+                   virtual_work: bool = True) -> PointResult:
     """Post-process one solution into a :class:`PointResult` (:func:`raw_point` scaled by :func:`scale_point`).
 
     ``force_normal_N`` is the total normal force on the armature (:func:`normal_force`) and

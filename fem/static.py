@@ -23,6 +23,7 @@ from skfem import Basis, ElementTriP1, ElementTriP2, MeshTri
 
 from geometry import regions as R
 from geometry.builder import MeshData
+from geometry.params import MagnetGeometry
 from lpm.published import NU0
 
 from . import forms
@@ -335,7 +336,7 @@ def _facets_of(md: MeshData, bnd_nodes: dict) -> dict:
     return out
 
 
-def build_model(md: MeshData, geom, materials: dict[str, BHCurve], order: int = 1,
+def build_model(md: MeshData, geom: MagnetGeometry, materials: dict[str, BHCurve], order: int = 1,
                 boundary: str = "kelvin") -> StaticModel:
     """Model of one magnet mesh with its coil and flux-sensing coil from ``geom``."""
     coil = StrandedCoil(turns=geom.turns, depth_m=geom.depth_m)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from geometry import MagnetGeometry, MeshSettings
@@ -67,7 +68,7 @@ def _digest(md) -> str:
     return hashlib.sha256(md.p.tobytes() + md.t.tobytes()).hexdigest()[:16]
 
 
-def run_gap(task: GapTask, on_point=None) -> GapResult:
+def run_gap(task: GapTask, on_point: Callable | None = None) -> GapResult:
     """Mesh one gap and solve the MMFs in ``task.todo`` by continuation over ``task.mmfs``.
 
     Points already solved (``task.seeds``) serve as predictors exactly as they
@@ -153,7 +154,7 @@ def _worker_init(env: dict):
     import os
     import signal
 
-    def term(signum, frame):
+    def term(signum: int, frame):
         raise SystemExit(143)  # unwinds through _write_point's cleanup: no stray temporary file
 
     os.environ.clear()
@@ -191,8 +192,9 @@ def stop_pool(pool) -> None:
 
 
 def sweep(geom: MagnetGeometry, mesh: MeshSettings, settings: SolverSettings, materials: dict, grid: Grid,
-          cache_root: str, workers: int = 1, client=None, progress=None, on_point=None,
-          pool=None, cancel=None) -> tuple[SweepStats, dict]:
+          cache_root: str, workers: int = 1, client=None, progress: Callable[[int], None] | None = None,
+          on_point: Callable | None = None, pool=None,
+          cancel: Callable[[], bool] | None = None) -> tuple[SweepStats, dict]:
     """Bring the cache up to date for every point of ``grid``; returns (what was done, the points).
 
     The points are ``{(gap_mm, mmf_At): (raw, mesh_stats)}`` of every cached point of the grid

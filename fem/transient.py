@@ -26,13 +26,14 @@ Circuit modes (the H-bridge of docs/theory.md §8): ``"voltage"`` (the coil sees
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 from skfem import BilinearForm
 
+from geometry.params import MagnetGeometry
 from geometry.regions import ARMATURE, CORE_LEGS, CORE_ROOT
 from lpm.circuit import Waveform
 from lpm.published import RESISTIVITY_OHM_M
@@ -99,7 +100,7 @@ class CoupledProblem:
     tol: float = 1e-8
     maxiter: int = 25
 
-    def flux_linkage(self, a, i: float) -> float:
+    def flux_linkage(self, a: np.ndarray, i: float) -> float:
         """Coil flux linkage [Wb] of the reduced potentials ``a`` and current ``i``."""
         return self.N * self.d * (self.f @ a) + self.L * i
 
@@ -121,8 +122,9 @@ class TransientResult:
     retries: int = 0
 
 
-def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, theta=1.0, resistivity=None,
-                  tol=1e-8, maxiter=25, min_dt_s=1e-9) -> TransientResult:
+def run_transient(model: StaticModel, geom: MagnetGeometry, waveform: Waveform, dt_s: float = 10e-6, theta: float = 1.0,
+                  resistivity: dict | None = None, tol: float = 1e-8, maxiter: int = 25,
+                  min_dt_s: float = 1e-9) -> TransientResult:
     """Integrate the coupled field-circuit problem from rest (a = 0, i = 0); P1 models only."""
     if model.kernel is None:
         raise ValueError("the transient solver needs element_order 1 (P1)")
@@ -138,7 +140,7 @@ def run_transient(model: StaticModel, geom, waveform: Waveform, dt_s=10e-6, thet
     mode = "voltage"
     rec = {k: [] for k in ("t", "v", "i", "lam", "T", "pe", "mode", "it")}
 
-    def record(t, v, x, i, pe, it):
+    def record(t: float, v: float, x: np.ndarray, i: float, pe: float, it: int):
         a = model.expand(x)
         rec["t"].append(t)
         rec["v"].append(v)
@@ -216,10 +218,10 @@ def _stored_energy(model, a, i, L):
 class _CoupledFactor:
     """A factorised field matrix and its solution for the coil's column (the same for every Newton step)."""
 
-    def __init__(self, lu, coil_column):
+    def __init__(self, lu, coil_column: np.ndarray):
         self.lu, self.col, self._q = lu, coil_column, None
 
-    def solve(self, b):
+    def solve(self, b: np.ndarray):
         """Solve the field matrix for ``b``."""
         return self.lu.solve(b)
 
@@ -230,8 +232,8 @@ class _CoupledFactor:
         return self._q
 
 
-def theta_step(prob: CoupledProblem, xn, i_n: float, g_n, dt: float, v0: float, v1: float, mode: str,
-               lu=None, i1: float = 0.0):
+def theta_step(prob: CoupledProblem, xn: np.ndarray, i_n: float, g_n: np.ndarray, dt: float, v0: float, v1: float,
+               mode: str, lu=None, i1: float = 0.0):
     """One theta step of ``prob`` from (``xn``, ``i_n``) over ``dt`` [s].
 
     ``mode``: ``"voltage"`` (the coil sees ``v0`` at the step's start and ``v1`` at its end, each the one-sided
@@ -277,7 +279,7 @@ def theta_step(prob: CoupledProblem, xn, i_n: float, g_n, dt: float, v0: float, 
     return None
 
 
-def static_curve(model: StaticModel, geom, currents_A=None):
+def static_curve(model: StaticModel, geom: MagnetGeometry, currents_A: Sequence[float] | None = None):
     """lambda(i), F_valve(i) of the model's gap from static solves (continuation in current)."""
     currents_A = np.geomspace(0.1, 60.0, 28) if currents_A is None else np.asarray(currents_A, float)
     lam, F, hist = [], [], []

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.optimize import minimize
@@ -97,7 +98,7 @@ def _plate(act: Actuator) -> Actuator:
                                closer=dataclasses.replace(act.closer, armature_end_m=end))
 
 
-def evaluate(geom: MagnetGeometry, points, mesh: MeshSettings | None = None,
+def evaluate(geom: MagnetGeometry, points: Sequence[tuple[float, float]], mesh: MeshSettings | None = None,
              settings: SolverSettings | None = None) -> list[dict]:
     """FEA vs published LPM at ``points`` (those of ``geom.name``), one mesh per gap.
 
@@ -147,7 +148,8 @@ def _unpack(x, names):
     return dict(zip(names, (float(v) for v in x), strict=True))
 
 
-def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = False, log=print) -> CalibrationResult:
+def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = False,
+              log: Callable[[str], None] = print) -> CalibrationResult:
     """Fit :data:`SHARED` and, per magnet, :data:`FITTED` dimensions under the buildability constraints."""
     names = list(SHARED) + [f"{m}.{k}" for m in MAGNETS for k in FITTED]
     clearance = {m: act.magnet(m).pivot_clearance_m for m in MAGNETS}
@@ -162,14 +164,14 @@ def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = Fals
     mesh = act.mesh
     cache: dict = {}
 
-    def actuator_at(x):
+    def actuator_at(x: np.ndarray):
         vals = _unpack(np.asarray(x) * scale, names)
         shared = {k: vals[k] for k in SHARED}
         per = {m: {**shared, **{k: vals[f"{m}.{k}"] for k in FITTED}} for m in MAGNETS}
         return _plate(Actuator(opener=apply(act.opener, per["opener"]), closer=apply(act.closer, per["closer"]),
                                mesh=mesh)), vals
 
-    def rows_at(x):
+    def rows_at(x: np.ndarray):
         key = tuple(np.round(np.asarray(x), 12))
         if key not in cache:
             a, _ = actuator_at(x)
@@ -178,20 +180,21 @@ def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = Fals
 
     n = len(names)
 
-    def errors(z):
+    def errors(z: np.ndarray):
         rows = rows_at(z[:n])
         return (np.array([math.log1p(r["flux_error"]) for r in rows]),
                 np.array([math.log1p(r["force_error"]) for r in rows]),
                 np.array([r["radius_error"] for r in rows]))
 
-    def objective(z):
+    def objective(z: np.ndarray):
         if verbose:
             el, ef, er = errors(z)
             log(f"t_lambda {z[n]:.4f} t_F {z[n + 1]:.4f}  worst lambda {np.max(np.abs(np.expm1(el))):.1%} "
                 f"force {np.max(np.abs(np.expm1(ef))):.1%}  radius {er.min():+.1%}..{er.max():+.1%}")
         return z[n] + FORCE_WEIGHT * z[n + 1]
 
-    def margins(z):  # every entry >= 0: the minimax bounds, |T/F_n / l_m - 1| <= 15 %, |F/F_ref - 1| <= 35 %
+    def margins(z: np.ndarray
+    ):  # every entry >= 0: the minimax bounds, |T/F_n / l_m - 1| <= 15 %, |F/F_ref - 1| <= 35 %
         el, ef, er = errors(z)
         rel_F = np.expm1(ef)
         return np.concatenate([z[n] - el, z[n] + el, z[n + 1] - ef, z[n + 1] + ef,

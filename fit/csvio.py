@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -48,7 +49,8 @@ def _rows(path):
     return [n for n, _ in lines], [line for _, line in lines]
 
 
-def read_csv_columns(path, required, optional=(), numeric=None, units=None):
+def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), numeric: set[str] | None = None,
+                     units: dict | None = None):
     """Rows of a CSV as {column: list}; strict about names, units and numbers.
 
     ``units`` maps a physical prefix to (expected name, wrong-unit names) so
@@ -150,7 +152,7 @@ def _first(path, rows, checks):
         raise DataError(f"{path}: row {rows[k]}: {msg(k)}")
 
 
-def read_force_csv(path, magnet=None, turns=None):
+def read_force_csv(path: str, magnet: str | None = None, turns: dict | None = None):
     """Read validated points: a dict of arrays ``magnet, gap_mm, current_A, force_N, row``.
 
     ``turns``: magnet -> excitation turns, to turn ``mmf_At`` into current (default 50).  Every check is
@@ -205,7 +207,7 @@ _UNITS = {"t": ("t_s", ("t", "t_ms", "t_us", "time", "time_s")), "x": ("x_m", ("
           "v": ("v_m_per_s", ("v", "v_mm_per_s", "velocity", "v_m_s"))}
 
 
-def read_release_csv(path):
+def read_release_csv(path: str):
     """Read records [(t, x, v or None)] from a CSV with t_s, x_m[, v_m_per_s][, record]."""
     cols = read_csv_columns(path, ["t_s", "x_m"], optional=["v_m_per_s", "record"],
                             numeric={"t_s", "x_m", "v_m_per_s"}, units=_UNITS)

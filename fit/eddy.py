@@ -13,14 +13,16 @@ import time
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from fem.static import StaticModel
 from fem.transient import run_transient, static_curve
+from geometry.params import MagnetGeometry
 from lpm.circuit import CircuitCurve, Waveform, lpm_curve, peaks, simulate_circuit
 from lpm.saturable import TABLE_B1
 
 __all__ = ["eddy_resistance_from_loss", "fit_eddy_resistance", "compare_case"]
 
 
-def eddy_resistance_from_loss(t_s, lambda_Wb, eddy_loss_J) -> float:
+def eddy_resistance_from_loss(t_s: np.ndarray, lambda_Wb: np.ndarray, eddy_loss_J: float) -> float:
     """R_e that dissipates the FEA's eddy loss for the FEA's flux trace: int(lambda'^2) dt / W_eddy."""
     lam_dot = np.diff(lambda_Wb) / np.diff(t_s)
     return float(np.sum(lam_dot ** 2 * np.diff(t_s)) / eddy_loss_J)
@@ -32,7 +34,8 @@ MIN_IMPROVEMENT = 0.05  # the eddy branch must cut the RMS current error by at l
 EDGE_MARGIN = 0.02      # ... with the optimum at least 2 % (in ln R_e) inside the search range
 
 
-def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform, t_ref, i_ref, dt_s=2e-6) -> dict:
+def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform: Waveform, t_ref: np.ndarray, i_ref: np.ndarray,
+                        dt_s: float = 2e-6) -> dict:
     """R_e minimising the RMS difference to a reference (FEA) current trace, and whether the trace identifies it.
 
     The trace identifies R_e only if the eddy branch explains part of the difference between the
@@ -42,7 +45,7 @@ def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform, t_ref, i_re
     loss-based estimate (:func:`eddy_resistance_from_loss`) stands on its own.
     """
 
-    def rms(R_e):
+    def rms(R_e: float):
         s = simulate_circuit(curve, R_ohm, waveform, dt_s, R_e_ohm=R_e)
         return float(np.sqrt(np.mean((np.interp(t_ref, s["t"], s["i"]) - i_ref) ** 2)))
 
@@ -61,7 +64,8 @@ def fit_eddy_resistance(curve: CircuitCurve, R_ohm: float, waveform, t_ref, i_re
             "converged": bool(r.success)}
 
 
-def compare_case(model, geom, magnet: str, waveform: Waveform, dt_s=10e-6, theta=0.5) -> tuple[dict, dict]:
+def compare_case(model: StaticModel, geom: MagnetGeometry, magnet: str, waveform: Waveform, dt_s: float = 10e-6,
+                 theta: float = 0.5) -> tuple[dict, dict]:
     """Transient FEA vs hybrid LPM-FEA vs analytic LPM, and the eddy-current LPM fitted to the FEA.
 
     Returns (summary, traces): the JSON-ready comparison, and the time series ``fea``

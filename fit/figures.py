@@ -38,7 +38,7 @@ def fit_residuals(table: FeaTable, fits: dict):
 ERROR_MAP_SCATTER_MAX = 20000
 
 
-def error_map(cols):
+def error_map(cols: dict):
     """Relative force error of the FEA and the LPM over (gap, current), thesis Fig. 7.5 style.
 
     ``cols``: the comparison columns of :func:`fit.validate.compare`.  Up to

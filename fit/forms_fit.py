@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from lpm.forms import FORMS, LeakageParams, TwoReluctanceParams, form_flux, form_force, params_from
+from lpm.forms import FORMS, LeakageParams, LPMParams, TwoReluctanceParams, form_flux, form_force, params_from
 from lpm.published import HALF_STROKE_M
 from lpm.saturable import TABLE_B1, SaturableParams
 
@@ -91,8 +93,8 @@ def _select(gap, cur, lam, F, max_gap_m, currents):
     return x[keep], i[keep], y[keep], f[keep]
 
 
-def fit_form(form: str, gap_m, current_A, lambda_Wb, force_N, *, start, max_gap_m: float = 2.0e-3,
-             currents=CONTROL_CURRENT_A) -> FormFit:
+def fit_form(form: str, gap_m: ArrayLike, current_A: ArrayLike, lambda_Wb: ArrayLike, force_N: ArrayLike, *,
+             start: LPMParams, max_gap_m: float = 2.0e-3, currents: Sequence[float] = CONTROL_CURRENT_A) -> FormFit:
     """Fit ``form`` from ``start`` to the control-region samples (see the module docstring for the weights)."""
     x, i, y, f = _select(gap_m, current_A, lambda_Wb, force_N, max_gap_m, currents)
     if x.size < 8:
@@ -101,7 +103,7 @@ def fit_form(form: str, gap_m, current_A, lambda_Wb, force_N, *, start, max_gap_
     names = [fl.name for fl in dataclasses.fields(start) if fl.name not in fixed]
     strong = np.abs(f) > FORCE_FLOOR_N
 
-    def resid(theta):
+    def resid(theta: np.ndarray):
         p = _from_log(form, theta, names, fixed)
         with np.errstate(all="ignore"):
             r_lam = form_flux(p, x, i) / y - 1
@@ -160,8 +162,8 @@ def _restarts(start):
     return [start]
 
 
-def fit_forms(magnet: str, gap_m, current_A, lambda_Wb, force_N, max_gap_m: float = 2.0e-3,
-              seat_residual_gap_m: float | None = None) -> tuple[dict, str]:
+def fit_forms(magnet: str, gap_m: ArrayLike, current_A: ArrayLike, lambda_Wb: ArrayLike, force_N: ArrayLike,
+              max_gap_m: float = 2.0e-3, seat_residual_gap_m: float | None = None) -> tuple[dict, str]:
     """Fit every form of :data:`lpm.forms.FORMS`; returns ({form: FormFit}, the selected form by BIC).
 
     The saturable form starts from Table B.1; the others start from the saturable fit (their

@@ -7,6 +7,7 @@ sets are reported.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -18,7 +19,7 @@ from lpm.published import STROKE_M, TABLE_B2_F1
 __all__ = ["fit_f1", "fit_f1_stroke"]
 
 
-def fit_f1(p: GasParams | None = None, pressures_bar=(1, 2, 3, 4, 5), max_lift_m=4.0e-3,
+def fit_f1(p: GasParams | None = None, pressures_bar: Sequence[float] = (1, 2, 3, 4, 5), max_lift_m: float = 4.0e-3,
            mech: MechParams = TABLE_B2) -> dict:
     """Least-squares c1, c2, c3 of f1 = (P - P_atm)/P_o over lift 0..``max_lift_m``, pooled over pressures."""
     p = p or GasParams()
@@ -53,7 +54,8 @@ def fit_f1(p: GasParams | None = None, pressures_bar=(1, 2, 3, 4, 5), max_lift_m
     }
 
 
-def fit_f1_stroke(p: GasParams, pressures_bar=(1, 2, 3, 4, 5), opening_time_s=4.5e-3, stroke_m=STROKE_M) -> dict:
+def fit_f1_stroke(p: GasParams, pressures_bar: Sequence[float] = (1, 2, 3, 4, 5), opening_time_s: float = 4.5e-3,
+                  stroke_m: float = STROKE_M) -> dict:
     """c1, c2, c3 of f1 over the **whole stroke** along a controlled opening, for the observer at engine speed.
 
     The free flight of :func:`fit_f1` turns back before full lift when the piston keeps the cylinder
@@ -67,7 +69,7 @@ def fit_f1_stroke(p: GasParams, pressures_bar=(1, 2, 3, 4, 5), opening_time_s=4.
     grid = np.linspace(0.0, stroke_m, 81)
     L, Y = [], []
     for pb in pressures_bar:
-        def rhs(t, y):
+        def rhs(t: float, y: np.ndarray):
             lift = 0.5 * stroke_m * (1 - math.cos(math.pi * min(t, T) / T))
             V, dV = cylinder_volume(p, t)
             return [(-outflow(p, y[0], lift) * p.R_g * p.T_K - y[0] * dV) / V]

@@ -15,6 +15,7 @@ import json
 from dataclasses import dataclass
 
 import numpy as np
+import xarray as xr
 
 from geometry.params import SEAT_RESIDUAL_GAP_M
 from lpm.published import RESISTANCE_OHM
@@ -79,7 +80,7 @@ class FeaTable:
                 self.sense_Wb[sub])
 
 
-def fea_table(ds) -> FeaTable:
+def fea_table(ds: xr.Dataset) -> FeaTable:
     """Decode the FEA Dataset of one magnet into a :class:`FeaTable`.
 
     A geometry without a resistance, an end-winding inductance or a seat residual (a synthetic table) gets

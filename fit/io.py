@@ -104,7 +104,7 @@ def read_lookup(path: str) -> LookupTables:
         if ds.attrs.get("gap_spacing") != "log":
             raise ValueError(f"{os.path.basename(path)} has the old uniform gap axis; rerun pipeline.py fit")
 
-        def v(name):
+        def v(name: str):
             return ds[name].values.copy()
 
         return LookupTables(

@@ -35,6 +35,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import PchipInterpolator
 
 from lpm.numerics import bilinear, linear
@@ -46,7 +47,7 @@ __all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy",
 class TableInterpolant:
     """Separable monotone (PCHIP) interpolation of a table ``v[gap, current]``."""
 
-    def __init__(self, gap_m, current_A, values):
+    def __init__(self, gap_m: ArrayLike, current_A: ArrayLike, values: ArrayLike):
         self.gap = np.asarray(gap_m, float)
         self.cur = np.asarray(current_A, float)
         self.v = np.asarray(values, float)
@@ -97,7 +98,7 @@ class TableInterpolant:
             out[s:s + chunk] = np.where(inside, v, np.nan)
         return out.reshape(shape)
 
-    def grid(self, gap_m, current_A):
+    def grid(self, gap_m: ArrayLike, current_A: ArrayLike):
         """Values on the tensor grid ``gap_m`` x ``current_A`` (fast path)."""
         g = np.asarray(gap_m, float)
         c = np.asarray(current_A, float)
@@ -105,7 +106,7 @@ class TableInterpolant:
         return PchipInterpolator(self.gap, rows, axis=0, extrapolate=False)(g)
 
 
-def invert_rows(xs, values, targets, clamp):
+def invert_rows(xs: np.ndarray, values: ArrayLike, targets: np.ndarray, clamp: bool):
     """For each row of ``values`` (monotone in ``xs``), the ``xs`` where it equals each target."""
     out = np.empty((values.shape[0], targets.size))
     for k, row in enumerate(values):
@@ -126,7 +127,7 @@ def invert_rows(xs, values, targets, clamp):
 
 
 def table_accuracy(lt: "LookupTables", L: "TableInterpolant", S: "TableInterpolant", Fi: "TableInterpolant",
-                   gap_max_m=2e-3, cur=(2.0, 10.0)) -> dict:
+                   gap_max_m: float = 2e-3, cur: np.ndarray = (2.0, 10.0)) -> dict:
     """Worst bilinear-table error against the monotone interpolant on an off-grid check set."""
     xs = np.linspace(lt.gap[0] * 1.013, gap_max_m, 97)
     cs = np.linspace(cur[0], cur[1], 53)
@@ -191,7 +192,7 @@ class LookupTables:
             "position_gap": ("current_A", self.pos_cur, "relative_sense_flux", self.pos_r, self.position, "m"),
         }
 
-    def lookup(self, name, a, b):
+    def lookup(self, name: str, a: ArrayLike, b: ArrayLike):
         """Bilinear lookup of table ``name`` at (a, b), as the C header does it."""
         n0, ax0, _, ax1, v, _ = self.tables()[name]
         if name == "position_gap":
@@ -203,13 +204,14 @@ class LookupTables:
         return bilinear(ax0[0], ax0[1] - ax0[0], ax1[0], ax1[1] - ax1[0], v, a, b)
 
 
-def log_axis(gap, offset: float = 0.0):
+def log_axis(gap: np.ndarray, offset: float = 0.0):
     """(ln(gap[0] + offset), step) of an axis uniform in ln(gap + offset)."""
     g = np.asarray(gap, float) + offset
     return float(np.log(g[0])), float(np.log(g[-1] / g[0]) / (g.size - 1))
 
 
-def relative_flux(pos_cur, lam_lo, lam_hi, current_A, lam):
+def relative_flux(pos_cur: tuple[float, float], lam_lo: np.ndarray, lam_hi: np.ndarray, current_A: ArrayLike,
+                  lam: ArrayLike):
     """Return the position table's flux coordinate r in [0, 1] at (current, sensed flux)."""
     c0, dc = float(pos_cur[0]), float(pos_cur[1] - pos_cur[0])
     lo = linear(c0, dc, lam_lo, current_A)
@@ -217,9 +219,11 @@ def relative_flux(pos_cur, lam_lo, lam_hi, current_A, lam):
     return (np.asarray(lam, float) - lo) / (hi - lo)
 
 
-def build_lookup(magnet, gap_m, current_A, lam, force, sense_equiv_lam=None, *, n_gap=201, n_cur=201,
-                 n_lam=801, gap_max_m=8e-3, cur_max_A=40.0, pos_cur=(0.5, 40.0), pos_n_cur=313, pos_n_lam=800,
-                 pos_gap_max_m=8e-3, source="", gap_offset_m: float = 0.0):
+def build_lookup(magnet: str, gap_m: ArrayLike, current_A: ArrayLike, lam: ArrayLike, force: ArrayLike,
+                 sense_equiv_lam: ArrayLike | None = None, *, n_gap: int = 201, n_cur: int = 201, n_lam: int = 801,
+                 gap_max_m: float = 8e-3, cur_max_A: float = 40.0, pos_cur: tuple[float, float] = (0.5, 40.0),
+                 pos_n_cur: int = 313, pos_n_lam: int = 800, pos_gap_max_m: float = 8e-3, source: str = "",
+                 gap_offset_m: float = 0.0):
     """Regular lookup tables from a table on (gap_m x current_A).
 
     ``sense_equiv_lam`` is the sensing-coil flux linkage scaled to the
@@ -278,7 +282,7 @@ def _refine_position(S, pc, targets, pos, gmin, gmax, iters=8):
     return x
 
 
-def axis_units(axis_name):
+def axis_units(axis_name: str):
     """Units of a lookup-table axis."""
     return {"gap_m": "m", "current_A": "A", "flux_linkage_Wb": "Wb", "sense_flux_linkage_Wb": "Wb",
             "relative_sense_flux": "1"}[axis_name]

@@ -13,9 +13,11 @@ caller returns, so weighted residuals give the weighted-fit covariance.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 __all__ = ["LsqResult", "least_squares_fit"]
@@ -55,7 +57,8 @@ class LsqResult:
     residuals: np.ndarray
 
 
-def least_squares_fit(residuals, theta0, *, scale=None, n_stderr=None, **options) -> LsqResult:
+def least_squares_fit(residuals: Callable[[np.ndarray], np.ndarray], theta0: ArrayLike, *,
+                      scale: ArrayLike | None = None, n_stderr: int | None = None, **options) -> LsqResult:
     """Minimise ``sum(residuals(theta)**2)`` from ``theta0``; returns an :class:`LsqResult`.
 
     Parameters

@@ -23,6 +23,8 @@ says which condition failed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from lpm.mechanics import TABLE_B2, free_response
@@ -47,7 +49,7 @@ MAX_REL_STDERR = 0.25
 HELD_OUT_IC_FRACTION = 0.1
 
 
-def fit_percent(y, yhat) -> float:
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     """Normalised-RMS fit [%]: 100 (1 - |y - yhat| / |y - mean(y)|)."""
     y, yhat = np.asarray(y, float), np.asarray(yhat, float)
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean())))
@@ -83,7 +85,7 @@ def _fit(recs, theta0, fixed_dyn=None):
         return least_squares_fit(lambda th: _residuals(th, recs, scale_v), theta0, n_stderr=3, x_scale="jac",
                                  method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=20000)
 
-    def r(ic):
+    def r(ic: np.ndarray):
         return _residuals(np.concatenate([fixed_dyn, ic]), recs, scale_v)
 
     return least_squares_fit(r, theta0[3:], x_scale="jac", method="trf", xtol=1e-14, ftol=1e-14, max_nfev=5000)
@@ -96,7 +98,7 @@ def _ic_guess(t, x, v):
     return [x[0], (x[1] - x[0]) / dt]
 
 
-def identify_mechanics(records, k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
+def identify_mechanics(records: Sequence[tuple], k_N_per_m: float = TABLE_B2.k_N_per_m) -> dict:
     """Identify m, b, F_v (k given) from free-release records [(t_s, x_m, v_m_per_s or None), ...]."""
     if k_N_per_m <= 0 or not np.isfinite(k_N_per_m):
         raise ValueError("k_N_per_m must be positive")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lpm.forms import LPMParams
 from lpm.magnets import GapTables
 from lpm.published import RESISTANCE_OHM
 
@@ -76,7 +77,8 @@ class IdentifiedModel:
         return {"opener": self.opener, "closer": self.closer}[name]
 
 
-def plant_tables(table: FeaTable, n_gap=321, n_cur=401, n_lam=1601, i_max=40.0) -> GapTables:
+def plant_tables(table: FeaTable, n_gap: int = 321, n_cur: int = 401, n_lam: int = 1601,
+                 i_max: float = 40.0) -> GapTables:
     """Sample the hybrid plant's tables from the FEA table on a **logarithmic gap grid**.
 
     lambda, F, i(lambda) and the sensed flux from the monotone interpolant (fine where the field changes
@@ -116,7 +118,7 @@ def lookup_gap_tables(lt: LookupTables) -> GapTables:
                      flux=lt.lam, force=lt.force, current=lt.current, gap_offset_m=off)
 
 
-def identified_magnet(params, lookup: LookupTables, table: FeaTable | None) -> MagnetModel:
+def identified_magnet(params: LPMParams, lookup: LookupTables, table: FeaTable | None) -> MagnetModel:
     """Build the controller simulation's view of one magnet: plant from the FEA table, else the lookup tables."""
     if table is not None:
         return MagnetModel(params, table.resistance_ohm, table.end_winding_H, plant_tables(table), True, lookup)

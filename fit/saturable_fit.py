@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from lpm.published import HALF_STROKE_M
 from lpm.saturable import TABLE_B1, SaturableParams, flux_linkage, force
@@ -64,8 +65,9 @@ def _params(theta) -> SaturableParams:
     return SaturableParams(*(float(a) for a in theta))
 
 
-def fit_saturable(gap_m, current_A, lambda_Wb, force_N=None, *, start: SaturableParams | None = None,
-                  magnet: str = "opener", max_gap_m: float | None = None, force_weight: float = 1.0) -> FitResult:
+def fit_saturable(gap_m: ArrayLike, current_A: ArrayLike, lambda_Wb: ArrayLike, force_N: ArrayLike | None = None, *,
+                  start: SaturableParams | None = None, magnet: str = "opener", max_gap_m: float | None = None,
+                  force_weight: float = 1.0) -> FitResult:
     """Fit psi, beta, kappa, alpha to flux-linkage samples (optionally with forces).
 
     Parameters
@@ -102,7 +104,7 @@ def fit_saturable(gap_m, current_A, lambda_Wb, force_N=None, *, start: Saturable
     F_s = float(np.sqrt(np.mean(F ** 2))) if F is not None else 1.0
     xmin = float(x.min())
 
-    def resid(theta):
+    def resid(theta: np.ndarray):
         p = _params(theta)
         if p.kappa_m - HALF_STROKE_M + xmin <= 0:  # the model's pole would sit inside the data
             return np.full(x.size * (2 if F is not None else 1), 1e3)

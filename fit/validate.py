@@ -9,17 +9,18 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["error_statistics", "compare", "example_path", "EXAMPLE_NAME"]
 
 
-def error_statistics(measured, predicted, gap_mm) -> dict:
+def error_statistics(measured: ArrayLike, predicted: ArrayLike, gap_mm: ArrayLike) -> dict:
     """RMS and max absolute [N] and relative errors, overall and split at 0.5 mm."""
     measured = np.asarray(measured, float)
     predicted = np.asarray(predicted, float)
     gap_mm = np.asarray(gap_mm, float)
 
-    def block(sel):
+    def block(sel: np.ndarray):
         if not np.any(sel):
             return {"n": 0}
         e = predicted[sel] - measured[sel]
@@ -34,7 +35,7 @@ def error_statistics(measured, predicted, gap_mm) -> dict:
     return {"all": block(allp), "gap_below_0.5mm": block(gap_mm < 0.5), "gap_from_0.5mm": block(gap_mm >= 0.5)}
 
 
-def compare(points, fea_force, lpm_force) -> tuple[dict, dict]:
+def compare(points: dict, fea_force: np.ndarray, lpm_force: np.ndarray) -> tuple[dict, dict]:
     """Per-point columns (arrays, in the order of the output CSV) and statistics of the FEA and LPM predictions."""
     meas = np.asarray(points["force_N"], float)
     cols = {"row": np.asarray(points["row"]), "magnet": np.asarray(points["magnet"]),

@@ -23,6 +23,7 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,10 +101,10 @@ class _Geo:
         self.g = gmsh.model.geo
         self.lines: dict[tuple[int, int], int] = {}
 
-    def pt(self, x, y, size):
+    def pt(self, x: float, y: float, size: float):
         return self.g.addPoint(x, y, 0.0, size)
 
-    def line(self, a, b):
+    def line(self, a: int, b: int):
         if (a, b) in self.lines:
             return self.lines[(a, b)]
         if (b, a) in self.lines:
@@ -112,10 +113,10 @@ class _Geo:
         self.lines[(a, b)] = tag
         return tag
 
-    def loop(self, pts):
+    def loop(self, pts: Sequence[int]):
         return self.g.addCurveLoop([self.line(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts))])
 
-    def surface(self, pts, holes=()):
+    def surface(self, pts: Sequence[int], holes: Sequence[int] = ()):
         return self.g.addPlaneSurface([self.loop(pts), *holes])
 
 
@@ -266,7 +267,7 @@ def _coils_and_window(G, geom, P, L, sizes):
     hl, tr = geom.leg_height_m, geom.root_thickness_m
     cl, sh, ch = geom.clearance_m, geom.sense_height_m, geom.coil_height_m
 
-    def rect(x0, x1, y0, y1, size):
+    def rect(x0: float, x1: float, y0: float, y1: float, size: float):
         pts = [G.pt(x0, y0, size), G.pt(x1, y0, size), G.pt(x1, y1, size), G.pt(x0, y1, size)]
         return pts, G.surface(pts)
 
@@ -291,7 +292,7 @@ def _air(G, geom, P, L, A, outline, sizes, kelvin):
     cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
     radius = geom.air_radius_factor * 0.5 * math.hypot(xmax - xmin, ymax - ymin)
 
-    def disc(x0):
+    def disc(x0: float):
         ctr = G.pt(x0, cy, lc_f)
         pts = [G.pt(x0 + radius * math.cos(a), cy + radius * math.sin(a), lc_f)
                for a in (0, 0.5 * math.pi, math.pi, 1.5 * math.pi)]
@@ -355,7 +356,7 @@ def _extract(gmsh, groups, kelvin, band, n_layers):
     t = renum[t_full].T.copy()
     p = xy[used].T.copy()
 
-    def curve_nodes(curves):
+    def curve_nodes(curves: Sequence[int]):
         out = []
         for cu in curves:
             ntags, _, _ = gmsh.model.mesh.getNodes(1, abs(cu), includeBoundary=True)

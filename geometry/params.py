@@ -397,6 +397,6 @@ def actuator_from_dict(cfg: dict, base: Actuator | None = None) -> Actuator:
     return act
 
 
-def as_dict(obj) -> dict:
+def as_dict(obj: object) -> dict:
     """Plain-dict form of a geometry dataclass (for JSON attributes and hashing)."""
     return dataclasses.asdict(obj)

@@ -7,6 +7,11 @@ ground floor because every stage's ``io`` module and the command line use it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 import contextlib
 import os
 import tempfile
@@ -57,7 +62,7 @@ def write_bytes_atomic(path: str, data: bytes) -> None:
         fh.write(data)
 
 
-def save_figure(fig, path: str) -> None:
+def save_figure(fig: Figure, path: str) -> None:
     """Save a matplotlib ``Figure`` (built without pyplot) to ``path`` atomically."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp)

@@ -24,6 +24,7 @@ from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import PchipInterpolator
 
 from .numerics import rk4_step_scalar
@@ -79,13 +80,14 @@ def _interp(x: float, xp, fp) -> float:
     return float(slope * (x - xp[j]) + fp[j])
 
 
-def thesis_waveform(voltage_V=THESIS_PULSE_V, on_s=THESIS_PULSE_ON_S, end_s=3.5e-3) -> Waveform:
+def thesis_waveform(voltage_V: float = THESIS_PULSE_V, on_s: float = THESIS_PULSE_ON_S,
+                    end_s: float = 3.5e-3) -> Waveform:
     """+V held ``on_s`` [s], then -V while i > 0, then open (thesis Sec. 4.3.2, 7.2.2)."""
     return Waveform(np.array([0.0, on_s]), np.array([voltage_V, voltage_V]), reverse_after_s=on_s,
                     reverse_V=-voltage_V, end_s=end_s, label=f"{voltage_V:g} V for {on_s * 1e3:g} ms, then reversal")
 
 
-def constant_waveform(voltage_V, end_s) -> Waveform:
+def constant_waveform(voltage_V: float, end_s: float) -> Waveform:
     """Return a constant ``voltage_V`` [V] until ``end_s`` [s] (no reversal)."""
     return Waveform(np.array([0.0, end_s]), np.array([voltage_V, voltage_V]), end_s=end_s, label=f"{voltage_V:g} V")
 
@@ -99,7 +101,7 @@ class _ScalarPchip:
     scipy's own order (``_ppoly.evaluate_poly1``) are repeated here, so the values are identical.
     """
 
-    def __init__(self, x, y):
+    def __init__(self, x: np.ndarray, y: np.ndarray):
         pp = PchipInterpolator(x, y, extrapolate=True)
         self.x = [float(v) for v in pp.x]
         self.c = [tuple(float(v) for v in pp.c[::-1, j]) for j in range(pp.c.shape[1])]  # lowest power first
@@ -119,7 +121,7 @@ class _ScalarPchip:
 class CircuitCurve:
     """Monotone lambda(i) and F(i) of one gap (i >= 0), with the inverse i(lambda)."""
 
-    def __init__(self, current_A, lambda_Wb, force_N):
+    def __init__(self, current_A: ArrayLike, lambda_Wb: ArrayLike, force_N: ArrayLike):
         i = np.concatenate([[0.0], np.asarray(current_A, float)])
         lam = np.concatenate([[0.0], np.asarray(lambda_Wb, float)])
         F = np.concatenate([[0.0], np.asarray(force_N, float)])
@@ -130,26 +132,27 @@ class CircuitCurve:
         self._inv = _ScalarPchip(lam[rising], i[rising])
         self._F = _ScalarPchip(i, F)
 
-    def current(self, lam):
+    def current(self, lam: float):
         """i(lambda) [A]."""
         return self._inv(max(float(lam), 0.0))
 
-    def flux(self, i):
+    def flux(self, i: float):
         """lambda(i) [Wb]."""
         return self._lam(float(i))
 
-    def force(self, i):
+    def force(self, i: float):
         """Valve force F(i) [N]."""
         return self._F(max(float(i), 0.0))
 
 
-def lpm_curve(p: SaturableParams, gap_m: float, i_max=100.0, n=400) -> CircuitCurve:
+def lpm_curve(p: SaturableParams, gap_m: float, i_max: float = 100.0, n: int = 400) -> CircuitCurve:
     """Return the saturable LPM's curves at valve gap ``gap_m`` [m] up to ``i_max`` [A]."""
     i = np.linspace(i_max / n, i_max, n)
     return CircuitCurve(i, flux_linkage(p, gap_m, i), force(p, gap_m, i))
 
 
-def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e_ohm: float | None = None):
+def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform: Waveform, dt_s: float = 1e-6,
+                     R_e_ohm: float | None = None):
     """Fixed-step RK4 of the coil circuit with the H-bridge logic; returns dict of arrays."""
     t_end = waveform.end_s
     n = int(np.ceil(t_end / dt_s))
@@ -158,7 +161,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
     mode = "voltage"
     out = {k: np.zeros(n + 1) for k in ("i", "im", "lam", "F", "v")}
 
-    def rate(lam, tt, mode, im=None, v=None):
+    def rate(lam: float, tt: float, mode: int, im: float | None = None, v: float | None = None):
         im = curve.current(lam) if im is None else im
         if mode == "open":
             return 0.0  # handled by the exact decay below
@@ -167,7 +170,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
             return (v - R_ohm * im) / (1 + R_ohm / R_e_ohm)
         return v - R_ohm * im
 
-    def terminal(lam, tt, mode):
+    def terminal(lam: float, tt: float, mode: int):
         im = curve.current(lam)
         if mode == "open":
             return 0.0, im
@@ -206,7 +209,7 @@ def simulate_circuit(curve: CircuitCurve, R_ohm: float, waveform, dt_s=1e-6, R_e
     return out
 
 
-def peaks(t, i, F) -> dict:
+def peaks(t: np.ndarray, i: np.ndarray, F: np.ndarray) -> dict:
     """Peak current [A], its time [s] and peak valve force [N] of a trace."""
     k = int(np.argmax(i))
     return {"peak_current_A": float(i[k]), "time_to_peak_current_s": float(t[k]),

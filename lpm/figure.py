@@ -7,6 +7,11 @@ figures here have fixed label sizes, so fixed margins in inches do the same job 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["new_figure", "fixed_layout"]
 
 
@@ -17,7 +22,8 @@ def new_figure(**kw):
     return Figure(**kw)
 
 
-def fixed_layout(fig, left_in=0.85, right_in=0.25, bottom_in=0.6, top_in=0.45, wspace=0.25, hspace=0.3) -> None:
+def fixed_layout(fig: Figure, left_in: float = 0.85, right_in: float = 0.25, bottom_in: float = 0.6,
+                 top_in: float = 0.45, wspace: float = 0.25, hspace: float = 0.3) -> None:
     """Place the subplots with margins given in inches (axis labels left and below, a title above)."""
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=left_in / w, right=1 - right_in / w, bottom=bottom_in / h, top=1 - top_in / h,

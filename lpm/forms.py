@@ -37,9 +37,11 @@ the same formulas; ``tests/test_forms.py`` checks F = dW'/dx, lambda = dW'/di an
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .magnets import SaturableMagnet
 from .published import HALF_STROKE_M
@@ -95,9 +97,11 @@ class TwoReluctanceParams:
 
 
 PARAMETERS = {"saturable": SaturableParams, "saturable_leakage": LeakageParams, "two_reluctance": TwoReluctanceParams}
+#: The parameters of any form.
+LPMParams = SaturableParams | LeakageParams | TwoReluctanceParams
 
 
-def form_of(p) -> str:
+def form_of(p: LPMParams) -> str:
     """Return the form name of a parameter set."""
     for name, cls in PARAMETERS.items():
         if isinstance(p, cls):
@@ -105,7 +109,7 @@ def form_of(p) -> str:
     raise TypeError(f"not an LPM parameter set: {type(p).__name__}")
 
 
-def params_from(form: str, values) -> object:
+def params_from(form: str, values: Sequence[float]) -> object:
     """Parameters of ``form`` from a dict (by field name) or a sequence (in field order)."""
     cls = PARAMETERS[form]
     if isinstance(values, dict):
@@ -189,7 +193,7 @@ def _leak_sat(p):
     return SaturableParams(p.psi_Wb, p.beta_m_per_A, p.kappa_m, p.alpha_per_A)
 
 
-def form_flux(p, gap_m, i_A):
+def form_flux(p: LPMParams, gap_m: ArrayLike, i_A: ArrayLike):
     """lambda(gap, i) [Wb] of any form (vectorised)."""
     if isinstance(p, SaturableParams):
         return sat_flux(p, gap_m, i_A)
@@ -198,7 +202,7 @@ def form_flux(p, gap_m, i_A):
     return _two_flux(p, gap_m, i_A)
 
 
-def form_force(p, gap_m, i_A):
+def form_force(p: LPMParams, gap_m: ArrayLike, i_A: ArrayLike):
     """Valve force F = dW'/dx [N] of any form (vectorised)."""
     if isinstance(p, SaturableParams):
         return sat_force(p, gap_m, i_A)
@@ -207,7 +211,7 @@ def form_force(p, gap_m, i_A):
     return _two_force(p, gap_m, i_A)
 
 
-def form_coenergy(p, gap_m, i_A):
+def form_coenergy(p: LPMParams, gap_m: ArrayLike, i_A: ArrayLike):
     """Coenergy W'(gap, i) [J] of any form (vectorised)."""
     if isinstance(p, SaturableParams):
         return sat_coenergy(p, gap_m, i_A)
@@ -315,7 +319,7 @@ class TwoReluctanceMagnet:
         P = self.beta / d + self.fringe
         return self.beta / (d * d * P * P)
 
-    def main_current(self, gap, lm):
+    def main_current(self, gap: float, lm: float):
         """i(gap, lambda_m) [A]: explicit."""
         return lm / (self.beta / self._d(gap) + self.fringe) + self._h(lm)
 
@@ -407,7 +411,7 @@ class TwoReluctanceMagnet:
         return self.beta / max(P - self.fringe, 1e-12) - self.off
 
 
-def magnet_for(p, R_ohm: float, lever: float = 1.0):
+def magnet_for(p: LPMParams, R_ohm: float, lever: float = 1.0):
     """Return the scalar magnet of any form's parameters."""
     if isinstance(p, SaturableParams):
         return SaturableMagnet(p, R_ohm, lever)

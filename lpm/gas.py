@@ -28,9 +28,11 @@ Quadratic simplification (4.33)–(4.34): :math:`F_{gs} = \gamma f_1(x_L)`,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
 from .mechanics import TABLE_B2, MechParams
@@ -113,17 +115,17 @@ def outflow(p: GasParams, P: float, lift_m: float) -> float:
     return mass_flow_kg_per_s(p, P, curtain_area_m2(p, lift_m), p.exhaust_valves)
 
 
-def curtain_area(p: GasParams, lift_m):
+def curtain_area(p: GasParams, lift_m: ArrayLike):
     """:func:`curtain_area_m2` element by element over ``lift_m`` [m] (array in, array out)."""
     return np.vectorize(lambda d: curtain_area_m2(p, float(d)), otypes=[float])(lift_m)
 
 
-def mass_flow(p: GasParams, P, area):
+def mass_flow(p: GasParams, P: ArrayLike, area: ArrayLike):
     """:func:`mass_flow_kg_per_s` of one valve element by element over ``P`` [Pa abs] and ``area`` [m^2]."""
     return np.vectorize(lambda pp, a: mass_flow_kg_per_s(p, float(pp), float(a)), otypes=[float])(P, area)
 
 
-def cylinder_volume(p: GasParams, t):
+def cylinder_volume(p: GasParams, t: float):
     r"""Cylinder volume [m^3] and its rate [m^3/s] at time ``t`` [s] after the exhaust valve opens.
 
     Fixed head volume for ``rpm = 0``; else the piston motion (4.26)-(4.29) with
@@ -140,8 +142,8 @@ def cylinder_volume(p: GasParams, t):
     return V, dV
 
 
-def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_B2, stroke_m=STROKE_M,
-                     t_end_s=6e-3):
+def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_B2, stroke_m: float = STROKE_M,
+                     t_end_s: float = 6e-3):
     """Free opening flight from closed (lift 0) against the gas force, with the blowdown.
 
     Returns (t, lift, gauge pressure) until the valve reaches full lift, turns back
@@ -150,7 +152,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
     """
     m, b, k, Fv = mech.m_kg, mech.b_N_s_per_m, mech.k_N_per_m, mech.F_v_N
 
-    def rhs(t, y):
+    def rhs(t: float, y: np.ndarray):
         P, x, v = y
         lift = x + stroke_m / 2
         V, dV = cylinder_volume(p, t)
@@ -159,10 +161,10 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
         a = (-b * v - k * x + Fv - Fg) / m
         return [dP, v, a]
 
-    def full(t, y):
+    def full(t: float, y: np.ndarray):
         return y[1] - stroke_m / 2
 
-    def turn(t, y):  # without a magnet the valve may turn back before full lift
+    def turn(t: float, y: np.ndarray):  # without a magnet the valve may turn back before full lift
         return y[2] if t > 0 else 1.0
 
     full.terminal = True
@@ -175,7 +177,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
     return sol.t, sol.y[1] + stroke_m / 2, sol.y[0] - p.p_atm_Pa
 
 
-def f1(c, lift_m):
+def f1(c: Sequence[float], lift_m: ArrayLike):
     """Quadratic pressure shape f1 = c1 + c2 x_L + c3 x_L^2 (dimensionless)."""
     lift_m = np.asarray(lift_m, float)
     return c[0] + c[1] * lift_m + c[2] * lift_m ** 2

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.special import lambertw
@@ -27,7 +28,26 @@ from .numerics import bilinear_cell, log_gap_index
 from .published import HALF_STROKE_M
 from .saturable import SaturableParams, saturable_current_force, saturable_force
 
-__all__ = ["SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows", "table_current_force"]
+__all__ = ["MagnetModel", "SaturableMagnet", "GapTables", "TableMagnet", "coenergy_rows", "table_current_force"]
+
+
+@runtime_checkable
+class MagnetModel(Protocol):
+    """What the plant, the observer, the feedforward and the landing laws ask of a magnet model.
+
+    This module's models and the LPM forms of ``lpm.forms`` satisfy it: gap g [m], current i [A], flux
+    linkage lam [Wb].
+    """
+
+    R: float  # coil resistance [Ω]
+
+    def flux(self, gap: float, i: float) -> float: ...  # noqa: D102
+
+    def current(self, gap: float, lam: float) -> float: ...  # noqa: D102
+
+    def force(self, gap: float, i: float) -> float: ...  # noqa: D102
+
+    def coenergy(self, gap: float, i: float) -> float: ...  # noqa: D102
 
 
 class SaturableMagnet:
@@ -181,8 +201,8 @@ class GapTables:
     gap_offset_m: float = 0.0
 
 
-def table_current_force(cur_t, F_t, u: float, lam: float, flux_step_Wb: float, n_gap: int, n_lam: int,
-                        current_step_A: float, n_cur: int, lever: float):
+def table_current_force(cur_t: np.ndarray, F_t: np.ndarray, u: float, lam: float, flux_step_Wb: float, n_gap: int,
+                        n_lam: int, current_step_A: float, n_cur: int, lever: float):
     """(i [A], F [N]) from the tables i(gap, lambda) ``cur_t`` and F(gap, i) ``F_t`` at gap index ``u`` (kernel).
 
     One gap index serves both lookups; no current or force below zero, both zero for ``lam <= 0``.

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .published import TABLE_B2_VALUES
 
@@ -43,7 +44,7 @@ class MechParams:
 TABLE_B2 = MechParams()
 
 
-def free_response(k_m, b_m, fv_m, x0, v0, t):
+def free_response(k_m: float, b_m: float, fv_m: float, x0: float, v0: float, t: ArrayLike):
     """Position [m] and velocity [m/s] of x'' = -b_m x' - k_m x + fv_m from (x0, v0) at t = 0.
 
     Parameters

@@ -17,13 +17,15 @@ that would dominate a 50 kHz simulation loop.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["bilinear", "linear", "bilinear_cell", "linear_cell", "log_gap_index", "bisect", "rk4_step_scalar"]
 
 
-def bilinear(x0, dx, y0, dy, table, x, y):
+def bilinear(x0: float, dx: float, y0: float, dy: float, table: np.ndarray, x: ArrayLike, y: ArrayLike):
     """Bilinear lookup on a regular grid, clamped at its edges (vectorised).
 
     Parameters
@@ -46,7 +48,7 @@ def bilinear(x0, dx, y0, dy, table, x, y):
             + (1 - fu) * fw * table[i, j + 1] + fu * fw * table[i + 1, j + 1])
 
 
-def linear(x0, dx, table, x):
+def linear(x0: float, dx: float, table: np.ndarray, x: ArrayLike):
     """Linear lookup on a regular 1-D grid, clamped at its edges (vectorised)."""
     table = np.asarray(table, float)
     u = np.clip((np.asarray(x, float) - x0) / dx, 0.0, table.size - 1.0)
@@ -55,7 +57,7 @@ def linear(x0, dx, table, x):
     return (1 - f) * table[k] + f * table[k + 1]
 
 
-def bilinear_cell(rows, u, w, nx, ny):
+def bilinear_cell(rows: Sequence[Sequence[float]], u: float, w: float, nx: int, ny: int):
     """Bilinear value of the row-list table ``rows`` at fractional indices (u, w), clamped (scalar)."""
     u = 0.0 if u < 0.0 else (nx - 1.0 if u > nx - 1.0 else u)
     w = 0.0 if w < 0.0 else (ny - 1.0 if w > ny - 1.0 else w)
@@ -70,7 +72,7 @@ def bilinear_cell(rows, u, w, nx, ny):
     return (1 - fu) * (1 - fw) * r0[j] + fu * (1 - fw) * r1[j] + (1 - fu) * fw * r0[j + 1] + fu * fw * r1[j + 1]
 
 
-def linear_cell(values, u, n):
+def linear_cell(values: Sequence[float], u: float, n: int):
     """Linear value of the list ``values`` at fractional index u, clamped (scalar)."""
     u = 0.0 if u < 0.0 else (n - 1.0 if u > n - 1.0 else u)
     k = int(u)
@@ -80,7 +82,7 @@ def linear_cell(values, u, n):
     return (1 - f) * values[k] + f * values[k + 1]
 
 
-def bisect(f, target, lo, hi, iters):
+def bisect(f: Callable[[float], float], target: float, lo: float, hi: float, iters: int):
     """Bracket ``(lo, hi)`` of where the non-decreasing ``f`` crosses ``target``, after ``iters`` halvings.
 
     At every step the midpoint replaces ``lo`` if ``f(mid) < target``, else ``hi``.
@@ -103,7 +105,7 @@ def log_gap_index(gap: float, gap0: float, log_gap0: float, log_gap_step: float,
     return u if u < n_gap - 1.0 else n_gap - 1.0
 
 
-def rk4_step_scalar(f, t, y, h):
+def rk4_step_scalar(f: Callable[[float, float], float], t: float, y: float, h: float):
     """One classical fourth-order Runge-Kutta step of the scalar ``y' = f(t, y)`` over ``h``."""
     k1 = f(t, y)
     k2 = f(t + h / 2, y + h / 2 * k1)

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .published import HALF_STROKE_M, TABLE_B1_VALUES
 
@@ -50,12 +51,12 @@ class SaturableParams:
     kappa_m: float
     alpha_per_A: float
 
-    def g(self, gap_m):
+    def g(self, gap_m: ArrayLike):
         """G = beta/(kappa - x) + alpha [1/A] at valve gap ``gap_m`` [m]."""
         d = self.kappa_m - (HALF_STROKE_M - np.asarray(gap_m, float))
         return self.beta_m_per_A / d + self.alpha_per_A
 
-    def dg(self, gap_m):
+    def dg(self, gap_m: ArrayLike):
         """dg/dx = beta/(kappa - x)^2 [1/(A m)]."""
         d = self.kappa_m - (HALF_STROKE_M - np.asarray(gap_m, float))
         return self.beta_m_per_A / d ** 2
@@ -65,31 +66,31 @@ class SaturableParams:
 TABLE_B1 = {m: SaturableParams(**v) for m, v in TABLE_B1_VALUES.items()}
 
 
-def flux_linkage(p: SaturableParams, gap_m, i_A):
+def flux_linkage(p: SaturableParams, gap_m: ArrayLike, i_A: ArrayLike):
     """lambda(x, i) [Wb]."""
     return p.psi_Wb * (1 - np.exp(-np.asarray(i_A, float) * p.g(gap_m)))
 
 
-def dlambda_di(p: SaturableParams, gap_m, i_A):
+def dlambda_di(p: SaturableParams, gap_m: ArrayLike, i_A: ArrayLike):
     """D lambda / d i [H]."""
     g = p.g(gap_m)
     return p.psi_Wb * g * np.exp(-np.asarray(i_A, float) * g)
 
 
-def dlambda_dx(p: SaturableParams, gap_m, i_A):
+def dlambda_dx(p: SaturableParams, gap_m: ArrayLike, i_A: ArrayLike):
     """D lambda / d x [Wb/m] (x toward the poles)."""
     i = np.asarray(i_A, float)
     return p.psi_Wb * i * p.dg(gap_m) * np.exp(-i * p.g(gap_m))
 
 
-def coenergy(p: SaturableParams, gap_m, i_A):
+def coenergy(p: SaturableParams, gap_m: ArrayLike, i_A: ArrayLike):
     """W'(x, i) [J] (5.66)."""
     i = np.asarray(i_A, float)
     g = p.g(gap_m)
     return p.psi_Wb * (i + np.expm1(-i * g) / g)
 
 
-def force(p: SaturableParams, gap_m, i_A):
+def force(p: SaturableParams, gap_m: ArrayLike, i_A: ArrayLike):
     """F = dW'/dx [N] (4.18 without the lever factor; attraction positive)."""
     i = np.asarray(i_A, float)
     g = p.g(gap_m)
