@@ -9,10 +9,9 @@ import os
 import tempfile
 
 from fem.io import read_tables
-from geometry import GAP_MAX_M, GAP_MIN_M
 
 from .errors import UsageError
-from .ranges import check
+from .ranges import RANGES, check
 
 __all__ = ["Parser", "emit", "gap_m", "writable_dir", "connect", "parse_points", "read_table"]
 
@@ -35,9 +34,9 @@ def emit(summary: dict, as_json: bool) -> bool:
 
 def gap_m(gap_mm: float, flag: str = "--gap-mm") -> float:
     """Check a valve gap [mm] against the model's range; return it in metres."""
-    if not (math.isfinite(gap_mm) and GAP_MIN_M * 1e3 - 1e-12 <= gap_mm <= GAP_MAX_M * 1e3 + 1e-12):
-        raise UsageError(f"{flag} {gap_mm:g}: the valve gap must lie in [{GAP_MIN_M * 1e3:.2f}, "
-                         f"{GAP_MAX_M * 1e3:.2f}] mm")
+    lo, hi = RANGES["--gap-mm"][:2]
+    if not (math.isfinite(gap_mm) and lo - 1e-12 <= gap_mm <= hi + 1e-12):
+        raise UsageError(f"{flag} {gap_mm:g}: the valve gap must lie in [{lo:.2f}, {hi:.2f}] mm")
     return gap_mm * 1e-3
 
 

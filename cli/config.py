@@ -20,7 +20,7 @@ from geometry import Actuator, GeometryError, actuator_from_dict
 from lpm.published import THESIS_GAPS_MM, THESIS_PULSE_ON_S, THESIS_PULSE_V
 
 from .errors import UsageError
-from .ranges import check
+from .ranges import RANGES, check
 
 __all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver"]
 
@@ -124,9 +124,10 @@ def _check_downstream(tr: TransientSettings, sm: SimulateSettings, path: str) ->
                 check(flag, getattr(obj, k), integer=isinstance(getattr(obj, k), int))
             except UsageError as exc:
                 raise UsageError(f"config {path}: {sec}.{k}{str(exc)[len(flag):]}") from None
+    lo, hi = RANGES["--gap-mm"][:2]
     for g in tr.gaps_mm:
-        if not 0.0 <= g <= 8.0:
-            raise UsageError(f"config {path}: transient.gaps_mm value {g:g} outside [0, 8] mm")
+        if not lo <= g <= hi:
+            raise UsageError(f"config {path}: transient.gaps_mm value {g:g} outside [{lo:g}, {hi:g}] mm")
     if sm.sensing not in SENSING or sm.controller not in CONTROLLERS:
         raise UsageError(f"config {path}: simulate.sensing must be flux/ideal and simulate.controller one of "
                          f"{', '.join(CONTROLLERS)}")

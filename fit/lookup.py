@@ -40,8 +40,8 @@ from scipy.interpolate import PchipInterpolator
 
 from lpm.numerics import bilinear, linear
 
-__all__ = ["TableInterpolant", "LookupTables", "build_lookup", "table_accuracy", "relative_flux", "log_axis",
-           "invert_rows", "c_header_text", "axis_units"]
+__all__ = ["TableInterpolant", "LookupTables", "LookupResolution", "build_lookup", "table_accuracy", "relative_flux",
+           "log_axis", "invert_rows", "c_header_text", "axis_units"]
 
 
 class TableInterpolant:
@@ -219,12 +219,36 @@ def relative_flux(pos_cur: tuple[float, float], lam_lo: np.ndarray, lam_hi: np.n
     return (np.asarray(lam, float) - lo) / (hi - lo)
 
 
+@dataclass(frozen=True)
+class LookupResolution:
+    """Sizes and ranges of the exported lookup tables (the defaults are what ``fit`` exports).
+
+    Attributes
+    ----------
+    n_gap, n_cur, n_lam : int
+        Points of the (gap, current) tables' axes and of the current table's flux axis.
+    gap_max_m, cur_max_A : float
+        Their largest gap [m] and current [A] (each at most the FEA table's).
+    pos_cur : tuple of float
+        Current range [A] of the position table; ``pos_n_cur``, ``pos_n_lam`` its points in current and in
+        the normalised flux; ``pos_gap_max_m`` its largest gap [m] (clamped there).
+    """
+
+    n_gap: int = 201
+    n_cur: int = 201
+    n_lam: int = 801
+    gap_max_m: float = 8e-3
+    cur_max_A: float = 40.0
+    pos_cur: tuple[float, float] = (0.5, 40.0)
+    pos_n_cur: int = 313
+    pos_n_lam: int = 800
+    pos_gap_max_m: float = 8e-3
+
+
 def build_lookup(magnet: str, gap_m: ArrayLike, current_A: ArrayLike, lam: ArrayLike, force: ArrayLike,
-                 sense_equiv_lam: ArrayLike | None = None, *, n_gap: int = 201, n_cur: int = 201, n_lam: int = 801,
-                 gap_max_m: float = 8e-3, cur_max_A: float = 40.0, pos_cur: tuple[float, float] = (0.5, 40.0),
-                 pos_n_cur: int = 313, pos_n_lam: int = 800, pos_gap_max_m: float = 8e-3, source: str = "",
-                 gap_offset_m: float = 0.0):
-    """Regular lookup tables from a table on (gap_m x current_A).
+                 sense_equiv_lam: ArrayLike | None = None, *, resolution: LookupResolution = LookupResolution(),
+                 source: str = "", gap_offset_m: float = 0.0):
+    """Regular lookup tables from a table on (gap_m x current_A), sized by ``resolution``.
 
     ``sense_equiv_lam`` is the sensing-coil flux linkage scaled to the
     excitation turns (defaults to ``lam``).  The position table covers
@@ -232,6 +256,9 @@ def build_lookup(magnet: str, gap_m: ArrayLike, current_A: ArrayLike, lam: Array
     The (gap, ·) tables are uniform in ln(gap + ``gap_offset_m``) (the seat's residual gap: it may be 0
     only if the smallest gap is positive).
     """
+    res = resolution
+    n_gap, n_cur, n_lam, gap_max_m, cur_max_A = res.n_gap, res.n_cur, res.n_lam, res.gap_max_m, res.cur_max_A
+    pos_cur, pos_n_cur, pos_n_lam, pos_gap_max_m = res.pos_cur, res.pos_n_cur, res.pos_n_lam, res.pos_gap_max_m
     gap_m = np.asarray(gap_m, float)
     current_A = np.asarray(current_A, float)
     cur_max_A = min(cur_max_A or float(current_A.max()), float(current_A.max()))

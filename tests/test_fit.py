@@ -17,7 +17,7 @@ from fem.io import write_tables
 from fem.tables import VARIABLES
 from fit.gas_fit import fit_f1
 from fit.io import write_lookup
-from fit.lookup import TableInterpolant, build_lookup
+from fit.lookup import LookupResolution, TableInterpolant, build_lookup
 from fit.mechanics import IdentificationError, identify_mechanics
 from fit.saturable_fit import PARAM_NAMES, fit_saturable
 from fit.validate import example_path
@@ -163,8 +163,8 @@ def test_c_header_equals_the_python_lookup_over_the_whole_input_range(tmp_path):
         pytest.skip("no C compiler on this machine (CI installs gcc)")
     p = TABLE_B1["closer"]
     gap, cur, X, Ic = _grid_arrays()
-    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=31, n_lam=51,
-                      pos_n_cur=20, pos_n_lam=60, gap_offset_m=SEAT_OFFSET_M)
+    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=SEAT_OFFSET_M,
+                      resolution=LookupResolution(n_gap=41, n_cur=31, n_lam=51, pos_n_cur=20, pos_n_lam=60))
     files = write_lookup(lt, str(tmp_path))
     rng = np.random.default_rng(3)
     names = ("flux_linkage", "force_valve", "position_gap")

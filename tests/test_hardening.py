@@ -223,15 +223,15 @@ def test_the_c_header_compiles_cleanly_in_two_units_using_none_one_or_all_lookup
     if cc is None:
         pytest.skip("no C compiler on this machine (CI installs gcc)")
     from fit.io import write_lookup
-    from fit.lookup import build_lookup
+    from fit.lookup import LookupResolution, build_lookup
     from lpm.saturable import TABLE_B1, flux_linkage, force
 
     p = TABLE_B1["opener"]
     gap = np.array([0.0, 0.1, 0.5, 1.0, 2.0, 8.0]) * 1e-3
     cur = np.array([0.5, 2, 5, 10, 20, 40.0])
     X, Ic = np.meshgrid(gap, cur, indexing="ij")
-    lt = build_lookup("opener", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=21, n_cur=11, n_lam=21,
-                      pos_n_cur=11, pos_n_lam=21, gap_offset_m=0.1e-3)
+    lt = build_lookup("opener", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=0.1e-3,
+                      resolution=LookupResolution(n_gap=21, n_cur=11, n_lam=21, pos_n_cur=11, pos_n_lam=21))
     write_lookup(lt, str(tmp_path))
     uses = {"none": "", "one": "s += fluxdat_opener_force_valve(1e-3, 10.0);",
             "all": "s += fluxdat_opener_force_valve(1e-3, 10.0) + fluxdat_opener_flux_linkage(1e-3, 10.0) "

@@ -68,7 +68,7 @@ def _spied_magnet(cls, spy):
 
 def _lpm_lookup(name):
     """The lookup tables of the published LPM of ``name`` (the controller's model of an identification)."""
-    from fit.lookup import build_lookup
+    from fit.lookup import LookupResolution, build_lookup
     from lpm.saturable import flux_linkage, force
 
     p = TABLE_B1[name]
@@ -76,8 +76,8 @@ def _lpm_lookup(name):
     cur = np.linspace(0.5, 40.0, 40)
     X, Ic = np.meshgrid(gap, cur, indexing="ij")
     off = p.kappa_m - 4e-3
-    return build_lookup(name, gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), n_gap=41, n_cur=41, n_lam=81,
-                        pos_n_cur=313, pos_n_lam=60, gap_offset_m=off)
+    return build_lookup(name, gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=off,
+                        resolution=LookupResolution(n_gap=41, n_cur=41, n_lam=81, pos_n_cur=313, pos_n_lam=60))
 
 
 def _sampled(lpm, scale):
