@@ -218,3 +218,52 @@ def test_the_observers_error_poles_are_at_minus_w0_with_the_magnets_stiffness_in
                    - np.array(obs.rate(list(zm), y_true, Fm, stiffness_N_per_m))) / (2 * h)
     coeffs = np.poly(J)
     np.testing.assert_allclose(coeffs, [1.0, 3 * w0, 3 * w0 ** 2, w0 ** 3], rtol=1e-5)
+
+
+@pytest.mark.parametrize("delay_us", [0.0, 20.0, 60.0])
+def test_the_sensor_delay_hands_the_controller_the_reading_of_whole_periods_ago(delay_us):
+    """With ``sensor_delay_s`` = k control periods, ``measure`` returns what ``read`` gave k ticks before."""
+    from control.config import SimConfig
+    from control.plant import MagnetChannel, Plant
+    from control.sensors import Sensors
+    from control.view import MagnetView
+    from lpm.gas import GasParams
+
+    cfg = SimConfig.noise_free(sensor_delay_s=delay_us * 1e-6)
+    k = cfg.sensors.delay_periods
+    assert k == round(delay_us / 20.0)
+    mags = {n: SaturableMagnet(TABLE_B1[n], 0.5) for n in ("opener", "closer")}
+    o, c = MagnetChannel(mags["opener"], 1), MagnetChannel(mags["closer"], -1)
+    plant = Plant(TABLE_B2, o, c, GasParams())
+    clock = [0.0]
+    sens = Sensors(cfg.sensors, plant, lambda: clock[0], {1: MagnetView(mags["opener"], 1),
+                                                          -1: MagnetView(mags["closer"], -1)})
+    now = []
+    for n in range(8):
+        o.lam = 0.01 * (n + 1)  # a flux that rises every period: each reading differs
+        clock[0] = n * cfg.dt_control_s
+        sens.tick(o, c)
+        now.append(sens.read(o))
+        assert sens.measure(o) == now[max(n - k, 0)]
+
+
+def test_the_stiffness_estimate_averages_the_first_fits_then_forgets_at_its_weight():
+    """moved_stiffness: fit n is weighted max(forgetting, 1/n) (the running mean of the first 1/forgetting fits,
+    then exponential forgetting); a fit beyond +-30 % of the nominal is clipped there first."""
+    from control.config import SimConfig
+    from control.stiffness import moved_stiffness
+
+    forgetting = SimConfig().stiffness.forgetting
+    assert forgetting == SimConfig().stiffness_forgetting == 0.2
+    k0 = 1.0e5
+    fits = [1.05e5, 0.97e5, 1.10e5, 1.02e5, 0.99e5, 1.08e5, 1.01e5]
+    k = k0
+    for n, f in enumerate(fits, start=1):
+        k = moved_stiffness(k, f, k0, n, forgetting)
+        if n <= 5:  # 1/n >= forgetting: the mean so far
+            assert k == pytest.approx(np.mean(fits[:n]), rel=1e-12)
+    k5 = np.mean(fits[:5])
+    k6 = 0.8 * k5 + 0.2 * fits[5]
+    assert k == pytest.approx(0.8 * k6 + 0.2 * fits[6], rel=1e-12)
+    assert moved_stiffness(k0, 5.0 * k0, k0, 1, forgetting) == pytest.approx(1.3 * k0)
+    assert moved_stiffness(k0, 0.0, k0, 1, forgetting) == pytest.approx(0.7 * k0)

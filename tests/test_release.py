@@ -8,6 +8,7 @@ the physics, not a coincidence of one operating point.
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from control.config import SimConfig
@@ -16,7 +17,7 @@ from control.simulation import run_simulation
 from lpm.gas import GasParams, gas_force_N
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2
-from lpm.published import RESISTANCE_OHM
+from lpm.published import HALF_STROKE_M, RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
 
 
@@ -83,3 +84,27 @@ def test_the_holding_margin_is_the_pull_at_the_lowest_hold_current_over_the_spri
         pull = SaturableMagnet(TABLE_B1["closer"], 0.46).force(0.0, level - cfg.hold_band_A)
         assert margin == pytest.approx(pull - seat_push_N(TABLE_B2, True), rel=1e-12)
         assert (margin > 0) == holds, margin
+
+
+def test_the_pre_release_holds_the_last_part_of_a_hold_at_its_own_level():
+    """A 2 ms hold with pre_release 0.5 ms at 2 A: the on-off band sits at 4.0 A before; from 1.5 ms the coil
+    discharges at -V (0.4 ms at the seat's inductance) and then stays in the band at 2.0 A; the armature stays
+    seated."""
+    from control.cycle import CycleSimulation
+    from control.models import ControllerModel, PlantModel
+
+    mags = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
+    cfg = SimConfig.noise_free(pre_release_s=0.5e-3, pre_release_A=2.0)
+    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags, nominal={}), cfg, trace=True)
+    sim.hold(sim.c, sim.o, 2e-3)
+    t, ic = np.array(sim.tr["t"]), np.array(sim.tr["ic"])
+    band = cfg.hold_band_A + 0.1  # the band plus one 20 us period of rise
+    early = ic[(t > 0.5e-3) & (t <= 1.5e-3)]
+    assert np.all(np.abs(early - cfg.i_hold_A) < band), (early.min(), early.max())
+    pre = ic[t > 1.5e-3 + 1e-9]
+    assert np.all(np.diff(pre[:5]) < 0)  # discharging from the start of the pre-release
+    reached = np.flatnonzero(pre <= 2.0 + band)
+    assert reached.size and reached[0] < pre.size - 3
+    late = pre[reached[0]:]
+    assert np.all(np.abs(late - 2.0) < band), (late.min(), late.max())
+    assert sim.plant.x == -HALF_STROKE_M
