@@ -55,7 +55,7 @@ from .landing import landing_law, nominal_references
 from .models import ControllerModel, PlantModel
 from .observer import Observer
 from .plant import MagnetChannel, Plant
-from .records import Sample, Stroke, stroke_record
+from .records import Sample, Stroke, StrokeBook, stroke_record
 from .release import RELEASE_GAP_M
 from .sensors import Sensors
 from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
@@ -148,17 +148,17 @@ class CycleSimulation:
         p = self.plant
         yy = st.sign * p.x
         if impact is not None and p.last_contact == st.sign:  # a contact at this stroke's seat (even if it rebounded)
-            st.impacts.append(impact)
-            if st.t_first is None:
-                st.t_first = self.t
-        if st.t_first is None:
+            st.book.impacts.append(impact)
+            if st.book.t_first is None:
+                st.book.t_first = self.t
+        if st.book.t_first is None:
             return
         lift = HALF_STROKE_M - yy
-        st.max_lift = max(st.max_lift, lift)
+        st.book.max_lift = max(st.book.max_lift, lift)
         off = lift > self.cfg.landing.liftoff_tolerance_m
-        if off and not st.off_seat:
-            st.lift_offs += 1
-        st.off_seat = off
+        if off and not st.book.off_seat:
+            st.book.lift_offs += 1
+        st.book.off_seat = off
 
     # holds and the initialisation ---------------------------------------------------------------------------
     def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
@@ -254,7 +254,7 @@ class CycleSimulation:
         vt_i, vt_v = zip(*ms.v_engage_vs_i, strict=True)
         st = Stroke(land=land, other=other, view=self.views[sign], other_view=self.views[-sign], name=name, sign=sign,
                     t_cmd=self.t, observer=obs, law=self.laws[sign], v_target=lambda i: float(np.interp(i, vt_i, vt_v)),
-                    energy0=list(self.plant.energy), i_ff=ms.i_engage_A)
+                    book=StrokeBook(list(self.plant.energy)), i_ff=ms.i_engage_A)
         self._watch = st
         return st
 
@@ -265,6 +265,7 @@ class CycleSimulation:
         if st.mode == "hold":
             return True
         self._advance()
+        st.n += 1  # the controller's sample count (its feedforward replans every 5th)
         self._book(st)
         if self.cfg.sensors.sensing == "ideal":
             self._record(st.mode)
@@ -415,17 +416,16 @@ class CycleSimulation:
 
     # bookkeeping -------------------------------------------------------------------------------------------------
     def _book(self, st: Stroke) -> None:
-        """Peak current, the release and the 98 % crossings of one control period."""
+        """Peak current, the release and the 98 % crossings of one control period (the stroke's book only)."""
         p = self.plant
-        st.n += 1
-        st.peak = max(st.peak, st.land.current(p.x), st.other.current(p.x))
+        st.book.peak = max(st.book.peak, st.land.current(p.x), st.other.current(p.x))
         yy = st.sign * p.x
-        if st.t_off is None and yy > -HALF_STROKE_M + RELEASE_GAP_M:
-            st.t_off = self.t
-        if st.t98a is None and yy > -POSITION_98_M:
-            st.t98a = self.t
-        if st.t98b is None and yy >= POSITION_98_M:
-            st.t98b = self.t
+        if st.book.t_off is None and yy > -HALF_STROKE_M + RELEASE_GAP_M:
+            st.book.t_off = self.t
+        if st.book.t98a is None and yy > -POSITION_98_M:
+            st.book.t98a = self.t
+        if st.book.t98b is None and yy >= POSITION_98_M:
+            st.book.t98b = self.t
 
     def _reset_seated(self, coil: MagnetChannel) -> None:
         """Reset ``coil``'s flux integrator to the seated belief at its present current (the thesis resets at holds)."""

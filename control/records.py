@@ -10,12 +10,28 @@ from .observer import Observer
 from .plant import ENERGY_NAMES, MagnetChannel, Plant
 from .view import MagnetView
 
-__all__ = ["Stroke", "Sample", "stroke_record"]
+__all__ = ["Stroke", "StrokeBook", "Sample", "stroke_record"]
+
+
+@dataclass(slots=True)
+class StrokeBook:
+    """What happened to the plant during one stroke: measured for the record, never read by the controller."""
+
+    energy0: list  # the plant's energy accumulators at the command
+    impacts: list = field(default_factory=list)
+    t_first: float | None = None  # the first contact at this stroke's seat
+    t_off: float | None = None  # the armature first RELEASE_GAP_M off its starting seat
+    t98a: float | None = None
+    t98b: float | None = None
+    peak: float = 0.0
+    off_seat: bool = False
+    lift_offs: int = 0
+    max_lift: float = 0.0
 
 
 @dataclass(slots=True)
 class Stroke:
-    """The controller's and the bookkeeping's state during one stroke (opening or closing)."""
+    """The controller's state during one stroke (opening or closing), and the stroke's :class:`StrokeBook`."""
 
     land: MagnetChannel
     other: MagnetChannel
@@ -27,7 +43,7 @@ class Stroke:
     observer: Observer
     law: object
     v_target: object
-    energy0: list
+    book: StrokeBook
     mode: str = "release"
     i_ff: float = 0.0
     brake: bool = False
@@ -39,16 +55,7 @@ class Stroke:
     seated_n: int = 0
     seat_window: list = field(default_factory=list)  # the last measured positions (seat detection)
     n: int = 0
-    impacts: list = field(default_factory=list)
-    t_first: float | None = None
     t_hold: float | None = None
-    t_off: float | None = None  # the plant's armature first RELEASE_GAP_M off its starting seat
-    t98a: float | None = None
-    t98b: float | None = None
-    peak: float = 0.0
-    off_seat: bool = False
-    lift_offs: int = 0
-    max_lift: float = 0.0
     flight: list = field(default_factory=list)  # closing flight: (t, measured y, net magnet force)
     bias_samples: list = field(default_factory=list)  # opener landing: (estimated y, force bias estimate)
     y_best: float = -HALF_STROKE_M  # ... the measured position nearest the seat so far
@@ -80,22 +87,23 @@ def stroke_record(st: Stroke, plant: Plant, gamma_unit: float, liftoff_tolerance
     Landed: the armature reached the seat, never left it by more than ``liftoff_tolerance_m`` after the first
     contact, and sits on it now.  Energy: the plant's accumulators since the stroke's command.
     """
+    b = st.book
     seated_now = st.sign * plant.x >= HALF_STROKE_M - liftoff_tolerance_m
-    landed = st.t_first is not None and st.lift_offs == 0 and seated_now
-    E = {k: a - b for k, a, b in zip(ENERGY_NAMES, plant.energy, st.energy0, strict=True)}
+    landed = b.t_first is not None and b.lift_offs == 0 and seated_now
+    E = {k: a - b for k, a, b in zip(ENERGY_NAMES, plant.energy, b.energy0, strict=True)}
     energy = {"supply_J": E["supply_opener_J"] + E["supply_closer_J"],
               "returned_J": E["returned_opener_J"] + E["returned_closer_J"],
               "copper_J": E["copper_opener_J"] + E["copper_closer_J"],
               "eddy_J": E["eddy_opener_J"] + E["eddy_closer_J"], "work_on_armature_J": E["work_on_armature_J"]}
     return {
-        "impact_velocity_m_per_s": float(max(st.impacts)) if st.impacts else None,
-        "first_impact_velocity_m_per_s": float(st.impacts[0]) if st.impacts else None,
-        "impacts": len(st.impacts), "bounces": max(len(st.impacts) - 1, 0), "lift_offs": st.lift_offs,
-        "max_lift_off_m": float(st.max_lift),
-        "transition_command_s": (st.t_first - st.t_cmd) if st.t_first is not None else None,
-        "transition_98_s": (st.t98b - st.t98a) if (st.t98a is not None and st.t98b is not None) else None,
-        "release_s": (st.t_off - st.t_cmd) if st.t_off is not None else None,
+        "impact_velocity_m_per_s": float(max(b.impacts)) if b.impacts else None,
+        "first_impact_velocity_m_per_s": float(b.impacts[0]) if b.impacts else None,
+        "impacts": len(b.impacts), "bounces": max(len(b.impacts) - 1, 0), "lift_offs": b.lift_offs,
+        "max_lift_off_m": float(b.max_lift),
+        "transition_command_s": (b.t_first - st.t_cmd) if b.t_first is not None else None,
+        "transition_98_s": (b.t98b - b.t98a) if (b.t98a is not None and b.t98b is not None) else None,
+        "release_s": (b.t_off - st.t_cmd) if b.t_off is not None else None,
         "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
-        "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(st.peak),
+        "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(b.peak),
         "landed": bool(landed), "gas_estimate_bar": st.observer.gamma / gamma_unit if st.opening else None,
     }
