@@ -1,4 +1,4 @@
-"""Command line of the hinged-actuator toolchain (the entry point; the commands live in ``cli/``).
+"""Command line of the hinged-actuator toolchain (the entry point; the commands live in ``clapper_cli/``).
 
     python pipeline.py run [--config FILE] [--quick] [--out DIR]
     python pipeline.py static --magnet opener --gap-mm 0.5 --mmf-At 1000 --json
@@ -45,7 +45,7 @@ def _start_workers_early() -> None:
 if __name__ == "__main__" and _may_use_workers(sys.argv[1:]):
     _start_workers_early()
 
-from cli import main  # noqa: E402
+from clapper_cli import main  # noqa: E402
 
 __all__ = ["main"]
 

@@ -17,7 +17,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 def main():
     """Print the held-out errors of the plant tables of ``DIR``."""
-    from control.models import control_magnets
+    from clapper_control.models import control_magnets
     from fem.driver import SolverSettings, magnet_model, materials_for
     from fem.post import evaluate_point
     from fit.io import load_model

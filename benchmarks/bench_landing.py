@@ -13,7 +13,7 @@ r"""Issue-14 landing targets: every row measured by the real ``simulate`` comman
 Rows that need ``DIR2`` are left out without it.  Two ``simulate`` commands run at a time (the machine's
 two cores), so a row's wall time is with the other core busy.  Prints one line per row, then every
 target of the issue with its measured value, then the release delay at 5 bar against the holding
-coil's flux bound (``control.release``): the part of command-to-impact that no landing law can shorten.
+coil's flux bound (``clapper_control.release``): the part of command-to-impact that no landing law can shorten.
 
 ``--tradeoff`` instead runs, in process, the profile law with its default gains and with faster ones
 (:data:`TRADEOFF`): 5-bar command-to-impact against the impact speeds of 60 random cycles, nominal and
@@ -117,8 +117,8 @@ TRADEOFF = [
 def _tradeoff_case(job):
     import dataclasses
 
-    from control.config import SimConfig
-    from control.simulation import Scenario, run_simulation
+    from clapper_control.config import SimConfig
+    from clapper_control.simulation import Scenario, run_simulation
     from fit.io import load_model
 
     model_dir, over, evo, n, k = job
@@ -183,9 +183,9 @@ def _fmt_row(name, s, wall):
 
 
 def _release_bound(model_dir, summary, p_bar=5.0):
-    from control.config import SimConfig
-    from control.models import control_magnets
-    from control.release import release_delay_bounds, seat_push_N
+    from clapper_control.config import SimConfig
+    from clapper_control.models import control_magnets
+    from clapper_control.release import release_delay_bounds, seat_push_N
     from fit.io import load_model
     from lpm.gas import GasParams, gas_force_N
     from lpm.mechanics import TABLE_B2

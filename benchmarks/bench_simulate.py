@@ -12,8 +12,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from control.config import SimConfig  # noqa: E402
-from control.simulation import run_simulation  # noqa: E402
+from clapper_control.config import SimConfig  # noqa: E402
+from clapper_control.simulation import run_simulation  # noqa: E402
 from fit.io import load_model  # noqa: E402
 
 

@@ -1,5 +1,8 @@
 import json
 import os
+import shutil
+import subprocess
+import sys
 
 import meshio
 import numpy as np
@@ -7,6 +10,8 @@ import pytest
 import xarray as xr
 
 import pipeline
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 REQUIRED = {"magnet", "gap_mm", "mmf_At", "current_A", "flux_linkage_Wb", "torque_Nm", "torque_virtual_work_Nm",
             "force_valve_N", "force_magnet_N", "newton_iterations", "residual", "converged", "nodes", "elements",
@@ -205,3 +210,31 @@ def test_simulate_json_contract_and_figures(tmp_path, capsys):
         assert 0.05 < s["energy_J"]["mean"] < 5.0
     for k in ("traces", "phase_plane", "histograms", "json"):
         assert os.path.getsize(doc["files"][k]) > 1000
+
+
+def test_the_project_imports_beside_python_control_and_fmpy_in_one_process():
+    """python-control's import name is ``control``: the project's controller package must not shadow it (it did
+    when the package was ``control``), and fmpy imports too."""
+    code = ("import control, fmpy, clapper_control, clapper_cli\n"
+            "from clapper_control.config import CONTROLLERS\n"
+            "from clapper_control.simulation import run_simulation\n"
+            "assert hasattr(control, 'NonlinearIOSystem') and hasattr(control, 'linearize'), control.__file__\n"
+            "assert 'site-packages' in control.__file__ or 'dist-packages' in control.__file__, control.__file__\n"
+            "assert 'profile' in CONTROLLERS and callable(run_simulation) and callable(fmpy.simulate_fmu)\n"
+            "import pipeline\nassert pipeline.main is clapper_cli.main\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+
+
+def test_version_names_the_release_and_the_commit_and_the_console_script_runs_the_same_commands():
+    r = subprocess.run([sys.executable, "pipeline.py", "--version"], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0 and r.stdout.startswith("clapper-valve "), r.stdout + r.stderr
+    if os.path.isdir(os.path.join(REPO, ".git")):
+        assert "(git " in r.stdout
+    exe = shutil.which("clapper-valve", path=os.path.dirname(sys.executable))
+    assert exe, "the console script clapper-valve is not installed beside this Python"
+    h = subprocess.run([exe, "--help"], capture_output=True, text=True)
+    assert h.returncode == 0 and h.stdout.startswith("usage: clapper-valve")
+    for command in ("static", "calibrate", "tables", "fit", "validate", "identify-mechanics", "transient", "simulate",
+                    "run"):
+        assert command in h.stdout

@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
-from control.models import control_magnets
-from control.observer import Observer
+from clapper_control.models import control_magnets
+from clapper_control.observer import Observer
 from fem.cache import NOT_SOLVE_INPUTS, POST_ONLY_FIELDS, materials_digest, solve_key
 from fem.driver import SolverSettings, magnet_model, materials_for
 from fem.materials import BHCurve
@@ -223,10 +223,10 @@ def test_the_observers_error_poles_are_at_minus_w0_with_the_magnets_stiffness_in
 @pytest.mark.parametrize("delay_us", [0.0, 20.0, 60.0])
 def test_the_sensor_delay_hands_the_controller_the_reading_of_whole_periods_ago(delay_us):
     """With ``sensor_delay_s`` = k control periods, ``measure`` returns what ``read`` gave k ticks before."""
-    from control.config import SimConfig
-    from control.plant import MagnetChannel, Plant
-    from control.sensors import Sensors
-    from control.view import MagnetView
+    from clapper_control.config import SimConfig
+    from clapper_control.plant import MagnetChannel, Plant
+    from clapper_control.sensors import Sensors
+    from clapper_control.view import MagnetView
     from lpm.gas import GasParams
 
     cfg = SimConfig.noise_free(sensor_delay_s=delay_us * 1e-6)
@@ -250,8 +250,8 @@ def test_the_sensor_delay_hands_the_controller_the_reading_of_whole_periods_ago(
 def test_the_stiffness_estimate_averages_the_first_fits_then_forgets_at_its_weight():
     """moved_stiffness: fit n is weighted max(forgetting, 1/n) (the running mean of the first 1/forgetting fits,
     then exponential forgetting); a fit beyond +-30 % of the nominal is clipped there first."""
-    from control.config import SimConfig
-    from control.stiffness import moved_stiffness
+    from clapper_control.config import SimConfig
+    from clapper_control.stiffness import moved_stiffness
 
     forgetting = SimConfig().stiffness.forgetting
     assert forgetting == SimConfig().stiffness_forgetting == 0.2

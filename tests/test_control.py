@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from control.config import SimConfig
-from control.cycle import simulate_cycles
-from control.flatness import flat_current, flat_states, optimise_reference
-from control.models import ControllerModel, PlantModel
-from control.observer import Observer
-from control.plant import MagnetChannel, Plant
-from control.sensors import lpm_gap
+from clapper_control.config import SimConfig
+from clapper_control.cycle import simulate_cycles
+from clapper_control.flatness import flat_current, flat_states, optimise_reference
+from clapper_control.models import ControllerModel, PlantModel
+from clapper_control.observer import Observer
+from clapper_control.plant import MagnetChannel, Plant
+from clapper_control.sensors import lpm_gap
 from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit
 from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet
@@ -256,7 +256,7 @@ def test_plant_eddy_branch_matches_the_issue_4_circuit_model():
     assert np.max(np.abs(traces[0.0] - i_ref)) > 0.05 * np.max(i_ref)
 
 
-# -- the compiled plant step (control/plant_kernel.py) -----------------------------------------------------
+# -- the compiled plant step (clapper_control/plant_kernel.py) -----------------------------------------------------
 def _leaves(d, path=""):
     if isinstance(d, dict):
         for k, v in d.items():
@@ -276,7 +276,7 @@ def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeyp
     """
     from test_plant import table_magnet
 
-    from control.plant_kernel import compiled_available
+    from clapper_control.plant_kernel import compiled_available
 
     if not compiled_available():
         pytest.skip("numba is not installed (or CLAPPER_PLANT=python): only the interpreted plant runs")

@@ -197,11 +197,12 @@ def test_readers_never_end_in_a_traceback(tmp_path, capsys, monkeypatch, kind, m
     """Every malformed file is either read correctly or refused in one line with exit 2.  The commands
     that would then compute (FEA sweeps, transients, solves) are stubbed after reading: this is a test of
     the readers."""
-    import cli.transient
-    import cli.validate
+    import clapper_cli.transient
+    import clapper_cli.validate
 
-    monkeypatch.setattr(cli.transient, "transient_stage", lambda *a, **k: {"ok": True, "cases": []})
-    monkeypatch.setattr(cli.validate, "validate_stage", lambda *a, **k: {"ok": True, "statistics": {}, "files": {}})
+    monkeypatch.setattr(clapper_cli.transient, "transient_stage", lambda *a, **k: {"ok": True, "cases": []})
+    monkeypatch.setattr(clapper_cli.validate, "validate_stage",
+                        lambda *a, **k: {"ok": True, "statistics": {}, "files": {}})
     monkeypatch.setattr(S, "sweep", lambda *a, **k: (_ for _ in ()).throw(SystemExit("read ok")))
     data = dict(_mutations(GOOD[kind] or _release_text()))[mutation]
     f = tmp_path / f"in.{'toml' if kind in ('grid', 'config') else 'csv'}"

@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from control.config import SimConfig
-from control.cycle import CycleSimulation, simulate_cycles
-from control.models import ControllerModel, PlantModel
-from control.plant import MagnetChannel, Plant
-from control.sensors import PositionTable
+from clapper_control.config import SimConfig
+from clapper_control.cycle import CycleSimulation, simulate_cycles
+from clapper_control.models import ControllerModel, PlantModel
+from clapper_control.plant import MagnetChannel, Plant
+from clapper_control.sensors import PositionTable
 from lpm.gas import GasParams
 from lpm.magnets import GapTables, SaturableMagnet, TableMagnet
 from lpm.mechanics import TABLE_B2
@@ -24,12 +24,13 @@ from lpm.saturable import TABLE_B1
 #: (module, function) pairs that may read the plant: sensor physics, the bridge's current limit, the plant
 #: itself, the scenario's initial state, and bookkeeping of the measured outcome.
 ALLOWED = {
-    ("control.sensors", "sensed"), ("control.sensors", "read"), ("control.sensors", "reset"),
-    ("control.cycle", "_advance"), ("control.cycle", "_book"), ("control.cycle", "_record"),
-    ("control.cycle", "_seat_watch"), ("control.cycle", "__init__"), ("control.cycle", "initialise"),
-    ("control.records", "stroke_record"), ("control.cycle", "_finish_stroke"),
+    ("clapper_control.sensors", "sensed"), ("clapper_control.sensors", "read"), ("clapper_control.sensors", "reset"),
+    ("clapper_control.cycle", "_advance"), ("clapper_control.cycle", "_book"), ("clapper_control.cycle", "_record"),
+    ("clapper_control.cycle", "_seat_watch"), ("clapper_control.cycle", "__init__"),
+    ("clapper_control.cycle", "initialise"),
+    ("clapper_control.records", "stroke_record"), ("clapper_control.cycle", "_finish_stroke"),
 }
-PLANT_MODULES = ("control.plant", "control.plant_kernel", "lpm.")
+PLANT_MODULES = ("clapper_control.plant", "clapper_control.plant_kernel", "lpm.")
 
 
 def _consumer():
@@ -173,7 +174,7 @@ def test_a_supply_sag_reaches_the_plant_and_not_the_controller():
 def test_at_engine_speed_the_observer_keeps_the_nominal_gas_model_whatever_the_plants_blowdown():
     """A gas-model error (the plant's discharge coefficient x 0.8, EVO 5 degrees late) changes the plant's
     blowdown but not the observer's gas shape, which is fitted from the controller's nominal gas model."""
-    from control.simulation import Scenario, run_simulation
+    from clapper_control.simulation import Scenario, run_simulation
 
     shapes = []
     for sc in (Scenario(rpm=3000.0), Scenario(rpm=3000.0, discharge_scale=0.8, evo_crank_offset_deg=5.0)):

@@ -10,13 +10,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from control.config import OPENER_SETTINGS, SimConfig
-from control.cycle import CycleSimulation, simulate_cycles
-from control.landing import ProfileLanding, nominal_references
-from control.models import ControllerModel, PlantModel
-from control.observer import Observer
-from control.plant import ENERGY_NAMES
-from control.simulation import Scenario, run_simulation
+from clapper_control.config import OPENER_SETTINGS, SimConfig
+from clapper_control.cycle import CycleSimulation, simulate_cycles
+from clapper_control.landing import ProfileLanding, nominal_references
+from clapper_control.models import ControllerModel, PlantModel
+from clapper_control.observer import Observer
+from clapper_control.plant import ENERGY_NAMES
+from clapper_control.simulation import Scenario, run_simulation
 from fit.lookup import TableInterpolant, build_lookup
 from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet
@@ -355,7 +355,7 @@ def test_engine_speed_blows_down_through_both_exhaust_valves_with_a_gas_shape_ov
 def test_nominal_references_are_memoised_by_their_inputs_and_equal_a_fresh_optimisation():
     """Equal inputs: a copy of the first result, equal to a new optimisation (cleared memo); a changed landing
     setting or mechanics optimises anew; what a caller does to its copy does not reach the memo."""
-    from control import landing as L
+    from clapper_control import landing as L
 
     mags, cfg = _published(), SimConfig.noise_free()
     L._NOMINAL_MEMO.clear()
@@ -400,7 +400,7 @@ def test_planning_on_a_pessimistic_gas_estimate_keeps_the_noisy_low_pressure_ope
 
 @pytest.mark.parametrize("kind", ["profile", "flatness", "pi", "lti-linear", "lti-saturable"])
 def test_every_landing_law_is_a_landing_law_and_with_mech_returns_a_new_value(kind):
-    from control.landing import LandingLaw, landing_law
+    from clapper_control.landing import LandingLaw, landing_law
 
     mech = TABLE_B2
     law = landing_law(kind, _published()["opener"], mech, mech.F_v_N, SimConfig.noise_free().law, None, 2e-3)

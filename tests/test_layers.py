@@ -10,7 +10,7 @@ import os
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FLOORS = {"lpm": 0, "geometry": 1, "fem": 2, "fit": 3, "control": 4, "cli": 5, "pipeline": 6}
+FLOORS = {"lpm": 0, "geometry": 1, "fem": 2, "fit": 3, "clapper_control": 4, "clapper_cli": 5, "pipeline": 6}
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 #: functions that are tables of data rather than logic (none so far); (module, function) -> reason
@@ -146,7 +146,7 @@ def test_modules_and_functions_stay_small(module):
 
 def test_the_checker_sees_a_violation():
     """Negative control: an import from a higher floor and a private name are caught."""
-    src = "from cli.common import emit\nfrom fem.cache import _x\n"
+    src = "from clapper_cli.common import emit\nfrom fem.cache import _x\n"
     tree = ast.parse(src)
     found = [(_resolve("lpm.magnets", n, False), [a.name for a in n.names]) for n in tree.body]
     assert _floor(found[0][0]) > _floor("lpm.magnets")

@@ -1,4 +1,4 @@
-"""The plant kernel's contracts over its whole input space (control/plant_kernel.py).
+"""The plant kernel's contracts over its whole input space (clapper_control/plant_kernel.py).
 
 One source runs interpreted or compiled; these tests hold the two execution paths equal at random states of
 every kind of plant (table or saturable magnets, fixed volume or piston motion, one or two exhaust valves,
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from control import plant_kernel as pk
+from clapper_control import plant_kernel as pk
 from lpm.gas import GasParams, curtain_area, curtain_area_m2, mass_flow, mass_flow_kg_per_s, outflow
 from lpm.magnets import GapTables, SaturableMagnet, TableMagnet
 from lpm.mechanics import TABLE_B2

@@ -1,6 +1,6 @@
 """The release delay: how soon after the command the armature leaves its seat, against the flux bound.
 
-The bound (``control.release``) is the holding coil's flux that must go at -V before the pull falls to the
+The bound (``clapper_control.release``) is the holding coil's flux that must go at -V before the pull falls to the
 seat's push.  The simulated delay must fall between the bounds (plus the control period the bookkeeping
 samples at) for both strokes and two gas loads; a second hold current checks that the agreement follows
 the physics, not a coincidence of one operating point.
@@ -11,9 +11,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from control.config import SimConfig
-from control.release import release_delay_bounds, seat_push_N
-from control.simulation import run_simulation
+from clapper_control.config import SimConfig
+from clapper_control.release import release_delay_bounds, seat_push_N
+from clapper_control.simulation import run_simulation
 from lpm.gas import GasParams, gas_force_N
 from lpm.magnets import SaturableMagnet
 from lpm.mechanics import TABLE_B2
@@ -72,7 +72,7 @@ def test_a_faster_discharge_path_shortens_the_release_in_proportion():
 def test_the_holding_margin_is_the_pull_at_the_lowest_hold_current_over_the_springs_push():
     """simulate.json's holding_margin_N: the controller model's seat pull at the bottom of the hold band (or of the
     pre-release level) less k S/2 -/+ F_v; at 1.2 A pre-release the published closer could no longer hold."""
-    from control.release import seat_push_N
+    from clapper_control.release import seat_push_N
     from lpm.magnets import SaturableMagnet
     from lpm.mechanics import TABLE_B2
     from lpm.saturable import TABLE_B1
@@ -90,8 +90,8 @@ def test_the_pre_release_holds_the_last_part_of_a_hold_at_its_own_level():
     """A 2 ms hold with pre_release 0.5 ms at 2 A: the on-off band sits at 4.0 A before; from 1.5 ms the coil
     discharges at -V (0.4 ms at the seat's inductance) and then stays in the band at 2.0 A; the armature stays
     seated."""
-    from control.cycle import CycleSimulation
-    from control.models import ControllerModel, PlantModel
+    from clapper_control.cycle import CycleSimulation
+    from clapper_control.models import ControllerModel, PlantModel
 
     mags = {n: SaturableMagnet(TABLE_B1[n], 0.51 if n == "opener" else 0.46) for n in ("opener", "closer")}
     cfg = SimConfig.noise_free(pre_release_s=0.5e-3, pre_release_A=2.0)

@@ -97,13 +97,13 @@ def test_run_with_an_unwritable_output_is_one_line_exit_2(tmp_path, capsys):
 
 def test_ctrl_c_in_the_tables_stage_is_one_line_exit_130(tmp_path, capsys, monkeypatch):
     """The sweep's Interrupted (finished points kept) reaches the user as one line, not a traceback."""
-    import cli.run
-    from cli.tables import Interrupted
+    import clapper_cli.run
+    from clapper_cli.tables import Interrupted
 
     def interrupted(*a, **k):
         raise Interrupted(str(tmp_path / "o" / ".cache" / "fea"))
 
-    monkeypatch.setattr(cli.run, "make_tables", interrupted)
+    monkeypatch.setattr(clapper_cli.run, "make_tables", interrupted)
     rc = pipeline.main(["run", "--quick", "--out", str(tmp_path / "o"), "--workers", "1"])
     err = capsys.readouterr().err
     assert rc == 130 and "run the same command to resume" in err and err.count("\n") == 1

@@ -2,7 +2,7 @@ r"""Landing laws from the landing gap x_lc = 1.5 mm to the seat (docs/theory.md 
 
 ``profile`` (beyond the thesis: a velocity reference as a function of the gap with a PI
 velocity loop and a force loop on the flux-driven model, :class:`ProfileLanding`),
-``flatness`` (``control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
+``flatness`` (``clapper_control.flatness``: the SLSQP-optimised nominal trajectory of Table 5.1 plus a
 quintic correction that matches the engagement state and vanishes at the seat), ``pi`` (position
 PI on the flat-map current with a proportional current loop, Sec. 5.4.4) and ``lti-linear`` /
 ``lti-saturable`` (state feedback about the reference on the model linearised at x_e = 3.25 mm,
@@ -103,7 +103,7 @@ class CorrectedReference:
 
 
 class FlatnessLanding:
-    """Flatness-based landing law (5.23)-(5.32), re-derived energy-consistently (``control.flatness``).
+    """Flatness-based landing law (5.23)-(5.32), re-derived energy-consistently (``clapper_control.flatness``).
 
     ``start`` at engagement builds the reference (the nominal SLSQP trajectory plus a quintic
     correction that matches the engagement state); ``voltage`` is the exact-linearising law.
@@ -419,7 +419,7 @@ class ProfileLanding(FlatnessLanding):
 
 @runtime_checkable
 class LandingLaw(Protocol):
-    """What the mode machine asks of a landing law (every law of :data:`~control.config.CONTROLLERS`).
+    """What the mode machine asks of a landing law (every law of :data:`~clapper_control.config.CONTROLLERS`).
 
     ``start`` plans from the engagement state, ``voltage`` is the command at time ``t`` after engagement,
     ``replan`` a new gentle approach, ``tf`` the planned landing time; ``with_mech`` returns the law for other
@@ -441,7 +441,7 @@ class LandingLaw(Protocol):
 
 def landing_law(kind: str, ctrl: MagnetModel, mech: MechParams, F_pre: float, settings: LawSettings,
                 nominal: Reference | None, t_land_s: float) -> LandingLaw:
-    """Build the landing law ``kind`` (one of :data:`~control.config.CONTROLLERS`) for one magnet."""
+    """Build the landing law ``kind`` (one of :data:`~clapper_control.config.CONTROLLERS`) for one magnet."""
     if kind == "flatness":
         return FlatnessLanding(ctrl, mech, F_pre, settings, nominal, t_land_s)
     if kind == "profile":

@@ -3,7 +3,7 @@
 Tables ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``), ``[mesh]`` (``geometry.MeshSettings``),
 ``[solver]`` (``fem.SolverSettings``), ``[transient]`` (:class:`TransientSettings`), ``[simulate]``
 (:class:`SimulateSettings`) and the top-level key ``materials_dir``.  Every key is optional; an unknown
-key, a value of the wrong type or out of its range is a :class:`~cli.errors.UsageError`.
+key, a value of the wrong type or out of its range is a :class:`~clapper_cli.errors.UsageError`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 
-from control.config import CONTROLLERS, SENSING, SimConfig
-from control.simulation import pressure_sequence
+from clapper_control.config import CONTROLLERS, SENSING, SimConfig
+from clapper_control.simulation import pressure_sequence
 from fem.driver import SolverSettings
 from fem.io import read_toml
 from geometry import Actuator, GeometryError, actuator_from_dict

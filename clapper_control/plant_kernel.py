@@ -36,7 +36,7 @@ __all__ = ["TABLE", "SATURABLE", "N_STATE", "KERNELS", "GasRecord", "MechRecord"
            "kernels", "compiled_available"]
 
 TABLE, SATURABLE = 0, 1
-#: Length of the state vector: 5 physical states and 9 energy accumulators (``control.plant``).
+#: Length of the state vector: 5 physical states and 9 energy accumulators (``clapper_control.plant``).
 N_STATE = 14
 S2 = HALF_STROKE_M
 
@@ -149,7 +149,7 @@ def coil(u: float, lam: float, R: float, i_m: float, R_e: float):
 
 
 def rhs(t: float, x: np.ndarray, u: tuple[float, float], params: PlantRecord):
-    """Time derivative of the plant state ``x`` (``control.plant.STATE_NAMES``, then the energy accumulators).
+    """Time derivative of the plant state ``x`` (``clapper_control.plant.STATE_NAMES``, then the energy accumulators).
 
     ``t`` [s]: time since the exhaust valve was commanded open (the crank angle of the piston motion);
     ``u`` = (u_opener, u_closer) [V].

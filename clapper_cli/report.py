@@ -8,7 +8,7 @@ import html
 import json
 import os
 
-from control.config import SimConfig
+from clapper_control.config import SimConfig
 from fem.grids import Grid
 from fem.tables import software_versions
 from lpm.atomic import write_text_atomic

@@ -1,4 +1,4 @@
-"""The controller's spring stiffness estimated in closed loop (beyond the thesis; used by ``control.cycle``).
+"""The controller's spring stiffness estimated in closed loop (beyond the thesis; used by ``clapper_control.cycle``).
 
 A spring 10 % off the model defeats every landing law: the feedforward, the observer and the landing
 profile all plan with the model's k.  Two estimates, each from what the controller measures:

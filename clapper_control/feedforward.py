@@ -4,7 +4,7 @@ The kinetic energy predicted at the landing point (spring, preload, friction, th
 work, and the landing coil's coenergy work at constant current) is set to the target engagement
 energy ½ m v_e(i)².  Magnets only attract: when even the minimum landing current predicts *too
 much* energy, the releasing coil must take the excess out (an addition to the thesis, see
-``control.cycle``), at the current :func:`current_for_force` gives.
+``clapper_control.cycle``), at the current :func:`current_for_force` gives.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """What the controller believes of one magnet: its own models, never the plant's (docs/theory.md §8).
 
-The plant's coil (:class:`control.plant.MagnetChannel`) carries the physics and the flux state; this value
+The plant's coil (:class:`clapper_control.plant.MagnetChannel`) carries the physics and the flux state; this value
 carries what the controller was given by its identification.  The two meet only in the sensors, which read
 the one and interpret the reading with the other.
 """
@@ -23,7 +23,7 @@ class MagnetView:
     sign : int
         +1 opener (pulls toward +x), -1 closer.
     position : object or None
-        The flux-based position table (``control.sensors.PositionTable``), None for the LPM inverse (5.54).
+        The flux-based position table (``clapper_control.sensors.PositionTable``), None for the LPM inverse (5.54).
     obs_model : object or None
         The observer's and feedforward's force model (the identified lookup table), None for the LPM.
     R_e : float

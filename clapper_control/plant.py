@@ -14,7 +14,7 @@ with the magnet forces valve-equivalent (energy-consistent, docs/theory.md §3),
 :math:`F_g = C_{gf}(P - P_{atm})A_v` and the blowdown of ``lpm.gas``.  At a stroke stop the
 armature stays (velocity and acceleration zero while the net force pushes into the stop).
 
-:class:`Plant` owns the state vector and steps it with fixed-step RK4 (:mod:`control.plant_kernel`, the one
+:class:`Plant` owns the state vector and steps it with fixed-step RK4 (:mod:`clapper_control.plant_kernel`, the one
 implementation of :func:`rhs` and its step, compiled by numba when it is installed) at ``substeps`` steps
 per 20 µs control period (default 1; 2 changes the impact velocities by < 1e-4 m/s): the plant is
 not stiff at that step (its fastest poles — R/L of a coil at large gap, ~200 1/s, the mechanics
@@ -63,7 +63,7 @@ REST_VELOCITY = 1e-3
 class MagnetChannel:
     """One coil of the plant: its magnet model, its flux state and its bridge voltage.
 
-    What the controller believes of the magnet is not here (``control.view.MagnetView``).
+    What the controller believes of the magnet is not here (``clapper_control.view.MagnetView``).
 
     Attributes
     ----------

@@ -88,12 +88,12 @@ class Sensors:
     ----------
     settings : SensorSettings
         Noise, drift, ADC, delay and sensing settings.
-    plant : control.plant.Plant
+    plant : clapper_control.plant.Plant
         The plant whose position the sensors see.
     clock : callable
         Returns the simulation time [s].
     views : dict
-        Per coil sign (+1 opener, -1 closer) the controller's :class:`~control.view.MagnetView`: how a reading
+        Per coil sign (+1 opener, -1 closer) the controller's :class:`~clapper_control.view.MagnetView`: how a reading
         is turned into a position, and what the controller believes the seated flux and the eddy branch are.
     """
 

@@ -2,9 +2,9 @@ r"""Multi-cycle simulation of the valve actuator under the thesis' control strat
 
 One cycle = hold closed (on-off 4.0 ± 0.1 A) → release → energy-based feedforward + observer →
 landing control from 1.5 mm gap → hold open → release → feedforward → landing on the closer →
-hold closed (Fig. 5.2), at the 50 kHz control rate.  The pieces live in their own modules: the plant
-(``control.plant``), the H-bridge (``control.hbridge``), the sensors (``control.sensors``), the observer
-(``control.observer``), the feedforward (``control.feedforward``) and the landing laws (``control.landing``).
+hold closed (Fig. 5.2), at the 50 kHz control rate.  The pieces live in their own modules of this package:
+the plant (``plant``), the H-bridge (``hbridge``), the sensors (``sensors``), the observer (``observer``), the
+feedforward (``feedforward``) and the landing laws (``landing``).
 This module is the mode machine: one small method per mode of a stroke.
 
 * **Energy-based feedforward** (5.55)–(5.67), the same energy balance for both strokes; the landing
@@ -18,7 +18,7 @@ This module is the mode machine: one small method per mode of a stroke.
   excess out over its first 3 mm of gap.  Magnets only attract, so this is the only actuator that can
   take energy out of the stroke.  (Free-wheeling alone left the 1.0 bar openings 0.1–0.2 m/s too fast
   with a 10 % softer spring, and some of them were thrown off the seat.)
-* **Spring stiffness estimated in closed loop** (``stiffness_estimate``, ``control.stiffness``): by
+* **Spring stiffness estimated in closed loop** (``stiffness_estimate``, ``clapper_control.stiffness``): by
   default each opener landing's force bias at the seat moves the controller's k (feedforward, observer,
   landing profile), and after a landing that turned back the closing flight that follows is fitted
   instead; the per-cycle value is recorded as ``controller_stiffness_N_per_m``.
@@ -433,7 +433,7 @@ class CycleSimulation:
         sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
 
     def _estimate_stiffness(self, st: Stroke) -> None:
-        """Move the controller's spring stiffness by this stroke's estimate (``control.stiffness``)."""
+        """Move the controller's spring stiffness by this stroke's estimate (``clapper_control.stiffness``)."""
         ks = self.cfg.stiffness
         if st.opening and ks.estimate == "landing":
             # a landing that turned back moves nothing itself; the closing flight after it is fitted instead

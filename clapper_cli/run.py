@@ -2,7 +2,7 @@
 
 geometry -> meshes -> FEA tables -> fits and lookup tables -> validation -> transient check ->
 controller simulations on the identified and the published model -> Sec. 5.4.6 comparison -> report.
-Each stage records the hash of its inputs (:class:`~cli.stages.Stages`) and is skipped when they are
+Each stage records the hash of its inputs (:class:`~clapper_cli.stages.Stages`) and is skipped when they are
 unchanged and its outputs exist — then its value is read back from its files; a failing stage stops
 the run and leaves the earlier stages' results in place.
 """
@@ -16,7 +16,7 @@ import os
 import time
 from collections.abc import Callable
 
-from control.config import SimConfig
+from clapper_control.config import SimConfig
 from fem.cache import materials_digest
 from fem.driver import materials_for
 from fem.grids import GRIDS

@@ -1,4 +1,4 @@
-"""What one stroke keeps while it runs and the record it leaves (``control.cycle``'s bookkeeping)."""
+"""What one stroke keeps while it runs and the record it leaves (``clapper_control.cycle``'s bookkeeping)."""
 
 from __future__ import annotations
 

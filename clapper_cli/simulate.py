@@ -9,11 +9,11 @@ import time
 
 from tqdm import tqdm
 
-from control.config import CONTROLLERS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
-from control.figures import simulation_figures
-from control.models import LEVER_CONVENTIONS
-from control.simulation import Scenario, pressure_sequence, run_simulation
-from control.study import thesis_comparison
+from clapper_control.config import CONTROLLERS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from clapper_control.figures import simulation_figures
+from clapper_control.models import LEVER_CONVENTIONS
+from clapper_control.simulation import Scenario, pressure_sequence, run_simulation
+from clapper_control.study import thesis_comparison
 from fit.io import ModelError, load_model
 from fit.model import IdentifiedModel
 from lpm.atomic import save_figure, write_text_atomic
@@ -34,7 +34,7 @@ def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, mo
                    progress: bool = False, **options) -> dict:
     """Run the cycles on ``model`` (None: the published LPM), write ``simulate.json`` and the figures.
 
-    ``options`` go to :func:`control.simulation.run_simulation`.  Returns the JSON document.
+    ``options`` go to :func:`clapper_control.simulation.run_simulation`.  Returns the JSON document.
     """
     bar = tqdm(total=n_cycles, unit="cycle", desc="simulate") if progress else None
     t0 = time.perf_counter()
@@ -150,7 +150,7 @@ def command(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``simulate`` subcommand (defaults from :class:`~cli.config.SimulateSettings` and ``SimConfig``)."""
+    """Add the ``simulate`` subcommand (defaults from ``clapper_cli.config.SimulateSettings`` and ``SimConfig``)."""
     d, c = _DEFAULTS, SimConfig()
     sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
     sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "

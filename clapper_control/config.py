@@ -80,7 +80,7 @@ class HoldSettings:
 
 @dataclass(frozen=True)
 class SensorSettings:
-    """The sensors (``control.sensors``): Hall and flux-integrator noise, drift, ADCs, delay, sensing mode."""
+    """The sensors (``clapper_control.sensors``): Hall and flux-integrator noise, drift, ADCs, delay, sensing mode."""
 
     sensing: str
     current_noise_A: float
@@ -96,7 +96,7 @@ class SensorSettings:
 
 @dataclass(frozen=True)
 class ObserverSettings:
-    """The observer (``control.observer``): poles [rad/s], initial gas amplitude [bar], bias estimates."""
+    """The observer (``clapper_control.observer``): poles [rad/s], initial gas amplitude [bar], bias estimates."""
 
     pole_rad_s: float
     gas_pole_rad_s: float | None
@@ -108,7 +108,7 @@ class ObserverSettings:
 
 @dataclass(frozen=True)
 class FeedforwardSettings:
-    """The energy-based feedforward and the releasing coil's braking (``control.feedforward``)."""
+    """The energy-based feedforward and the releasing coil's braking (``clapper_control.feedforward``)."""
 
     gas_planning_margin_bar: float
     brake: bool
@@ -121,7 +121,7 @@ class FeedforwardSettings:
 
 @dataclass(frozen=True)
 class LawSettings:
-    """The landing laws' settings (``control.landing``): poles, reference end, integral action, profile gains."""
+    """The landing laws' settings (``clapper_control.landing``): poles, reference end, integral, profile gains."""
 
     poles: tuple
     v_final_m_per_s: float
@@ -140,7 +140,7 @@ class LawSettings:
 
 @dataclass(frozen=True)
 class ReferenceSettings:
-    """What the nominal SLSQP references depend on besides the model (``control.landing.nominal_references``)."""
+    """What the nominal SLSQP references depend on besides the model (``landing.nominal_references``)."""
 
     v_final_m_per_s: float
     supply_V: float
@@ -173,7 +173,7 @@ class LandingSettings:
 
 @dataclass(frozen=True)
 class StiffnessSettings:
-    """The closed-loop spring estimate (``control.stiffness``): which strokes, and the forgetting weight."""
+    """The closed-loop spring estimate (``clapper_control.stiffness``): which strokes, and the forgetting weight."""
 
     estimate: str
     forgetting: float
@@ -191,7 +191,7 @@ class SimConfig:
     otherwise (see the README's controller design notes).  Each component of the loop is given its own
     slice (:attr:`bridge`, :attr:`hold`, :attr:`sensors`, :attr:`observer`, :attr:`feedforward`, :attr:`law`,
     :attr:`reference`, :attr:`landing`, :attr:`stiffness`), never the whole.  The controller's model data
-    (its gas shape, its magnets) is not here: it is the controller's model (``control.models``).
+    (its gas shape, its magnets) is not here: it is the controller's model (``clapper_control.models``).
     """
 
     supply_V: float = SUPPLY_V

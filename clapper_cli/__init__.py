@@ -1,0 +1,83 @@
+"""Top floor: the command line.
+
+One module per subcommand, each a thin adapter from arguments to the library functions of the
+floors below; ``run`` composes the same stage functions with values in memory.
+
+Every user error ends in one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+
+from fem.materials import MaterialError
+from geometry import GeometryError
+
+from . import calibrate, fit, mechanics, run, simulate, static, tables, transient, validate
+from .common import Parser
+from .errors import UsageError
+
+__all__ = ["main", "build_parser", "UsageError"]
+
+DESCRIPTION = "Command line of the hinged-actuator toolchain."
+
+
+def version() -> str:
+    """Return the tool's version, and the git commit of the source tree when it is a checkout."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        v = dist_version("clapper-valve")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        v = "unknown"
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        commit = subprocess.run(["git", "-C", here, "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                                text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = "", ""
+    return f"clapper-valve {v}" + (f" (git {commit}{'+local changes' if dirty else ''})" if commit else "")
+
+
+class _Version(argparse.Action):
+    """``--version``: print :func:`version` and exit (git is asked only then)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version())
+        parser.exit()
+
+
+def build_parser() -> Parser:
+    """Build the argparse tree of all subcommands."""
+    prog = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "pipeline.py"
+    p = Parser(prog=prog if prog in ("pipeline.py", "clapper-valve") else "pipeline.py", description=DESCRIPTION)
+    p.add_argument("--version", action=_Version, help="print the version (and the git commit) and exit")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for module in (static, calibrate, tables, fit, validate, mechanics, transient, simulate, run):
+        module.register(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except (UsageError, GeometryError, MaterialError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except tables.Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
+        print(f"error: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
