@@ -57,12 +57,19 @@ def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, poo
                                         pool=pool)
         if any(v["unconverged"] or v["failed"] for v in summary["magnets"].values()):
             raise UsageError("stage tables: some points did not converge (see the table's 'converged')")
-        files = [f for v in summary["magnets"].values() for f in v["files"].values()]
-        return files, summary, datasets
+        return _paths([v["files"] for v in summary["magnets"].values()]), summary, datasets
 
     rec, datasets = stages.run("tables", inputs, compute,
                                lambda: {m: read_tables(os.path.join(out, f"fea_{m}.nc")) for m in MAGNETS})
     return inputs, rec, {m: fea_table(ds) for m, ds in datasets.items()}, datasets
+
+
+def _paths(files) -> list[str]:
+    """Every path in ``files`` (a path, or lists and dicts of them, nested)."""
+    if isinstance(files, str):
+        return [files]
+    items = files.values() if isinstance(files, dict) else files
+    return [p for f in items for p in _paths(f)]
 
 
 def _fit(out, stages, datasets):
@@ -70,7 +77,7 @@ def _fit(out, stages, datasets):
 
     def compute():
         summary, idents, _, gas = fit_stage(datasets, out)
-        files = [f for v in summary["magnets"].values() for f in v["lookup"]["files"].values()]
+        files = _paths([v["lookup"]["files"] for v in summary["magnets"].values()])
         value = ({m: (idents[m].controller_params, idents[m].lookup) for m in MAGNETS},
                  (gas["c1"], gas["c2_per_m"], gas["c3_per_m2"]))
         return files + [os.path.join(out, "gas_f1.json")], summary, value

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 import tomllib
 
 import numpy as np
 import xarray as xr
 
-from lpm.atomic import atomic_path
+from lpm.atomic import atomic_path, write_text_atomic
 from lpm.circuit import Waveform
 from lpm.textfiles import TextFileError, read_text
 
@@ -49,19 +50,28 @@ def load_grid_file(path: str) -> Grid:
 
 
 def write_tables(ds: xr.Dataset, out_dir: str) -> dict:
-    """Write ``fea_<magnet>.nc`` and ``fea_<magnet>.csv`` atomically; returns the paths."""
+    """Write ``fea_<magnet>.nc``, ``fea_<magnet>.csv`` and its metadata ``fea_<magnet>.csv.json``; returns the paths.
+
+    The CSV is one plain header row (units in the column names: gap in mm, MMF in A-turns, SI otherwise) and one
+    row per grid point, so that ``pandas.read_csv`` or MATLAB's ``readtable`` read it without options; what a
+    CSV cannot carry (the geometry hash, the units, the grid) is in the sidecar JSON and in the netCDF.
+    """
     magnet = ds.attrs["magnet"]
     nc = os.path.join(out_dir, f"fea_{magnet}.nc")
     csv_path = os.path.join(out_dir, f"fea_{magnet}.csv")
+    meta_path = csv_path + ".json"
     with atomic_path(nc) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     df = ds[list(VARIABLES)].to_dataframe().reset_index()
     df.insert(0, "magnet", magnet)
     with atomic_path(csv_path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(f"# static FEA table of the {magnet}; geometry hash {ds.attrs['geometry_hash']}; "
-                 "units in the column names (gap in mm, MMF in A-turns, SI otherwise)\n")
         df.to_csv(fh, index=False, float_format="%.10g")
-    return {"netcdf": nc, "csv": csv_path}
+    meta = {"file": os.path.basename(csv_path), "what": f"static FEA table of the {magnet}", "magnet": magnet,
+            "geometry_hash": ds.attrs["geometry_hash"], "netcdf": os.path.basename(nc),
+            "units": {"gap_mm": "mm", "mmf_At": "A", **{k: u for k, (u, _) in VARIABLES.items()}},
+            "layout": "one row per (gap_mm, mmf_At) point; converged = False where the Newton solve failed"}
+    write_text_atomic(meta_path, json.dumps(meta, indent=1) + "\n")
+    return {"netcdf": nc, "csv": csv_path, "csv_metadata": meta_path}
 
 
 def read_tables(path: str):

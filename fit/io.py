@@ -57,27 +57,45 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
                      "lookups bilinear, clamped at the grid edges; gap = valve gap to the poles",
                      "gap_spacing": "log", "gap_offset_m": lt.gap_offset_m,
                      "gap_axis": "uniform in ln(gap + gap_offset_m); gap_offset_m is the seat's residual gap"})
-    paths = {"netcdf": os.path.join(out_dir, f"lookup_{lt.magnet}.nc"),
-             "csv": os.path.join(out_dir, f"lookup_{lt.magnet}.csv"),
-             "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
+    stem = os.path.join(out_dir, f"lookup_{lt.magnet}")
+    paths = {"netcdf": stem + ".nc", "c_header": os.path.join(out_dir, f"fluxdat_{lt.magnet}.h")}
     with atomic_path(paths["netcdf"]) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
-    with atomic_path(paths["csv"]) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(f"# lookup tables of the {lt.magnet} ({lt.source}); long format: table,axis0,axis1,value\n")
-        fh.write("table,axis0_name,axis0,axis1_name,axis1,value,units\n")
-        for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
-            # every number formatted once (the rows repeat the axes): 3x faster than a format per row
-            f1 = [f",{b:.10g}," for b in x1.tolist()]
-            fv = [f"{b:.10g},{units}\n" for b in np.asarray(v).ravel().tolist()]
-            n1 = len(f1)
-            for p, a in enumerate(x0.tolist()):
-                head = f"{name},{a0},{a:.10g},{a1}"
-                fh.write("".join(head + f1[q] + fv[p * n1 + q] for q in range(n1)))
-        for name, vals in (("position_lam_lo", lt.pos_lam_lo), ("position_lam_hi", lt.pos_lam_hi)):
-            for p, c in enumerate(lt.pos_cur):
-                fh.write(f"{name},current_A,{c:.10g},,,{vals[p]:.10g},Wb\n")
+    csvs = {}
+    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+        csvs[name] = path = f"{stem}_{name}.csv"
+        write_text_atomic(path, wide_csv_text(a0, x0, a1, x1, v, f"{name}_{units}"))
+    csvs["position_bounds"] = path = f"{stem}_position_bounds.csv"
+    write_text_atomic(path, "current_A,position_lam_lo_Wb,position_lam_hi_Wb\n" + "".join(
+        f"{c:.10g},{lo:.10g},{hi:.10g}\n" for c, lo, hi in zip(lt.pos_cur, lt.pos_lam_lo, lt.pos_lam_hi, strict=True)))
+    meta = {"what": f"lookup tables of the {lt.magnet}", "magnet": lt.magnet, "source": lt.source,
+            "netcdf": os.path.basename(paths["netcdf"]), "gap_spacing": "log", "gap_offset_m": lt.gap_offset_m,
+            "layout": "wide: the first column is the table's first axis (its name and unit in the header), every "
+                      "other column one value of the second axis (named AXIS=VALUE); the cells are the table "
+                      "(unit in the first header cell after the axis: TABLE_UNIT)",
+            "tables": {name: {"file": os.path.basename(csvs[name]), "axis0": a0, "axis1": a1, "units": units}
+                       for name, (a0, _, a1, _, _, units) in lt.tables().items()},
+            "position_bounds": {"file": os.path.basename(csvs["position_bounds"]),
+                                "meaning": "relative_sense_flux = (lambda - lo) / (hi - lo), lo/hi linear in current"}}
+    paths["csv"] = csvs
+    paths["csv_metadata"] = stem + ".csv.json"
+    write_text_atomic(paths["csv_metadata"], json.dumps(meta, indent=1) + "\n")
     write_text_atomic(paths["c_header"], c_header_text(lt))
     return paths
+
+
+def wide_csv_text(axis0: str, x0: np.ndarray, axis1: str, x1: np.ndarray, values: np.ndarray, cell: str) -> str:
+    """One 2-D table as plain CSV: a header row, then one row per ``x0`` value (first column) across ``x1``.
+
+    The header is ``axis0,axis1=v1,axis1=v2,...`` with ``cell`` (the table's name and unit) noted in the first
+    cell as ``axis0|cell``, so the file reads with ``pandas.read_csv`` and ``numpy.genfromtxt(delimiter=",")``
+    without further options, and the values of ``x1`` stay in the header.
+    """
+    head = [f"{axis0}|{cell}"] + [f"{axis1}={b:.10g}" for b in np.asarray(x1, float).tolist()]
+    rows = [",".join(head)]
+    for a, row in zip(np.asarray(x0, float).tolist(), np.asarray(values, float).tolist(), strict=True):
+        rows.append(f"{a:.10g}," + ",".join(f"{b:.10g}" for b in row))
+    return "\n".join(rows) + "\n"
 
 
 def write_identification(ident: Identification, table: FeaTable, out_dir: str) -> dict:

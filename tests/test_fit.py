@@ -295,7 +295,8 @@ def _check_fit_command_recovers_the_truth(table_dir, capsys):
             got = s["magnets"][m]["fits"][k]["parameters"]
             rel = {n: got[n] / getattr(truth, n) - 1 for n in PARAM_NAMES}
             assert max(abs(v) for v in rel.values()) < 1e-6, (m, k, rel)
-        for f in (f"lpm_{m}.json", f"lookup_{m}.nc", f"lookup_{m}.csv", f"fluxdat_{m}.h", f"lpm_{m}_residuals.png"):
+        for f in (f"lpm_{m}.json", f"lookup_{m}.nc", f"lookup_{m}_flux_linkage.csv", f"lookup_{m}.csv.json",
+                  f"fluxdat_{m}.h", f"lpm_{m}_residuals.png"):
             assert (table_dir / f).exists(), f
     assert (table_dir / "gas_f1.json").exists()
 
@@ -416,3 +417,31 @@ def test_identify_mechanics_command(tmp_path, capsys):
 def test_identify_mechanics_command_check_fails_with_the_optimiser_switched_off(tmp_path, capsys, no_op_optimiser):
     with pytest.raises(AssertionError):
         _check_identify_mechanics_command(tmp_path, capsys)
+
+
+def test_the_lookup_csvs_are_wide_plain_tables_that_pandas_and_numpy_read_as_the_netcdf_has_them(tmp_path):
+    """One CSV per table: a plain header (the first axis' name with the table's unit, then AXIS=VALUE columns),
+    one row per first-axis value; pandas and numpy.genfromtxt read them without options, equal to the tables."""
+    import pandas as pd
+
+    p = TABLE_B1["opener"]
+    gap, cur, X, Ic = _grid_arrays()
+    lt = build_lookup("opener", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=SEAT_OFFSET_M,
+                      resolution=LookupResolution(n_gap=31, n_cur=21, n_lam=41, pos_n_cur=15, pos_n_lam=25))
+    files = write_lookup(lt, str(tmp_path))
+    with open(files["csv_metadata"], encoding="utf-8") as fh:
+        meta = json.load(fh)
+    for name, (a0, x0, a1, x1, v, units) in lt.tables().items():
+        path = files["csv"][name]
+        assert meta["tables"][name] == {"file": os.path.basename(path), "axis0": a0, "axis1": a1, "units": units}
+        df = pd.read_csv(path)
+        assert df.columns[0] == f"{a0}|{name}_{units}" and df.shape == (x0.size, x1.size + 1)
+        assert np.allclose([float(c.split("=")[1]) for c in df.columns[1:]], x1, rtol=1e-9)
+        assert all(c.startswith(f"{a1}=") for c in df.columns[1:])
+        assert np.allclose(df.iloc[:, 0].to_numpy(), x0, rtol=1e-9)
+        assert np.allclose(df.iloc[:, 1:].to_numpy(), v, rtol=1e-9, atol=1e-300, equal_nan=True)
+        arr = np.genfromtxt(path, delimiter=",", skip_header=1)
+        assert np.allclose(arr[:, 1:], v, rtol=1e-9, equal_nan=True)
+    bounds = pd.read_csv(files["csv"]["position_bounds"])
+    assert np.allclose(bounds.position_lam_hi_Wb, lt.pos_lam_hi, rtol=1e-9)
+    assert np.allclose(bounds.current_A, lt.pos_cur, rtol=1e-9)

@@ -235,10 +235,19 @@ def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_p
     assert back.gap_mm.attrs["units"] == "mm" and back.mmf_At.attrs["units"] == "A"
     assert json.loads(back.attrs["geometry_json"])["turns"] == default_opener().turns
     assert back.attrs["boundary"] == "kelvin" and back.attrs["geometry_hash"]
-    with open(files["csv"]) as fh:
-        rows = fh.read().splitlines()
-    assert rows[0].startswith("#") and rows[1].split(",")[:4] == ["magnet", "gap_mm", "mmf_At", "flux_linkage_Wb"]
-    assert len(rows) == 2 + ds.gap_mm.size * ds.mmf_At.size
+    # a plain CSV: pandas and numpy read it without options, the values are the netCDF's
+    import pandas as pd
+
+    df = pd.read_csv(files["csv"])
+    assert list(df.columns[:4]) == ["magnet", "gap_mm", "mmf_At", "flux_linkage_Wb"]
+    assert len(df) == ds.gap_mm.size * ds.mmf_At.size and set(df.magnet) == {"opener"}
+    lam = ds.flux_linkage_Wb.values.ravel()
+    assert np.allclose(df.flux_linkage_Wb.to_numpy(), lam, rtol=1e-9, equal_nan=True)
+    arr = np.genfromtxt(files["csv"], delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert np.allclose(arr["force_valve_N"], ds.force_valve_N.values.ravel(), rtol=1e-9, equal_nan=True)
+    with open(files["csv_metadata"], encoding="utf-8") as fh:
+        meta = json.load(fh)
+    assert meta["geometry_hash"] == ds.attrs["geometry_hash"] and meta["units"]["flux_linkage_Wb"] == "Wb"
     save_figure(F.force_vs_gap(ds), str(tmp_path / "f.png"))
     save_figure(F.flux_vs_current(ds), str(tmp_path / "l.png"))
     assert os.path.getsize(tmp_path / "f.png") > 10_000
