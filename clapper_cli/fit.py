@@ -3,36 +3,44 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 
 from fit.gas_fit import fit_f1
 from fit.identify import fea_table, identify_magnet
 from fit.io import write_identification
+from fit.lookup import LookupResolution
 from fit.saturable_fit import FitError
 from lpm.atomic import write_text_atomic
 from lpm.published import MAGNETS
 
 from .common import emit, read_table, writable_dir
 from .errors import UsageError
+from .ranges import check
 
 __all__ = ["register", "command", "fit_stage"]
 
 
-def fit_stage(datasets: dict, out: str):
+def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_float32: bool = False):
     """Identify every magnet of ``datasets`` (magnet -> FEA Dataset) and refit the gas shape; write the files.
 
-    Returns (summary, {magnet: Identification}, {magnet: FeaTable}, gas-fit document).
+    ``lookup_scale`` multiplies the lookup tables' points per axis (the header's size goes with its square);
+    ``header_float32`` stores the C header's tables as ``float``.  Returns (summary, {magnet: Identification},
+    {magnet: FeaTable}, gas-fit document).
     """
+    d = LookupResolution()
+    resolution = dataclasses.replace(d, **{k: max(int(round(getattr(d, k) * lookup_scale)), 8) for k in
+                                           ("n_gap", "n_cur", "n_lam", "pos_n_cur", "pos_n_lam")})
     summary = {"magnets": {}}
     idents, tables = {}, {}
     for m, ds in datasets.items():
         tables[m] = fea_table(ds)
         try:
-            idents[m] = identify_magnet(tables[m])
+            idents[m] = identify_magnet(tables[m], resolution)
         except FitError as exc:
             raise UsageError(f"fit {m}: {exc}") from None
-        doc = write_identification(idents[m], tables[m], out)
+        doc = write_identification(idents[m], tables[m], out, header_float32)
         summary["magnets"][m] = {k: doc[k] for k in ("published_table_B1", "recommended", "lookup", "forms",
                                                      "selected")}
         summary["magnets"][m]["fits"] = {k: {kk: v[kk] for kk in ("parameters", "standard_errors", "residuals",
@@ -49,7 +57,8 @@ def command(args: argparse.Namespace) -> int:
     magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
     datasets = {m: read_table(args.tables, m) for m in magnets}
     out = writable_dir(args.out or args.tables)
-    summary, _, _, gas = fit_stage(datasets, out)
+    check("--lookup-scale", args.lookup_scale)
+    summary, _, _, gas = fit_stage(datasets, out, lookup_scale=args.lookup_scale, header_float32=args.header_float32)
     if emit(summary, args.json):
         for m, v in summary["magnets"].items():
             f = v["fits"]["control_region"]
@@ -70,5 +79,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
     f.add_argument("--out", help="output directory (default: the tables directory)")
     f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
+    f.add_argument("--lookup-scale", type=float, default=1.0,
+                   help="points per axis of the lookup tables and C header times this (default 1: 201 x 201 "
+                        "(gap, current), 313 x 800 position; the accuracy against the FEA table is in lpm_*.json)")
+    f.add_argument("--header-float32", action="store_true",
+                   help="store the C header's tables as float (half the size; lookups in double)")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=command)

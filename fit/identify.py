@@ -22,7 +22,7 @@ from lpm.published import RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
 
 from .forms_fit import fit_forms
-from .lookup import LookupTables, TableInterpolant, build_lookup
+from .lookup import LookupResolution, LookupTables, TableInterpolant, build_lookup
 from .saturable_fit import FitResult, fit_saturable
 
 __all__ = ["FeaTable", "fea_table", "Identification", "identify_magnet", "fea_force_interpolant",
@@ -127,9 +127,13 @@ class Identification:
         return self.forms[self.selected].params
 
 
-def identify_magnet(table: FeaTable) -> Identification:
-    """Fit the full grid, the control region and the control region jointly with force; build the lookup tables."""
+def identify_magnet(table: FeaTable, resolution: LookupResolution | None = None) -> Identification:
+    """Fit the full grid, the control region and the control region jointly with force; build the lookup tables.
+
+    ``resolution``: the exported lookup tables' sizes (their accuracy against the FEA table is reported).
+    """
     magnet = table.magnet
+    resolution = resolution or LookupResolution()
     X, Ic = np.meshgrid(table.gap_m, table.current_A, indexing="ij")
     lam, F = table.flux_linkage_Wb, table.force_N
     fits = {
@@ -157,8 +161,8 @@ def identify_magnet(table: FeaTable) -> Identification:
                              "point, force where above 20 N), gap <= 2 mm, 0.5-40 A")
     gap, cur, lam_b, F_b, sense_b = table.converged_block()
     lt = build_lookup(magnet, gap, cur, lam_b, F_b, sense_b, source=f"fea_{magnet}.nc {table.geometry_hash}",
-                      gap_offset_m=table.seat_residual_gap_m)
-    doc["lookup"] = {"accuracy": lt.accuracy,
+                      gap_offset_m=table.seat_residual_gap_m, resolution=resolution)
+    doc["lookup"] = {"accuracy": lt.accuracy, "resolution": dataclasses.asdict(resolution),
                      "grids": {k: [int(v[4].shape[0]), int(v[4].shape[1])] for k, v in lt.tables().items()}}
     return Identification(magnet, fits, forms, selected, lt, doc)
 

@@ -38,8 +38,11 @@ class ModelError(ValueError):
     """A model directory that cannot be used (one line)."""
 
 
-def write_lookup(lt: LookupTables, out_dir: str) -> dict:
-    """``lookup_<magnet>.nc`` (units attributes), ``.csv`` and ``fluxdat_<magnet>.h``, each atomically."""
+def write_lookup(lt: LookupTables, out_dir: str, float32: bool = False) -> dict:
+    """``lookup_<magnet>.nc`` (units attributes), the CSVs and ``fluxdat_<magnet>.h``, each atomically.
+
+    ``float32``: the C header stores its tables as ``float`` (``fit.lookup.c_header_text``).
+    """
     import xarray as xr
 
     ds = xr.Dataset()
@@ -80,7 +83,7 @@ def write_lookup(lt: LookupTables, out_dir: str) -> dict:
     paths["csv"] = csvs
     paths["csv_metadata"] = stem + ".csv.json"
     write_text_atomic(paths["csv_metadata"], json.dumps(meta, indent=1) + "\n")
-    write_text_atomic(paths["c_header"], c_header_text(lt))
+    write_text_atomic(paths["c_header"], c_header_text(lt, float32))
     return paths
 
 
@@ -98,9 +101,12 @@ def wide_csv_text(axis0: str, x0: np.ndarray, axis1: str, x1: np.ndarray, values
     return "\n".join(rows) + "\n"
 
 
-def write_identification(ident: Identification, table: FeaTable, out_dir: str) -> dict:
-    """All files of one magnet's identification; returns the document with its ``lookup.files``."""
-    files = write_lookup(ident.lookup, out_dir)
+def write_identification(ident: Identification, table: FeaTable, out_dir: str, float32: bool = False) -> dict:
+    """All files of one magnet's identification; returns the document with its ``lookup.files``.
+
+    ``float32``: the C header's tables as ``float``.
+    """
+    files = write_lookup(ident.lookup, out_dir, float32)
     png = os.path.join(out_dir, f"lpm_{ident.magnet}_residuals.png")
     save_figure(fit_residuals(table, ident.fits), png)
     files["residual_plot"] = png

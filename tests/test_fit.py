@@ -153,45 +153,69 @@ def _whole_range_queries(lt, name, rng):
     return A.ravel(), B.ravel()
 
 
-def test_c_header_equals_the_python_lookup_over_the_whole_input_range(tmp_path):
-    """The C header is the one twin the project keeps (an embedded controller's lookups): compiled, it gives the
-    Python lookups' numbers at every grid node, every cell centre, random points and beyond every edge of
-    each table (the clamp), to 1e-12 relative (the same arithmetic in another compiler).
+def _compile_and_query(tmp_path, lts, headers, queries, cc):
+    """Compile one translation unit that includes every header (strict C99) and print each table's lookups."""
+    prog = ["#include <stdio.h>"] + [f'#include "{os.path.basename(h)}"' for h in headers]
+    prog += ["int main(void) {", "  int k; double a, b;"]
+    for k, (m, n) in enumerate(queries):
+        prog.append(f'  if (scanf("%d", &k) != 1 || k != {k}) return 1;')
+        prog.append(f'  for (int j = 0; j < {queries[m, n][0].size}; ++j) {{ if (scanf("%lf %lf", &a, &b) != 2) '
+                    "return 2;")
+        prog.append(f'    printf("%.17g\\n", fluxdat_{m}_{n}(a, b)); }}')
+    prog += ["  return 0;", "}"]
+    src = tmp_path / "main.c"
+    src.write_text("\n".join(prog) + "\n")
+    exe = tmp_path / "main"
+    subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I", str(tmp_path / "h"),
+                    "-o", str(exe), str(src), "-lm"], check=True, cwd=tmp_path)
+    stdin = "".join(f"{k}\n" + "".join(f"{float(a)!r} {float(b)!r}\n" for a, b in zip(*q, strict=True))
+                    for k, q in enumerate(queries.values()))
+    out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True).stdout.split()
+    return np.array([float(v) for v in out])
+
+
+@pytest.mark.parametrize("float32", [False, True])
+def test_both_c_headers_compile_in_one_unit_and_equal_the_python_lookups_over_the_whole_input_range(tmp_path,
+                                                                                                   float32):
+    """The C headers are the one twin the project keeps (an embedded controller's lookups). Both magnets' headers
+    compile together in one strict C99 translation unit (prefixed names, shared helpers defined once) and give
+    the Python lookups' numbers for every table (i(gap, lambda) included) at every grid node, every cell centre,
+    random points and beyond every edge (the clamp): to 1e-12 relative in double, and to the float's rounding
+    (6e-8 of the table's largest value) with ``float32``.
     """
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler on this machine (CI installs gcc)")
-    p = TABLE_B1["closer"]
     gap, cur, X, Ic = _grid_arrays()
-    lt = build_lookup("closer", gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=SEAT_OFFSET_M,
-                      resolution=LookupResolution(n_gap=41, n_cur=31, n_lam=51, pos_n_cur=20, pos_n_lam=60))
-    files = write_lookup(lt, str(tmp_path))
     rng = np.random.default_rng(3)
-    names = ("flux_linkage", "force_valve", "position_gap")
-    q = {n: _whole_range_queries(lt, n, rng) for n in names}
-    prog = ['#include <stdio.h>', f'#include "{os.path.basename(files["c_header"])}"', "int main(void) {",
-            "  int k; double a, b;"]
-    for k, n in enumerate(names):
-        prog.append(f'  if (scanf("%d", &k) != 1 || k != {k}) return 1;')
-        prog.append(f'  for (int m = 0; m < {q[n][0].size}; ++m) {{ if (scanf("%lf %lf", &a, &b) != 2) return 2;')
-        prog.append(f'    printf("%.17g\\n", fluxdat_closer_{n}(a, b)); }}')
-    prog += ["  return 0;", "}"]
-    (tmp_path / "main.c").write_text("\n".join(prog) + "\n")
-    subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-O1", "-o", str(tmp_path / "main"), str(tmp_path / "main.c"),
-                    "-lm"], check=True, cwd=tmp_path)
-    stdin = "".join(f"{k}\n" + "".join(f"{float(a)!r} {float(b)!r}\n" for a, b in zip(*q[n], strict=True))
-                    for k, n in enumerate(names))
-    got = np.array([float(s) for s in subprocess.run([str(tmp_path / "main")], input=stdin, capture_output=True,
-                                                     text=True, check=True).stdout.split()])
-    want = np.concatenate([lt.lookup(n, *q[n]) for n in names])
-    assert got.size == want.size > 20000
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15 * np.abs(want).max())
+    (tmp_path / "h").mkdir()
+    lts, headers, queries = {}, [], {}
+    for m in ("opener", "closer"):
+        p = TABLE_B1[m]
+        lts[m] = lt = build_lookup(m, gap, cur, flux_linkage(p, X, Ic), force(p, X, Ic), gap_offset_m=SEAT_OFFSET_M,
+                                   resolution=LookupResolution(n_gap=41, n_cur=31, n_lam=51, pos_n_cur=20,
+                                                               pos_n_lam=60))
+        headers.append(write_lookup(lt, str(tmp_path / "h"), float32=float32)["c_header"])
+        for n in lt.tables():
+            queries[m, n] = _whole_range_queries(lt, n, rng)
+    assert {n for _, n in queries} == {"flux_linkage", "force_valve", "current", "position_gap"}
+    got = _compile_and_query(tmp_path, lts, headers, queries, cc)
+    k = 0
+    for (m, n), q in queries.items():
+        want = lts[m].lookup(n, *q)
+        scale = np.abs(lts[m].tables()[n][4]).max()
+        if float32:
+            np.testing.assert_allclose(got[k:k + want.size], want, rtol=0, atol=1.2e-7 * scale, err_msg=f"{m} {n}")
+        else:
+            np.testing.assert_allclose(got[k:k + want.size], want, rtol=1e-12, atol=1e-15 * scale, err_msg=f"{m} {n}")
+        k += want.size
+    assert k == got.size > 40000
     # and the netCDF carries units
     import xarray as xr
 
-    with xr.open_dataset(files["netcdf"], engine="h5netcdf") as ds:
+    with xr.open_dataset(os.path.join(tmp_path, "h", "lookup_closer.nc"), engine="h5netcdf") as ds:
         assert ds.position_gap.attrs["units"] == "m" and ds.flux_linkage.attrs["units"] == "Wb"
-        np.testing.assert_array_equal(ds.position_gap.values, lt.position)
+        np.testing.assert_array_equal(ds.position_gap.values, lts["closer"].position)
 
 
 def test_bilinear_is_exact_on_bilinear_functions():
