@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from fit.calibration import (
@@ -16,6 +15,7 @@ from fit.calibration import (
     evaluate,
     report_rows,
 )
+from lpm import strict_json
 from lpm.published import MAGNETS
 
 from .config import Config, load_config
@@ -65,12 +65,12 @@ def command(args: argparse.Namespace) -> int:
     rep = calibration_report(cfg, refit=args.fit, verbose=args.fit and not args.json,
                              max_evaluations=args.max_evaluations)
     if args.json:
-        print(json.dumps(rep, indent=1))
+        print(strict_json.dumps(rep, indent=1))
     else:
         if "calibrated" in rep:
-            print(json.dumps(rep["calibrated"]["geometry"], indent=1))
+            print(strict_json.dumps(rep["calibrated"]["geometry"], indent=1))
         print(report_rows(rep["points"]))
-        print(json.dumps(rep["summary"]))
+        print(strict_json.dumps(rep["summary"]))
     return 0
 
 

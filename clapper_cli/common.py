@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import tempfile
 
 from fem.io import read_tables
+from lpm import strict_json
 
 from .errors import UsageError
 from .ranges import RANGES, check
@@ -27,7 +27,7 @@ class Parser(argparse.ArgumentParser):
 def emit(summary: dict, as_json: bool) -> bool:
     """Print ``summary`` as JSON with ``--json``; True when the command should print its own text lines."""
     if as_json:
-        print(json.dumps(summary, indent=1, default=float))
+        print(strict_json.dumps(summary, indent=1, default=float))
         return False
     return True
 

@@ -12,6 +12,7 @@ from fit.identify import fea_table, identify_magnet
 from fit.io import write_identification
 from fit.lookup import LookupResolution
 from fit.saturable_fit import FitError
+from lpm import strict_json
 from lpm.atomic import write_text_atomic
 from lpm.published import MAGNETS
 
@@ -47,7 +48,7 @@ def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_flo
                                                                    "relative_to_published", "fit_region")}
                                          for k, v in doc["fits"].items()}
     gas = fit_f1()
-    write_text_atomic(os.path.join(out, "gas_f1.json"), json.dumps(gas, indent=1))
+    write_text_atomic(os.path.join(out, "gas_f1.json"), strict_json.dumps(gas, indent=1))
     summary["gas_f1"] = {k: v for k, v in gas.items() if k not in ("simulated_shape", "lift_grid_m")}
     return summary, idents, tables, gas
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from fit.csvio import DataError, read_release_csv
 from fit.mechanics import IdentificationError, identify_mechanics
+from lpm import strict_json
 from lpm.mechanics import TABLE_B2
 
 from .errors import UsageError
@@ -26,7 +26,7 @@ def command(args: argparse.Namespace) -> int:
     except IdentificationError as exc:
         raise UsageError(f"{args.data}: {exc}") from None
     if args.json:
-        print(json.dumps(r, indent=1))
+        print(strict_json.dumps(r, indent=1))
     else:
         p = r["parameters"]
         print(f"m {p['m_kg']:.4f} kg, b {p['b_N_s_per_m']:.3f} N s/m, F_v {p['F_v_N']:.2f} N "

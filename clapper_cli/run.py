@@ -28,6 +28,7 @@ from fit.io import load_identified, read_lookup, write_transient_summary
 from fit.model import IdentifiedModel, eddy_resistance_of, identified_magnet
 from fit.validate import example_path
 from geometry import as_dict
+from lpm import strict_json
 from lpm.circuit import thesis_waveform
 from lpm.published import MAGNETS
 
@@ -258,7 +259,7 @@ def command(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler)
     if args.json:
-        print(json.dumps(summary, indent=1))
+        print(strict_json.dumps(summary, indent=1))
     else:
         print(" ".join(f"{k}: {v};" for k, v in summary["stages"].items()) + f" wrote {summary['report']['markdown']} "
               f"and {summary['report']['html']} in {summary['wall_time_s']:.1f} s")

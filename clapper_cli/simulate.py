@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
@@ -16,6 +15,7 @@ from clapper_control.simulation import Scenario, pressure_sequence, run_simulati
 from clapper_control.study import thesis_comparison
 from fit.io import ModelError, load_model
 from fit.model import IdentifiedModel
+from lpm import strict_json
 from lpm.atomic import save_figure, write_text_atomic
 
 from .common import emit, writable_dir
@@ -51,7 +51,7 @@ def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, mo
     doc["files"] = files
     doc["config"]["wall_time_s"] = round(time.perf_counter() - t0, 2)
     path = os.path.join(out, "simulate.json")
-    write_text_atomic(path, json.dumps(doc, indent=1, default=float))
+    write_text_atomic(path, strict_json.dumps(doc, indent=1, default=float))
     doc["files"]["json"] = path
     return doc
 

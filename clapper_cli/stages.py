@@ -8,6 +8,7 @@ import os
 import time
 from collections.abc import Callable
 
+from lpm import strict_json
 from lpm.atomic import write_text_atomic
 
 __all__ = ["Stages", "stage_hash", "file_digest"]
@@ -27,6 +28,12 @@ def file_digest(path: str) -> str:
     return h.hexdigest()[:16]
 
 
+def _is_record(rec) -> bool:
+    """Whether ``rec`` has the shape of a stage record (inputs hash, a list of output paths)."""
+    return (isinstance(rec, dict) and isinstance(rec.get("inputs"), str) and isinstance(rec.get("outputs"), list)
+            and all(isinstance(p, str) for p in rec["outputs"]))
+
+
 class Stages:
     """Stage records in ``OUT/.stages.json``: inputs hash, outputs, info, wall time.
 
@@ -37,9 +44,11 @@ class Stages:
         self.path = os.path.join(out, ".stages.json")
         try:
             with open(self.path, encoding="utf-8") as fh:
-                self.done = json.load(fh)
+                done = json.load(fh)
         except (OSError, ValueError):
-            self.done = {}
+            done = {}
+        # a record of another shape (a foreign or damaged file) is dropped: that stage runs again
+        self.done = {k: v for k, v in done.items() if _is_record(v)} if isinstance(done, dict) else {}
         self.ran: dict[str, str] = {}
 
     def is_current(self, name: str, inputs: str) -> bool:
@@ -64,5 +73,5 @@ class Stages:
         rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(took, 2)}
         self.done[name] = rec
         self.ran[name] = "ran"
-        write_text_atomic(self.path, json.dumps(self.done, indent=1, default=float))
+        write_text_atomic(self.path, strict_json.dumps(self.done, indent=1, default=float))
         return rec, value

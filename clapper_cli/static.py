@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
+from lpm import strict_json
 
 from .common import gap_m
 from .config import Config, load_config
@@ -49,7 +49,7 @@ def command(args: argparse.Namespace) -> int:
     out = solve_static(cfg, args.magnet, args.gap_mm, args.mmf_At, mesh_scale=args.mesh_scale, boundary=args.boundary,
                        element_order=args.element_order, export=args.export)
     if args.json:
-        print(json.dumps(out, indent=1))
+        print(strict_json.dumps(out, indent=1))
     else:
         print(f"{args.magnet} gap {args.gap_mm:g} mm, {args.mmf_At:g} A-turns: lambda {out['flux_linkage_Wb']:.5f} "
               f"Wb, T {out['torque_Nm']:.4f} N m (virtual work {out['torque_virtual_work_Nm']:.4f}), "

@@ -7,7 +7,6 @@ half-written.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -16,6 +15,7 @@ import numpy as np
 
 from geometry import regions as R
 from geometry.params import MagnetGeometry
+from lpm import strict_json
 from lpm.atomic import save_figure
 
 from .figures import field
@@ -86,7 +86,7 @@ def export_problem(directory: str, model: StaticModel, sol: StaticSolution, geom
         with open(os.path.join(tmp, "mesh.msh"), "wb") as fh:
             fh.write(model.md.msh)
         with open(os.path.join(tmp, "problem.json"), "w") as fh:
-            json.dump(problem_dict(model, sol, geom, result), fh, indent=1)
+            fh.write(strict_json.dumps(problem_dict(model, sol, geom, result), indent=1))
         B = element_B(model, sol.a)
         if B.ndim == 3:
             B = B.mean(axis=2)

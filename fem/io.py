@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import tomllib
 
 import numpy as np
 import xarray as xr
 
+from lpm import strict_json
 from lpm.atomic import atomic_path, write_text_atomic
 from lpm.circuit import Waveform
 from lpm.textfiles import TextFileError, read_text
@@ -70,7 +70,7 @@ def write_tables(ds: xr.Dataset, out_dir: str) -> dict:
             "geometry_hash": ds.attrs["geometry_hash"], "netcdf": os.path.basename(nc),
             "units": {"gap_mm": "mm", "mmf_At": "A", **{k: u for k, (u, _) in VARIABLES.items()}},
             "layout": "one row per (gap_mm, mmf_At) point; converged = False where the Newton solve failed"}
-    write_text_atomic(meta_path, json.dumps(meta, indent=1) + "\n")
+    write_text_atomic(meta_path, strict_json.dumps(meta, indent=1) + "\n")
     return {"netcdf": nc, "csv": csv_path, "csv_metadata": meta_path}
 
 

@@ -17,6 +17,7 @@ import os
 
 import numpy as np
 
+from lpm import strict_json
 from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.forms import form_of, params_from
 from lpm.published import MAGNETS
@@ -82,7 +83,7 @@ def write_lookup(lt: LookupTables, out_dir: str, float32: bool = False) -> dict:
                                 "meaning": "relative_sense_flux = (lambda - lo) / (hi - lo), lo/hi linear in current"}}
     paths["csv"] = csvs
     paths["csv_metadata"] = stem + ".csv.json"
-    write_text_atomic(paths["csv_metadata"], json.dumps(meta, indent=1) + "\n")
+    write_text_atomic(paths["csv_metadata"], strict_json.dumps(meta, indent=1) + "\n")
     write_text_atomic(paths["c_header"], c_header_text(lt, float32))
     return paths
 
@@ -113,7 +114,7 @@ def write_identification(ident: Identification, table: FeaTable, out_dir: str, f
     doc = json.loads(json.dumps(ident.document))
     doc["lookup"] = {"files": dict(files), **doc["lookup"]}
     path = os.path.join(out_dir, f"lpm_{ident.magnet}.json")
-    write_text_atomic(path, json.dumps(doc, indent=1))
+    write_text_atomic(path, strict_json.dumps(doc, indent=1))
     doc["lookup"]["files"]["lpm_json"] = path
     return doc
 
@@ -142,7 +143,7 @@ def read_lookup(path: str) -> LookupTables:
 
 def write_transient_summary(path: str, info: dict) -> None:
     """Write the run's transient-stage summary (its eddy-current branch is read back by :func:`load_model`)."""
-    write_text_atomic(path, json.dumps(info, indent=1, default=float))
+    write_text_atomic(path, strict_json.dumps(info, indent=1, default=float))
 
 
 def read_eddy_resistance(directory: str) -> dict | None:
@@ -213,12 +214,12 @@ def save_model(model: IdentifiedModel, directory: str) -> list[str]:
         p = os.path.join(directory, f"lpm_{m}.json")
         form = form_of(mm.params)
         doc = {"magnet": m, "forms": {form: {"parameters": dataclasses.asdict(mm.params)}}, "selected": form}
-        write_text_atomic(p, json.dumps(doc, indent=1))
+        write_text_atomic(p, strict_json.dumps(doc, indent=1))
         out.append(p)
     if model.f1 is not None:
         p = os.path.join(directory, "gas_f1.json")
         c1, c2, c3 = model.f1
-        write_text_atomic(p, json.dumps({"c1": c1, "c2_per_m": c2, "c3_per_m2": c3}, indent=1))
+        write_text_atomic(p, strict_json.dumps({"c1": c1, "c2_per_m": c2, "c3_per_m2": c3}, indent=1))
         out.append(p)
     if model.eddy_R_ohm:
         p = os.path.join(directory, "transient_summary.json")

@@ -309,10 +309,19 @@ def table_dir(tmp_path):
     return d
 
 
+def _strict_json(text: str):
+    """Parse ``text`` as RFC 8259 JSON: NaN and Infinity tokens are refused (as JavaScript's JSON.parse does)."""
+    def refuse(token):
+        raise ValueError(f"not JSON: {token}")
+    return json.loads(text, parse_constant=refuse)
+
+
 def _check_fit_command_recovers_the_truth(table_dir, capsys):
     rc = pipeline.main(["fit", "--tables", str(table_dir), "--json"])
-    s = json.loads(capsys.readouterr().out)
+    s = _strict_json(capsys.readouterr().out)
     assert rc == 0
+    for f in [*table_dir.glob("*.json")]:  # every document written is JSON a strict parser accepts
+        _strict_json(f.read_text())
     for m in ("opener", "closer"):
         truth = shifted_b1(m)
         for k in ("full", "control_region", "control_region_joint_force"):

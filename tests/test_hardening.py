@@ -247,3 +247,21 @@ def test_the_c_header_compiles_cleanly_in_two_units_using_none_one_or_all_lookup
                             str(tmp_path / "prog"), str(tmp_path / "main.c"), str(tmp_path / "a.c"),
                             str(tmp_path / "b.c"), "-lm"], capture_output=True, text=True)
         assert r.returncode == 0, (a, b, r.stderr)
+
+
+@pytest.mark.parametrize("content", ['[1, 2]', '{"tables": "x"}', '{"tables": {"inputs": 3, "outputs": []}}',
+                                     '{"fit": {"inputs": "abc", "outputs": "out"}}', '{"fit": {"inputs": "a"}}'])
+def test_a_stage_record_of_the_wrong_shape_is_dropped_and_the_stage_runs_again(tmp_path, content):
+    import json
+
+    from clapper_cli.stages import Stages
+
+    (tmp_path / ".stages.json").write_text(content)
+    st = Stages(str(tmp_path))
+    assert st.done == {} and not st.is_current("tables", "abc") and not st.is_current("fit", "abc")
+    ran = []
+    rec, _ = st.run("fit", "abc", lambda: (ran.append(1) or [], {"ok": float("nan")}, None))
+    assert ran and rec["info"]["ok"] != rec["info"]["ok"]  # computed again; NaN in memory ...
+    again = Stages(str(tmp_path))  # ... and null on disk, with its reason
+    assert again.done["fit"]["info"]["ok"] is None and again.is_current("fit", "abc")
+    assert json.loads((tmp_path / ".stages.json").read_text())["non_finite"] == {"fit.info.ok": "nan"}

@@ -82,3 +82,21 @@ def test_rk4_scalar_step_converges_at_fourth_order():
         errs.append(abs(y - 0.5))
     rate = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert rate == pytest.approx(4.0, abs=0.15), rate
+
+
+def test_strict_json_writes_non_finite_numbers_as_null_and_says_where_and_what_they_were():
+    import json
+
+    from lpm.strict_json import NON_FINITE_KEY, dumps
+
+    doc = {"a": 1.5, "b": [float("nan"), 2, np.float64("inf")], "c": {"d": -np.inf, "e": np.arange(3)},
+           "f": "NaN"}
+    text = dumps(doc)
+
+    def refuse(token):
+        raise ValueError(token)
+    back = json.loads(text, parse_constant=refuse)
+    assert back["b"] == [None, 2, None] and back["c"] == {"d": None, "e": [0, 1, 2]} and back["f"] == "NaN"
+    assert back[NON_FINITE_KEY] == {"b[0]": "nan", "b[2]": "inf", "c.d": "-inf"}
+    assert json.loads(dumps({"x": 1.0})) == {"x": 1.0}  # nothing to report: no extra key
+    assert json.loads(dumps([float("nan")])) == [None]  # not an object: null without a reason
