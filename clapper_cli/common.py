@@ -7,7 +7,7 @@ import math
 import os
 import tempfile
 
-from fem.io import read_tables
+from fem.io import TableError, read_tables
 from lpm import strict_json
 
 from .errors import UsageError
@@ -85,6 +85,6 @@ def read_table(directory: str, magnet: str, flag: str = "--tables"):
     if not os.path.exists(path):
         raise UsageError(f"{flag} {directory}: no fea_{magnet}.nc there (run 'python pipeline.py tables' first)")
     try:
-        return read_tables(path)
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"{path}: not a readable FEA table ({exc})") from None
+        return read_tables(path, magnet)
+    except TableError as exc:
+        raise UsageError(str(exc)) from None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+from fem.grids import MMF_MAX_AT
 from geometry import GAP_MAX_M, GAP_MIN_M
 
 from .errors import UsageError
@@ -19,7 +20,7 @@ __all__ = ["RANGES", "check", "describe"]
 #: name -> (low, high, unit, why); both ends inclusive.
 RANGES = {
     "--gap-mm": (GAP_MIN_M * 1e3, GAP_MAX_M * 1e3, "mm", "the seat to the full stroke"),
-    "--mmf-At": (0.0, 20000.0, "A-turns", "400 A with 50 turns: ten times the current limit"),
+    "--mmf-At": (0.0, MMF_MAX_AT, "A-turns", "400 A with 50 turns: ten times the current limit"),
     "--mesh-scale": (0.25, 4.0, "1", "coarser is not converged (13 % off at 100), finer runs for minutes"),
     "--workers": (1, 64, "processes", ""),
     "--connect-timeout-s": (0.1, 600.0, "s", ""),

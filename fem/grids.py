@@ -10,7 +10,11 @@ from dataclasses import dataclass
 from geometry import GAP_MAX_M, GAP_MIN_M
 from lpm.published import TABLE_4_1_GAPS_MM, TABLE_4_1_MMF_AT, TABLE_6_1_GAPS_MM, TABLE_6_1_MMF_AT
 
-__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM", "KNEE_MMF_AT"]
+__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM", "KNEE_MMF_AT", "MMF_MAX_AT"]
+
+#: The largest MMF [A-turns] a grid or a solve may ask for: 400 A with 50 turns, ten times the current limit
+#: (a grid of 1e9 A-turns "converged" to -2e8 N: far outside any B-H data).
+MMF_MAX_AT = 20000.0
 
 
 class GridError(ValueError):
@@ -48,8 +52,8 @@ def make_grid(name: str, gaps: Sequence[float], mmfs: Sequence[float], where: st
         if not (lo - 1e-12 <= g <= hi + 1e-12):
             raise GridError(f"{where}: gap_mm value {g:g} outside [{lo:.2f}, {hi:.2f}] mm")
     for m in mmfs:
-        if m <= 0:
-            raise GridError(f"{where}: mmf_At value {m:g} must be positive")
+        if not 0 < m <= MMF_MAX_AT:
+            raise GridError(f"{where}: mmf_At value {m:g} outside (0, {MMF_MAX_AT:g}] A-turns")
     return Grid(name, tuple(sorted(float(g) for g in gaps)), tuple(sorted(float(m) for m in mmfs)))
 
 

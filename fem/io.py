@@ -74,12 +74,44 @@ def write_tables(ds: xr.Dataset, out_dir: str) -> dict:
     return {"netcdf": nc, "csv": csv_path, "csv_metadata": meta_path}
 
 
-def read_tables(path: str):
-    """Open a table written by :func:`write_tables` (loaded into memory)."""
-    import xarray as xr
+class TableError(ValueError):
+    """An FEA table file that is not one, or not of the magnet asked for (one line naming the file)."""
 
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        return ds.load()
+
+def read_tables(path: str, magnet: str | None = None) -> xr.Dataset:
+    """Open a table written by :func:`write_tables` (loaded into memory) and check what it holds.
+
+    Schema (every variable of ``fem.tables.VARIABLES`` on ``gap_mm`` x ``mmf_At``, the provenance attributes),
+    the magnet named in it (``magnet``, when given), the grid's physical range, and finite flux linkage, force
+    and coenergy wherever the table says a point converged. :class:`TableError` names the file and the problem.
+    """
+    name = os.path.basename(path)
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            ds = ds.load()
+    except (OSError, ValueError) as exc:
+        raise TableError(f"{path}: not a readable netCDF file ({exc})") from None
+    missing = [v for v in VARIABLES if v not in ds] + [a for a in ("magnet", "geometry_hash", "geometry_json", "grid")
+                                                      if a not in ds.attrs]
+    if missing:
+        raise TableError(f"{path}: not an FEA table of this tool (no {', '.join(missing)})")
+    if any(ds[v].dims != ("gap_mm", "mmf_At") for v in VARIABLES):
+        raise TableError(f"{path}: the variables are not on (gap_mm, mmf_At)")
+    if magnet is not None and ds.attrs["magnet"] != magnet:
+        raise TableError(f"{path}: holds the table of the {ds.attrs['magnet']}, not of the {magnet}")
+    try:
+        make_grid(str(ds.attrs["grid"]), [float(g) for g in ds.gap_mm.values], [float(m) for m in ds.mmf_At.values],
+                  where=name)
+    except GridError as exc:
+        raise TableError(f"{path}: {exc}") from None
+    ok = ds.converged.values.astype(bool)
+    for v in ("flux_linkage_Wb", "force_valve_N", "coenergy_J"):
+        bad = ok & ~np.isfinite(ds[v].values)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise TableError(f"{path}: {v} is not finite at gap {float(ds.gap_mm[i]):g} mm, "
+                             f"{float(ds.mmf_At[j]):g} A-turns although the point is marked converged")
+    return ds
 
 
 class WaveformError(ValueError):

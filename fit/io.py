@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 
 import numpy as np
 
+from fem.io import TableError, read_tables
 from lpm import strict_json
 from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.forms import form_of, params_from
@@ -162,9 +164,35 @@ def _read_fit_params(path: str, fit: str | None):
     """
     with open(path, encoding="utf-8") as fh:
         d = json.load(fh)
+    if not isinstance(d, dict):
+        raise ValueError(f"{os.path.basename(path)} is not an identification document")
     if fit is None and "selected" in d:
-        return params_from(d["selected"], d["forms"][d["selected"]]["parameters"])
-    return SaturableParams(**d["fits"][fit or d["recommended"]]["parameters"])
+        form, values = d["selected"], d["forms"][d["selected"]]["parameters"]
+    else:
+        form, values = None, d["fits"][fit or d["recommended"]]["parameters"]
+    for k, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{os.path.basename(path)}: parameter {k} is {v!r}, not a finite number")
+    return (params_from(form, values) if form else SaturableParams(**values)), d
+
+
+def _check_provenance(directory: str, magnet: str, table, lookup: LookupTables, fit_doc: dict, params) -> None:
+    """Refuse a model whose files are of another magnet or geometry, or whose parameters are not physical."""
+    if lookup.magnet != magnet:
+        raise ModelError(f"{directory}: lookup_{magnet}.nc holds the tables of the {lookup.magnet}")
+    if fit_doc.get("magnet", magnet) != magnet:
+        raise ModelError(f"{directory}: lpm_{magnet}.json is the identification of the {fit_doc['magnet']}")
+    hashes = {f"lpm_{magnet}.json": (fit_doc.get("source") or {}).get("geometry_hash"),
+              f"lookup_{magnet}.nc": (lookup.source.split() + [None])[1] if lookup.source else None,
+              f"fea_{magnet}.nc": table.geometry_hash if table is not None else None}
+    known = {k: v for k, v in hashes.items() if v}
+    if len(set(known.values())) > 1:
+        raise ModelError(f"{directory}: files of different geometries: "
+                         + ", ".join(f"{k} {v}" for k, v in known.items()))
+    values = dataclasses.asdict(params)
+    bad = [k for k, v in values.items() if not (isinstance(v, (int, float)) and math.isfinite(v))]
+    if bad:
+        raise ModelError(f"{directory}: lpm_{magnet}.json: parameter {bad[0]} is not a finite number")
 
 
 def load_model(directory: str, fit: str | None = None) -> IdentifiedModel:
@@ -178,18 +206,14 @@ def load_model(directory: str, fit: str | None = None) -> IdentifiedModel:
     for m in MAGNETS:
         try:
             fea = os.path.join(directory, f"fea_{m}.nc")
-            table = None
-            if os.path.exists(fea):
-                import xarray as xr
-
-                with xr.open_dataset(fea, engine="h5netcdf") as ds:
-                    table = fea_table(ds.load())
+            table = fea_table(read_tables(fea, m)) if os.path.exists(fea) else None
             lookup = read_lookup(os.path.join(directory, f"lookup_{m}.nc"))
-            params = _read_fit_params(os.path.join(directory, f"lpm_{m}.json"), fit)
+            params, fit_doc = _read_fit_params(os.path.join(directory, f"lpm_{m}.json"), fit)
+        except TableError as exc:
+            raise ModelError(str(exc)) from None
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ModelError(f"{directory}: cannot read the {m} model ({exc})") from None
-        if lookup.magnet != m:
-            raise ModelError(f"{directory}: lookup_{m}.nc holds the tables of the {lookup.magnet}")
+        _check_provenance(directory, m, table, lookup, fit_doc, params)
         mags[m] = identified_magnet(params, lookup, table)
     f1 = None
     gp = os.path.join(directory, "gas_f1.json")
@@ -234,5 +258,5 @@ def load_identified(directory: str | None, magnet: str) -> tuple[object, str]:
     if directory:
         p = os.path.join(directory, f"lpm_{magnet}.json")
         if os.path.exists(p):
-            return _read_fit_params(p, None), f"identified ({p})"
+            return _read_fit_params(p, None)[0], f"identified ({p})"
     return TABLE_B1[magnet], "published Table B.1"

@@ -1,0 +1,101 @@
+"""Every file a stage reads back is checked: schema, magnet, geometry, physical range (one line, exit 2)."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from test_fit import synthetic_table
+
+import pipeline
+from fem.grids import MMF_MAX_AT, GridError, make_grid
+from fem.io import TableError, read_tables, write_tables
+from fit.io import ModelError, load_model
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    """A fit output of synthetic tables: what ``simulate --model`` reads."""
+    d = tmp_path_factory.mktemp("model")
+    for m in ("opener", "closer"):
+        write_tables(synthetic_table(m), str(d))
+    assert pipeline.main(["fit", "--tables", str(d), "--json"]) == 0
+    return d
+
+
+def _copy(model_dir, tmp_path):
+    d = tmp_path / "m"
+    shutil.copytree(model_dir, d)
+    return d
+
+
+def test_the_untouched_model_loads(model_dir):
+    model = load_model(str(model_dir))
+    assert model.opener is not None and model.closer is not None
+
+
+@pytest.mark.parametrize("what", ["fea", "lookup", "lpm"])
+def test_a_file_of_the_other_magnet_is_refused_with_one_line_naming_it(model_dir, tmp_path, capsys, what):
+    """The closer's file in place of the opener's: simulate ran the plant on it (1.62 m/s "landed")."""
+    d = _copy(model_dir, tmp_path)
+    name = {"fea": "fea_{}.nc", "lookup": "lookup_{}.nc", "lpm": "lpm_{}.json"}[what]
+    shutil.copy(d / name.format("closer"), d / name.format("opener"))
+    with pytest.raises(ModelError, match="closer"):
+        load_model(str(d))
+    rc = pipeline.main(["simulate", "--model", str(d), "--cycles", "1", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "opener" in err[0] and "closer" in err[0], err
+
+
+def test_files_of_another_geometry_are_refused(model_dir, tmp_path):
+    d = _copy(model_dir, tmp_path)
+    p = d / "lpm_opener.json"
+    doc = json.loads(p.read_text())
+    doc["source"]["geometry_hash"] = "0123456789abcdef"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(ModelError, match="different geometries.*0123456789abcdef"):
+        load_model(str(d))
+
+
+def test_a_non_finite_model_parameter_is_refused(model_dir, tmp_path):
+    d = _copy(model_dir, tmp_path)
+    p = d / "lpm_closer.json"
+    doc = json.loads(p.read_text())
+    first = next(iter(doc["forms"][doc["selected"]]["parameters"]))
+    doc["forms"][doc["selected"]]["parameters"][first] = None
+    p.write_text(json.dumps(doc))
+    with pytest.raises(ModelError, match=f"lpm_closer.json.*{first}"):
+        load_model(str(d))
+
+
+def test_a_nan_in_a_converged_cell_is_refused_naming_the_point(tmp_path):
+    """One NaN in a converged cell silently dropped that gap row and current column (force 16 % off)."""
+    ds = synthetic_table("opener")
+    ds["force_valve_N"].values[3, 5] = np.nan
+    write_tables(ds, str(tmp_path))
+    g, m = float(ds.gap_mm[3]), float(ds.mmf_At[5])
+    with pytest.raises(TableError, match=f"force_valve_N is not finite at gap {g:g} mm, {m:g} A-turns"):
+        read_tables(str(tmp_path / "fea_opener.nc"), "opener")
+    ds["converged"].values[3, 5] = False  # a point that says it failed is a missing point, not an error
+    write_tables(ds, str(tmp_path))
+    assert read_tables(str(tmp_path / "fea_opener.nc"), "opener").attrs["magnet"] == "opener"
+
+
+def test_a_netcdf_that_is_not_an_fea_table_and_a_table_of_the_other_magnet_are_refused(tmp_path):
+    import xarray as xr
+
+    xr.Dataset({"x": ("n", np.arange(3.0))}).to_netcdf(tmp_path / "fea_opener.nc", engine="h5netcdf")
+    with pytest.raises(TableError, match="not an FEA table"):
+        read_tables(str(tmp_path / "fea_opener.nc"))
+    (tmp_path / "junk.nc").write_text("not netCDF")
+    with pytest.raises(TableError, match="not a readable netCDF"):
+        read_tables(str(tmp_path / "junk.nc"))
+    write_tables(synthetic_table("closer"), str(tmp_path))
+    with pytest.raises(TableError, match="holds the table of the closer, not of the opener"):
+        read_tables(str(tmp_path / "fea_closer.nc"), "opener")
+
+
+def test_an_mmf_beyond_any_bh_data_is_refused_in_a_grid():
+    with pytest.raises(GridError, match="outside"):
+        make_grid("g", [0.5], [100.0, 1e9])
+    assert make_grid("g", [0.5], [MMF_MAX_AT]).mmf_At == (MMF_MAX_AT,)
