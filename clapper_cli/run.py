@@ -13,6 +13,7 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 
@@ -54,6 +55,7 @@ def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, poo
 
     def compute():
         summary, datasets = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=scheduler,
+                                        quiet=not sys.stderr.isatty(),
                                         field_points=[(0.5, 500.0)] if quick else [(0.49, 1000.0), (1.98, 1000.0)],
                                         pool=pool)
         if any(v["unconverged"] or v["failed"] for v in summary["magnets"].values()):
@@ -216,15 +218,27 @@ class _Deferred:
         return self._Task(fn, args)
 
 
+#: The stages of ``run`` in the order they report.
+RUN_STAGES = ("tables", "fit", "validate", "transient", "simulate_identified", "simulate_published",
+              "thesis_comparison")
+
+
+def _stderr_line(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
 def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None = None,
-            scheduler: str | None = None) -> dict:
-    """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time)."""
+            scheduler: str | None = None, log: Callable[[str], None] | None = _stderr_line) -> dict:
+    """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time).
+
+    ``log`` gets a line as each stage starts and ends (default: stderr; None: silent).
+    """
     t_start = time.perf_counter()
     grid = GRIDS["quick" if quick else "thesis"]
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in MAGNETS}
     workers = workers or os.cpu_count() or 1
     client = connect(scheduler) if scheduler else None
-    stages = Stages(out)
+    stages = Stages(out, log=log, plan=RUN_STAGES)
     # one pool of worker processes for the whole run: the tables' points, then the transient cases and the
     # published-model simulation, which need no fit and run there while this process fits and validates
     pool = process_pool(workers) if workers > 1 else None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 from tqdm import tqdm
@@ -36,7 +37,7 @@ def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, mo
 
     ``options`` go to :func:`clapper_control.simulation.run_simulation`.  Returns the JSON document.
     """
-    bar = tqdm(total=n_cycles, unit="cycle", desc="simulate") if progress else None
+    bar = tqdm(total=n_cycles, unit="cycle", desc="simulate", file=sys.stderr) if progress else None
     t0 = time.perf_counter()
     try:
         doc, tr = run_simulation(cfg, n_cycles, evo_spec, model=model, trace=True,
@@ -129,7 +130,8 @@ def command(args: argparse.Namespace) -> int:
                         damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar,
                         plant_supply_V=args.plant_supply_V, discharge_scale=args.discharge_scale,
                         evo_crank_offset_deg=args.evo_crank_offset_deg, restitution=args.restitution)
-    doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model, progress=not args.json,
+    doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model,
+                         progress=not args.json and sys.stderr.isatty(),
                          scenario=scenario, initialise=args.initialise, lever_convention=args.lever_convention,
                          eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model)
     if emit(doc, args.json):

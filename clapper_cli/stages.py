@@ -40,7 +40,9 @@ class Stages:
     A stage whose inputs hash is unchanged and whose outputs all exist is not run again.
     """
 
-    def __init__(self, out: str):
+    def __init__(self, out: str, log: Callable[[str], None] | None = None, plan: tuple[str, ...] = ()):
+        """``log``: where a line goes when a stage starts and ends (``plan``: the stages in order, to number them)."""
+        self.log, self.plan = log, plan
         self.path = os.path.join(out, ".stages.json")
         try:
             with open(self.path, encoding="utf-8") as fh:
@@ -62,14 +64,22 @@ class Stages:
         ``compute()`` -> (outputs, info, value) unless the stage is current, in which case the value is
         ``load()`` (or None) and the record the stored one.
         """
+        step = f"[{self.plan.index(name) + 1}/{len(self.plan)}] " if name in self.plan else ""
         if self.is_current(name, inputs):
             self.ran[name] = "cached"
+            if self.log:
+                self.log(f"{step}{name}: up to date, reused")
             return self.done[name], (load() if load else None)
+        if self.log:
+            self.log(f"{step}{name} ...")
         t0 = time.perf_counter()
         outputs, info, value = compute()
-        took = time.perf_counter() - t0
+        took = waited = time.perf_counter() - t0
         if isinstance(info, dict) and isinstance(info.get("wall_time_s"), (int, float)):
             took = max(took, info["wall_time_s"])  # computed ahead in a worker (run's parallel simulations)
+        if self.log:
+            ahead = f", in a worker while the stages before ran (waited {waited:.1f} s)" if took > waited + 0.5 else ""
+            self.log(f"{step}{name}: done in {took:.1f} s{ahead}")
         rec = {"inputs": inputs, "outputs": outputs, "info": info, "wall_time_s": round(took, 2)}
         self.done[name] = rec
         self.ran[name] = "ran"

@@ -127,3 +127,17 @@ def test_the_sensing_coil_links_the_excitation_coils_flux_less_its_end_windings(
         assert ratio[0, 0] == pytest.approx(1.0, abs=0.01), (m, ratio[0, 0])
         assert np.all((ratio[:, low] > 0.95) & (ratio[:, low] < 1.06)), (m, ratio)
         assert np.all(ratio[:, ~low] < 1.06), (m, ratio)
+
+
+def test_run_says_which_stage_it_is_in_on_stderr_and_keeps_stdout_for_the_result(tmp_path):
+    """A new user must tell work from a hang: one line per stage start and end, numbered, on stderr."""
+    from clapper_cli.stages import Stages
+
+    lines = []
+    st = Stages(str(tmp_path), log=lines.append, plan=("a", "b"))
+    st.run("a", "h1", lambda: ([], {}, None))
+    st.run("b", "h2", lambda: ([], {"wall_time_s": 3.0}, None))  # computed ahead in a worker
+    Stages(str(tmp_path), log=lines.append, plan=("a", "b")).run("a", "h1", lambda: ([], {}, None))
+    assert lines[0] == "[1/2] a ..." and lines[1].startswith("[1/2] a: done in ")
+    assert lines[2] == "[2/2] b ..." and lines[3].startswith("[2/2] b: done in 3.0 s, in a worker")
+    assert lines[4] == "[1/2] a: up to date, reused"
