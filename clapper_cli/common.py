@@ -57,7 +57,10 @@ def connect(address: str, timeout_s: float = 10.0):
     check("--connect-timeout-s", timeout_s)
     try:
         from dask.distributed import Client
-
+    except ImportError:
+        raise UsageError(f"--scheduler {address}: needs Dask distributed (pip install 'clapper-valve[cluster]')") \
+            from None
+    try:
         return Client(address, timeout=f"{timeout_s}s")
     except (OSError, ValueError, TypeError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -73,8 +76,8 @@ def parse_points(text: str) -> list[tuple[float, float]]:
         except ValueError:
             raise UsageError(f"--field-points {text!r}: expected GAP_MM:MMF_AT[,GAP_MM:MMF_AT...]") from None
         gap_m(g, "--field-points")
-        if not (math.isfinite(m) and 0 < m <= 20000):
-            raise UsageError(f"--field-points {item!r}: the MMF must lie in (0, 20000] A-turns")
+        if not (math.isfinite(m) and 0 < m <= MMF_MAX_AT):
+            raise UsageError(f"--field-points {item!r}: the MMF must lie in (0, {MMF_MAX_AT:g}] A-turns")
         pts.append((g, m))
     return pts
 

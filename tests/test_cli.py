@@ -123,7 +123,10 @@ def test_tables_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
     rc = pipeline.main(["tables", "--grid", "quick", "--scheduler", "tcp://127.0.0.1:9",
                         "--connect-timeout-s", "1", "--out", str(out)])
     err = capsys.readouterr().err
-    assert rc == 2 and "--scheduler tcp://127.0.0.1:9: cannot connect" in err and err.count("\n") == 1
+    import importlib.util
+
+    why = "cannot connect" if importlib.util.find_spec("distributed") else "needs Dask distributed"
+    assert rc == 2 and f"--scheduler tcp://127.0.0.1:9: {why}" in err and err.count("\n") == 1
     assert not out.exists()
 
 

@@ -268,6 +268,7 @@ def _leaves(d, path=""):
         yield path, d
 
 
+@pytest.mark.extras
 @pytest.mark.parametrize("kind", ["table", "saturable"])
 def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeypatch, kind):
     """The same kernels interpreted and compiled, closed loop: a table plant (the published LPM sampled on a log

@@ -12,6 +12,7 @@ from fem.driver import magnet_model, solve_gap_sweep
 from geometry import MeshSettings, default_opener
 
 pardiso = pytest.mark.skipif(linsolve._load_library() is None, reason="MKL PARDISO not installed here")
+pytestmark = pytest.mark.extras  # the backends' equivalence needs the [mkl] extra
 COARSE = MeshSettings(scale=1.6)
 
 

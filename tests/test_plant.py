@@ -61,6 +61,7 @@ def _random_states(rng, n):
     return s, u
 
 
+@pytest.mark.extras
 @pytest.mark.parametrize("kind", ["table", "saturable"])
 def test_compiled_and_interpreted_kernels_agree_over_rpm_valves_eddy_and_magnet_kind(kind):
     """rhs at 300 random states and one 20 us step (with its events) from each, for every combination of

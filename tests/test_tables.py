@@ -43,6 +43,7 @@ def _assert_same_tables(a, b):
 
 
 @pytest.mark.slow
+@pytest.mark.extras
 def test_local_processes_and_a_dask_cluster_give_identical_tables(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     local, st = _run(str(tmp_path / "local"), workers=2)
