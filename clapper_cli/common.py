@@ -7,6 +7,7 @@ import math
 import os
 import tempfile
 
+from fem.grids import MMF_MAX_AT
 from fem.io import TableError, read_tables
 from lpm import strict_json
 
