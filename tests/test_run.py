@@ -106,7 +106,9 @@ def test_ctrl_c_in_the_tables_stage_is_one_line_exit_130(tmp_path, capsys, monke
     monkeypatch.setattr(clapper_cli.run, "make_tables", interrupted)
     rc = pipeline.main(["run", "--quick", "--out", str(tmp_path / "o"), "--workers", "1"])
     err = capsys.readouterr().err
-    assert rc == 130 and "run the same command to resume" in err and err.count("\n") == 1
+    lines = err.splitlines()  # the stage lines of run, then the one error line
+    assert rc == 130 and "run the same command to resume" in lines[-1] and lines[-1].startswith("error: ")
+    assert all(line.startswith("[") for line in lines[:-1]), lines
 
 
 def test_the_sensing_coil_links_the_excitation_coils_flux_less_its_end_windings(quick_run):
