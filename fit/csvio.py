@@ -182,20 +182,8 @@ def read_force_csv(path: str, magnet: str | None = None, turns: dict | None = No
                           "docs/theory.md §3: >= 0)"),
         (F > FORCE_MAX_N, lambda k: f"force_N {F[k]:g} beyond {FORCE_MAX_N:g} N (wrong units?)"),
     ])
-    # duplicates: sort by (magnet, gap, current) and compare neighbours; report the later row of the pair
-    code = (mags == "closer").astype(np.int8)
-    order = np.lexsort((np.arange(n), cur, g, code))
-    same = (code[order][1:] == code[order][:-1]) & (g[order][1:] == g[order][:-1]) & (cur[order][1:] == cur[order][:-1])
-    if same.any():
-        later = order[1:][same]
-        k = int(later.min())
-        pos = int(np.flatnonzero(order[1:] == k)[0])
-        first = int(order[pos])
-        while pos > 0 and same[pos - 1]:  # the first occurrence of this key
-            pos -= 1
-            first = int(order[pos])
-        raise DataError(f"{path}: row {rows[k]}: duplicate point ({mags[k]}, {g[k]:g} mm, {cur[k]:g} A) "
-                        f"of row {rows[first]}")
+    # a point measured again (repeated measurements, up and down sweeps) is kept: each reading is compared with
+    # the prediction at its point, and validate reports the spread between the repeats
     sel = np.ones(n, bool) if magnet is None else (mags == magnet)
     if not sel.any():
         raise DataError(f"{path}: no rows for magnet {magnet!r}")

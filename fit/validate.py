@@ -47,8 +47,26 @@ def compare(points: dict, fea_force: np.ndarray, lpm_force: np.ndarray) -> tuple
             cols[f"{name}_error_N"] = e
             cols[f"{name}_rel_error"] = np.where(meas != 0, e / np.where(meas != 0, meas, 1.0), np.nan)
     stats = {"fea": error_statistics(meas, fea_force, points["gap_mm"]),
-             "lpm": error_statistics(meas, lpm_force, points["gap_mm"])}
+             "lpm": error_statistics(meas, lpm_force, points["gap_mm"]),
+             "repeats": repeat_statistics(points)}
     return cols, stats
+
+
+def repeat_statistics(points: dict) -> dict:
+    """How often a (magnet, gap, current) point was measured again, and the spread [N] between its readings.
+
+    The spread (largest minus smallest reading of a point) is the bench's repeatability: no model can be judged
+    more closely than that.
+    """
+    keys = list(zip(np.asarray(points["magnet"]).tolist(), np.asarray(points["gap_mm"], float).tolist(),
+                    np.asarray(points["current_A"], float).tolist(), strict=True))
+    groups: dict = {}
+    for k, F in zip(keys, np.asarray(points["force_N"], float).tolist(), strict=True):
+        groups.setdefault(k, []).append(F)
+    spreads = [max(v) - min(v) for v in groups.values() if len(v) > 1]
+    return {"points": len(groups), "readings": len(keys), "repeated_points": len(spreads),
+            "max_spread_N": max(spreads) if spreads else None,
+            "mean_spread_N": float(np.mean(spreads)) if spreads else None}
 
 
 EXAMPLE_NAME = "example_force_published_lpm_table61_NOT_MEASURED.csv"

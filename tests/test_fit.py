@@ -390,7 +390,6 @@ BAD_FORCE = [
     ("gap_mm,current_A,force_N\n9.0,5,10\n", "row 2: gap_mm 9 is beyond the stroke"),
     ("", "empty file"),
     ("gap_mm,current_A,force_N\n", "no data rows"),
-    ("gap_mm,current_A,force_N\n0.1,5,10\n0.1,5,11\n", "row 3: duplicate point"),
 ]
 
 
@@ -478,3 +477,16 @@ def test_the_lookup_csvs_are_wide_plain_tables_that_pandas_and_numpy_read_as_the
     bounds = pd.read_csv(files["csv"]["position_bounds"])
     assert np.allclose(bounds.position_lam_hi_Wb, lt.pos_lam_hi, rtol=1e-9)
     assert np.allclose(bounds.current_A, lt.pos_cur, rtol=1e-9)
+
+
+def test_repeated_bench_points_are_kept_and_their_spread_is_reported(table_dir, tmp_path, capsys):
+    """Repeated measurements and up/down sweeps are normal bench data: every reading is compared, and validate
+    reports how far the repeats of a point lie apart (the bench's repeatability)."""
+    f = tmp_path / "rep.csv"
+    f.write_text("gap_mm,current_A,force_N\n0.5,5,100\n1.0,5,60\n0.5,5,104\n0.5,5,101\n1.0,5,61.5\n2.0,8,40\n")
+    rc = pipeline.main(["validate", "--measured", str(f), "--tables", str(table_dir), "--out", str(tmp_path / "o"),
+                        "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["points"] == 6
+    rep = s["statistics"]["repeats"]
+    assert rep == {"points": 3, "readings": 6, "repeated_points": 2, "max_spread_N": 4.0, "mean_spread_N": 2.75}
