@@ -18,22 +18,23 @@ __all__ = ["force_vs_gap", "flux_vs_current", "field", "geometry_mesh"]
 
 
 def force_vs_gap(ds: xr.Dataset):
-    """Valve-equivalent force vs gap for each MMF, log axes (thesis Fig. 7.1, 7.3)."""
+    """Valve-equivalent force vs gap for each coil current, log axes (thesis Fig. 7.1, 7.3: in amperes)."""
     import matplotlib
 
     fig = new_figure(figsize=(7, 5), dpi=120)
     ax = fig.subplots()
     cmap = matplotlib.colormaps["viridis"]
     mm = ds.mmf_At.values
+    turns = json.loads(ds.attrs["geometry_json"])["turns"]
     for k, m in enumerate(mm):
         f = ds.force_valve_N.sel(mmf_At=m).values
         ax.loglog(ds.gap_mm.values, np.where(f > 0, f, np.nan), "o-", ms=2.5, lw=1,
-                  color=cmap(k / max(len(mm) - 1, 1)), label=f"{m:g} At")
+                  color=cmap(k / max(len(mm) - 1, 1)), label=f"{m / turns:g} A")
     ax.set_xlabel("valve gap [mm]")
     ax.set_ylabel("valve-equivalent force T/l_v [N]")
     ax.set_title(f"{ds.attrs['magnet']}: static FEA force")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
+    ax.legend(fontsize=6, ncol=2, title=f"coil current ({turns} turns)", title_fontsize=6)
     fixed_layout(fig)
     return fig
 
