@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import time
 
 from fem.driver import materials_for, solve_point
@@ -12,6 +13,7 @@ from lpm import strict_json
 
 from .common import gap_m
 from .config import Config, load_config
+from .errors import UsageError
 from .ranges import check
 
 __all__ = ["register", "command", "solve_static"]
@@ -45,6 +47,8 @@ def command(args: argparse.Namespace) -> int:
     gap_m(args.gap_mm)
     check("--mmf-At", args.mmf_At)
     check("--mesh-scale", args.mesh_scale)
+    if args.export and os.path.exists(args.export) and not os.path.isdir(args.export):
+        raise UsageError(f"--export {args.export}: is a file; give a directory (it is created if missing)")
     cfg = load_config(args.config)
     out = solve_static(cfg, args.magnet, args.gap_mm, args.mmf_At, mesh_scale=args.mesh_scale, boundary=args.boundary,
                        element_order=args.element_order, export=args.export)

@@ -241,3 +241,12 @@ def test_version_names_the_release_and_the_commit_and_the_console_script_runs_th
     for command in ("static", "calibrate", "tables", "fit", "validate", "identify-mechanics", "transient", "simulate",
                     "run"):
         assert command in h.stdout
+
+
+def test_static_export_onto_a_file_is_one_line_exit_2_and_leaves_the_file(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("keep me")
+    rc = pipeline.main(["static", "--magnet", "opener", "--gap-mm", "0.5", "--mmf-At", "500", "--export", str(f)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--export" in err and "is a file" in err
+    assert f.read_text() == "keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
