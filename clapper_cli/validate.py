@@ -14,7 +14,7 @@ from fit.csvio import DataError, read_force_csv
 from fit.figures import error_map
 from fit.identify import fea_force_interpolant, fea_table
 from fit.io import load_identified
-from fit.validate import compare, example_path
+from fit.validate import compare, example_path, repeat_statistics
 from lpm.atomic import atomic_path, save_figure
 from lpm.forms import form_force as lpm_force
 
@@ -71,7 +71,8 @@ def validate_stage(cfg: Config, points: dict, name: str, out: str, *, tables: di
     save_figure(error_map(cols), png_path)
     return {"points": int(cols["row"].size), "magnets": mags,
             "fea_source": "new static solves (--solve)" if tables is None else "FEA tables, monotone interpolation",
-            "lpm_source": lpm_source, "statistics": stats, "files": {"csv": csv_path, "error_map": png_path}}
+            "lpm_source": lpm_source, "statistics": stats, "repeats": repeat_statistics(points),
+            "files": {"csv": csv_path, "error_map": png_path}}
 
 
 def command(args: argparse.Namespace) -> int:

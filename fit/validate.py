@@ -47,8 +47,7 @@ def compare(points: dict, fea_force: np.ndarray, lpm_force: np.ndarray) -> tuple
             cols[f"{name}_error_N"] = e
             cols[f"{name}_rel_error"] = np.where(meas != 0, e / np.where(meas != 0, meas, 1.0), np.nan)
     stats = {"fea": error_statistics(meas, fea_force, points["gap_mm"]),
-             "lpm": error_statistics(meas, lpm_force, points["gap_mm"]),
-             "repeats": repeat_statistics(points)}
+             "lpm": error_statistics(meas, lpm_force, points["gap_mm"])}
     return cols, stats
 
 

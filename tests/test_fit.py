@@ -488,5 +488,5 @@ def test_repeated_bench_points_are_kept_and_their_spread_is_reported(table_dir, 
                         "--json"])
     s = json.loads(capsys.readouterr().out)
     assert rc == 0 and s["points"] == 6
-    rep = s["statistics"]["repeats"]
+    rep = s["repeats"]
     assert rep == {"points": 3, "readings": 6, "repeated_points": 2, "max_spread_N": 4.0, "mean_spread_N": 2.75}
