@@ -7,6 +7,7 @@ import dataclasses
 import html
 import json
 import os
+from urllib.parse import quote, unquote
 
 from clapper_control.config import SimConfig
 from fem.grids import Grid
@@ -20,16 +21,17 @@ from .stages import Stages
 __all__ = ["write_report", "markdown_to_html"]
 
 
-def _figures(out: str, rec_v: dict) -> list:
+def _figures(out: str, rec_t: dict, rec_v: dict) -> list:
+    """Return the figures of this run: named by the stage records (what the stages wrote), not by the directory."""
+    written = sorted({os.path.basename(p) for p in rec_t.get("outputs", []) if isinstance(p, str)})
     figs = []
     for m in ("opener", "closer"):
         figs += [(f"{m}: force vs gap (Fig. 7.1/7.3 style)", f"fea_{m}_force_vs_gap.png"),
                  (f"{m}: flux linkage vs current", f"fea_{m}_flux_vs_current.png"),
                  (f"{m}: LPM fit residuals", f"lpm_{m}_residuals.png")]
-    figs = [(f"geometry and mesh: {p[5:-4].replace('_', ' at ')}", p) for p in sorted(os.listdir(out))
+    figs = [(f"geometry and mesh: {p[5:-4].replace('_', ' at ')}", p) for p in written
             if p.startswith("mesh_") and p.endswith(".png")] + figs
-    figs += [(os.path.basename(p), os.path.basename(p)) for p in sorted(os.listdir(out))
-             if p.startswith("field_") and p.endswith(".png")]
+    figs += [(p, p) for p in written if p.startswith("field_") and p.endswith(".png")]
     figs.append(("validation error map (Fig. 7.5 style) on the example dataset",
                  os.path.basename(rec_v["info"]["files"]["error_map"])))
     return figs
@@ -140,8 +142,15 @@ def markdown_to_html(md: list, out: str) -> str:
             body.append("</table>")
             in_table = False
         if line.startswith("!["):
-            cap, fn = line[2:].split("](")
-            with open(os.path.join(out, fn.rstrip(")")), "rb") as fh:
+            cap, fn = line[2:].rsplit("](", 1)
+            fn = unquote(fn[:-1] if fn.endswith(")") else fn)
+            path = os.path.join(out, fn)
+            inside = os.path.realpath(path).startswith(os.path.realpath(out) + os.sep)
+            if os.path.islink(path) or not inside or not os.path.isfile(path):
+                # only this run's own files are embedded: never a link, never a file outside the directory
+                body.append(f"<p>[figure {html.escape(fn)} not embedded: not a file of this run's directory]</p>")
+                continue
+            with open(path, "rb") as fh:
                 b64 = base64.b64encode(fh.read()).decode()
             body.append(f'<figure><img src="data:image/png;base64,{b64}" style="max-width:100%"><figcaption>'
                         f"{html.escape(cap)}</figcaption></figure>")
@@ -169,7 +178,7 @@ def markdown_to_html(md: list, out: str) -> str:
 def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, tcfg: TransientSettings,
                  scfg: SimulateSettings, wall_s: float) -> dict:
     """Write report.md and report.html from the run's stage records; returns their paths."""
-    figs = _figures(out, recs["validate"])
+    figs = _figures(out, recs["tables"], recs["validate"])
     times = ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())
     md = ["# Hinged actuator: end-to-end run", "",
           f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "
@@ -178,7 +187,8 @@ def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, 
     md += _fea_and_fit(recs)
     md += _downstream(out, recs, figs, tcfg, scfg)
     md += ["", "## Figures", ""]
-    md += [f"![{cap}]({fn})" for cap, fn in figs if os.path.exists(os.path.join(out, fn))]
+    # the file names URL-quoted, as Markdown wants them: a name with brackets or spaces stays one link
+    md += [f"![{cap}]({quote(fn)})" for cap, fn in figs if os.path.exists(os.path.join(out, fn))]
     md += ["", "## Provenance", "", f"- software: `{json.dumps(software_versions())}`",
            f"- solver: `{json.dumps(dataclasses.asdict(cfg.solver))}`", f"- stage wall times: {times}"]
     md_path = os.path.join(out, "report.md")

@@ -143,3 +143,31 @@ def test_run_says_which_stage_it_is_in_on_stderr_and_keeps_stdout_for_the_result
     assert lines[0] == "[1/2] a ..." and lines[1].startswith("[1/2] a: done in ")
     assert lines[2] == "[2/2] b ..." and lines[3].startswith("[2/2] b: done in 3.0 s, in a worker")
     assert lines[4] == "[1/2] a: up to date, reused"
+
+
+def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside_file(tmp_path):
+    """A stray field_*.png, a symlink to a file outside and a name with brackets: the report neither embeds them
+    nor breaks on them; the figures it embeds are the ones the stage records name."""
+    from clapper_cli.report import _figures, markdown_to_html
+
+    out = tmp_path / "out"
+    out.mkdir()
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(b"\x89PNG outside")
+    (out / "field_opener_0.5mm_500At.png").write_bytes(b"\x89PNG mine")
+    (out / "field_stray.png").write_bytes(b"\x89PNG stray")  # in the directory, but no stage wrote it
+    (out / "field_link.png").symlink_to(secret)
+    rec_t = {"outputs": [str(out / "field_opener_0.5mm_500At.png"), str(out / "field_link.png")]}
+    rec_v = {"info": {"files": {"error_map": str(out / "validation.png")}}}
+    figs = [f for _, f in _figures(str(out), rec_t, rec_v) if f.startswith("field_")]
+    assert figs == ["field_link.png", "field_opener_0.5mm_500At.png"]  # named by the record, not by globbing
+    (out / "odd](name).png").write_bytes(b"\x89PNG odd")
+    from urllib.parse import quote
+
+    html = markdown_to_html([f"![{f}]({quote(f)})" for f in figs + ["odd](name).png", "../secret.png"]], str(out))
+    import base64
+
+    assert base64.b64encode(b"\x89PNG mine").decode() in html
+    assert base64.b64encode(b"\x89PNG outside").decode() not in html
+    assert base64.b64encode(b"\x89PNG odd").decode() in html
+    assert html.count("not embedded") == 2  # the link and the file outside
