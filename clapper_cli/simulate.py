@@ -9,7 +9,7 @@ import time
 
 from tqdm import tqdm
 
-from clapper_control.config import CONTROLLERS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from clapper_control.config import CONTROLLERS, ESTIMATORS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from clapper_control.figures import simulation_figures
 from clapper_control.models import LEVER_CONVENTIONS
 from clapper_control.simulation import Scenario, pressure_sequence, run_simulation
@@ -95,7 +95,8 @@ def _sim_config(args) -> SimConfig:
                      sensor_delay_s=args.sensor_delay_us * 1e-6,
                      hold_s=args.hold_ms * 1e-3, pre_release_s=args.pre_release_ms * 1e-3,
                      pre_release_A=args.pre_release_A, release_V=args.release_V,
-                     stiffness_estimate=args.stiffness_estimate, **sensors)
+                     stiffness_estimate=args.stiffness_estimate, estimator=args.estimator,
+                     predict_delay=not args.no_delay_prediction, **sensors)
 
 
 def _models(args):
@@ -188,6 +189,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="plant coil resistance x this (hot coil: ~1.4 at 120 C); the controller keeps its nominal R")
     sm.add_argument("--sensor-delay-us", type=float, default=0.0,
                     help="the controller uses samples this late (rounded to whole 20 us control periods)")
+    sm.add_argument("--no-delay-prediction", action="store_true",
+                    help="use the delayed estimate as it is (default: predicted over the known sensor delay)")
+    sm.add_argument("--estimator", choices=list(ESTIMATORS), default=c.estimator,
+                    help="state estimator: fixed-pole nonlinear observer (poles) or an extended Kalman filter "
+                         "weighted by the sensors' noise (kalman); docs/simulate.md compares them")
     sm.add_argument("--preload-sigma", type=float, default=0.0, help="per-cycle relative spread of the spring preload")
     sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
     sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")

@@ -18,9 +18,12 @@ from lpm.published import (
 
 __all__ = ["MagnetSettings", "SimConfig", "BridgeSettings", "HoldSettings", "SensorSettings", "ObserverSettings",
            "FeedforwardSettings", "LawSettings", "ReferenceSettings", "LandingSettings", "StiffnessSettings",
-           "NOISE_FREE", "CONTROLLERS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS", "CLOSER_SETTINGS"]
+           "NOISE_FREE", "CONTROLLERS", "ESTIMATORS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS",
+           "CLOSER_SETTINGS"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
+#: The state estimators (``SimConfig.estimator``): the extended Kalman filter or the fixed-pole observer.
+ESTIMATORS = ("kalman", "poles")
 #: How the controller's spring stiffness is estimated (``SimConfig.stiffness_estimate``).
 STIFFNESS_ESTIMATES = ("landing", "flight", "off")
 SENSING = ("flux", "ideal")
@@ -104,6 +107,14 @@ class ObserverSettings:
     closing_bias: bool      # the closing stroke's observer estimates a force bias
     landing_bias: bool      # the opener's landing freezes the gas estimate and estimates a force bias
     bias_limit_N: float
+    estimator: str          # "kalman" (KalmanObserver) or "poles" (the fixed-pole Observer)
+    accel_psd: float        # Kalman: white acceleration noise [m^2/s^3] (unmodelled force per mass)
+    force_psd: float        # ... the gas amplitude's random walk [N^2/s]
+    bias_psd: float         # ... the force bias' random walk [N^2/s] (landing, closing)
+    gas_sigma0_bar: float   # ... the gas amplitude's initial standard deviation [bar]
+    bias_sigma0_N: float    # ... the force bias' initial standard deviation [N]
+    position_sigma_m: float  # ... the position table's own error beside the sensors' noise [m]
+    predict_delay: bool     # the estimate predicted over the known sensor delay
 
 
 @dataclass(frozen=True)
@@ -230,6 +241,14 @@ class SimConfig:
     flux_range_Wb: float = 0.2
     observer_pole_rad_s: float = 6000.0
     observer_gas_pole_rad_s: float | None = 3000.0  # the opening's gas estimate's pole (None: observer_pole_rad_s)
+    estimator: str = "poles"           # the state estimator: "kalman" (EKF tuned on the noise) or "poles"
+    kalman_accel_psd: float = 30.0     # Kalman: white acceleration noise [m^2/s^3]
+    kalman_force_psd: float = 1.0e4    # ... random walk of the gas amplitude [N^2/s]
+    kalman_bias_psd: float = 1.0e6     # ... random walk of the force bias (landing, closing) [N^2/s]
+    kalman_gas_sigma0_bar: float = 2.0  # ... the gas amplitude's initial standard deviation [bar]
+    kalman_bias_sigma0_N: float = 20.0  # ... the force bias' initial standard deviation [N]
+    position_sigma_m: float = 2e-6     # ... the position table's own error beside the sensors' noise [m]
+    predict_delay: bool = True         # the estimate predicted over the known sensor delay
     gamma0_bar: float = 1.0
     gas_planning_margin_bar: float = 2.0  # the feedforward plans with the gas estimate less this (pessimistic)
     timeout_s: float = 12e-3
@@ -282,7 +301,9 @@ class SimConfig:
         lbo = self.landing_bias_observer
         return ObserverSettings(self.observer_pole_rad_s, self.observer_gas_pole_rad_s, self.gamma0_bar,
                                 self.bias_observer, bool(lbo or (lbo is None and self.controller == "profile")),
-                                self.integral_limit_N)
+                                self.integral_limit_N, self.estimator, self.kalman_accel_psd, self.kalman_force_psd,
+                                self.kalman_bias_psd, self.kalman_gas_sigma0_bar, self.kalman_bias_sigma0_N,
+                                self.position_sigma_m, self.predict_delay)
 
     @cached_property
     def feedforward(self) -> FeedforwardSettings:

@@ -47,13 +47,13 @@ import numpy as np
 
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
-from .config import CONTROLLERS, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from .config import CONTROLLERS, ESTIMATORS, SENSING, STIFFNESS_ESTIMATES, SimConfig
 from .feedforward import current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
 from .landing import landing_law, nominal_references
 from .models import ControllerModel, PlantModel
-from .observer import Observer
+from .observer import stroke_observer
 from .plant import MagnetChannel, Plant
 from .records import Sample, Stroke, StrokeBook, stroke_record
 from .release import RELEASE_GAP_M
@@ -146,19 +146,8 @@ class CycleSimulation:
     def _seat_watch(self, st: Stroke, impact) -> None:
         """Contacts and lift-offs at the stroke's seat, from its first contact through the hold after it."""
         p = self.plant
-        yy = st.sign * p.x
-        if impact is not None and p.last_contact == st.sign:  # a contact at this stroke's seat (even if it rebounded)
-            st.book.impacts.append(impact)
-            if st.book.t_first is None:
-                st.book.t_first = self.t
-        if st.book.t_first is None:
-            return
-        lift = HALF_STROKE_M - yy
-        st.book.max_lift = max(st.book.max_lift, lift)
-        off = lift > self.cfg.landing.liftoff_tolerance_m
-        if off and not st.book.off_seat:
-            st.book.lift_offs += 1
-        st.book.off_seat = off
+        st.book.watch(impact if p.last_contact == st.sign else None, self.t, HALF_STROKE_M - st.sign * p.x,
+                      self.cfg.landing.liftoff_tolerance_m)
 
     # holds and the initialisation ---------------------------------------------------------------------------
     def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
@@ -235,18 +224,11 @@ class CycleSimulation:
         return self._finish_stroke(st)
 
     def _start_stroke(self, land, other, p_bar) -> Stroke:
-        os_, mech = self.cfg.observer, self.mech
         sign = land.sign
         name = "opener" if sign > 0 else "closer"
-        F_pre = sign * mech.F_v_N
         if sign > 0:
             self.plant.start_blowdown(p_bar * 1e5)
-            obs = Observer(mech, F_pre, os_.pole_rad_s, self.gas_shape, os_.gamma0_bar * GAMMA_PER_BAR_N, gas=True,
-                           gamma_max=10 * GAMMA_PER_BAR_N, w_gas=os_.gas_pole_rad_s)
-        else:  # closing: no gas; a force bias of either sign, or order 2
-            obs = Observer(mech, F_pre, os_.pole_rad_s, (1.0, 0.0, 0.0), 0.0, gas=os_.closing_bias,
-                           gamma_max=os_.bias_limit_N, gamma_min=-os_.bias_limit_N)
-        obs.pin(-HALF_STROKE_M)
+        obs = stroke_observer(self.cfg.observer, self.mech, sign, self.gas_shape)
         self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
         other.u = -self.cfg.bridge.discharge_V
         land.u = 0.0
@@ -279,10 +261,10 @@ class CycleSimulation:
         sens = self.sensors
         i_l, lam_l = sens.measure(st.land)
         i_o, lam_o = sens.measure(st.other)
-        y_meas = self._measured_position(st, i_l, lam_l, i_o, lam_o)
+        y_meas, r = self._measured_position(st, i_l, lam_l, i_o, lam_o)
         if st.other.u < 0 and i_o <= 0.0:  # the releasing coil is empty: its integrator is known to read zero
             sens.reset(st.other, 0.0)
-        y, yd = self._observe(st, y_meas, i_l, i_o)
+        y, yd = self._observe(st, y_meas, r, i_l, i_o)
         obs = st.observer
         s = Sample(i_l, lam_l, i_o, y_meas, y, yd, obs.gamma, obs.disturbance(y))
         if (self._flight_wanted and st.sign < 0 and st.moved and st.mode == "feedforward"
@@ -294,20 +276,29 @@ class CycleSimulation:
         return s
 
     def _measured_position(self, st: Stroke, i_l, lam_l, i_o, lam_o):
-        """Measure the landing coordinate from the coil nearest the armature among those with enough current."""
+        """(landing coordinate, its variance [m²]) from the coil nearest the armature among those with enough current.
+
+        The variance is the sensors' (:meth:`Sensors.gap_variance`) plus the position table's own error.
+        """
         ss = self.cfg.sensors
         if ss.sensing == "ideal":
-            return st.sign * self.plant.x
-        y_meas, best = None, math.inf
+            return st.sign * self.plant.x, 0.0
+        y_meas, best, pick = None, math.inf, None
         for coil, i_m, lam_m, s_ in ((st.land, i_l, lam_l, 1), (st.other, i_o, lam_o, -1)):
             if i_m >= ss.i_sense_min_A:
                 g_est = self.sensors.gap_from(coil, i_m, lam_m)
                 if g_est is not None and g_est < best:
-                    best, y_meas = g_est, s_ * (HALF_STROKE_M - g_est)
-        return y_meas
+                    best, y_meas, pick = g_est, s_ * (HALF_STROKE_M - g_est), (coil, i_m, lam_m)
+        if pick is None or self.cfg.observer.estimator != "kalman":
+            return y_meas, None
+        return y_meas, self.sensors.gap_variance(*pick) + self.cfg.observer.position_sigma_m ** 2
 
-    def _observe(self, st: Stroke, y_meas, i_l, i_o):
-        """Update the observer; returns the controller's (y, y')."""
+    def _observe(self, st: Stroke, y_meas, r, i_l, i_o):
+        """Update the observer with the measurement (variance ``r``); returns the controller's (y, y') now.
+
+        With a sensor delay the readings are of ``delay`` periods ago, and so is the estimate: it is predicted
+        over the delay (``predict_delay``) by the model with the readings' force held.
+        """
         obs = st.observer
         lc, oc = st.view.force_model(), st.other_view.force_model()
         Fm = lambda yy: lc.force(HALF_STROKE_M - yy, i_l) - oc.force(HALF_STROKE_M + yy, i_o)  # noqa: E731
@@ -316,9 +307,11 @@ class CycleSimulation:
         else:
             if not st.moved:
                 st.moved, st.t_moved = True, self.t
-            obs.update(self.cfg.bridge.dt_control_s, y_meas, Fm)
+            obs.update(self.cfg.bridge.dt_control_s, y_meas, Fm, r)
         if self.cfg.sensors.sensing == "ideal":
             return st.sign * self.plant.x, st.sign * self.plant.v
+        if self.sensors.delay and st.moved and self.cfg.observer.predict_delay:
+            return obs.ahead(self.sensors.delay, self.cfg.bridge.dt_control_s, Fm)
         return obs.z[0], obs.z[1]
 
     # control: the mode machine, each mode a function of the sample that returns a command ------------------------
@@ -473,7 +466,8 @@ def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_ba
     """
     cfg = cfg or SimConfig()
     for name, value, choices in (("controller", cfg.controller, CONTROLLERS), ("sensing", cfg.sensing, SENSING),
-                                 ("stiffness_estimate", cfg.stiffness_estimate, STIFFNESS_ESTIMATES)):
+                                 ("stiffness_estimate", cfg.stiffness_estimate, STIFFNESS_ESTIMATES),
+                                 ("estimator", cfg.estimator, ESTIMATORS)):
         if value not in choices:
             raise ValueError(f"{name} {value!r}: choose one of {', '.join(choices)}")
     sim = CycleSimulation(plant, controller, cfg, trace)

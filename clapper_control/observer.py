@@ -6,9 +6,11 @@ import math
 from collections.abc import Callable
 
 from lpm.mechanics import MechParams
-from lpm.published import HALF_STROKE_M
+from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M
 
-__all__ = ["Observer"]
+from .config import ObserverSettings
+
+__all__ = ["Observer", "KalmanObserver", "stroke_observer"]
 
 
 class Observer:
@@ -100,8 +102,8 @@ class Observer:
         l3 = -self.c0 * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
         return [v + l1 * e, acc + l2 * e, l3 * e]
 
-    def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float]) -> None:
-        """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held)."""
+    def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float], r: float | None = None) -> None:
+        """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held); ``r`` unused."""
         z0 = self.z
         h = 1e-6
         Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
@@ -115,3 +117,140 @@ class Observer:
     def pin(self, y: float) -> None:
         """On the starting stop: the observer's model has no contact force, so hold it at rest there."""
         self.z[0], self.z[1] = y, 0.0
+
+    def ahead(self, steps: int, dt: float, Fm: Callable[[float], float]) -> tuple[float, float]:
+        """(y, y') predicted ``steps`` periods of ``dt`` [s] past the estimate by the model alone.
+
+        The estimate is of the instant the (delayed) readings were taken; the force ``Fm`` at the readings'
+        currents is held over the prediction.  The estimate itself is not changed.
+        """
+        z = list(self.z)
+        for _ in range(steps):
+            r = self.rate(z, None, Fm, 0.0)
+            z = [a + dt * b for a, b in zip(z, r, strict=True)]
+        return z[0], z[1]
+
+
+class KalmanObserver(Observer):
+    r"""Extended Kalman filter on the observer's model (docs/theory.md §10), tuned against the sensors' noise.
+
+    The same state ``z = (y, y', γ)`` and the same model as :class:`Observer` (gas mode, bias mode, the gas
+    held where its shape is below ``f1_min``), but the gain is the Kalman gain of the linearised model at
+    each sample instead of fixed poles: white acceleration noise of spectral density ``accel_psd``
+    [m²/s³] (unmodelled force per mass), the third state a random walk of ``force_psd`` [N²/s], and each
+    position measurement with its own variance ``r`` [m²] — the sensors' noise carried through the
+    position table's sensitivities (:meth:`clapper_control.sensors.Sensors.gap_variance`).  Far from the
+    seat, where a flux step is a large gap step, the filter trusts the model more; near the seat, where
+    the position table is steep, it trusts the measurement more.  So the filter does what fixed poles
+    cannot: its bandwidth follows the measurement's quality along the stroke.
+
+    The state is propagated with the same trapezoidal step as :class:`Observer`'s prediction, the
+    covariance with the first-order transition matrix :math:`\Phi = I + A\,dt`, and the correction in
+    Joseph form (symmetric also when the gas state is held: its gain is then zero, a Schmidt update).
+
+    Written here rather than with ``filterpy``: that package is unmaintained since 2018, and its numpy
+    3 × 3 products cost more per sample than this whole update (the filter runs at 50 kHz in Python).
+    """
+
+    def __init__(self, mech: MechParams, F_pre: float, f1: tuple, gamma0: float = 0.0, gas: bool = True,
+                 gamma_max: float = math.inf, gamma_min: float = 0.0, *, accel_psd: float, force_psd: float,
+                 bias_psd: float, gamma_sigma0: float, bias_sigma0: float):
+        super().__init__(mech, F_pre, 1.0, f1, gamma0, gas, gamma_max, gamma_min)
+        self.q_a, self.q_F, self.q_b, self.bias_sigma0 = accel_psd, force_psd, bias_psd, bias_sigma0
+        self.P = [[1e-12, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, gamma_sigma0 ** 2 if gas else 0.0]]
+        self.K = (0.0, 0.0, 0.0)  #: the last correction's gain
+
+    def to_bias(self, limit_N: float) -> None:
+        """As :meth:`Observer.to_bias`; the third state's variance restarts at ``bias_sigma0``², uncorrelated."""
+        if self.gamma_frozen is not None or not self.gas:
+            return
+        super().to_bias(limit_N)
+        self.q_F = self.q_b
+        P = self.P
+        P[0][2] = P[1][2] = P[2][0] = P[2][1] = 0.0
+        P[2][2] = self.bias_sigma0 ** 2
+
+    def pin(self, y: float) -> None:
+        """On the starting stop: at rest there, position and velocity known (their covariances reset)."""
+        super().pin(y)
+        P = self.P
+        P[0] = [1e-12, 0.0, 0.0]
+        P[1] = [0.0, 1e-6, 0.0]
+        P[2][0] = P[2][1] = 0.0
+
+    def _shape(self, y: float) -> tuple[float, float]:
+        """(f1(y), df1/dy) of the gas shape (0, 0 where it is clipped or without gas)."""
+        if not self.gas:
+            return 0.0, 0.0
+        L = y + HALF_STROKE_M
+        c = self.f1c
+        f = c[0] + c[1] * L + c[2] * L * L
+        return (f, c[1] + 2 * c[2] * L) if f > 0.0 else (0.0, 0.0)
+
+    def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float], r: float | None = None) -> None:
+        """One sample: predict over ``dt`` [s], then correct with ``y_meas`` [m] of variance ``r`` [m²]."""
+        m, z0 = self.m, self.z
+        h = 1e-6
+        Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
+        r0 = self.rate(z0, None, Fm, Fm_y)
+        zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
+        r1 = self.rate(zp, None, Fm, Fm_y)
+        z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
+        # the linearised model at the prior state
+        f, df = self._shape(z0[0])
+        bias = self.gamma_frozen is not None
+        g_shape = self.gamma_frozen if bias else z0[2]
+        a21 = (-m.k_N_per_m + Fm_y - g_shape * df) / m.m_kg
+        a22 = -m.b_N_s_per_m / m.m_kg
+        a23 = (-1.0 if bias else -f) / m.m_kg if self.gas else 0.0
+        observable = self.gas and (bias or f > self.f1_min)
+        P = self.P
+        # Phi P Phi^T with Phi = [[1, dt, 0], [a21 dt, 1 + a22 dt, a23 dt], [0, 0, 1]]
+        p00, p01, p02 = P[0]
+        p11, p12, p22 = P[1][1], P[1][2], P[2][2]
+        b0 = a21 * dt
+        b1 = 1.0 + a22 * dt
+        b2 = a23 * dt
+        # rows of Phi P
+        q0 = (p00 + dt * p01, p01 + dt * p11, p02 + dt * p12)
+        q1 = (b0 * p00 + b1 * p01 + b2 * p02, b0 * p01 + b1 * p11 + b2 * p12, b0 * p02 + b1 * p12 + b2 * p22)
+        n00 = q0[0] + dt * q0[1]
+        n01 = b0 * q0[0] + b1 * q0[1] + b2 * q0[2]
+        n11 = b0 * q1[0] + b1 * q1[1] + b2 * q1[2] + self.q_a * dt
+        n02, n12 = q0[2], q1[2]
+        n22 = p22 + (self.q_F * dt if observable else 0.0)
+        N = [[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]]
+        if y_meas is not None:
+            S = n00 + (r if r is not None else 1e-12)
+            K = self.K = (n00 / S, n01 / S, n02 / S if observable else 0.0)
+            e = y_meas - z[0]
+            z = [z[0] + K[0] * e, z[1] + K[1] * e, z[2] + K[2] * e]
+            hrow = N[0]
+            # Joseph form: P - K h^T - h K^T + S K K^T (h the first row of N)
+            N = [[N[i][j] - K[i] * hrow[j] - hrow[i] * K[j] + S * K[i] * K[j] for j in range(3)] for i in range(3)]
+        self.P = N
+        z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
+        self.z = z
+
+
+def stroke_observer(settings: ObserverSettings, mech: MechParams, sign: int, gas_shape: tuple) -> Observer:
+    """Return the estimator of one stroke (``sign`` +1 opening, -1 closing), pinned to its starting stop.
+
+    Opening: gas mode with ``gas_shape``, the amplitude from ``gamma0_bar``; closing: no gas, a force bias
+    of either sign (``closing_bias``) or order 2.
+    """
+    os_, F_pre = settings, sign * mech.F_v_N
+    if sign > 0:
+        shape, g0, gas, lims = gas_shape, os_.gamma0_bar * GAMMA_PER_BAR_N, True, (0.0, 10 * GAMMA_PER_BAR_N)
+    else:
+        shape, g0, gas, lims = (1.0, 0.0, 0.0), 0.0, os_.closing_bias, (-os_.bias_limit_N, os_.bias_limit_N)
+    if os_.estimator == "kalman":
+        obs = KalmanObserver(mech, F_pre, shape, g0, gas, lims[1], lims[0], accel_psd=os_.accel_psd,
+                             force_psd=os_.force_psd if sign > 0 else os_.bias_psd, bias_psd=os_.bias_psd,
+                             bias_sigma0=os_.bias_sigma0_N,
+                             gamma_sigma0=(os_.gas_sigma0_bar * GAMMA_PER_BAR_N if sign > 0 else os_.bias_sigma0_N))
+    else:
+        obs = Observer(mech, F_pre, os_.pole_rad_s, shape, g0, gas=gas, gamma_max=lims[1], gamma_min=lims[0],
+                       w_gas=os_.gas_pole_rad_s if sign > 0 else None)
+    obs.pin(-HALF_STROKE_M)
+    return obs

@@ -28,6 +28,20 @@ class StrokeBook:
     lift_offs: int = 0
     max_lift: float = 0.0
 
+    def watch(self, impact: float | None, t: float, lift: float, tolerance: float) -> None:
+        """One control period at the seat: ``impact`` [m/s] a contact there (or None), ``lift`` [m] off it."""
+        if impact is not None:  # a contact at this stroke's seat (even if it rebounded)
+            self.impacts.append(impact)
+            if self.t_first is None:
+                self.t_first = t
+        if self.t_first is None:
+            return
+        self.max_lift = max(self.max_lift, lift)
+        off = lift > tolerance
+        if off and not self.off_seat:
+            self.lift_offs += 1
+        self.off_seat = off
+
 
 @dataclass(slots=True)
 class Stroke:

@@ -168,6 +168,25 @@ class Sensors:
             i_q = max((i_q * (R + view.R_e) - coil.u) / view.R_e, 0.0)
         return i_q, quantise(lam_m, cfg.flux_range_Wb, cfg.adc_bits)
 
+    def gap_variance(self, coil: MagnetChannel, i: float, lam: float) -> float:
+        """Variance [m²] of the flux-based gap at (``i`` [A], ``lam`` [Wb]) that the sensors' noise explains.
+
+        The Hall and integrator noise and the ADCs' quantisation (LSB²/12) carried through the position
+        table's (or the LPM inverse's) sensitivities dg/di and dg/dlambda at the reading, plus the drift
+        the integrator may have collected since its last reset (its full ``c_fd`` (t - t_reset)): what the
+        controller can know from its sensors' data sheet, not from the plant.
+        """
+        st, view = self.settings, self.views[coil.sign]
+        gap = view.position if view.position is not None else (lambda ii, ll: lpm_gap(view.ctrl, ii, ll))
+        q = (lambda fs: (2.0 * fs / (1 << st.adc_bits)) ** 2 / 12.0) if st.adc_bits > 0 else (lambda fs: 0.0)
+        var_i = st.current_noise_A ** 2 + q(st.current_range_A)
+        drift = st.flux_drift_Wb_per_s * (self.clock() - self._integ.get(id(coil), (0.0, 0.0))[1])
+        var_l = st.flux_noise_Wb ** 2 + q(st.flux_range_Wb) + drift * drift
+        di, dl = max(st.current_noise_A, 1e-3), max(st.flux_noise_Wb, 1e-6)
+        g_i = (gap(i + di, lam) - gap(i - di, lam)) / (2 * di)
+        g_l = (gap(i, lam + dl) - gap(i, lam - dl)) / (2 * dl)
+        return g_i * g_i * var_i + g_l * g_l * var_l
+
     def gap_from(self, coil: MagnetChannel, i: float, lam: float):
         """Flux-based gap [m] of one coil, or None outside the position table (current range, far edge)."""
         view = self.views[coil.sign]
