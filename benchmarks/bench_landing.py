@@ -62,6 +62,10 @@ ROWS = {  # name: (simulate flags, needs the second model)
     "gas_Cd0.8": (["--discharge-scale", "0.8"], False),
     "gas_rpm_+5deg": (["--rpm", "3000", "--discharge-scale", "0.8", "--evo-crank-offset-deg", "5"], False),
     "gas_rpm_-5deg": (["--rpm", "3000", "--discharge-scale", "0.8", "--evo-crank-offset-deg", "-5"], False),
+    # the flux integrators' gain off by an RC tolerance, with and without the seat calibration that recovers it
+    "fluxgain0.97": (["--flux-sensor-gain", "0.97"], False),
+    "fluxgain1.03": (["--flux-sensor-gain", "1.03"], False),
+    "fluxgain0.97_nocal": (["--flux-sensor-gain", "0.97", "--no-seat-calibration"], False),
 }
 
 def _iv(s, m, k):
@@ -99,6 +103,8 @@ TARGETS = [
      lambda s: s["opener"]["transition_command_s"]["max"] <= 6.2e-3 and _iv(s, "opener", "mean") <= 0.05),
     (["evo1"], "issue 26: 1 bar command-to-impact <= 4.5 ms",
      _both(lambda s, m: s[m]["transition_command_s"]["max"] <= 4.5e-3)),
+    (["fluxgain0.97", "fluxgain1.03"], "flux integrator gain +-3 %: 100 % landed, max <= 0.10 m/s",
+     _both(lambda s, m: s[m]["landed_fraction"] == 1.0 and _iv(s, m, "max") <= 0.10)),
     (["published"], "issue 26: published model 100 % landed, mean <= 0.05, max <= 0.10",
      _both(lambda s, m: s[m]["landed_fraction"] == 1.0 and _iv(s, m, "mean") <= 0.05 and _iv(s, m, "max") <= 0.10)),
 ]

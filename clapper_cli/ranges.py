@@ -53,6 +53,7 @@ RANGES = {
     "--release-V": (0.1, 500.0, "V", "a discharge path beside the bridge's -V"),
     "--discharge-scale": (0.1, 3.0, "1", "the plant's blowdown discharge coefficient x this"),
     "--evo-crank-offset-deg": (-90.0, 90.0, "deg", "the plant's crank angle at EVO shifted (engine speed)"),
+    "--flux-sensor-gain": (0.5, 2.0, "1", "the flux integrators' gain over the nominal"),
     "--k-N-per-m": (1e3, 1e7, "N/m", ""),
     "--lookup-scale": (0.1, 4.0, "1", "the header grows with its square: 11 MB of text at 1, 2.7 MB at 0.5"),
     "--pivot-clearance-mm": (0.0, 20.0, "mm", ""),

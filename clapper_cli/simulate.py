@@ -75,7 +75,7 @@ def _sim_config(args) -> SimConfig:
     check("--adc-bits", args.adc_bits, integer=True)
     for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
                  "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg", "--hold-ms",
-                 "--pre-release-ms", "--pre-release-A"):
+                 "--pre-release-ms", "--pre-release-A", "--flux-sensor-gain"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
@@ -96,7 +96,8 @@ def _sim_config(args) -> SimConfig:
                      hold_s=args.hold_ms * 1e-3, pre_release_s=args.pre_release_ms * 1e-3,
                      pre_release_A=args.pre_release_A, release_V=args.release_V,
                      stiffness_estimate=args.stiffness_estimate, estimator=args.estimator,
-                     predict_delay=not args.no_delay_prediction, **sensors)
+                     predict_delay=not args.no_delay_prediction, seat_calibrate=not args.no_seat_calibration,
+                     **sensors)
 
 
 def _models(args):
@@ -130,7 +131,8 @@ def command(args: argparse.Namespace) -> int:
                         plant_resistance_scale=args.plant_resistance_scale, preload_sigma=args.preload_sigma,
                         damping_sigma=args.damping_sigma, evo_sigma_bar=args.evo_sigma_bar,
                         plant_supply_V=args.plant_supply_V, discharge_scale=args.discharge_scale,
-                        evo_crank_offset_deg=args.evo_crank_offset_deg, restitution=args.restitution)
+                        evo_crank_offset_deg=args.evo_crank_offset_deg, restitution=args.restitution,
+                        flux_sensor_gain=args.flux_sensor_gain)
     doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model,
                          progress=not args.json and sys.stderr.isatty(),
                          scenario=scenario, initialise=args.initialise, lever_convention=args.lever_convention,
@@ -189,6 +191,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="plant coil resistance x this (hot coil: ~1.4 at 120 C); the controller keeps its nominal R")
     sm.add_argument("--sensor-delay-us", type=float, default=0.0,
                     help="the controller uses samples this late (rounded to whole 20 us control periods)")
+    sm.add_argument("--flux-sensor-gain", type=float, default=1.0,
+                    help="the plant's flux integrators read this times the flux change (an RC tolerance the "
+                         "controller does not know; 0.97: 3 %% low)")
+    sm.add_argument("--no-seat-calibration", action="store_true",
+                    help="do not calibrate the flux sensing at the seat during each hold (default: calibrate)")
     sm.add_argument("--no-delay-prediction", action="store_true",
                     help="use the delayed estimate as it is (default: predicted over the known sensor delay)")
     sm.add_argument("--estimator", choices=list(ESTIMATORS), default=c.estimator,

@@ -16,6 +16,8 @@ from lpm.published import (
     SUPPLY_V,
 )
 
+from .seatcal import SeatCalibrationSettings
+
 __all__ = ["MagnetSettings", "SimConfig", "BridgeSettings", "HoldSettings", "SensorSettings", "ObserverSettings",
            "FeedforwardSettings", "LawSettings", "ReferenceSettings", "LandingSettings", "StiffnessSettings",
            "NOISE_FREE", "CONTROLLERS", "ESTIMATORS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS",
@@ -276,6 +278,12 @@ class SimConfig:
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
     stiffness_forgetting: float = 0.2  # ... the mean of the first fits, then this weight for each new one
+    seat_calibrate: bool = True        # each hold calibrates the coil's flux scale at the seat (seatcal)
+
+    @cached_property
+    def seat_calibration(self) -> SeatCalibrationSettings:
+        """The on-line seat calibration's settings."""
+        return SeatCalibrationSettings(enabled=self.seat_calibrate and self.sensing != "ideal")
 
     @cached_property
     def bridge(self) -> BridgeSettings:

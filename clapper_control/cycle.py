@@ -51,12 +51,14 @@ from .config import CONTROLLERS, ESTIMATORS, SENSING, STIFFNESS_ESTIMATES, SimCo
 from .feedforward import current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
+from .initialise import swing_closed
 from .landing import landing_law, nominal_references
 from .models import ControllerModel, PlantModel
 from .observer import stroke_observer
 from .plant import MagnetChannel, Plant
 from .records import Sample, Stroke, StrokeBook, stroke_record
 from .release import RELEASE_GAP_M
+from .seatcal import SeatCalibration
 from .sensors import Sensors
 from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
 from .view import MagnetView
@@ -93,7 +95,8 @@ class CycleSimulation:
                       for n, s in (("opener", 1), ("closer", -1))}
         self.plant = Plant(plant.mech, self.o, self.c, plant.gas, plant.restitution, plant.supply_scale)
         self.t = 0.0
-        self.sensors = Sensors(cfg.sensors, self.plant, lambda: self.t, self.views)
+        self.sensors = Sensors(cfg.sensors, self.plant, lambda: self.t, self.views, plant.flux_sensor_gain)
+        self.seatcal = SeatCalibration(cfg.seat_calibration)  # the controller's flux scale per coil
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
         nominal = controller.nominal
         if nominal is None:
@@ -150,58 +153,35 @@ class CycleSimulation:
                       self.cfg.landing.liftoff_tolerance_m)
 
     # holds and the initialisation ---------------------------------------------------------------------------
-    def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float) -> None:
-        """Hold ``coil`` ``duration`` [s] (the last ``pre_release_s`` at ``pre_release_A``); ``other`` discharges."""
+    def hold(self, coil: MagnetChannel, other: MagnetChannel, duration: float, after_stroke: bool = False) -> None:
+        """Hold ``coil`` ``duration`` [s] (the last ``pre_release_s`` at ``pre_release_A``); ``other`` discharges.
+
+        ``after_stroke``: the hold follows a stroke, whose integrator was last reset at zero current.  With
+        the seat calibration on, the readings of the hold's settled end (before any pre-release) move the coil's
+        flux scale (:mod:`clapper_control.seatcal`); the stroke resets the integrator after the hold.  Without,
+        the integrator is reset to the seat belief at the hold's start too.
+        """
         hs, br, t_end = self.cfg.hold, self.cfg.bridge, self.t + duration
+        samples = [] if after_stroke and self.seatcal.settings.enabled else None
+        if after_stroke and samples is None:
+            self._reset_seated(coil)
         while self.t < t_end - 1e-12:
-            i, _ = self.sensors.measure(coil)
+            i, lam = self.sensors.measure(coil)
             pre = t_end - self.t <= hs.pre_release_s + 1e-12  # the ECU knows the next event: hold it lower
+            if samples is not None and not pre and self.seatcal.window(t_end - hs.pre_release_s - self.t, i,
+                                                                        hs.i_hold_A):
+                samples.append((lam, self.sensors.seated_flux(coil, i)))
             coil.u = hold_voltage(i, coil.u, hs.pre_release_A if pre else hs.i_hold_A, hs.hold_band_A,
                                   br.supply_V, br.discharge_V if pre else 0.0)
             other.u = -br.discharge_V  # discharging: the bridge's diodes block it once the current is zero
             self._advance()
             self._record("hold")
+        if samples:
+            self.seatcal.update(coil.sign, samples)
 
-    def initialise(self, i_pulse_A: float = 10.0, max_s: float = 0.15, settle_s: float = 0.3e-3) -> dict:
-        """Swing the armature from rest onto the closer (initialisation, Fig. 5.2).
-
-        From rest at the spring equilibrium, alternate closer and
-        opener pulses, each half a natural period long and current-regulated at ``i_pulse_A``, so the
-        armature swings up in resonance; once the closer senses it within the landing gap the closer
-        keeps pulling until it is seated (``settle_s`` at the stop), then holds (4 A).  Returns a record.
-        """
-        cfg, p, m, sens = self.cfg, self.plant, self.mech, self.sensors
-        V = cfg.bridge.supply_V
-        p.x, p.v = m.F_v_N / m.k_N_per_m, 0.0
-        self.o.lam = self.c.lam = 0.0
-        sens.reset(self.o, 0.0)
-        sens.reset(self.c, 0.0)
-        half = math.pi * math.sqrt(m.m_kg / m.k_N_per_m)
-        t0, catching, t_seat, impact = self.t, False, None, None
-        while self.t - t0 < max_s:
-            n_half = int((self.t - t0) / half)
-            on, off = (self.c, self.o) if (catching or n_half % 2 == 0) else (self.o, self.c)
-            i_on, lam_on = sens.measure(on)
-            on.u = V if i_on < i_pulse_A else 0.0
-            off.u = -V  # discharging (the diodes block at zero current)
-            if sens.measure(off)[0] <= 0.0:
-                sens.reset(off, 0.0)
-            gap = None  # the closer's gap as the controller measures it
-            if on is self.c and i_on >= cfg.sensors.i_sense_min_A:
-                gap = (HALF_STROKE_M + p.x) if cfg.sensors.sensing == "ideal" else sens.gap_from(self.c, i_on, lam_on)
-                catching = catching or (gap is not None and gap <= LANDING_GAP_M)
-            imp = self._advance()  # the impact: measured for the record; the controller does not see it
-            impact = max(impact or 0.0, imp) if (imp is not None and p.last_contact < 0) else impact
-            seated = catching and gap is not None and gap <= cfg.seated_tolerance_m
-            t_seat = (t_seat if t_seat is not None else self.t) if seated else None
-            self._record("init")
-            if t_seat is not None and self.t - t_seat >= settle_s:
-                break
-        done = t_seat is not None
-        if done:
-            sens.reset(self.c, sens.seated_flux(self.c, sens.measure(self.c)[0]))
-        return {"initialised": bool(done), "seated": bool(p.x <= -HALF_STROKE_M), "time_s": self.t - t0,
-                "half_periods": int((self.t - t0) / half) + 1, "impact_velocity_m_per_s": impact}
+    def initialise(self, **kw) -> dict:
+        """Swing the armature from rest onto the closer (:func:`clapper_control.initialise.swing_closed`)."""
+        return swing_closed(self, **kw)
 
     # one stroke -----------------------------------------------------------------------------------------------
     def stroke(self, land: MagnetChannel, other: MagnetChannel, p_bar: float) -> dict:
@@ -215,8 +195,7 @@ class CycleSimulation:
             if self._stroke_step(st):
                 break
         st.t_hold = self.t
-        self._reset_seated(land)
-        self.hold(land, other, self.cfg.hold.hold_s)
+        self.hold(land, other, self.cfg.hold.hold_s, after_stroke=True)
         self._watch = None
         # at the end of the hold the armature has sat on the seat (if it landed): the integrator is reset to
         # the seated flux again, so an early belief at the hold's start does not carry into the next stroke
@@ -261,6 +240,7 @@ class CycleSimulation:
         sens = self.sensors
         i_l, lam_l = sens.measure(st.land)
         i_o, lam_o = sens.measure(st.other)
+        lam_l, lam_o = lam_l / self.seatcal.scale[st.sign], lam_o / self.seatcal.scale[-st.sign]  # model's scale
         y_meas, r = self._measured_position(st, i_l, lam_l, i_o, lam_o)
         if st.other.u < 0 and i_o <= 0.0:  # the releasing coil is empty: its integrator is known to read zero
             sens.reset(st.other, 0.0)
@@ -421,9 +401,12 @@ class CycleSimulation:
             st.book.t98b = self.t
 
     def _reset_seated(self, coil: MagnetChannel) -> None:
-        """Reset ``coil``'s flux integrator to the seated belief at its present current (the thesis resets at holds)."""
+        """Reset ``coil``'s flux integrator to the seated belief at its present current (the thesis resets at holds).
+
+        The belief is on the reading's scale: the model's seat flux times the coil's calibrated flux scale.
+        """
         sens = self.sensors
-        sens.reset(coil, sens.seated_flux(coil, sens.measure(coil)[0]))
+        sens.reset(coil, self.seatcal.scale[coil.sign] * sens.seated_flux(coil, sens.measure(coil)[0]))
 
     def _estimate_stiffness(self, st: Stroke) -> None:
         """Move the controller's spring stiffness by this stroke's estimate (``clapper_control.stiffness``)."""
@@ -449,6 +432,7 @@ class CycleSimulation:
     def _finish_stroke(self, st: Stroke) -> dict:
         self._estimate_stiffness(st)
         rec = stroke_record(st, self.plant, GAMMA_PER_BAR_N, self.cfg.landing.liftoff_tolerance_m)
+        rec["flux_scale"] = self.seatcal.scale[st.sign]  # the landing coil's calibrated flux scale after its hold
         if st.opening:
             self.plant.end_blowdown()
         return rec

@@ -47,6 +47,8 @@ class PlantModel:
         Coefficient of restitution of the stops (0: plastic).
     cycle_mechanics : callable or None
         ``cycle_mechanics(n)``: the plant's mechanics of cycle n (per-cycle spread), else ``mech`` throughout.
+    flux_sensor_gain : float
+        The flux integrators' actual gain over their nominal one (an RC tolerance the controller does not know).
     """
 
     magnets: dict
@@ -56,6 +58,7 @@ class PlantModel:
     supply_scale: float = 1.0
     restitution: float = 0.0
     cycle_mechanics: Callable[[int], MechParams] | None = None
+    flux_sensor_gain: float = 1.0
 
 
 @dataclass(frozen=True)

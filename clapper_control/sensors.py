@@ -98,13 +98,15 @@ class Sensors:
     """
 
     def __init__(self, settings: SensorSettings, plant: Plant, clock: Callable[[], float],
-                 views: dict[int, MagnetView]):
+                 views: dict[int, MagnetView], flux_gain: float = 1.0):
         self.settings, self.plant, self.clock, self.views = settings, plant, clock, views
+        #: the integrators' actual gain over the nominal (hardware: the plant side, unknown to the controller)
+        self.flux_gain = flux_gain
         self.rng = np.random.default_rng(settings.seed)
         #: samples the controller's readings lag behind (sensor delay in whole control periods)
         self.delay = settings.delay_periods
         self._buf = {}
-        self._integ = {}  # per coil: the flux integrator's reset offset [Wb] and reset time [s]
+        self._integ = {}  # per coil: the reset offset [Wb], reset time [s] and the linked flux at the reset [Wb]
 
     def sensed(self, coil: MagnetChannel, i: float) -> float:
         """Return the flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
@@ -128,7 +130,8 @@ class Sensors:
 
         Samples taken before the reset stay in the delay line (they are on their way to the controller).
         """
-        self._integ[id(coil)] = (believed - self.sensed(coil, coil.current(self.plant.x)), self.clock())
+        s0 = self.sensed(coil, coil.current(self.plant.x))
+        self._integ[id(coil)] = (believed - s0, self.clock(), s0)
 
     def tick(self, *coils: MagnetChannel) -> None:
         """Sample ``coils`` at the present instant (once per control period) into the delay lines."""
@@ -156,8 +159,9 @@ class Sensors:
         if cfg.sensing == "ideal":
             return i_m, lam_s
         i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
-        offset, t0 = self._integ.get(id(coil), (0.0, 0.0))
-        lam_m = lam_s + offset + cfg.flux_drift_Wb_per_s * (self.clock() - t0)
+        offset, t0, s0 = self._integ.get(id(coil), (0.0, 0.0, 0.0))
+        # the integrator reads its reset value plus gain x the change of the linked flux, plus its drift
+        lam_m = lam_s + offset + (self.flux_gain - 1.0) * (lam_s - s0) + cfg.flux_drift_Wb_per_s * (self.clock() - t0)
         if cfg.flux_noise_Wb:
             lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
@@ -180,7 +184,7 @@ class Sensors:
         gap = view.position if view.position is not None else (lambda ii, ll: lpm_gap(view.ctrl, ii, ll))
         q = (lambda fs: (2.0 * fs / (1 << st.adc_bits)) ** 2 / 12.0) if st.adc_bits > 0 else (lambda fs: 0.0)
         var_i = st.current_noise_A ** 2 + q(st.current_range_A)
-        drift = st.flux_drift_Wb_per_s * (self.clock() - self._integ.get(id(coil), (0.0, 0.0))[1])
+        drift = st.flux_drift_Wb_per_s * (self.clock() - self._integ.get(id(coil), (0.0, 0.0, 0.0))[1])
         var_l = st.flux_noise_Wb ** 2 + q(st.flux_range_Wb) + drift * drift
         di, dl = max(st.current_noise_A, 1e-3), max(st.flux_noise_Wb, 1e-6)
         g_i = (gap(i + di, lam) - gap(i - di, lam)) / (2 * di)

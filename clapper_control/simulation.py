@@ -51,6 +51,8 @@ class Scenario:
         The plant's crank angle at EVO shifted by this [deg] (matters at engine speed only).
     restitution : float
         The stops' coefficient of restitution (0: plastic; the controller's model has none).
+    flux_sensor_gain : float
+        The flux integrators' gain over the nominal (RC tolerance; 1.03: they read 3 % high).
     """
 
     rpm: float = 0.0
@@ -64,6 +66,7 @@ class Scenario:
     discharge_scale: float = 1.0
     evo_crank_offset_deg: float = 0.0
     restitution: float = 0.0
+    flux_sensor_gain: float = 1.0
 
 
 #: EVO gauge pressures of the study: 1-5 bar (Sec. 7.4); a spec may span 0-10 bar.
@@ -170,7 +173,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
     nominal = nominal_references(mags.ctrl, mech, cfg.reference)
     plant = PlantModel(_scaled_resistance(mags.plant, sc.plant_resistance_scale), plant_mech, gas, eddy,
                        (sc.plant_supply_V or cfg.supply_V) / cfg.supply_V, sc.restitution,
-                       _cycle_mechanics(plant_mech, sc, var_rng, n_cycles))
+                       _cycle_mechanics(plant_mech, sc, var_rng, n_cycles), sc.flux_sensor_gain)
     controller = ControllerModel(mags.ctrl, mech, mags.positions, mags.observer_forces, f1, ctrl_eddy,
                                  {k: v[0] for k, v in nominal.items()})
     cycles, tr = simulate_cycles(plant, controller, pressures, cfg, trace=trace, progress=progress,

@@ -27,7 +27,7 @@ ALLOWED = {
     ("clapper_control.sensors", "sensed"), ("clapper_control.sensors", "read"), ("clapper_control.sensors", "reset"),
     ("clapper_control.cycle", "_advance"), ("clapper_control.cycle", "_book"), ("clapper_control.cycle", "_record"),
     ("clapper_control.cycle", "_seat_watch"), ("clapper_control.cycle", "__init__"),
-    ("clapper_control.cycle", "initialise"),
+    ("clapper_control.cycle", "initialise"), ("clapper_control.initialise", "swing_closed"),
     ("clapper_control.records", "stroke_record"), ("clapper_control.cycle", "_finish_stroke"),
 }
 PLANT_MODULES = ("clapper_control.plant", "clapper_control.plant_kernel", "lpm.")
