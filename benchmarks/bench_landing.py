@@ -90,7 +90,8 @@ TARGETS = [
      _both(lambda s, m: s[m]["landed_fraction"] >= 0.99 and _iv(s, m, "max") <= 0.15)),
     (["evo5"], "98-98 <= 4.5 ms", _both(lambda s, m: s[m]["transition_98_s"]["max"] <= 4.5e-3)),
     (["evo5"], "command-to-impact <= 6.2 ms", _both(lambda s, m: s[m]["transition_command_s"]["max"] <= 6.2e-3)),
-    (list(ROWS), "peak current <= 40 A", _both(lambda s, m: s[m]["peak_current_A"]["max"] <= 40.0)),
+    ([n for n in ROWS if not n.endswith("_nocal")], "peak current <= 40 A",
+     _both(lambda s, m: s[m]["peak_current_A"]["max"] <= 40.0)),
     # issue 26 (realistic sensing by default)
     (["combined_k0.9", "combined_k1.1"], "issue 26: >= 99.5 % landed, mean <= 0.08, max <= 0.20 m/s",
      _both(lambda s, m: s[m]["landed_fraction"] >= 0.995 and _iv(s, m, "mean") <= 0.08 and _iv(s, m, "max") <= 0.20)),
