@@ -17,6 +17,7 @@ from lpm.saturable import TABLE_B1
 
 from .config import Config, SimulateSettings, TransientSettings
 from .stages import Stages
+from .transient import THESIS_MEASURED_TABLE
 
 __all__ = ["write_report", "markdown_to_html"]
 
@@ -106,9 +107,7 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
                   f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
                   f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
                   f"{c['energy_balance_error']:.1e} |")
-    md += ["", "The thesis' own figures compare its models with its testbench measurement, not with an FEA, so they "
-               "are not comparable with the table above (Sec. 7.2.2, 0.50 mm): hybrid model +14 % peak current, "
-               "LPM -15 % peak force against the measurement.",
+    md += ["", *THESIS_MEASURED_TABLE,
            "", f"## Controller simulation ({scfg.controller} landing, observer, energy feedforward, {scfg.sensing} "
                f"sensing, {scfg.supply_V:g} V)",
            "", _sensors_line(), "",

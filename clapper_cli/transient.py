@@ -49,6 +49,15 @@ def transient_case(job: tuple) -> dict:
     return {**flat, **r}
 
 
+#: The thesis' transient figures in a table of their own: its models against its testbench measurement.
+THESIS_MEASURED_TABLE = [
+    "The thesis' own figures, in a table of their own: its models against its testbench *measurement*, not "
+    "against an FEA, so they are not comparable with the table above (Sec. 7.2.2; the largest errors, both at "
+    "0.50 mm, where the thesis suspects the armature deflecting):", "",
+    "| thesis, against measurement | gap mm | hybrid (LPM-FEA) | LPM |", "|---|---|---|---|",
+    "| peak current | 0.50 | +14 % | not given |", "| peak force | 0.50 | not given | -15 % |"]
+
+
 def _table(results) -> str:
     lines = ["Models against this project's transient FEA (hybrid: the static tables with the circuit ODE; LPM: the "
              "identified model):", "",
@@ -61,9 +70,7 @@ def _table(results) -> str:
                      f"{r['hybrid']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
                      f"{r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
                      f"{r['eddy_loss_J'] * 1e3:.2f} | {r['energy_balance_error']:.1e} |")
-    lines += ["", "The thesis' own figures compare its models with its testbench measurement, not with an FEA, so they "
-           "are not comparable with the table above (Sec. 7.2.2, 0.50 mm): hybrid model +14 % peak current, "
-           "LPM -15 % peak force against the measurement."]
+    lines += ["", *THESIS_MEASURED_TABLE]
     return "\n".join(lines) + "\n"
 
 
