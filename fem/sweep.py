@@ -145,8 +145,8 @@ def start_worker_server() -> None:
     forkserver.ensure_running()
 
 
-def _worker_init(env: dict):
-    """Workers see the caller's environment, leave Ctrl-C to the parent (which stops them), clean up on SIGTERM.
+def _worker_init(env: dict, owner_pid: int | None = None):
+    """Workers see the caller's environment, leave Ctrl-C to the parent, clean up on SIGTERM, die with their owner.
 
     A forked worker inherits the server's environment, taken when the server started; ``env`` is the
     caller's at the time of the pool (as a spawned worker would have had it), e.g. the linear-solver choice.
@@ -161,6 +161,43 @@ def _worker_init(env: dict):
     os.environ.update(env)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, term)
+    if owner_pid is not None:
+        _die_with(owner_pid)
+
+
+def _die_with(owner_pid: int) -> None:
+    """SIGTERM this worker as soon as the process that made its pool (``owner_pid``) is gone.
+
+    Even after a SIGKILL of that process, which no handler sees: without this, its workers would run on.
+    They hold its stdout and stderr open, and so does the worker server, which waits for them. Whatever
+    waits for the command's output would then hang.  A daemon thread waits on a pidfd of the owner
+    (Linux 5.3 and later: ``os.pidfd_open``); elsewhere it polls the owner once a second.
+    """
+    import os
+    import select
+    import signal
+    import threading
+    import time
+
+    def watch():
+        try:
+            fd = os.pidfd_open(owner_pid)
+        except (AttributeError, OSError):
+            fd = None
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while True:
+                try:
+                    os.kill(owner_pid, 0)
+                except ProcessLookupError:
+                    break
+                except PermissionError:
+                    pass
+                time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="owner-watch", daemon=True).start()
 
 
 def process_pool(workers: int):
@@ -171,7 +208,7 @@ def process_pool(workers: int):
 
     start_worker_server()
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver"),
-                               initializer=_worker_init, initargs=(dict(os.environ),))
+                               initializer=_worker_init, initargs=(dict(os.environ), os.getpid()))
 
 
 def stop_pool(pool) -> None:

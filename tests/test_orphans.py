@@ -1,0 +1,95 @@
+"""A command killed with SIGKILL leaves no process behind that holds its output open.
+
+Its workers are forks of multiprocessing's worker server; each worker holds the server's liveness pipe,
+so the server waits for them, and both keep the killed command's stdout and stderr open.  Whatever reads
+that output (a CI runner, a pipe to ``tee``) would wait forever.  The workers must notice that the command
+that made their pool is gone and end.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def _descendants(pid: int) -> list[int]:
+    todo, seen = [pid], []
+    while todo:
+        for c in _children(todo.pop()):
+            seen.append(c)
+            todo.append(c)
+    return seen
+
+
+@pytest.mark.slow
+def test_killing_a_command_ends_its_workers_and_its_output(tmp_path):
+    p = subprocess.Popen([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
+                          "--workers", "2", "--out", str(tmp_path / "out")],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    procs = []
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120:  # the worker server and its two workers
+            procs = _descendants(p.pid)
+            if len(procs) >= 4:
+                break
+            time.sleep(0.2)
+        assert len(procs) >= 4, f"the workers did not start: {procs}"
+        time.sleep(1.0)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        # EOF on the output only when no process holds it any more
+        out = p.stdout.read() if _eof_within(p.stdout, 30.0) else None
+        assert out is not None, "the killed command's output is still held open after 30 s"
+        t1 = time.time()  # a process that closed its descriptors may still be exiting
+        while (alive := [q for q in procs if _state(q) not in ("Z", "gone")]) and time.time() - t1 < 10.0:
+            time.sleep(0.1)
+        assert not alive, f"processes left: {alive}"
+    finally:
+        for q in procs:
+            try:
+                os.kill(q, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.stdout.close()
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def _eof_within(stream, seconds: float) -> bool:
+    """Whether reading ``stream`` reaches its end within ``seconds`` (the data before it is discarded)."""
+    import select
+
+    fd, t_end = stream.fileno(), time.time() + seconds
+    while time.time() < t_end:
+        ready, _, _ = select.select([fd], [], [], max(t_end - time.time(), 0.0))
+        if ready and not os.read(fd, 65536):
+            return True
+    return False
