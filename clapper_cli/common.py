@@ -10,6 +10,7 @@ import tempfile
 from fem.grids import MMF_MAX_AT
 from fem.io import TableError, read_tables
 from lpm import strict_json
+from lpm.atomic import remove_stale_temporaries
 
 from .errors import UsageError
 from .ranges import RANGES, check
@@ -42,7 +43,10 @@ def gap_m(gap_mm: float, flag: str = "--gap-mm") -> float:
 
 
 def writable_dir(path: str, flag: str = "--out") -> str:
-    """Create ``path`` if needed and check that files can be written there."""
+    """Create ``path`` if needed, check that files can be written there, and sweep away stale temporaries.
+
+    The temporaries are those a killed writer left (``lpm.atomic.remove_stale_temporaries``).
+    """
     try:
         os.makedirs(path, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".probe-", dir=path)
@@ -50,6 +54,7 @@ def writable_dir(path: str, flag: str = "--out") -> str:
         os.unlink(tmp)
     except OSError as exc:
         raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    remove_stale_temporaries(path)
     return path
 
 

@@ -99,3 +99,22 @@ def test_an_mmf_beyond_any_bh_data_is_refused_in_a_grid():
     with pytest.raises(GridError, match="outside"):
         make_grid("g", [0.5], [100.0, 1e9])
     assert make_grid("g", [0.5], [MMF_MAX_AT]).mmf_At == (MMF_MAX_AT,)
+
+
+def test_an_output_directory_loses_the_temporaries_of_killed_writers_only(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from clapper_cli.common import writable_dir
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    stale = tmp_path / f".tmp-{gone.pid}-abc.nc"
+    mine = tmp_path / f".tmp-{os.getpid()}-def.nc"
+    other = tmp_path / ".tmp-notapid.json"
+    for f in (stale, mine, other):
+        f.write_text("x")
+    writable_dir(str(tmp_path))
+    assert not stale.exists()
+    assert mine.exists() and other.exists()
