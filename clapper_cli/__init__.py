@@ -15,6 +15,7 @@ import sys
 
 from fem.materials import MaterialError
 from geometry import GeometryError
+from lpm.atomic import disk_full, quiet_full_disk_errors
 
 from . import calibrate, fit, mechanics, run, simulate, static, tables, transient, validate
 from .common import Parser
@@ -69,6 +70,8 @@ def build_parser() -> Parser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
+    args = None
+    quiet_full_disk_errors()
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
@@ -81,3 +84,26 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        full = disk_full(exc)
+        out = getattr(args, "out", None)
+        if full is None and out is not None and _nearly_full(out):
+            full = f" under {out}"  # e.g. a worker that died writing, or a library that hides the errno
+        if full is None:
+            raise
+        print(f"error: no space left on the device{full}; the finished work is kept, free space and run the "
+              "command again (it resumes)", file=sys.stderr)
+        return 1
+
+
+def _nearly_full(path: str, free_bytes: int = 1 << 20) -> bool:
+    """Whether the file system of ``path`` (or of its nearest existing parent) has less than ``free_bytes`` free."""
+    import shutil
+
+    p = os.path.abspath(path)
+    while not os.path.exists(p) and os.path.dirname(p) != p:
+        p = os.path.dirname(p)
+    try:
+        return shutil.disk_usage(p).free < free_bytes
+    except OSError:
+        return False

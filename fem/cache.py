@@ -23,12 +23,12 @@ import dataclasses
 import hashlib
 import json
 import os
-import time
 from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
 from geometry import MagnetGeometry, MeshSettings, as_dict
+from lpm import atomic
 from lpm.atomic import atomic_path
 
 from .driver import SolverSettings
@@ -110,20 +110,15 @@ def write_point(cache_root: str, key: str, mmf: float, raw: dict, mesh_stats: di
 
 
 def remove_stale_temporaries(cache_root: str, keys: Iterable[str], age_s: float = 60.0) -> None:
-    """Delete temporary files a killed run (SIGKILL) may have left; never a finished point."""
-    now = time.time()
+    """Delete temporary files a killed run (SIGKILL) may have left; never a finished point.
+
+    Per point directory :func:`lpm.atomic.remove_stale_temporaries`: a temporary whose writer is gone, or
+    one without a writer's pid older than ``age_s``.
+    """
     for key in keys:
         d = os.path.join(cache_root, key)
-        if not os.path.isdir(d):
-            continue
-        for n in os.listdir(d):
-            p = os.path.join(d, n)
-            if n.startswith(".tmp-"):
-                try:
-                    if now - os.path.getmtime(p) > age_s:
-                        os.unlink(p)
-                except OSError:
-                    pass
+        if os.path.isdir(d):
+            atomic.remove_stale_temporaries(d, unnamed_age_s=age_s)
 
 
 def checked_point(cache_root: str, key: str, mmf: float):

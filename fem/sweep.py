@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from geometry import MagnetGeometry, MeshSettings
+from lpm.atomic import quiet_full_disk_errors
 
 from .cache import MESH_FIELDS, load_points, read_point, remove_stale_temporaries, solve_key, write_point
 from .driver import SolverSettings, continuation, magnet_model
@@ -161,6 +162,7 @@ def _worker_init(env: dict, owner_pid: int | None = None):
     os.environ.update(env)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, term)
+    quiet_full_disk_errors()  # the command's one line says it; HDF5 would repeat it once per object
     if owner_pid is not None:
         _die_with(owner_pid)
 

@@ -15,11 +15,13 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 import contextlib
+import errno
 import os
+import sys
 import tempfile
 
 __all__ = ["atomic_path", "write_text_atomic", "write_bytes_atomic", "publish", "save_figure",
-           "remove_stale_temporaries"]
+           "remove_stale_temporaries", "disk_full", "quiet_full_disk_errors"]
 
 
 def _umask() -> int:
@@ -81,10 +83,11 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temporaries(directory: str) -> list[str]:
+def remove_stale_temporaries(directory: str, unnamed_age_s: float | None = None) -> list[str]:
     """Remove the ``.tmp-<pid>-*`` files in ``directory`` whose writer process is gone; returns their names.
 
-    Temporaries of running writers (this process included) stay, so do files of any other name.
+    Temporaries of running writers (this process included) stay, so do files of any other name.  With
+    ``unnamed_age_s``, ``.tmp-*`` files without a writer's pid (older versions' names) older than that go too.
     """
     removed = []
     try:
@@ -93,10 +96,69 @@ def remove_stale_temporaries(directory: str) -> list[str]:
         return removed
     for name in names:
         parts = name.split("-", 2)
-        if len(parts) == 3 and parts[0] == ".tmp" and parts[1].isdigit() and not _alive(int(parts[1])):
+        path = os.path.join(directory, name)
+        if len(parts) == 3 and parts[0] == ".tmp" and parts[1].isdigit():
+            stale = not _alive(int(parts[1]))
+        else:
+            stale = name.startswith(".tmp-") and unnamed_age_s is not None and _older(path, unnamed_age_s)
+        if stale:
             try:
-                os.unlink(os.path.join(directory, name))
+                os.unlink(path)
                 removed.append(name)
             except OSError:
                 pass
     return removed
+
+
+def _older(path: str, age_s: float) -> bool:
+    import time
+
+    try:
+        return time.time() - os.path.getmtime(path) > age_s
+    except OSError:
+        return False
+
+
+def disk_full(exc: BaseException) -> str | None:
+    """If ``exc`` (or what caused it) is a full disk or quota: "" or " writing FILE"; else None.
+
+    The libraries report it in several ways: an ``OSError`` with ``ENOSPC``/``EDQUOT`` (Python's own
+    writes), or an error of HDF5 or netCDF whose message quotes the system's ("No space left on device").
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return f" writing {exc.filename}" if exc.filename else ""
+        if "No space left on device" in str(exc) or "Disk quota exceeded" in str(exc):
+            return ""
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _quiet_when_full(default, unraisable: bool = True):
+    """Wrap the hook ``default``: drop the destructor errors of a full disk (HDF5 repeats one per object).
+
+    Cython's destructors print their traceback through ``sys.excepthook``, then report through
+    ``sys.unraisablehook``; both are wrapped.  The command line's one-line message says it instead; any other
+    exception goes to ``default``.
+    """
+    if unraisable:
+        def hook(u):
+            if disk_full(u.exc_value) is None:
+                default(u)
+    else:
+        def hook(typ, value, tb):
+            if disk_full(value) is None:
+                default(typ, value, tb)
+    return hook
+
+
+def quiet_full_disk_errors() -> None:
+    """Install the hooks of :func:`_quiet_when_full` in this process (the command line and each worker)."""
+    if not getattr(sys.unraisablehook, "quiet_full_disk", False):
+        sys.unraisablehook = _quiet_when_full(sys.unraisablehook)
+        sys.unraisablehook.quiet_full_disk = True
+    if not getattr(sys.excepthook, "quiet_full_disk", False):
+        sys.excepthook = _quiet_when_full(sys.excepthook, unraisable=False)
+        sys.excepthook.quiet_full_disk = True

@@ -250,3 +250,44 @@ def test_static_export_onto_a_file_is_one_line_exit_2_and_leaves_the_file(tmp_pa
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "--export" in err and "is a file" in err
     assert f.read_text() == "keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
+@pytest.mark.parametrize("exc", [OSError(28, "No space left on device", "/data/out/fea_opener.nc"),
+                                 RuntimeError("NetCDF: HDF error (No space left on device)")],
+                         ids=["oserror", "library-message"])
+def test_a_full_disk_is_one_line_and_keeps_the_finished_work(monkeypatch, capsys, exc):
+    import clapper_cli
+
+    def full(args):
+        raise exc
+
+    monkeypatch.setattr(clapper_cli, "build_parser", _parser_with(full))
+    rc = clapper_cli.main(["simulate", "--cycles", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1 and "no space left on the device" in err[0], err
+    if isinstance(exc, OSError):
+        assert "/data/out/fea_opener.nc" in err[0]
+
+
+def test_other_errors_still_raise(monkeypatch):
+    import clapper_cli
+
+    def broken(args):
+        raise OSError(13, "Permission denied")
+
+    monkeypatch.setattr(clapper_cli, "build_parser", _parser_with(broken))
+    with pytest.raises(OSError):
+        clapper_cli.main(["simulate", "--cycles", "1"])
+
+
+def _parser_with(func):
+    """The real parser with ``simulate`` dispatching to ``func``."""
+    import clapper_cli
+
+    build = clapper_cli.build_parser
+
+    def parser():
+        p = build()
+        p._subparsers._group_actions[0].choices["simulate"].set_defaults(func=func)
+        return p
+    return parser

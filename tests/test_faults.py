@@ -1,9 +1,14 @@
-"""A command killed with SIGKILL leaves no process behind that holds its output open.
+"""Faults in the middle of a run: a SIGKILL of the command, a full disk.
+
+A command killed with SIGKILL leaves no process behind that holds its output open.
 
 Its workers are forks of multiprocessing's worker server; each worker holds the server's liveness pipe,
 so the server waits for them, and both keep the killed command's stdout and stderr open.  Whatever reads
 that output (a CI runner, a pipe to ``tee``) would wait forever.  The workers must notice that the command
 that made their pool is gone and end.
+
+A full disk ends a command in one line (exit 1); once there is space again the same command resumes
+from the points it had finished and leaves no temporary behind.
 """
 
 import os
@@ -93,3 +98,36 @@ def _eof_within(stream, seconds: float) -> bool:
         if ready and not os.read(fd, 65536):
             return True
     return False
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MiB tmpfs (needs the right to mount: skipped without it); yields (path, grow), grow() frees space."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3M", "tmpfs", str(mnt)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here")
+
+    def grow():
+        subprocess.run(["mount", "-o", "remount,size=64M", str(mnt)], check=True)
+
+    try:
+        yield mnt, grow
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+@pytest.mark.slow
+def test_a_full_disk_ends_tables_in_one_line_and_the_run_resumes(small_disk):
+    mnt, grow = small_disk
+    cmd = [sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener", "--workers", "2",
+           "--out", str(mnt / "out")]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1 and "no space left on the device" in lines[0], r.stderr[-2000:]
+    grow()
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "reused" in r.stdout and " 0 reused" not in r.stdout, r.stdout
+    assert not [n for n in os.listdir(mnt / "out") if n.startswith(".tmp-")]
