@@ -30,6 +30,7 @@ RANGES = {
     "--dt-us": (0.1, 1000.0, "us", ""),
     "--max-evaluations": (10, 5000, "FEA evaluations", "each costs a few seconds"),
     "--cycles": (1, 100000, "cycles", "memory and time stay bounded"),
+    "--max-points": (1, 10 ** 7, "points", "per magnet"),
     "--seed": (0, 2 ** 63 - 1, "1", "numpy's seed range"),
     "--rpm": (0.0, 10000.0, "1/min", "0: the testbench's fixed volume"),
     "--supply-V": (0.1, 500.0, "V", "the thesis drives at most 500 V (Sec. 5.4.6)"),

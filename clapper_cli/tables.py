@@ -15,7 +15,7 @@ from tqdm import tqdm
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 from fem.figures import field, flux_vs_current, force_vs_gap, geometry_mesh
-from fem.grids import GRIDS, Grid, GridError
+from fem.grids import GRIDS, MAX_POINTS, Grid, GridError, work_estimate
 from fem.io import load_grid_file, write_tables
 from fem.sweep import process_pool, stop_pool, sweep
 from fem.tables import build_dataset
@@ -74,12 +74,12 @@ def _magnet_tables_task(name, geom, cfg, mats, grid, pts, stats, out, want_datas
 def _pool_pays(grid, n_field: int, n_magnets: int) -> bool:
     """Whether the serial work is worth handing to worker processes (the two cores halve it at best).
 
-    Estimated from this machine's costs: ~0.15 s to mesh a gap, ~40 ms per grid point, ~0.5 s per field
-    figure (solve and draw) and ~0.5 s per magnet for its table and figures; the workers cost ~0.6 s before
-    they take work when ``pipeline.py`` started their server with the command (its imports overlap the
-    command's own), more the first time in a process that did not.
+    Estimated from this machine's costs (:func:`fem.grids.work_estimate`), ~0.5 s per field figure (solve
+    and draw) and ~0.5 s per magnet for its table and figures; the workers cost ~0.6 s before they take
+    work when ``pipeline.py`` started their server with the command (its imports overlap the command's
+    own), more the first time in a process that did not.
     """
-    serial_s = n_magnets * (len(grid.gap_mm) * (0.15 + 0.04 * len(grid.mmf_At)) + 0.5 * n_field + 0.5)
+    serial_s = work_estimate(grid, n_magnets).serial_s + n_magnets * (0.5 * n_field + 0.5)
     return serial_s / 2 > 0.6
 
 
@@ -172,6 +172,18 @@ def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: 
     return summary, datasets
 
 
+def _check_work(grid, n_magnets: int, workers: int, max_points: int, cluster: bool) -> None:
+    """Refuse a grid above ``max_points`` per magnet before any work; announce a long sweep on stderr."""
+    est = work_estimate(grid, n_magnets, workers)
+    cost = (f"~{est.wall_s / 60:.0f} min on {workers} local worker(s) and ~{est.cache_bytes / 1e9:.1f} GB of cache"
+            if est.wall_s >= 60 else f"~{est.wall_s:.0f} s")
+    if grid.size > max_points:
+        raise UsageError(f"grid {grid.name!r}: {grid.size} points per magnet exceed --max-points {max_points} "
+                         f"({cost}); raise --max-points to run it")
+    if est.wall_s >= 300 and not cluster:
+        print(f"tables: {n_magnets} x {grid.size} points, estimated {cost}", file=sys.stderr)
+
+
 def command(args: argparse.Namespace) -> int:
     """Run ``tables``; exit 1 if a point did not converge, 130 on Ctrl-C."""
     cfg = load_config(args.config)
@@ -182,9 +194,11 @@ def command(args: argparse.Namespace) -> int:
     points = parse_points(args.field_points)
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
+    check("--max-points", args.max_points, integer=True)
     check("--connect-timeout-s", args.connect_timeout_s)
     workers = args.workers or os.cpu_count() or 1
     magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
+    _check_work(grid, len(magnets), workers, args.max_points, args.scheduler is not None)
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in magnets}
     client = connect(args.scheduler, args.connect_timeout_s) if args.scheduler else None
     try:
@@ -220,6 +234,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "pay for starting them; 1 = in process)")
     t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
     t.add_argument("--connect-timeout-s", type=float, default=10.0, help="how long to try the scheduler")
+    t.add_argument("--max-points", type=int, default=MAX_POINTS,
+                   help="refuse a grid of more points per magnet than this before any work (default %(default)s)")
     t.add_argument("--out", default="out")
     t.add_argument("--field-points", default="0.49:1000,1.98:1000",
                    help="GAP_MM:MMF_AT,... points whose flux lines and |B| are plotted ('' for none)")

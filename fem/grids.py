@@ -10,7 +10,8 @@ from dataclasses import dataclass
 from geometry import GAP_MAX_M, GAP_MIN_M
 from lpm.published import TABLE_4_1_GAPS_MM, TABLE_4_1_MMF_AT, TABLE_6_1_GAPS_MM, TABLE_6_1_MMF_AT
 
-__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM", "KNEE_MMF_AT", "MMF_MAX_AT"]
+__all__ = ["Grid", "GRIDS", "GridError", "make_grid", "SEAT_GAP_MM", "KNEE_MMF_AT", "MMF_MAX_AT", "WorkEstimate",
+           "work_estimate", "MAX_POINTS"]
 
 #: The largest MMF [A-turns] a grid or a solve may ask for: 400 A with 50 turns, ten times the current limit
 #: (a grid of 1e9 A-turns "converged" to -2e8 N: far outside any B-H data).
@@ -33,6 +34,32 @@ class Grid:
     def size(self) -> int:
         """Number of points."""
         return len(self.gap_mm) * len(self.mmf_At)
+
+
+#: This machine's costs of a sweep (2 cores, measured on the default mesh): meshing one gap, solving one
+#: grid point, and the cache one point keeps (its solution for the continuation and resumption).
+MESH_S_PER_GAP = 0.15
+SOLVE_S_PER_POINT = 0.04
+CACHE_BYTES_PER_POINT = 40e3
+#: Points per magnet a sweep starts without being asked to (``tables --max-points`` lifts it); the
+#: measurement grid has 874, the thesis grid 546.
+MAX_POINTS = 20000
+
+
+@dataclass(frozen=True)
+class WorkEstimate:
+    """What a sweep of a grid costs on this machine: serial time [s], time with the workers [s], cache [bytes]."""
+
+    serial_s: float
+    wall_s: float
+    cache_bytes: float
+
+
+def work_estimate(grid: Grid, n_magnets: int = 1, workers: int = 1) -> WorkEstimate:
+    """Estimate the sweep of ``grid`` for ``n_magnets`` magnets with ``workers`` processes (the costs above)."""
+    serial = n_magnets * len(grid.gap_mm) * (MESH_S_PER_GAP + SOLVE_S_PER_POINT * len(grid.mmf_At))
+    return WorkEstimate(serial, serial / max(min(workers, len(grid.gap_mm)), 1),
+                        n_magnets * grid.size * CACHE_BYTES_PER_POINT)
 
 
 def make_grid(name: str, gaps: Sequence[float], mmfs: Sequence[float], where: str | None = None) -> Grid:

@@ -118,3 +118,17 @@ def test_an_output_directory_loses_the_temporaries_of_killed_writers_only(tmp_pa
     writable_dir(str(tmp_path))
     assert not stale.exists()
     assert mine.exists() and other.exists()
+
+
+def test_a_grid_beyond_the_point_limit_is_refused_before_any_work(tmp_path, capsys):
+    import pipeline
+
+    grid = tmp_path / "big.toml"
+    gaps = [round(0.02 + 0.02 * k, 4) for k in range(400)]
+    mmfs = [float(40 * (k + 1)) for k in range(250)]
+    grid.write_text(f"gap_mm = {gaps}\nmmf_At = {mmfs}\n")
+    out = tmp_path / "out"
+    assert pipeline.main(["tables", "--grid-file", str(grid), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "100000 points per magnet exceed --max-points 20000" in err[0] and "GB of cache" in err[0]
+    assert not out.exists()
