@@ -195,7 +195,11 @@ def build_mesh(geom: MagnetGeometry, gap_m: float, mesh: MeshSettings | None = N
     if kelvin_parts:
         gmsh.model.addPhysicalGroup(1, kelvin_parts[1], name=R.KELVIN_OUTER)
         gmsh.model.addPhysicalGroup(0, [kelvin_parts[0]], name=R.INFINITY)
-    gmsh.model.mesh.generate(2)
+    try:
+        gmsh.model.mesh.generate(2)
+    except Exception as exc:  # gmsh raises a bare Exception with its last error
+        raise GeometryError(f"{geom.name}: gmsh cannot mesh the section at gap {gap_m * 1e3:g} mm "
+                            f"({str(exc).splitlines()[0] if str(exc) else 'no message'})") from None
     data = _extract(gmsh, groups, kelvin, band, n_layers)
     with tempfile.TemporaryDirectory() as d:
         fn = os.path.join(d, "mesh.msh")

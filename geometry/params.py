@@ -42,6 +42,10 @@ from lpm.published import (
 #: The valve-gap range of the geometry [m]: from the seat (0) to the full stroke.
 GAP_MIN_M = 0.0
 GAP_MAX_M = STROKE_M
+#: The largest armature angle a geometry may need at the full stroke [rad]: the lever theta = g / l_v is a
+#: small-angle relation (at 20 deg the valve's travel l_v sin(theta) is 2 % short of l_v theta); the
+#: default geometry needs 12 deg.
+MAX_ARMATURE_ANGLE_RAD = math.radians(20.0)
 
 #: Residual magnetic gap at the seat, in valve travel [m] (stops, surface finish, torsion-bar deflection).
 #: Default: what the published LPM carries — its kappa exceeds the half stroke by this much (Table B.1).
@@ -251,6 +255,12 @@ class MagnetGeometry:
             )
         if self.armature_end_m < self.lever_valve_m:
             raise GeometryError(f"{self.name}: armature_end_m must reach the valve lever l_v")
+        th = self.theta(GAP_MAX_M)
+        if th > MAX_ARMATURE_ANGLE_RAD:
+            raise GeometryError(
+                f"{self.name}: lever_valve_m = {self.lever_valve_m * 1e3:.3g} mm turns the armature by "
+                f"{math.degrees(th):.0f} deg at the {GAP_MAX_M * 1e3:g} mm stroke (at most "
+                f"{math.degrees(MAX_ARMATURE_ANGLE_RAD):.0f} deg: the lever is a small-angle relation)")
         c = self.clearance_m
         s = self.pole_shoe_m
         if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0):

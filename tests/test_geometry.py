@@ -77,3 +77,22 @@ def test_the_default_actuator_is_buildable():
         assert g.pole_shoe_height_m > 0.5e-3 and g.pole_shoe_m < g.window_width_m / 2, g.name
     for k in ("depth_m", "armature_thickness_m", "armature_end_m"):
         assert getattr(op, k) == getattr(cl, k), k
+
+
+def test_a_lever_that_needs_a_large_armature_angle_is_refused_before_gmsh():
+    g = dataclasses.replace(default_opener(), lever_valve_m=0.002)
+    with pytest.raises(GeometryError, match="small-angle"):
+        g.validate()
+    default_opener().validate()  # the default needs 12 deg
+
+
+def test_a_mesher_failure_is_a_geometry_error_naming_the_magnet_and_gap(monkeypatch):
+    import gmsh
+
+    def fail(dim):
+        raise Exception("Can't find periodic counterpart of mesh edge 570-571 on curve 54\nmore")
+
+    build_mesh(default_opener(), 1e-3)  # gmsh initialised
+    monkeypatch.setattr(gmsh.model.mesh, "generate", fail)
+    with pytest.raises(GeometryError, match=r"opener: gmsh cannot mesh the section at gap 1 mm \(Can't find periodic"):
+        build_mesh(default_opener(), 1e-3)
