@@ -59,7 +59,7 @@ def writable_dir(path: str, flag: str = "--out") -> str:
 
 
 def connect(address: str, timeout_s: float = 10.0):
-    """Connect a dask.distributed Client to ``address`` (a one-line UsageError if that fails)."""
+    """Connect a dask.distributed Client to ``address`` with at least one worker (else a one-line UsageError)."""
     check("--connect-timeout-s", timeout_s)
     try:
         from dask.distributed import Client
@@ -67,10 +67,17 @@ def connect(address: str, timeout_s: float = 10.0):
         raise UsageError(f"--scheduler {address}: needs Dask distributed (pip install 'clapper-valve[cluster]')") \
             from None
     try:
-        return Client(address, timeout=f"{timeout_s}s")
+        client = Client(address, timeout=f"{timeout_s}s")
     except (OSError, ValueError, TypeError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise UsageError(f"--scheduler {address}: cannot connect ({msg})") from None
+    try:  # a scheduler without workers accepts the tasks and never runs them
+        client.wait_for_workers(1, timeout=timeout_s)
+    except (TimeoutError, OSError) as exc:
+        client.close()
+        raise UsageError(f"--scheduler {address}: no worker joined within --connect-timeout-s {timeout_s:g} s "
+                         f"({type(exc).__name__})") from None
+    return client
 
 
 def parse_points(text: str) -> list[tuple[float, float]]:

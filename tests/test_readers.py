@@ -1,6 +1,7 @@
 """Every file a stage reads back is checked: schema, magnet, geometry, physical range (one line, exit 2)."""
 
 import json
+import os
 import shutil
 
 import numpy as np
@@ -132,3 +133,21 @@ def test_a_grid_beyond_the_point_limit_is_refused_before_any_work(tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "100000 points per magnet exceed --max-points 20000" in err[0] and "GB of cache" in err[0]
     assert not out.exists()
+
+
+@pytest.mark.extras
+def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path):
+    import subprocess
+    import sys
+
+    distributed = pytest.importorskip("dask.distributed")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
+        try:  # without the check the command waits for ever: a subprocess with a timeout keeps the suite alive
+            r = subprocess.run([sys.executable, "pipeline.py", "tables", "--grid", "quick", "--magnet", "opener",
+                                "--scheduler", cluster.scheduler_address, "--connect-timeout-s", "2", "--out",
+                                str(tmp_path / "out")], cwd=root, capture_output=True, text=True, timeout=60)
+        except subprocess.TimeoutExpired:
+            pytest.fail("tables still waits for a worker after 60 s")
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1 and "no worker joined" in err[0], r.stderr[-2000:]
