@@ -142,7 +142,7 @@ def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path):
 
     distributed = pytest.importorskip("dask.distributed")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=":0", processes=True) as cluster:
         try:  # without the check the command waits for ever: a subprocess with a timeout keeps the suite alive
             r = subprocess.run([sys.executable, "pipeline.py", "tables", "--grid", "quick", "--magnet", "opener",
                                 "--scheduler", cluster.scheduler_address, "--connect-timeout-s", "2", "--out",

@@ -48,7 +48,7 @@ def test_local_processes_and_a_dask_cluster_give_identical_tables(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     local, st = _run(str(tmp_path / "local"), workers=2)
     assert st.computed == SMALL.size and not st.failed
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0",
                                   processes=True) as cluster, distributed.Client(cluster) as client:
         remote, st2 = _run(str(tmp_path / "dask"), client=client)
     assert st2.computed == SMALL.size and not st2.failed
