@@ -18,6 +18,7 @@ from lpm.saturable import TABLE_B1
 from .config import Config, SimulateSettings, TransientSettings
 from .stages import Stages
 from .transient import THESIS_MEASURED_TABLE
+from .versioning import version as tool_version
 
 __all__ = ["write_report", "markdown_to_html"]
 
@@ -118,7 +119,10 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
            "| energy J | peak i A |", "|---|---|---|---|---|---|---|---|---|"]
     for k in ("simulate_identified", "simulate_published"):
         rec = recs[k]
-        md.append(f"| **{rec['info']['model']}** | | | | | | | | |")
+        # the plant's description names its directory: this run's, which the report travels with
+        model = rec["info"]["model"].replace(os.path.abspath(out), "this run's directory").replace(out, "this run's "
+                                                                                                      "directory")
+        md.append(f"| **{model}** | | | | | | | | |")
         for m, s in rec["info"]["summary"].items():
             md.append(_stats_row(m, s))
         for name, key in (("traces", "traces"), ("phase plane", "phase_plane"), ("impact histograms", "histograms")):
@@ -133,45 +137,81 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
     return md
 
 
+#: The report's stylesheet: readable type, tables with rules, figures at the page's width.
+STYLE = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif; max-width: 60rem;
+       margin: 2rem auto; padding: 0 1rem; line-height: 1.45; color: #1b1f24; }
+h1, h2, h3 { line-height: 1.2; } h2 { border-bottom: 1px solid #d0d7de; padding-bottom: .2rem; margin-top: 2rem; }
+table { border-collapse: collapse; margin: .8rem 0; font-size: .9rem; }
+th, td { border: 1px solid #d0d7de; padding: .25rem .5rem; text-align: right; }
+th { background: #f6f8fa; } td:first-child, th:first-child { text-align: left; }
+code { font-family: ui-monospace, Menlo, Consolas, monospace; font-size: .85em; background: #f6f8fa;
+       padding: .05rem .25rem; border-radius: 3px; word-break: break-all; }
+figure { margin: 1rem 0; } figure img { max-width: 100%; } figcaption { font-size: .9rem; color: #57606a; }
+"""
+
+
+def _figure_html(line: str, out: str) -> str:
+    """One ``![caption](file)`` line as an embedded figure: only a plain file inside this run's directory."""
+    cap, fn = line[2:].rsplit("](", 1)
+    fn = unquote(fn[:-1] if fn.endswith(")") else fn)
+    path = os.path.join(out, fn)
+    inside = os.path.realpath(path).startswith(os.path.realpath(out) + os.sep)
+    if os.path.islink(path) or not inside or not os.path.isfile(path):
+        # only this run's own files are embedded: never a link, never a file outside the directory
+        return f"<p>[figure {html.escape(fn)} not embedded: not a file of this run's directory]</p>"
+    with open(path, "rb") as fh:
+        b64 = base64.b64encode(fh.read()).decode()
+    return (f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(cap)}"><figcaption>'
+            f"{html.escape(cap)}</figcaption></figure>")
+
+
 def markdown_to_html(md: list, out: str) -> str:
-    """Render the report's markdown lines as self-contained HTML (figures embedded as base64)."""
-    body, in_table = [], False
+    """Render the report's markdown lines as self-contained HTML (Python-Markdown; figures embedded as base64).
+
+    Raw HTML in the text is escaped (the report's text quotes file names and settings, never markup), and
+    a figure line is embedded by :func:`_figure_html`, so nothing outside the run's directory gets in.
+    """
+    import markdown
+
+    conv = markdown.Markdown(extensions=["tables"], output_format="html")
+    body, chunk = [], []
+
+    def flush():
+        if chunk:
+            body.append(conv.reset().convert(html.escape("\n".join(chunk), quote=False)))
+            chunk.clear()
+
     for line in md:
-        if in_table and not line.startswith("|"):
-            body.append("</table>")
-            in_table = False
         if line.startswith("!["):
-            cap, fn = line[2:].rsplit("](", 1)
-            fn = unquote(fn[:-1] if fn.endswith(")") else fn)
-            path = os.path.join(out, fn)
-            inside = os.path.realpath(path).startswith(os.path.realpath(out) + os.sep)
-            if os.path.islink(path) or not inside or not os.path.isfile(path):
-                # only this run's own files are embedded: never a link, never a file outside the directory
-                body.append(f"<p>[figure {html.escape(fn)} not embedded: not a file of this run's directory]</p>")
-                continue
-            with open(path, "rb") as fh:
-                b64 = base64.b64encode(fh.read()).decode()
-            body.append(f'<figure><img src="data:image/png;base64,{b64}" style="max-width:100%"><figcaption>'
-                        f"{html.escape(cap)}</figcaption></figure>")
-        elif line.startswith("#"):
-            lvl = len(line) - len(line.lstrip("#"))
-            body.append(f"<h{lvl}>{html.escape(line.lstrip('# '))}</h{lvl}>")
-        elif line.startswith("|"):
-            if set(line) <= set("|-"):
-                continue
-            if not in_table:
-                body.append("<table border=1 cellspacing=0 cellpadding=3>")
-                in_table = True
-            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
-            body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-        elif line.startswith("- "):
-            body.append(f"<li>{html.escape(line[2:])}</li>")
-        elif line:
-            body.append(f"<p>{html.escape(line)}</p>")
-    if in_table:
-        body.append("</table>")
-    return ("<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report</title></head><body>"
-            + "\n".join(body) + "</body></html>\n")
+            flush()
+            body.append(_figure_html(line, out))
+        else:
+            chunk.append(line)
+    flush()
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>clapper-valve report</title>"
+            f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+
+
+def _file_index(out: str, recs: dict) -> list:
+    """Markdown lines: every file the stage records name inside ``out``, with its size."""
+    names = set()
+
+    def walk(v):
+        if isinstance(v, dict):
+            for x in v.values():
+                walk(x)
+        elif isinstance(v, (list, tuple)):
+            for x in v:
+                walk(x)
+        elif isinstance(v, str) and v and os.path.isfile(v):
+            rel = os.path.relpath(os.path.realpath(v), os.path.realpath(out))
+            if not rel.startswith(os.pardir) and not os.path.islink(v):
+                names.add(rel)
+
+    walk(recs)
+    rows = [f"| `{n}` | {os.path.getsize(os.path.join(out, n)) / 1e3:.1f} |" for n in sorted(names)]
+    return ["| file | kB |", "|---|---|", *rows] if rows else ["(no files recorded)"]
 
 
 def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, tcfg: TransientSettings,
@@ -188,7 +228,8 @@ def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, 
     md += ["", "## Figures", ""]
     # the file names URL-quoted, as Markdown wants them: a name with brackets or spaces stays one link
     md += [f"![{cap}]({quote(fn)})" for cap, fn in figs if os.path.exists(os.path.join(out, fn))]
-    md += ["", "## Provenance", "", f"- software: `{json.dumps(software_versions())}`",
+    md += ["", "## Files of this run", "", *_file_index(out, recs)]
+    md += ["", "## Provenance", "", f"- tool: {tool_version()}", f"- software: `{json.dumps(software_versions())}`",
            f"- solver: `{json.dumps(dataclasses.asdict(cfg.solver))}`", f"- stage wall times: {times}"]
     md_path = os.path.join(out, "report.md")
     write_text_atomic(md_path, "\n".join(md) + "\n")

@@ -171,3 +171,17 @@ def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside
     assert base64.b64encode(b"\x89PNG outside").decode() not in html
     assert base64.b64encode(b"\x89PNG odd").decode() in html
     assert html.count("not embedded") == 2  # the link and the file outside
+
+
+def test_the_report_renders_markdown_and_escapes_markup(tmp_path):
+    from clapper_cli.report import markdown_to_html
+
+    md = ["# Run", "", "Grid: **thesis**, hash `abc123`, gap <= 2 mm <script>x</script>", "", "- one", "- two", "",
+          "| a | b |", "|---|---|", "| 1 | 2 |"]
+    out = markdown_to_html(md, str(tmp_path))
+    assert "<strong>thesis</strong>" in out and "<code>abc123</code>" in out
+    assert "<ul>\n<li>one</li>\n<li>two</li>\n</ul>" in out
+    assert "<table>" in out and "<td>1</td>" in out
+    assert "**" not in out and "`" not in out
+    assert "<script>" not in out and "&lt;script&gt;" in out
+    assert "font-family" in out  # styled, not the browser's default serif
