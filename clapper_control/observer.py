@@ -104,15 +104,19 @@ class Observer:
 
     def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float], r: float | None = None) -> None:
         """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held); ``r`` unused."""
+        z, _ = self._heun(dt, y_meas, Fm)
+        z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
+        self.z = z
+
+    def _heun(self, dt: float, y_meas: float | None, Fm: Callable[[float], float]) -> tuple[list, float]:
+        """Return (the estimate after ``dt`` by the trapezoidal rule with one predictor pass, the magnets' dF/dy)."""
         z0 = self.z
         h = 1e-6
         Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
         r0 = self.rate(z0, y_meas, Fm, Fm_y)
         zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
         r1 = self.rate(zp, y_meas, Fm, Fm_y)
-        z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
-        z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
-        self.z = z
+        return [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)], Fm_y
 
     def pin(self, y: float) -> None:
         """On the starting stop: the observer's model has no contact force, so hold it at rest there."""
@@ -190,12 +194,7 @@ class KalmanObserver(Observer):
     def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float], r: float | None = None) -> None:
         """One sample: predict over ``dt`` [s], then correct with ``y_meas`` [m] of variance ``r`` [m²]."""
         m, z0 = self.m, self.z
-        h = 1e-6
-        Fm_y = (Fm(z0[0] + h) - Fm(z0[0] - h)) / (2 * h)
-        r0 = self.rate(z0, None, Fm, Fm_y)
-        zp = [a + dt * b for a, b in zip(z0, r0, strict=True)]
-        r1 = self.rate(zp, None, Fm, Fm_y)
-        z = [a + dt / 2 * (b + c) for a, b, c in zip(z0, r0, r1, strict=True)]
+        z, Fm_y = self._heun(dt, None, Fm)
         # the linearised model at the prior state
         f, df = self._shape(z0[0])
         bias = self.gamma_frozen is not None
