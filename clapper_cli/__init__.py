@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = None
     quiet_full_disk_errors()
+    terminated = _terminate_as_interrupt()
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
@@ -59,11 +60,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except tables.Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
-        print(f"error: {exc}", file=sys.stderr)
-        return 130
+        print(f"error: {exc}" + (" (SIGTERM)" if terminated else ""), file=sys.stderr)
+        return 143 if terminated else 130
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        print("error: terminated (SIGTERM)" if terminated else "error: interrupted", file=sys.stderr)
+        return 143 if terminated else 130
     except Exception as exc:
         full = disk_full(exc)
         out = getattr(args, "out", None)
@@ -74,6 +75,36 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no space left on the device{full}; the finished work is kept, free space and run the "
               "command again (it resumes)", file=sys.stderr)
         return 1
+
+
+class _Flag:
+    """Whether SIGTERM arrived (truthy once it did)."""
+
+    def __init__(self):
+        self.set = False
+
+    def __bool__(self):
+        return self.set
+
+
+def _terminate_as_interrupt() -> _Flag:
+    """SIGTERM in the main thread ends the command the way Ctrl-C does: the workers stopped, finished work kept.
+
+    The exit status is then 143 (128 + SIGTERM) instead of 130.  Returns the flag that says it happened.
+    """
+    import signal
+    import threading
+
+    flag = _Flag()
+    if threading.current_thread() is not threading.main_thread():
+        return flag
+
+    def handler(signum, frame):
+        flag.set = True
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    return flag
 
 
 def _nearly_full(path: str, free_bytes: int = 1 << 20) -> bool:

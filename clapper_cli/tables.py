@@ -19,7 +19,7 @@ from fem.grids import GRIDS, MAX_POINTS, Grid, GridError, work_estimate
 from fem.io import load_grid_file, write_tables
 from fem.sweep import process_pool, stop_pool, sweep
 from fem.tables import build_dataset
-from lpm.atomic import save_figure
+from lpm.atomic import remove_stale_temporaries, save_figure
 from lpm.published import MAGNETS
 
 from .common import connect, emit, parse_points, writable_dir
@@ -163,10 +163,12 @@ def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: 
         cancelled.set()
         if pool is not None and not owned:  # the caller's pool: its queued and running tasks end here too
             stop_pool(pool)
+            remove_stale_temporaries(out)
         raise Interrupted(cache) from None
     finally:
         if pool is not None and owned:
             stop_pool(pool)
+            remove_stale_temporaries(out)  # a worker stopped while drawing a figure may leave its temporary
         if threads is not None:  # their sweeps end with the pool; wait, so nothing is written after this
             threads.shutdown(wait=True, cancel_futures=True)
     return summary, datasets
@@ -206,10 +208,7 @@ def command(args: argparse.Namespace) -> int:
         summary, _ = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=args.scheduler,
                                  field_points=points, vtu=args.vtu, quiet=args.json or not sys.stderr.isatty(),
                                  serial_if_small=args.workers is None, want_datasets=False)
-    except Interrupted as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 130
-    finally:
+    finally:  # Interrupted (Ctrl-C, SIGTERM) goes up to clapper_cli.main: one line, exit 130 or 143
         if client is not None:
             client.close()
     bad = any(v["unconverged"] or v["failed"] for v in summary["magnets"].values())

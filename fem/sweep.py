@@ -156,6 +156,7 @@ def _worker_init(env: dict, owner_pid: int | None = None):
     import signal
 
     def term(signum: int, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the cleanup short
         raise SystemExit(143)  # unwinds through _write_point's cleanup: no stray temporary file
 
     os.environ.clear()

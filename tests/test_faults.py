@@ -131,3 +131,32 @@ def test_a_full_disk_ends_tables_in_one_line_and_the_run_resumes(small_disk):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "reused" in r.stdout and " 0 reused" not in r.stdout, r.stdout
     assert not [n for n in os.listdir(mnt / "out") if n.startswith(".tmp-")]
+
+
+@pytest.mark.slow
+def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
+                          "--workers", "2", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    procs = []
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120 and len(procs := _descendants(p.pid)) < 4:
+            time.sleep(0.2)
+        time.sleep(1.0)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+        lines = err.strip().splitlines()
+        assert p.returncode == 143 and len(lines) == 1 and "SIGTERM" in lines[0] and "resume" in lines[0], err
+        t1 = time.time()
+        while (alive := [q for q in procs if _state(q) not in ("Z", "gone")]) and time.time() - t1 < 10.0:
+            time.sleep(0.1)
+        assert not alive, f"processes left: {alive}"
+        assert not [f for _, _, fs in os.walk(out) for f in fs if f.startswith(".tmp-")]
+    finally:
+        for q in procs:
+            try:
+                os.kill(q, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
