@@ -220,7 +220,7 @@ class KalmanObserver(Observer):
         n22 = p22 + (self.q_F * dt if observable else 0.0)
         N = [[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]]
         if y_meas is not None:
-            S = n00 + (r if r is not None else 1e-12)
+            S = n00 + max(r if r is not None else 1e-12, 1e-18)  # an exact reading (ideal sensing) still divides
             K = self.K = (n00 / S, n01 / S, n02 / S if observable else 0.0)
             e = y_meas - z[0]
             z = [z[0] + K[0] * e, z[1] + K[1] * e, z[2] + K[2] * e]
