@@ -60,11 +60,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except tables.Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
-        print(f"error: {exc}" + (" (SIGTERM)" if terminated else ""), file=sys.stderr)
-        return 143 if terminated else 130
+        print(f"error: {exc}" + (" (SIGTERM)" if terminated.is_set() else ""), file=sys.stderr)
+        return 143 if terminated.is_set() else 130
     except KeyboardInterrupt:
-        print("error: terminated (SIGTERM)" if terminated else "error: interrupted", file=sys.stderr)
-        return 143 if terminated else 130
+        print("error: terminated (SIGTERM)" if terminated.is_set() else "error: interrupted", file=sys.stderr)
+        return 143 if terminated.is_set() else 130
     except Exception as exc:
         full = disk_full(exc)
         out = getattr(args, "out", None)
@@ -77,30 +77,21 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
-class _Flag:
-    """Whether SIGTERM arrived (truthy once it did)."""
-
-    def __init__(self):
-        self.set = False
-
-    def __bool__(self):
-        return self.set
-
-
-def _terminate_as_interrupt() -> _Flag:
+def _terminate_as_interrupt():
     """SIGTERM in the main thread ends the command the way Ctrl-C does: the workers stopped, finished work kept.
 
-    The exit status is then 143 (128 + SIGTERM) instead of 130.  Returns the flag that says it happened.
+    The exit status is then 143 (128 + SIGTERM) instead of 130.  Returns the ``threading.Event`` set when it
+    happened.
     """
     import signal
     import threading
 
-    flag = _Flag()
+    flag = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         return flag
 
     def handler(signum, frame):
-        flag.set = True
+        flag.set()
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, handler)

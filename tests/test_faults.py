@@ -47,36 +47,46 @@ def _descendants(pid: int) -> list[int]:
     return seen
 
 
+def _sweep_with_workers(out, **popen_kw):
+    """Start ``tables`` on two workers; return (its process, its descendants) once the workers run."""
+    p = subprocess.Popen([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
+                          "--workers", "2", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, **popen_kw)
+    procs, t0 = [], time.time()
+    while time.time() - t0 < 120 and len(procs := _descendants(p.pid)) < 4:  # the worker server, its workers
+        time.sleep(0.2)
+    assert len(procs) >= 4, f"the workers did not start: {procs}"
+    time.sleep(1.0)
+    return p, procs
+
+
+def _left_alive(procs, wait_s: float = 10.0) -> list[int]:
+    """The processes of ``procs`` still running after up to ``wait_s`` (one that closed its files may be exiting)."""
+    t1 = time.time()
+    while (alive := [q for q in procs if _state(q) not in ("Z", "gone")]) and time.time() - t1 < wait_s:
+        time.sleep(0.1)
+    return alive
+
+
+def _kill_all(procs) -> None:
+    for q in procs:
+        try:
+            os.kill(q, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
 @pytest.mark.slow
 def test_killing_a_command_ends_its_workers_and_its_output(tmp_path):
-    p = subprocess.Popen([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
-                          "--workers", "2", "--out", str(tmp_path / "out")],
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    procs = []
+    p, procs = _sweep_with_workers(tmp_path / "out", stderr=subprocess.STDOUT)
     try:
-        t0 = time.time()
-        while time.time() - t0 < 120:  # the worker server and its two workers
-            procs = _descendants(p.pid)
-            if len(procs) >= 4:
-                break
-            time.sleep(0.2)
-        assert len(procs) >= 4, f"the workers did not start: {procs}"
-        time.sleep(1.0)
         os.kill(p.pid, signal.SIGKILL)
         p.wait()
         # EOF on the output only when no process holds it any more
         out = p.stdout.read() if _eof_within(p.stdout, 30.0) else None
         assert out is not None, "the killed command's output is still held open after 30 s"
-        t1 = time.time()  # a process that closed its descriptors may still be exiting
-        while (alive := [q for q in procs if _state(q) not in ("Z", "gone")]) and time.time() - t1 < 10.0:
-            time.sleep(0.1)
-        assert not alive, f"processes left: {alive}"
+        assert not (alive := _left_alive(procs)), f"processes left: {alive}"
     finally:
-        for q in procs:
-            try:
-                os.kill(q, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        _kill_all(procs)
         p.stdout.close()
 
 
@@ -136,27 +146,13 @@ def test_a_full_disk_ends_tables_in_one_line_and_the_run_resumes(small_disk):
 @pytest.mark.slow
 def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path):
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
-                          "--workers", "2", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    procs = []
+    p, procs = _sweep_with_workers(out, stderr=subprocess.PIPE, text=True)
     try:
-        t0 = time.time()
-        while time.time() - t0 < 120 and len(procs := _descendants(p.pid)) < 4:
-            time.sleep(0.2)
-        time.sleep(1.0)
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=60)
         lines = err.strip().splitlines()
         assert p.returncode == 143 and len(lines) == 1 and "SIGTERM" in lines[0] and "resume" in lines[0], err
-        t1 = time.time()
-        while (alive := [q for q in procs if _state(q) not in ("Z", "gone")]) and time.time() - t1 < 10.0:
-            time.sleep(0.1)
-        assert not alive, f"processes left: {alive}"
+        assert not (alive := _left_alive(procs)), f"processes left: {alive}"
         assert not [f for _, _, fs in os.walk(out) for f in fs if f.startswith(".tmp-")]
     finally:
-        for q in procs:
-            try:
-                os.kill(q, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        _kill_all(procs)
