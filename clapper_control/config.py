@@ -130,6 +130,7 @@ class FeedforwardSettings:
     brake_drive: bool
     i_limit_A: float
     supply_V: float
+    capture_lead_m: float
 
 
 @dataclass(frozen=True)
@@ -232,6 +233,9 @@ class SimConfig:
     brake: bool = True                 # releasing coil brakes while the energy is in excess
     brake_range_m: float = 3e-3        # ... spreading the excess over its gap up to this
     brake_drive: bool = True           # ... driving it (+V) up to its braking current, else free-wheeling (0 V)
+    # the landing current is raised to the landing law's capture current this far before the landing gap (its
+    # pull there is what the landing profile starts with: feedforward.capture_current; 0: the engagement current)
+    capture_lead_m: float = 1.0e-3
     i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
     # realistic sensing by default (a Hall sensor, a flux-coil integrator, 12-bit ADCs at the full scales
     # below); SimConfig.noise_free() is the noise-free reference
@@ -271,9 +275,9 @@ class SimConfig:
     sensor_delay_s: float = 0.0        # the controller uses samples this late (whole control periods)
     profile_velocity_gain_per_s: float = 2000.0  # profile law: velocity-error gain K_v (integral K_v^2/4)
     profile_force_gain_per_s: float = 1.0e4      # ... force-error gain of its flux loop
-    profile_slew_fraction: float = 0.6           # ... the profile's pull rises at this fraction of the bridge's rate
+    profile_slew_fraction: float = 0.2           # ... the profile's pull rises at this fraction of the bridge's rate
     profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
-    profile_seat_gap_m: float = 15e-6            # ... and never below the spring's this close to the seat
+    profile_seat_gap_m: float = 5e-6             # ... and never below the spring's this close to the seat
     # the controller's spring k: "landing" moved by each opener landing's force bias at the seat, "flight"
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
@@ -317,7 +321,7 @@ class SimConfig:
     def feedforward(self) -> FeedforwardSettings:
         """The feedforward's and the braking's settings."""
         return FeedforwardSettings(self.gas_planning_margin_bar, self.brake, self.brake_after_s, self.brake_range_m,
-                                   self.brake_drive, self.i_limit_A, self.supply_V)
+                                   self.brake_drive, self.i_limit_A, self.supply_V, self.capture_lead_m)
 
     @cached_property
     def law(self) -> LawSettings:

@@ -48,7 +48,7 @@ import numpy as np
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
 from .config import CONTROLLERS, ESTIMATORS, SENSING, STIFFNESS_ESTIMATES, SimConfig
-from .feedforward import current_for_force, feedforward_current
+from .feedforward import capture_current, current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
 from .initialise import swing_closed
@@ -107,7 +107,10 @@ class CycleSimulation:
         # start seated on the closer, holding at 4 A, integrators reset there
         self.plant.x = -HALF_STROKE_M
         self.c.lam = self.c.mag.flux(0.0, cfg.i_hold_A)
-        self.sensors.reset(self.c, self.sensors.seated_flux(self.c, cfg.i_hold_A))
+        if self.seatcal.settings.enabled:  # as if energised from zero into the hold: that hold calibrates it
+            self.sensors.reset_at_zero(self.c)
+        else:
+            self.sensors.reset(self.c, self.sensors.seated_flux(self.c, cfg.i_hold_A))
         self.sensors.reset(self.o, 0.0)
         self._watch = None  # the stroke whose seat the hold after it keeps watching
         self.k_nominal, self.k_history = mech.k_N_per_m, []  # the controller's spring: nominal, then identified
@@ -335,8 +338,13 @@ class CycleSimulation:
             # planned on a pessimistic gas estimate (less gas than estimated: the stroke comes in faster), so
             # that the estimate's noise errs toward braking, which the landing law can recover from
             gas = max(s.gamma - ff.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
+            i_min = ms.i_engage_A
+            if HALF_STROKE_M - s.y <= LANDING_GAP_M + ff.capture_lead_m:
+                # near engagement: at least the current whose pull the landing profile starts with
+                i_min = capture_current(st.view.force_model(), mech, st.sign, s.gamma if st.opening else 0.0,
+                                        self.gas_shape, st.v_target, ms.i_engage_A, ff.i_limit_A)
             st.i_ff, excess = feedforward_current(st.view.force_model(), mech, st.sign, s.y, s.yd, gas,
-                                                  self.gas_shape, ms.i_engage_A, ff.i_limit_A, st.v_target)
+                                                  self.gas_shape, i_min, ff.i_limit_A, st.v_target)
             st.brake = (ff.brake and excess > 0.0 and st.t_moved is not None
                         and self.t - st.t_moved >= ff.brake_after_s)
             if st.brake:
@@ -457,7 +465,12 @@ def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_ba
     sim = CycleSimulation(plant, controller, cfg, trace)
     cycles = []
     init = sim.initialise() if initialise else None
-    sim.hold(sim.c, sim.o, cfg.hold_s)
+    # the closer's integrator was last reset at zero current (at the swing's start, or the simulation starts
+    # as if it had been): with the seat calibration this first hold calibrates the closer before its stroke
+    first = sim.seatcal.settings.enabled and (init is None or init["initialised"])
+    sim.hold(sim.c, sim.o, cfg.hold_s, after_stroke=first)
+    if first:
+        sim._reset_seated(sim.c)
     for n, p_bar in enumerate(pressures_bar):
         rec = {"cycle": n, "evo_bar": float(p_bar)}
         if plant.cycle_mechanics is not None:

@@ -18,7 +18,7 @@ from lpm.mechanics import MechParams
 from lpm.numerics import bisect
 from lpm.published import HALF_STROKE_M, LANDING_GAP_M
 
-__all__ = ["energy_excess", "feedforward_current", "current_for_force"]
+__all__ = ["energy_excess", "feedforward_current", "current_for_force", "capture_current"]
 
 
 def _path_work(mech: MechParams, sign, y, yd, gamma, f1):
@@ -77,3 +77,31 @@ def current_for_force(model: MagnetModel, gap: float, F: float, i_max: float):
     if model.force(gap, i_max) <= F:
         return i_max
     return bisect(lambda i: model.force(gap, i), F, 0.0, i_max, 30)[1]
+
+
+def capture_current(model: MagnetModel, mech: MechParams, sign: int, gamma: float, f1: tuple,
+                    v_target: Callable[[float], float], i_min: float, i_max: float, iters: int = 3):
+    r"""Return the least landing current [A] with which the landing law can take over at the landing gap.
+
+    The landing profile starts at the engagement gap :math:`g_{lc}` with a deceleration close to the one
+    that stops the engagement speed at the seat, :math:`v_e^2 / (2 g_{lc})`, so its pull there is
+
+    .. math:: F_{need} = k\,y_{lc} - F_{pre} + F_{gas}(y_{lc}) - m\,\frac{v_e(i)^2}{2 g_{lc}}.
+
+    An armature that arrives with less pull decelerates faster than the profile; at that gap the bridge
+    cannot raise the pull in time (the flux is small and the force goes with its square), so it nearly
+    stalls short of the seat and is then pulled in by a wound-up integral -- a hard landing.  The
+    current whose pull is :math:`F_{need}` at :math:`g_{lc}` (``model.force``) is therefore the floor of the
+    feedforward; a few fixed-point steps settle :math:`v_e(i)`, the engagement speed for that current.
+    Returns at least ``i_min`` (the thesis' engagement current), at most ``i_max``.
+    """
+    y_lc = HALF_STROKE_M - LANDING_GAP_M
+    F_push = mech.k_N_per_m * y_lc - sign * mech.F_v_N
+    if gamma > 0.0:
+        x_L = y_lc + HALF_STROKE_M
+        F_push += gamma * max(f1[0] + f1[1] * x_L + f1[2] * x_L * x_L, 0.0)
+    i = i_min
+    for _ in range(iters):
+        F_need = F_push - mech.m_kg * v_target(i) ** 2 / (2.0 * LANDING_GAP_M)
+        i = max(i_min, current_for_force(model, LANDING_GAP_M, F_need, i_max) if F_need > 0.0 else 0.0)
+    return i

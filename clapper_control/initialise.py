@@ -45,7 +45,9 @@ def swing_closed(sim, i_pulse_A: float = 10.0, max_s: float = 0.15, settle_s: fl
         if t_seat is not None and sim.t - t_seat >= settle_s:
             break
     done = t_seat is not None
-    if done:
+    if done and not sim.seatcal.settings.enabled:
         sens.reset(sim.c, sens.seated_flux(sim.c, sens.measure(sim.c)[0]))
+    # with the seat calibration the closer's integrator keeps what it integrated since its reset at zero
+    # current above: the hold that follows calibrates the closer's flux scale, as the hold after a stroke does
     return {"initialised": bool(done), "seated": bool(p.x <= -HALF_STROKE_M), "time_s": sim.t - t0,
             "half_periods": int((sim.t - t0) / half) + 1, "impact_velocity_m_per_s": impact}

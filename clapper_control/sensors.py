@@ -133,6 +133,14 @@ class Sensors:
         s0 = self.sensed(coil, coil.current(self.plant.x))
         self._integ[id(coil)] = (believed - s0, self.clock(), s0)
 
+    def reset_at_zero(self, coil: MagnetChannel) -> None:
+        """Put ``coil``'s integrator in the state of one reset while the coil was empty (zero flux).
+
+        It then reads its gain times the flux the coil links now: the hardware's history of a coil energised
+        from zero into the present state, for a simulation that starts there.
+        """
+        self._integ[id(coil)] = (0.0, self.clock(), 0.0)
+
     def tick(self, *coils: MagnetChannel) -> None:
         """Sample ``coils`` at the present instant (once per control period) into the delay lines."""
         if not self.delay:

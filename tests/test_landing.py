@@ -10,8 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from clapper_control.config import OPENER_SETTINGS, SimConfig
+from clapper_control.config import CLOSER_SETTINGS, OPENER_SETTINGS, SimConfig
 from clapper_control.cycle import CycleSimulation, simulate_cycles
+from clapper_control.feedforward import capture_current
 from clapper_control.landing import ProfileLanding, nominal_references
 from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.observer import Observer
@@ -110,12 +111,13 @@ def test_the_landing_observer_recovers_a_constant_force_bias_it_was_not_told_abo
     assert abs(obs.z[1] - v) < 0.03, (obs.z[1], v)
 
 
-@pytest.mark.parametrize("v0", [1.8, 2.3, 2.5])
+@pytest.mark.parametrize("v0", [1.2, 1.8, 2.3, 2.5])
 def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_seat(v0):
     """The profile passes through the engagement state and ends at the seating velocity, and along it the
     pull rises no faster than the planned fraction of the bridge's rate (the property the time reference
     lacked: its final pull rise outran the 42 V flux slew) — to 10 % from 10 um out (measured 7 %: the
-    first-order integration on its 2 um grid).  Faster engagements raise the fraction.
+    first-order integration on its 2 um grid).  Faster engagements raise the fraction: the default (0.2)
+    carries the published opener's engagements at 1.5 mm up to 1.4 m/s (measured), faster ones need more.
     """
     mags = _published()
     cfg = SimConfig.noise_free(controller="profile")
@@ -134,16 +136,16 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     allowed = law.rate_N_per_s * np.sqrt(Fm / law.F_seat_N)
     far = g[1:] >= 10e-6
     assert np.all(Fm > 0) and np.all(dF_dt[far] <= 1.10 * allowed[far]), float(np.max(dF_dt[far] / allowed[far]))
-    assert (law.rho_used > cfg.profile_slew_fraction) == (v0 > 2.2)
+    assert (law.rho_used > cfg.profile_slew_fraction) == (v0 > 1.5)
     # its duration is the time the profile takes, between the two constant-speed bounds
     assert g0 / v0 < law.tf < g0 / cfg.v_final_m_per_s
 
 
-@pytest.mark.parametrize("seat_gap_m", [15e-6, 0.0])
+@pytest.mark.parametrize("seat_gap_m", [SimConfig.profile_seat_gap_m, 0.0])
 def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the_seat(seat_gap_m):
-    """5 um from the seat, faster than the profile, with a pull below the spring's: far from the seat the law
-    would brake (lower the flux); in the last 15 um it raises the pull to the spring's instead, so that the
-    armature is not thrown off the seat after contact (the 3000 rpm lift-offs).  Without it: it brakes.
+    """3 um from the seat, faster than the profile, with a pull below the spring's: far from the seat the law
+    would brake (lower the flux); in the last 5 um (the default) it raises the pull to the spring's instead,
+    so that the armature is not thrown off the seat after contact (the 3000 rpm lift-offs).  Without: it brakes.
     """
     mags = _published()
     m = TABLE_B2
@@ -151,10 +153,10 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
     mag = mags["opener"]
     law = ProfileLanding(mag, m, m.F_v_N, cfg.law, None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
-    y = HALF_STROKE_M - 5e-6
+    y = HALF_STROKE_M - 3e-6
     spring = m.k_N_per_m * y - m.F_v_N
-    i = mag.current_for_force(5e-6, 0.8 * spring)
-    lam = mag.flux(5e-6, i)
+    i = mag.current_for_force(3e-6, 0.8 * spring)
+    lam = mag.flux(3e-6, i)
     u = law.voltage(1e-3, y, 0.3, lam, i, 0.0)
     raising = u > mag.R * i  # dlambda/dt = u - R i
     assert raising == (seat_gap_m > 0), (u, mag.R * i)
@@ -165,6 +167,61 @@ def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
                          SimConfig.noise_free(controller="profile").law, None, 2e-3)
     law.start(HALF_STROKE_M - 1.5e-3, 2.7, 0.05, 0.0)
     assert law.rho_used == pytest.approx(1.0) and law.profile(1.5e-3)[0] < 2.7
+
+
+@pytest.mark.parametrize("name", ["opener", "closer"])
+def test_the_capture_current_pulls_what_the_landing_profile_starts_with(name):
+    """The feedforward's capture current and the landing law's profile are two views of one engagement: the
+    pull of the capture current at the landing gap is the pull the profile planned from that engagement
+    (spring, preload, less the profile's deceleration there) -- above it by 9 % (closer) and 15 % (opener)
+    (measured; the profile's cap decelerates a little harder than v^2 / 2g).  The thesis' engagement
+    current pulls about half of it: 56 of 102 N for the closer, 50 of 63 N for the opener (measured).
+    """
+    mag, m = _published()[name], TABLE_B2
+    sign, ms = (1, OPENER_SETTINGS) if name == "opener" else (-1, CLOSER_SETTINGS)
+    vi, vv = zip(*ms.v_engage_vs_i, strict=True)
+    v_target = lambda i: float(np.interp(i, vi, vv))  # noqa: E731
+    i = capture_current(mag, m, sign, 0.0, TESTBENCH_F1, v_target, ms.i_engage_A, 40.0)
+    y = HALF_STROKE_M - LANDING_GAP_M
+    law = ProfileLanding(mag, m, sign * m.F_v_N, SimConfig.noise_free().law, None, 2e-3)
+    law.start(y, v_target(i), mag.flux(LANDING_GAP_M, i), 0.0)
+    v, dv_dg = law.profile(LANDING_GAP_M)
+    F_profile = m.k_N_per_m * y - sign * m.F_v_N - m.m_kg * v * dv_dg
+    assert v == pytest.approx(v_target(i), rel=0.01)
+    assert F_profile <= mag.force(LANDING_GAP_M, i) <= 1.2 * F_profile, (mag.force(LANDING_GAP_M, i), F_profile)
+    assert mag.force(LANDING_GAP_M, ms.i_engage_A) < 0.85 * F_profile
+    # never below the thesis' current, and no more than it where the need is below its pull
+    assert i > ms.i_engage_A
+    assert capture_current(mag, m, sign, 0.0, TESTBENCH_F1, lambda i: 3.0, ms.i_engage_A, 40.0) == ms.i_engage_A
+
+
+def test_the_capture_current_keeps_a_stiffer_springs_closing_from_stalling_short_of_the_seat(monkeypatch):
+    """Published model, spring 10 % stiffer (the controller estimates it in closed loop), 6 cycles: with the
+    thesis' engagement current the closer arrives with half the pull its profile needs, the bridge saturates
+    for 1.2 ms (59-66 samples) while the armature slows far from the seat, and the wound-up integral brings
+    it in at 0.06-0.09 m/s; raised to the capture current 1 mm before the landing gap: 12-51 samples and
+    0.031-0.043 m/s (measured).
+    """
+    saturated = []
+    voltage = ProfileLanding.voltage
+
+    def spy(self, t, y, yd, lam, i, F_d, y_meas=None):
+        u = voltage(self, t, y, yd, lam, i, F_d, y_meas)
+        if self.F_pre < 0:  # the closer's law
+            saturated.append(u > self.settings.supply_V)
+        return u
+
+    monkeypatch.setattr(ProfileLanding, "voltage", spy)
+    out = {}
+    for lead in (SimConfig.capture_lead_m, 0.0):
+        saturated.clear()
+        doc, _ = run_simulation(dataclasses.replace(SimConfig(), capture_lead_m=lead), 6, "random:1:5",
+                                scenario=Scenario(stiffness_scale=1.1))
+        iv = [c["closer"]["impact_velocity_m_per_s"] for c in doc["cycles"]]
+        out[lead] = (all(c["closer"]["landed"] for c in doc["cycles"]), float(np.mean(iv)), sum(saturated))
+    (landed, iv_on, sat_on), (_, iv_off, sat_off) = out[SimConfig.capture_lead_m], out[0.0]
+    assert landed and iv_on < 0.05 and iv_off > 0.055, out
+    assert sat_on < 0.6 * sat_off, out
 
 
 # -- the spring identified from the closing flight ----------------------------------------------------------
@@ -300,10 +357,12 @@ def test_a_bouncing_stop_is_counted_as_bounces():
 def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_cycle(R_e):
     """Supply = copper + eddy + change of the stored magnetic energy + electromagnetic work on the armature.
 
-    At 10 us RK4 steps (two per control period); at the default single 20 us step the RK4 truncation
-    leaves 1.9e-6 of the supply energy (measured, h^4).
+    At 5 us RK4 steps (four per control period) it closes to 9e-8 (R_e 0) and 1.5e-8 (R_e 4) of the supply
+    energy; at 10 us to 1.0e-6 and 1.0e-7, at the default single 20 us step to 8.7e-7 and 6.5e-7 (measured).
+    The error does not fall as h^4 at these steps: the stops' contacts and the diodes' turn-offs are located
+    by regula falsi inside a step, and at 10 us one of them falls badly for R_e 0.
     """
-    cfg = SimConfig.noise_free(substeps=2)
+    cfg = SimConfig.noise_free(substeps=4)
     mags = _published()
     nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg.reference).items()}
     eddy = {"opener": R_e, "closer": R_e}
@@ -324,7 +383,7 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
     balance = supply - (losses + (stored() - W0) + E["work_on_armature_J"])
     assert supply > 0.1 and E["work_on_armature_J"] != 0.0
     assert (E["eddy_opener_J"] > 0) == (R_e > 0)
-    assert abs(balance) <= 1e-6 * supply, (balance, supply)
+    assert abs(balance) <= 2e-7 * supply, (balance, supply)
     # returned energy: the discharges at -V put energy back into the supply
     assert E["returned_opener_J"] + E["returned_closer_J"] > 0.0
 

@@ -1,7 +1,10 @@
 """On-line seat calibration: each hold's readings at the known seat recover the flux sensing's scale.
 
 The plant's flux integrators read 3 % low (an RC tolerance the controller does not know); the controller's
-model is otherwise the plant's own (the published LPM), so the scale it should find is exactly 0.97.
+model is otherwise the plant's own (the published LPM), so the scale it should find is exactly 0.97.  The
+runs start in the closed hold as if the closer had been energised into it from zero current, so that first
+hold calibrates the closer before its first stroke (with its integrator reset to the model's seat flux
+instead, the first closing lifted off by 5.6 um, over the 5 um tolerance: measured).
 """
 
 import dataclasses
@@ -36,14 +39,17 @@ def _run(calibrate, monkeypatch):
     doc, _ = run_simulation(dataclasses.replace(SimConfig(), seat_calibrate=calibrate), 6, "random:1:5",
                             scenario=Scenario(flux_sensor_gain=0.97))
     landed = [c[m]["landed"] for c in doc["cycles"] for m in ("opener", "closer")]
-    return landed, scales[-1]
+    return landed, scales[-1], scales[0]
 
 
 def test_holds_recover_an_integrator_gain_error(monkeypatch):
-    landed, scale = _run(True, monkeypatch)
+    landed, scale, first = _run(True, monkeypatch)
     assert scale[1] == pytest.approx(0.97, abs=0.005) and scale[-1] == pytest.approx(0.97, abs=0.005)
+    # the closer was calibrated by the first hold, before its first stroke
+    assert first[-1] == pytest.approx(0.97, abs=0.005)
     assert all(landed)
-    # the same run without the calibration: the error is one a controller must handle
-    landed_off, scale_off = _run(False, monkeypatch)
+    # the same run without the calibration: the error is one a controller must handle (3 of the 12 strokes
+    # lost, measured; 4 before the landing current was raised to the capture current near engagement)
+    landed_off, scale_off, _ = _run(False, monkeypatch)
     assert scale_off == {1: 1.0, -1: 1.0}
-    assert landed_off.count(False) >= 4
+    assert landed_off.count(False) >= 3
