@@ -255,7 +255,8 @@ class CycleSimulation:
             # the closing flight, free of gas: measured position and the known magnet forces
             lc, oc = st.view.force_model(), st.other_view.force_model()
             Fm = lc.force(HALF_STROKE_M - y_meas, i_l) - oc.force(HALF_STROKE_M + y_meas, i_o)
-            st.flight.append((self.t, y_meas, Fm))
+            # at the instant the (delayed) readings were taken
+            st.flight.append((self.t - self.sensors.delay * self.cfg.bridge.dt_control_s, y_meas, Fm))
         return s
 
     def _measured_position(self, st: Stroke, i_l, lam_l, i_o, lam_o):
@@ -340,9 +341,10 @@ class CycleSimulation:
             gas = max(s.gamma - ff.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
             i_min = ms.i_engage_A
             if HALF_STROKE_M - s.y <= LANDING_GAP_M + ff.capture_lead_m:
-                # near engagement: at least the current whose pull the landing profile starts with
-                i_min = capture_current(st.view.force_model(), mech, st.sign, s.gamma if st.opening else 0.0,
-                                        self.gas_shape, st.v_target, ms.i_engage_A, ff.i_limit_A)
+                # near engagement: at least the current whose pull the landing profile starts with, on the same
+                # pessimistic gas (an overestimated gas would bring the armature in with too much pull)
+                i_min = capture_current(st.view.force_model(), mech, st.sign, gas, self.gas_shape, st.v_target,
+                                        ms.i_engage_A, ff.i_limit_A)
             st.i_ff, excess = feedforward_current(st.view.force_model(), mech, st.sign, s.y, s.yd, gas,
                                                   self.gas_shape, i_min, ff.i_limit_A, st.v_target)
             st.brake = (ff.brake and excess > 0.0 and st.t_moved is not None

@@ -28,14 +28,18 @@ from lpm.published import HALF_STROKE_M
 __all__ = ["flight_stiffness", "landing_stiffness", "moved_stiffness"]
 
 
-def flight_stiffness(flight: list[tuple[float, float, float]], mech: MechParams, F_pre: float) -> float | None:
-    """Spring stiffness [N/m] fitted to one closing flight, or None if it is too short.
+def flight_stiffness(flight: list[tuple[float, float, float]], mech: MechParams, F_pre: float,
+                     max_rms_m: float = 80e-6) -> float | None:
+    """Spring stiffness [N/m] fitted to one closing flight, or None if it is too short or fits badly.
 
     ``flight``: (t [s], measured y [m], net magnet force [N]) from release to engagement, 0.3 mm off either
     seat.  Least squares of the twice-integrated equation of motion (no differentiated data):
     m y'' = -k y + F_pre + F_m - b y' + c gives
     y(t) = y0 + v0 t + (II(F_pre + F_m) - k II(y) - b I(y - y0) + c t^2/2) / m, linear in (y0, v0, k, c)
-    (c takes a constant force error, e.g. of the preload).
+    (c takes a constant force error, e.g. of the preload).  A fit whose residual exceeds ``max_rms_m`` is not
+    used: mid-stroke the flux-based position is coarse (steps of up to 1 mm were seen where the sensing
+    coil's current is low), and one such flight read a 10 % softer spring as 27 % stiffer (residual 140 um;
+    flights that read it to a few per cent left 45-70 um, measured).
     """
     if len(flight) < 40:
         return None
@@ -50,6 +54,8 @@ def flight_stiffness(flight: list[tuple[float, float, float]], mech: MechParams,
     lhs = y - cum(cum(F_pre + Fm)) / mech.m_kg + mech.b_N_s_per_m * cum(y - y[0]) / mech.m_kg
     A = np.column_stack([np.ones_like(t), t, -cum(cum(y)) / mech.m_kg, 0.5 * t * t / mech.m_kg])
     sol, *_ = np.linalg.lstsq(A, lhs, rcond=None)
+    if np.sqrt(np.mean((A @ sol - lhs) ** 2)) > max_rms_m:
+        return None  # the measured flight is not one the model describes (position steps mid-stroke): no fit
     return float(sol[2])
 
 

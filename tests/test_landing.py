@@ -18,6 +18,7 @@ from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.observer import Observer
 from clapper_control.plant import ENERGY_NAMES
 from clapper_control.simulation import Scenario, run_simulation
+from clapper_control.stiffness import flight_stiffness
 from fit.lookup import TableInterpolant, build_lookup
 from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet
@@ -467,3 +468,34 @@ def test_every_landing_law_is_a_landing_law_and_with_mech_returns_a_new_value(ki
     stiffer = dataclasses.replace(mech, k_N_per_m=1.1 * mech.k_N_per_m)
     new = law.with_mech(stiffer)
     assert new is not law and new.mech == stiffer and law.mech == mech  # the old law is untouched
+
+
+def _closing_flight(k_true, steps=False, seed=0):
+    """A closing flight of the published mechanics with the spring k_true: (t, measured y, magnet force)."""
+    m = TABLE_B2
+    F_pre = -m.F_v_N
+    rng = np.random.default_rng(seed)
+    y, v, h, out = -3.7e-3, 0.0, 1e-6, []
+    for n in range(2200):  # 2.2 ms in 1 us steps, sampled every 20 us
+        Fm = 20.0 + 30.0 * n * h / 2.2e-3  # the landing coil's pull rising as it closes in [N]
+        if n % 20 == 0:
+            y_meas = y + rng.normal(0.0, 5e-6)
+            if steps and -2.6e-3 < y < 0.0:  # the coarse mid-stroke position: 1 mm steps
+                y_meas = np.floor(y / 1e-3) * 1e-3 + 0.5e-3
+            out.append((n * h, y_meas, Fm))
+        a = (-k_true * y + F_pre + Fm - m.b_N_s_per_m * v) / m.m_kg
+        y, v = y + v * h + 0.5 * a * h * h, v + a * h
+    return out
+
+
+def test_the_closing_flight_fit_recovers_the_spring_and_refuses_a_flight_it_cannot_describe():
+    """A clean flight (5 um position noise) gives the plant's k to 1 % (measured 0.3 %); one whose mid-stroke
+    position comes in 1 mm steps fits badly and is refused -- fitted anyway it reads the spring 10 % low.
+    """
+    m, k_true = TABLE_B2, 0.9 * TABLE_B2.k_N_per_m
+    k = flight_stiffness(_closing_flight(k_true), m, -m.F_v_N)
+    assert k == pytest.approx(k_true, rel=0.01)
+    stepped = _closing_flight(k_true, steps=True)
+    assert flight_stiffness(stepped, m, -m.F_v_N) is None
+    k_bad = flight_stiffness(stepped, m, -m.F_v_N, max_rms_m=np.inf)
+    assert abs(k_bad / k_true - 1.0) > 0.05, k_bad / k_true
