@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from lpm.gas import f1 as gas_shape
 from lpm.magnets import MagnetModel
 from lpm.mechanics import MechParams
 from lpm.numerics import bisect
@@ -31,7 +32,7 @@ def _path_work(mech: MechParams, sign, y, yd, gamma, f1):
         # gas work: gamma * int f1(x_L) dy, x_L = y + S/2 (opener only), trapezoid on 9 points
         ys = np.linspace(y, y_lc, 9)
         L = ys + HALF_STROKE_M
-        W -= gamma * float(np.trapezoid(np.clip(f1[0] + f1[1] * L + f1[2] * L * L, 0.0, None), ys))
+        W -= gamma * float(np.trapezoid(np.clip(gas_shape(f1, L), 0.0, None), ys))
     return W
 
 
@@ -98,8 +99,7 @@ def capture_current(model: MagnetModel, mech: MechParams, sign: int, gamma: floa
     y_lc = HALF_STROKE_M - LANDING_GAP_M
     F_push = mech.k_N_per_m * y_lc - sign * mech.F_v_N
     if gamma > 0.0:
-        x_L = y_lc + HALF_STROKE_M
-        F_push += gamma * max(f1[0] + f1[1] * x_L + f1[2] * x_L * x_L, 0.0)
+        F_push += gamma * max(float(gas_shape(f1, y_lc + HALF_STROKE_M)), 0.0)
     i = i_min
     for _ in range(iters):
         F_need = F_push - mech.m_kg * v_target(i) ** 2 / (2.0 * LANDING_GAP_M)
