@@ -39,7 +39,12 @@ def swing_closed(sim, i_pulse_A: float = 10.0, max_s: float = 0.15, settle_s: fl
             catching = catching or (gap is not None and gap <= LANDING_GAP_M)
         imp = sim._advance()  # the impact: measured for the record; the controller does not see it
         impact = max(impact or 0.0, imp) if (imp is not None and p.last_contact < 0) else impact
-        seated = catching and gap is not None and gap <= cfg.seated_tolerance_m
+        # seated: the measured gap within what the sensors' noise explains there (3 sigma of
+        # Sensors.gap_variance), or the tolerance (with realistic sensors a gap <= 1 um for 0.3 ms never came)
+        tol = cfg.seated_tolerance_m
+        if gap is not None and cfg.sensors.sensing != "ideal":
+            tol = max(tol, 3.0 * math.sqrt(sens.gap_variance(sim.c, i_on, lam_on)))
+        seated = catching and gap is not None and gap <= tol
         t_seat = (t_seat if t_seat is not None else sim.t) if seated else None
         sim._record("init")
         if t_seat is not None and sim.t - t_seat >= settle_s:

@@ -180,13 +180,14 @@ def test_without_the_feedforward_the_high_pressure_opening_does_not_land():
     assert not r["landed"] or r["impact_velocity_m_per_s"] > 0.1
 
 
-def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer():
+@pytest.mark.parametrize("cfg", [SimConfig.noise_free(), SimConfig()], ids=["noise-free", "realistic"])
+def test_initialisation_swing_brings_the_armature_from_rest_onto_the_closer(cfg):
     """Fig. 5.2: alternate half-period pulses pump the spring-mass up in resonance; the closer
-    catches and holds it.  Then the first cycle runs from that hold.
+    catches and holds it.  Then the first cycle runs from that hold.  With the realistic sensors the seat is
+    the measured gap within 3 sigma of the sensors' noise: asking for 1 um, the swing never ended (0.15 s).
     """
     mags = {m: SaturableMagnet(TABLE_B1[m], 0.51 if m == "opener" else 0.46) for m in ("opener", "closer")}
-    cycles, tr = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0], SimConfig.noise_free(),
-                                initialise=True, trace=True)
+    cycles, tr = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0], cfg, initialise=True, trace=True)
     init = cycles[0]["initialisation"]
     assert init["initialised"] and init["time_s"] < 0.1
     assert init["half_periods"] >= 3  # it took a swing-up, not a single pull from mid-stroke
