@@ -131,6 +131,8 @@ class FeedforwardSettings:
     i_limit_A: float
     supply_V: float
     capture_lead_m: float
+    stall_gap_m: float
+    stall_speed_m_per_s: float
 
 
 @dataclass(frozen=True)
@@ -236,6 +238,9 @@ class SimConfig:
     # the landing current is raised to the landing law's capture current this far before the landing gap (its
     # pull there is what the landing profile starts with: feedforward.capture_current; 0: the engagement current)
     capture_lead_m: float = 1.0e-3
+    # the landing law also takes over where the armature stalls short of the landing gap: within this gap ...
+    stall_gap_m: float = 3.0e-3
+    stall_speed_m_per_s: float = 0.5   # ... slower than this (0: only at the landing gap)
     i_sense_min_A: float = 0.5         # flux-based position needs this much current (the table starts here)
     # realistic sensing by default (a Hall sensor, a flux-coil integrator, 12-bit ADCs at the full scales
     # below); SimConfig.noise_free() is the noise-free reference
@@ -321,7 +326,8 @@ class SimConfig:
     def feedforward(self) -> FeedforwardSettings:
         """The feedforward's and the braking's settings."""
         return FeedforwardSettings(self.gas_planning_margin_bar, self.brake, self.brake_after_s, self.brake_range_m,
-                                   self.brake_drive, self.i_limit_A, self.supply_V, self.capture_lead_m)
+                                   self.brake_drive, self.i_limit_A, self.supply_V, self.capture_lead_m,
+                                   self.stall_gap_m, self.stall_speed_m_per_s)
 
     @cached_property
     def law(self) -> LawSettings:

@@ -355,7 +355,11 @@ class CycleSimulation:
                 F_brake = excess / max(ff.brake_range_m - gap_o, 0.2e-3)
                 st.i_brake = current_for_force(st.other_view.force_model(), gap_o, F_brake, ff.i_limit_A)
         u = ff.supply_V if s.i_l < st.i_ff else 0.0
-        if HALF_STROKE_M - s.y <= LANDING_GAP_M and (s.y_meas is not None or self.cfg.sensors.sensing == "ideal"):
+        gap = HALF_STROKE_M - s.y
+        # engage at the landing gap, or earlier where the armature stalls short of it (the feedforward would
+        # keep raising the current on the stalled armature and then bring it in far too fast)
+        stalled = st.moved and gap <= ff.stall_gap_m and s.yd < ff.stall_speed_m_per_s
+        if (gap <= LANDING_GAP_M or stalled) and (s.y_meas is not None or self.cfg.sensors.sensing == "ideal"):
             st.mode = "landing"
             if self.cfg.observer.landing_bias:
                 st.observer.to_bias(self.cfg.observer.bias_limit_N)

@@ -17,6 +17,7 @@ from clapper_control.landing import ProfileLanding, nominal_references
 from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.observer import Observer
 from clapper_control.plant import ENERGY_NAMES
+from clapper_control.records import Sample
 from clapper_control.simulation import Scenario, run_simulation
 from clapper_control.stiffness import flight_stiffness
 from fit.lookup import TableInterpolant, build_lookup
@@ -499,3 +500,28 @@ def test_the_closing_flight_fit_recovers_the_spring_and_refuses_a_flight_it_cann
     assert flight_stiffness(stepped, m, -m.F_v_N) is None
     k_bad = flight_stiffness(stepped, m, -m.F_v_N, max_rms_m=np.inf)
     assert abs(k_bad / k_true - 1.0) > 0.05, k_bad / k_true
+
+
+@pytest.mark.parametrize("stall_speed", [SimConfig.stall_speed_m_per_s, 0.0])
+def test_an_armature_stalling_short_of_the_landing_gap_is_handed_to_the_landing_law(stall_speed):
+    """2 mm from the seat at 0.3 m/s (3000 rpm with a 10 % stiffer spring: the gas the feedforward did not
+    expect stopped it there) the landing law takes over; left to the feedforward, the current climbed to 27 A
+    on the stalled armature, which then came in at 2 m/s (measured on the identified model; with the hand-over
+    that opening landed at 0.093 m/s, and the 200-cycle row went from 98.5 to 99.5 % landed).  Without it
+    (stall speed 0) the feedforward keeps the stroke.
+    """
+    mags = _published()
+    cfg = SimConfig.noise_free(stall_speed_m_per_s=stall_speed)
+    nominal = {k: v[0] for k, v in nominal_references(mags, TABLE_B2, cfg.reference).items()}
+    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags, nominal=nominal), cfg)
+    st = sim._start_stroke(sim.o, sim.c, 3.0)
+    st.moved, st.t_moved, st.n = True, 0.0, 1
+    y, lam = HALF_STROKE_M - 2.0e-3, mags["opener"].flux(2.0e-3, 15.0)
+    s = Sample(15.0, lam, 0.0, y, y, 0.3, 0.0, 0.0)
+    sim._feedforward_voltage(st, s)
+    assert st.mode == ("landing" if stall_speed > 0 else "feedforward")
+    # at speed the same gap is ordinary flight: no hand-over before the landing gap
+    st2 = sim._start_stroke(sim.o, sim.c, 3.0)
+    st2.moved, st2.t_moved, st2.n = True, 0.0, 1
+    sim._feedforward_voltage(st2, Sample(15.0, lam, 0.0, y, y, 2.0, 0.0, 0.0))
+    assert st2.mode == "feedforward"
