@@ -335,12 +335,13 @@ class CycleSimulation:
         ff, mech = self.cfg.feedforward, self.mech
         st.mode = "feedforward"
         ms = self.cfg.magnet(st.name)
+        gap = HALF_STROKE_M - s.y  # the landing coil's gap as the controller estimates it
         if st.n % 5 == 0:
             # planned on a pessimistic gas estimate (less gas than estimated: the stroke comes in faster), so
             # that the estimate's noise errs toward braking, which the landing law can recover from
             gas = max(s.gamma - ff.gas_planning_margin_bar * GAMMA_PER_BAR_N, 0.0) if st.opening else 0.0
             i_min = ms.i_engage_A
-            if HALF_STROKE_M - s.y <= LANDING_GAP_M + ff.capture_lead_m:
+            if gap <= LANDING_GAP_M + ff.capture_lead_m:
                 # near engagement: at least the current whose pull the landing profile starts with, on the same
                 # pessimistic gas (an overestimated gas would bring the armature in with too much pull)
                 i_min = capture_current(st.view.force_model(), mech, st.sign, gas, self.gas_shape, st.v_target,
@@ -355,7 +356,6 @@ class CycleSimulation:
                 F_brake = excess / max(ff.brake_range_m - gap_o, 0.2e-3)
                 st.i_brake = current_for_force(st.other_view.force_model(), gap_o, F_brake, ff.i_limit_A)
         u = ff.supply_V if s.i_l < st.i_ff else 0.0
-        gap = HALF_STROKE_M - s.y
         # engage at the landing gap, or earlier where the armature stalls short of it (the feedforward would
         # keep raising the current on the stalled armature and then bring it in far too fast)
         stalled = st.moved and gap <= ff.stall_gap_m and s.yd < ff.stall_speed_m_per_s
