@@ -36,6 +36,10 @@ class TransientSettings:
     end_ms: float = 3.5
     scheme: str = "cn"
     dt_us: float = 10.0
+    #: the small-signal eddy map of both magnets (``transient --small-signal``): held gaps, bias currents, sine
+    eddy_gaps_mm: tuple = (0.05, 0.5, 1.5, 4.0)
+    eddy_bias_A: tuple = (1.0, 3.0, 7.0)
+    eddy_freq_Hz: float = 1000.0
 
 
 _SIM = SimConfig()
@@ -114,8 +118,6 @@ def check_solver(s: SolverSettings, where: str) -> None:
 def _check_downstream(tr: TransientSettings, sm: SimulateSettings, path: str) -> None:
     if tr.magnet not in ("opener", "closer") or tr.scheme not in ("be", "cn"):
         raise UsageError(f"config {path}: transient.magnet must be opener/closer and transient.scheme be/cn")
-    if not tr.gaps_mm:
-        raise UsageError(f"config {path}: transient.gaps_mm must be a non-empty list of numbers")
     for sec, obj, keys in (("transient", tr, ("voltage_V", "on_ms", "end_ms", "dt_us")),
                            ("simulate", sm, ("cycles", "seed", "supply_V"))):
         for k in keys:
@@ -124,10 +126,16 @@ def _check_downstream(tr: TransientSettings, sm: SimulateSettings, path: str) ->
                 check(flag, getattr(obj, k), integer=isinstance(getattr(obj, k), int))
             except UsageError as exc:
                 raise UsageError(f"config {path}: {sec}.{k}{str(exc)[len(flag):]}") from None
-    lo, hi = RANGES["--gap-mm"][:2]
-    for g in tr.gaps_mm:
-        if not lo <= g <= hi:
-            raise UsageError(f"config {path}: transient.gaps_mm value {g:g} outside [{lo:g}, {hi:g}] mm")
+    for key, flag in (("gaps_mm", "--gap-mm"), ("eddy_gaps_mm", "--gap-mm"), ("eddy_bias_A", "--bias-A"),
+                      ("eddy_freq_Hz", "--freq-Hz")):
+        vals = getattr(tr, key)
+        vals = vals if isinstance(vals, tuple) else (vals,)
+        if not vals:
+            raise UsageError(f"config {path}: transient.{key} must be a non-empty list of numbers")
+        lo, hi, unit = RANGES[flag][:3]
+        for g in vals:
+            if not lo <= g <= hi:
+                raise UsageError(f"config {path}: transient.{key} value {g:g} outside [{lo:g}, {hi:g}] {unit}")
     if sm.sensing not in SENSING or sm.controller not in CONTROLLERS:
         raise UsageError(f"config {path}: simulate.sensing must be flux/ideal and simulate.controller one of "
                          f"{', '.join(CONTROLLERS)}")

@@ -28,6 +28,8 @@ RANGES = {
     "--on-ms": (0.001, 100.0, "ms", ""),
     "--end-ms": (0.001, 100.0, "ms", ""),
     "--dt-us": (0.1, 1000.0, "us", ""),
+    "--bias-A": (0.01, 60.0, "A", "the small-signal experiment's bias current"),
+    "--freq-Hz": (10.0, 20000.0, "Hz", "the small-signal sine, 100 steps a period"),
     "--max-evaluations": (10, 5000, "FEA evaluations", "each costs a few seconds"),
     "--cycles": (1, 100000, "cycles", "memory and time stay bounded"),
     "--max-points": (1, 10 ** 7, "points", "per magnet"),

@@ -17,7 +17,7 @@ from lpm.saturable import TABLE_B1
 
 from .config import Config, SimulateSettings, TransientSettings
 from .stages import Stages
-from .transient import THESIS_MEASURED_TABLE
+from .transient import THESIS_MEASURED_TABLE, eddy_map_table
 from .versioning import version as tool_version
 
 __all__ = ["write_report", "markdown_to_html"]
@@ -108,6 +108,9 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
                   f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
                   f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
                   f"{c['energy_balance_error']:.1e} |")
+    emap = recs["transient"]["info"].get("eddy_map")
+    if emap:
+        md += ["", "### The eddy branch from a small sine (both magnets)", "", eddy_map_table(emap).rstrip()]
     md += ["", *THESIS_MEASURED_TABLE,
            "", f"## Controller simulation ({scfg.controller} landing, observer, energy feedforward, {scfg.sensing} "
                f"sensing, {scfg.supply_V:g} V)",

@@ -46,7 +46,7 @@ from .run_plunger import run_plunger
 from .simulate import comparison_stage, simulate_stage
 from .stages import Stages, file_digest, stage_hash
 from .tables import make_tables
-from .transient import transient_case, transient_jobs, transient_summary
+from .transient import eddy_map_case, eddy_map_jobs, eddy_map_summary, transient_case, transient_jobs, transient_summary
 from .validate import validate_stage
 
 __all__ = ["register", "command", "run_all"]
@@ -116,7 +116,8 @@ def _validate(cfg, out, stages, tables):
 def _transient_config(cfg, quick):
     tcfg = cfg.transient
     if quick:
-        tcfg = dataclasses.replace(tcfg, gaps_mm=tcfg.gaps_mm[:1], dt_us=max(tcfg.dt_us, 20.0))
+        tcfg = dataclasses.replace(tcfg, gaps_mm=tcfg.gaps_mm[:1], dt_us=max(tcfg.dt_us, 20.0),
+                                   eddy_gaps_mm=(0.5,), eddy_bias_A=(3.0,))
     return tcfg
 
 
@@ -140,6 +141,8 @@ def _submit_ahead(cfg, out, stages, fea_inputs, quick, tasks) -> dict:
         jobs = transient_jobs(cfg, tcfg.magnet, list(tcfg.gaps_mm), wf, tcfg.dt_us * 1e-6,
                               0.5 if tcfg.scheme == "cn" else 1.0, out)
         ahead["transient"] = [tasks.submit(transient_case, j) for j in jobs]
+        ahead["eddy_map"] = [tasks.submit(eddy_map_case, j) for j in
+                             eddy_map_jobs(cfg, MAGNETS, tcfg.eddy_gaps_mm, tcfg.eddy_bias_A, tcfg.eddy_freq_Hz)]
     if not stages.is_current("simulate_published", _published_inputs(s)):
         job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_published"), None)
         ahead["simulate_published"] = tasks.submit(_simulate_job, job)
@@ -172,8 +175,10 @@ def _transient(cfg, out, stages, fea_inputs, quick, ahead):
                 "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"],
                 "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"], "R_e_trace_ohm": c["eddy_lpm"]["R_e_ohm"],
                 "R_e_trace_note": c["eddy_lpm"]["identification_note"]} for c in cases]}
+        info["eddy_map"] = eddy_map_summary([f.result() for f in ahead["eddy_map"]], out)
         write_transient_summary(path, info)
-        return [path] + ([s["table"]] if "table" in s else []), info, None
+        return ([path] + ([s["table"]] if "table" in s else [])
+                + [os.path.join(out, f) for f in ("eddy_map.nc", "eddy_map.md")]), info, None
 
     rec, _ = stages.run("transient", _transient_inputs(fea_inputs, tcfg), compute)
     return rec, tcfg

@@ -1,4 +1,8 @@
-"""``pipeline.py transient``: transient eddy-current FEA at fixed gaps vs the hybrid and analytic LPMs."""
+"""``pipeline.py transient``: transient eddy-current FEA at fixed gaps vs the hybrid and analytic LPMs.
+
+``--small-signal``: the eddy branch R_e(gap, bias) of both magnets from a small sine about a bias current
+(``fit.eddy.small_signal_eddy``), written as ``eddy_map.nc``; the run's plant takes its eddy branches from it.
+"""
 
 from __future__ import annotations
 
@@ -11,9 +15,9 @@ from collections.abc import Sequence
 from fem.driver import magnet_model, materials_for
 from fem.io import WaveformError, read_waveform, write_trace
 from fem.sweep import process_pool
-from fit.eddy import compare_case
+from fit.eddy import compare_case, eddy_map, eddy_map_dataset, small_signal_eddy
 from fit.figures import transient_comparison
-from lpm.atomic import save_figure, write_text_atomic
+from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.circuit import Waveform, constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
@@ -22,7 +26,8 @@ from .config import Config, TransientSettings, load_config
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "transient_stage", "transient_case", "transient_jobs", "transient_summary"]
+__all__ = ["register", "command", "transient_stage", "transient_case", "transient_jobs", "transient_summary",
+           "eddy_map_case", "eddy_map_jobs", "eddy_map_summary", "eddy_map_table"]
 
 _DEFAULTS = TransientSettings()
 
@@ -93,6 +98,46 @@ def transient_summary(results: list, magnet: str, out: str, table: bool = False)
     return summary
 
 
+def eddy_map_jobs(cfg: Config, magnets: Sequence[str], gaps_mm: Sequence[float], bias_A: Sequence[float],
+                  freq_Hz: float) -> list:
+    """Return the picklable :func:`eddy_map_case` jobs, one per magnet and gap (each meshes once)."""
+    return [(cfg, m, g, tuple(bias_A), freq_Hz) for m in magnets for g in gaps_mm]
+
+
+def eddy_map_case(job: tuple) -> list[dict]:
+    """Return the small-signal eddy points of one magnet at one held gap, one per bias current."""
+    cfg, magnet, gap_mm, biases, freq_Hz = job
+    geom = cfg.actuator.magnet(magnet)
+    settings = dataclasses.replace(cfg.solver, element_order=1)
+    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
+    return [{"magnet": magnet, **small_signal_eddy(model, geom, b, freq_Hz)} for b in biases]
+
+
+def eddy_map_table(emap: dict) -> str:
+    """Return the markdown table of an eddy map (:func:`fit.eddy.eddy_map`)."""
+    lines = ["Small-signal eddy branch R_e (kOhm) and incremental inductance (mH) about a bias current at a held gap "
+             "(a 2 % sine; the plant uses one R_e per magnet, the map's log-mean):", ""]
+    for m, e in emap.items():
+        lines += [f"{m}, {e['freq_Hz']:g} Hz: plant R_e {e['R_e_plant_ohm'] / 1e3:.2f} kOhm (map "
+                  f"{e['R_e_range_ohm'][0] / 1e3:.2f}-{e['R_e_range_ohm'][1] / 1e3:.2f} kOhm)", "",
+                  "| gap mm | " + " | ".join(f"{b:g} A: R_e, L" for b in e["bias_A"]) + " |",
+                  "|---|" + "---|" * len(e["bias_A"])]
+        for gi, g in enumerate(e["gap_mm"]):
+            cells = (f"{r / 1e3:.2f}, {L * 1e3:.2f}" for r, L in zip(e["R_e_ohm"][gi], e["L_inc_H"][gi], strict=True))
+            lines.append(f"| {g:.2f} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def eddy_map_summary(results: list[list[dict]], out: str) -> dict:
+    """Assemble finished :func:`eddy_map_case` results; write ``eddy_map.nc`` and ``eddy_map.md``."""
+    emap = eddy_map([p for r in results for p in r])
+    with atomic_path(os.path.join(out, "eddy_map.nc")) as tmp:
+        eddy_map_dataset(emap).to_netcdf(tmp, engine="h5netcdf")
+    write_text_atomic(os.path.join(out, "eddy_map.md"), eddy_map_table(emap))
+    return emap
+
+
 def transient_stage(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform: Waveform, dt_s: float, theta: float,
                     out: str, workers: int = 1, table: bool = False) -> dict:
     """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return :func:`transient_summary`."""
@@ -113,6 +158,8 @@ def command(args: argparse.Namespace) -> int:
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
     cfg = load_config(args.config)
+    if args.small_signal:
+        return _small_signal_command(args, cfg)
     if args.waveform:
         try:
             wf = read_waveform(args.waveform)
@@ -146,6 +193,30 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _small_signal_command(args: argparse.Namespace, cfg: Config) -> int:
+    tcfg = cfg.transient
+    gaps = [args.gap_mm] if args.gap_mm is not None else list(tcfg.eddy_gaps_mm)
+    biases = list(args.bias_A) if args.bias_A else list(tcfg.eddy_bias_A)
+    freq = tcfg.eddy_freq_Hz if args.freq_Hz is None else args.freq_Hz
+    for g in gaps:
+        gap_m(g)
+    for b in biases:
+        check("--bias-A", b)
+    check("--freq-Hz", freq)
+    out = writable_dir(args.out)
+    jobs = eddy_map_jobs(cfg, [args.magnet] if args.magnet else ["opener", "closer"], gaps, biases, freq)
+    workers = min(args.workers or os.cpu_count() or 1, len(jobs))
+    if workers > 1:
+        with process_pool(workers) as pool:
+            results = list(pool.map(eddy_map_case, jobs))
+    else:
+        results = [eddy_map_case(j) for j in jobs]
+    emap = eddy_map_summary(results, out)
+    if emit(emap, args.json):
+        print(eddy_map_table(emap), end="")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``transient`` subcommand."""
     d = _DEFAULTS
@@ -161,6 +232,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
     tr.add_argument("--scheme", choices=["be", "cn"], default=d.scheme)
     tr.add_argument("--dt-us", type=float, default=d.dt_us)
+    tr.add_argument("--small-signal", action="store_true",
+                    help="instead of the pulse: the eddy branch R_e(gap, bias) of both magnets (or --magnet) from a "
+                         "small sine about each bias current, at --gap-mm or the config's eddy_gaps_mm; writes "
+                         "eddy_map.nc and eddy_map.md")
+    tr.add_argument("--bias-A", type=float, nargs="+",
+                    help=f"--small-signal bias currents (default {' '.join(f'{b:g}' for b in d.eddy_bias_A)})")
+    tr.add_argument("--freq-Hz", type=float, help=f"--small-signal sine frequency (default {d.eddy_freq_Hz:g})")
     tr.add_argument("--workers", type=int)
     tr.add_argument("--config")
     tr.add_argument("--out", default="out")

@@ -43,7 +43,7 @@ from .post import field_energy, flux_linkage, maxwell_torque
 from .static import StaticModel, factorize
 
 __all__ = ["CoupledProblem", "TransientResult", "run_transient", "theta_step", "conductivity_mass", "static_curve",
-           "TABLE_B1_RESISTIVITY"]
+           "coupled_problem", "bias_state", "sine_response", "TABLE_B1_RESISTIVITY"]
 
 #: Effective resistivities of the laminated iron regions [Ω m] (Table B.1, docs/theory.md §3).
 TABLE_B1_RESISTIVITY = {ARMATURE: RESISTIVITY_OHM_M["armature"], CORE_LEGS: RESISTIVITY_OHM_M["core"],
@@ -122,16 +122,22 @@ class TransientResult:
     retries: int = 0
 
 
+def coupled_problem(model: StaticModel, geom: MagnetGeometry, theta: float = 1.0, resistivity: dict | None = None,
+                    tol: float = 1e-8, maxiter: int = 25) -> CoupledProblem:
+    """Return the P1 ``model`` with ``geom``'s coil and the iron's conductivity as one :class:`CoupledProblem`."""
+    if model.kernel is None:
+        raise ValueError("the transient solver needs element_order 1 (P1)")
+    return CoupledProblem(conductivity_mass(model, resistivity), model.restrict(model.f_coil), geom.turns,
+                          geom.depth_m, geom.resistance_ohm, geom.end_winding_inductance_H,
+                          lambda x: model.restrict(model.residual_full(model.expand(x))),
+                          lambda x: model.tangent_reduced(model.expand(x)), theta, tol, maxiter)
+
+
 def run_transient(model: StaticModel, geom: MagnetGeometry, waveform: Waveform, dt_s: float = 10e-6, theta: float = 1.0,
                   resistivity: dict | None = None, tol: float = 1e-8, maxiter: int = 25,
                   min_dt_s: float = 1e-9) -> TransientResult:
     """Integrate the coupled field-circuit problem from rest (a = 0, i = 0); P1 models only."""
-    if model.kernel is None:
-        raise ValueError("the transient solver needs element_order 1 (P1)")
-    prob = CoupledProblem(conductivity_mass(model, resistivity), model.restrict(model.f_coil), geom.turns,
-                          geom.depth_m, geom.resistance_ohm, geom.end_winding_inductance_H,
-                          lambda x: model.restrict(model.residual_full(model.expand(x))),
-                          lambda x: model.tangent_reduced(model.expand(x)), theta, tol, maxiter)
+    prob = coupled_problem(model, geom, theta, resistivity, tol, maxiter)
     M, d, R, L = prob.M, prob.d, prob.R, prob.L
 
     x = np.zeros(model.nred)
@@ -277,6 +283,45 @@ def theta_step(prob: CoupledProblem, xn: np.ndarray, i_n: float, g_n: np.ndarray
             x = x + p
         prev = res
     return None
+
+
+def bias_state(model: StaticModel, geom: MagnetGeometry, bias_A: float, steps: int = 6) -> np.ndarray:
+    """Reduced potentials of the magnetostatic equilibrium at the coil current ``bias_A`` [A] (continuation)."""
+    hist: list = []
+    sol = None
+    for c in np.linspace(0.0, bias_A, steps + 1)[1:]:
+        sol = model.solve(c * geom.turns, secant_predictor(hist, c))
+        if not sol.converged:
+            raise RuntimeError(f"static solve at {c:g} A did not converge")
+        hist.append((c, sol.a))
+    return model.restrict(sol.a) if sol is not None else np.zeros(model.nred)
+
+
+def sine_response(prob: CoupledProblem, x0: np.ndarray, bias_A: float, amp_A: float, freq_Hz: float,
+                  steps_per_period: int = 100, periods: int = 5) -> dict:
+    r"""Drive ``prob``'s coil with the prescribed current :math:`i_0 + \hat\imath \sin(2\pi f t)` from the state ``x0``.
+
+    ``x0`` is the field at rest for the current ``bias_A`` (:func:`bias_state`); the small-signal experiment of
+    docs/theory.md §5.  Returns the samples ``t`` [s], ``i`` [A], ``lam`` [Wb] at every step and, per step, the
+    eddy power ``pe`` [W] at its midpoint and the step ``dt`` [s].
+    """
+    dt = 1.0 / (freq_Hz * steps_per_period)
+    n = steps_per_period * periods
+    t = dt * np.arange(n + 1)
+    i = bias_A + amp_A * np.sin(2.0 * np.pi * freq_Hz * t)
+    lam, pe = np.empty(n + 1), np.empty(n)
+    x, g, lu = x0, prob.internal(x0), None
+    lam[0] = prob.flux_linkage(x, i[0])
+    for k in range(n):
+        sol = theta_step(prob, x, i[k], g, dt, 0.0, 0.0, "current", lu, i[k + 1])
+        if sol is None:
+            raise RuntimeError(f"Newton failed in the small-signal step at t = {t[k]:.6g} s")
+        x1, _, g, _, lu = sol
+        xdot = (x1 - x) / dt
+        pe[k] = float(prob.d * xdot @ (prob.M @ xdot))
+        x = x1
+        lam[k + 1] = prob.flux_linkage(x, i[k + 1])
+    return {"t": t, "i": i, "lam": lam, "pe": pe, "dt": dt}
 
 
 def static_curve(model: StaticModel, geom: MagnetGeometry, currents_A: Sequence[float] | None = None):

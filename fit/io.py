@@ -149,12 +149,25 @@ def write_transient_summary(path: str, info: dict) -> None:
 
 
 def read_eddy_resistance(directory: str) -> dict | None:
-    """Per magnet the R_e identified from the FEA eddy loss at its smallest gap (``transient_summary.json``)."""
+    """Per magnet the plant's eddy branch R_e (``transient_summary.json``, :func:`fit.model.eddy_resistance_of`).
+
+    :class:`ModelError` if the file is not a summary or a resistance is not a positive finite number.
+    """
     p = os.path.join(directory, "transient_summary.json")
     if not os.path.exists(p):
         return None
-    with open(p, encoding="utf-8") as fh:
-        return eddy_resistance_of(json.load(fh))
+    try:
+        with open(p, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        if not isinstance(doc, dict):
+            raise TypeError("a JSON object was expected")
+        eddy = eddy_resistance_of(doc)
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise ModelError(f"{p}: not a transient summary ({exc})") from None
+    for m, r in (eddy or {}).items():
+        if not (math.isfinite(r) and r > 0.0):
+            raise ModelError(f"{p}: the {m}'s eddy resistance is {r!r} ohm, not a positive finite number")
+    return eddy
 
 
 def _read_fit_params(path: str, fit: str | None):

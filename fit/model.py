@@ -126,12 +126,16 @@ def identified_magnet(params: LPMParams, lookup: LookupTables, table: FeaTable |
 
 
 def eddy_resistance_of(transient_info: dict) -> dict | None:
-    """Return per magnet the eddy branch R_e identified from the FEA eddy loss at its smallest gap, or None.
+    """Return per magnet the plant's eddy branch R_e from the run's transient-stage summary, or None.
 
-    From the run's transient-stage summary (``transient_summary.json``).
+    The small-signal map's log-mean (``eddy_map``, :func:`fit.eddy.eddy_map`) where the summary has one, else
+    the R_e identified from the pulse's FEA eddy loss at its smallest gap (``transient_summary.json``).
     """
     out = {}
     for c in sorted(transient_info.get("cases", []), key=lambda c: c["gap_mm"], reverse=True):
         if c.get("R_e_from_loss_ohm"):
             out[c.get("magnet", transient_info.get("magnet", "opener"))] = float(c["R_e_from_loss_ohm"])
+    for magnet, m in (transient_info.get("eddy_map") or {}).items():
+        if m.get("R_e_plant_ohm"):
+            out[magnet] = float(m["R_e_plant_ohm"])  # the small-signal map's branch before the pulse's
     return out or None

@@ -74,6 +74,9 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, argv, ms
     ("[opener]\nturns = 0\n", "turns"),
     ("[opener]\nlegs_material = \"../M400-50A\"\n", "material name"),
     ("[simulate]\nseed = -1\n", "simulate.seed"),
+    ("[transient]\neddy_bias_A = [3.0, -1.0]\n", "transient.eddy_bias_A value -1 outside [0.01, 60] A"),
+    ("[transient]\neddy_gaps_mm = []\n", "transient.eddy_gaps_mm must be a non-empty list"),
+    ("[transient]\neddy_freq_Hz = 1e6\n", "transient.eddy_freq_Hz value 1e+06 outside"),
     ("[transient]\nvoltage_V = 1e6\n", "transient.voltage_V"),
 ])
 def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, msg):

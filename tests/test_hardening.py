@@ -76,8 +76,20 @@ REFUSED = [
     (["simulate", "--rpm", "-5"], "--rpm"),
     (["transient", "--gap-mm", "0.5", "--voltage-V", "1e6"], "--voltage-V"),
     (["tables", "--workers", "0"], "--workers"),
+    (["transient", "--small-signal", "--gap-mm", "0.5", "--bias-A", "3", "-2"], "--bias-A"),
+    (["transient", "--small-signal", "--gap-mm", "0.5", "--freq-Hz", "1e6"], "--freq-Hz"),
+    (["transient", "--small-signal", "--gap-mm", "9"], "--gap-mm"),
     (["identify-mechanics", "--data", "x.csv", "--k-N-per-m", "-1"], "--k-N-per-m"),
 ]
+
+
+def test_the_readme_lists_every_flag_range_as_the_checker_has_it():
+    """The README's table of physical ranges against ``clapper_cli.ranges.RANGES``, row for row."""
+    from clapper_cli.ranges import RANGES
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    for name, (lo, hi, unit, why) in RANGES.items():
+        assert f"| `{name}` | {lo:g} … {hi:g} | {unit} | {why} |" in readme, name
 
 
 @pytest.mark.parametrize("argv,flag", REFUSED, ids=[" ".join(a[:1] + a[-2:]) for a, _ in REFUSED])

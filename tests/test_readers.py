@@ -70,6 +70,31 @@ def test_a_non_finite_model_parameter_is_refused(model_dir, tmp_path):
         load_model(str(d))
 
 
+def _with_eddy_map(d, opener_R_e_ohm):
+    emap = {"opener": {"R_e_plant_ohm": opener_R_e_ohm}, "closer": {"R_e_plant_ohm": 6000.0}}
+    (d / "transient_summary.json").write_text(json.dumps({
+        "magnet": "opener", "cases": [{"gap_mm": 0.5, "R_e_from_loss_ohm": 4275.0}], "eddy_map": emap}))
+
+
+def test_the_plant_takes_both_magnets_eddy_branches_from_the_small_signal_map(model_dir, tmp_path):
+    """The map's branch stands before the pulse's (which only the opener has)."""
+    d = _copy(model_dir, tmp_path)
+    _with_eddy_map(d, 5000.0)
+    assert load_model(str(d)).eddy_R_ohm == {"opener": 5000.0, "closer": 6000.0}
+
+
+@pytest.mark.parametrize("bad", [-5000.0, float("nan"), "5 kOhm"])
+def test_a_negative_or_non_numeric_eddy_resistance_is_refused_naming_the_file(model_dir, tmp_path, capsys, bad):
+    """A negative R_e gave negative eddy energy; a string was a traceback."""
+    d = _copy(model_dir, tmp_path)
+    _with_eddy_map(d, bad)
+    with pytest.raises(ModelError, match="transient_summary.json"):
+        load_model(str(d))
+    rc = pipeline.main(["simulate", "--model", str(d), "--cycles", "1", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "transient_summary.json" in err[0], err
+
+
 def test_a_nan_in_a_converged_cell_is_refused_naming_the_point(tmp_path):
     """One NaN in a converged cell silently dropped that gap row and current column (force 16 % off)."""
     ds = synthetic_table("opener")

@@ -34,8 +34,13 @@ def test_run_quick_writes_every_artefact(quick_run):
     assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" not in md
     assert "Transient eddy-current FEA" in md and "Controller simulation" in md and "Sec. 5.4.6" in md
     assert "geometry and mesh" in md
-    for f in ("transient_summary.json", "simulate_thesis_comparison.md"):
+    for f in ("transient_summary.json", "simulate_thesis_comparison.md", "eddy_map.nc", "eddy_map.md"):
         assert (quick_run / f).exists(), f
+    # both magnets' eddy branches reach the identified plant, from the small-signal map
+    emap = json.loads((quick_run / "transient_summary.json").read_text())["eddy_map"]
+    plant = json.loads((quick_run / "simulate_identified" / "simulate.json").read_text())["config"]
+    assert plant["eddy_current_lpm_R_ohm"] == {m: emap[m]["R_e_plant_ohm"] for m in ("opener", "closer")}
+    assert "The eddy branch from a small sine" in md
     for tag in ("identified", "published"):
         for f in ("simulate.json", "simulate_traces.png", "simulate_phase_plane.png",
                   "simulate_impact_histograms.png"):

@@ -35,8 +35,8 @@ def _exact(x, t, H0=1.0):
     return 2 * H0 / NU * np.sqrt(D * t) * _ierfc(x / (2 * np.sqrt(D * t)))
 
 
-@pytest.fixture(scope="module")
-def slab():
+def _slab_arrays():
+    """The slab x in [0, 8] (height 0.01, h = 0.01) with a unit surface current sheet on its left edge."""
     m = MeshTri.init_tensor(np.linspace(0, 8.0, 801), np.array([0.0, 0.01]))
     b = Basis(m, ElementTriP1())
     M = BilinearForm(lambda u, v, w: SIGMA * u * v).assemble(b)
@@ -44,6 +44,11 @@ def slab():
     left = FacetBasis(m, ElementTriP1(), facets=m.facets_satisfying(lambda x: x[0] < 1e-12))
     f = LinearForm(lambda v, w: 1.0 * v).assemble(left)
     return m, b, M.tocsr(), K.tocsr(), f
+
+
+@pytest.fixture(scope="module")
+def slab():
+    return _slab_arrays()
 
 
 def _integrate(slab, theta, n, t0=0.25, t1=1.0, rannacher=4):
@@ -213,3 +218,52 @@ def test_the_hybrid_circuits_rk4_steps_the_reversal_with_the_voltage_inside_the_
     out = simulate_circuit(curve, R_, wf, dt_s=10e-6)
     exact = _rl_reversal_exact(out["t"], V, R_, L, t_on)
     assert np.max(np.abs(out["i"] - exact)) < 1e-9 * np.max(exact), np.max(np.abs(out["i"] - exact))
+
+
+def test_the_small_signal_admittance_of_a_conducting_half_space_is_the_skin_effects():
+    """The sine experiment (fem.transient.sine_response, fit.eddy.admittance) on the diffusion slab, started in
+    its periodic steady state: the admittance of a conducting half-space driven by a surface current sheet is
+    Y = (nu k) / (h j w), k = (1 + j)/delta, delta = sqrt(2 nu / (w sigma)) (h: the sheet's height, 0.01 here),
+    so Re Y = -Im Y = nu / (h w delta) -- a 45 degree phase that no sign or frequency slip leaves intact.
+    """
+    from fem.transient import sine_response
+    from fit.eddy import admittance
+
+    m, b, M, K, f = _slab_arrays()
+    prob = CoupledProblem(M, f, 1.0, 1.0, 0.0, 0.0, lambda x: K @ x, lambda x: K, 0.5, tol=1e-13, maxiter=30)
+    freq, amp, h = 1.0, 0.7, 0.01
+    w = 2 * np.pi * freq
+    delta = np.sqrt(2 * NU / (w * SIGMA))
+    k = (1 + 1j) / delta
+    x0 = np.real(-1j * amp * np.exp(-k * m.p[0]) / (NU * k))  # i = amp sin(wt) = Re(-j amp e^{jwt}) at t = 0
+    r = sine_response(prob, x0, 0.0, amp, freq, steps_per_period=200, periods=4)
+    y = admittance(r["t"], r["i"], r["lam"], freq, r["dt"])
+    w_eff = 2 * np.pi * y["freq_Hz_effective"]
+    expected = NU * (1 + 1j) / delta / (h * 1j * w_eff) * np.sqrt(w_eff / w)  # delta at the mapped frequency
+    assert y["Y_S"] == pytest.approx(expected, rel=1e-3), (y["Y_S"], expected)
+    assert y["settled"] < 1e-4
+
+
+
+def test_a_coil_without_conductors_has_a_purely_reactive_admittance_of_its_static_inductance(linear_rl):
+    """The negative control of the eddy branch: linear iron without conductivity has no eddy branch (R_e
+    infinite), and the sine's incremental inductance is the static solve's L."""
+    from fit.eddy import small_signal_eddy
+
+    g, model, L = linear_rl
+    r = small_signal_eddy(model, g, 2.0, freq_Hz=1000.0, resistivity={})
+    assert r["R_e_ohm"] > 1e9 and r["L_inc_H"] == pytest.approx(L, rel=1e-6)
+
+
+def test_the_small_signal_eddy_resistance_agrees_with_the_fea_eddy_loss_of_the_same_sine():
+    """Two readings of one FEA sine about 3 A at 0.5 mm: R_e = 1/Re(Y) and the mean square EMF over the FEA's
+    mean eddy power.  They are one energy balance (power in = eddy loss over whole periods), so they agree
+    to the periodic steady state's accuracy; R_e lies in the kilo-ohm range of the laminated iron."""
+    from fit.eddy import small_signal_eddy
+
+    g = default_opener()
+    model = magnet_model(g, 0.5e-3, MeshSettings(scale=1.6), dataclasses.replace(SolverSettings(), element_order=1),
+                         materials_for(g))
+    r = small_signal_eddy(model, g, 3.0, freq_Hz=1000.0)
+    assert r["R_e_ohm"] == pytest.approx(r["R_e_from_loss_ohm"], rel=1e-3), r
+    assert 1e3 < r["R_e_ohm"] < 2e4 and r["settled"] < 1e-3
