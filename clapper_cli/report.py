@@ -17,7 +17,7 @@ from lpm.saturable import TABLE_B1
 
 from .config import Config, SimulateSettings, TransientSettings
 from .stages import Stages
-from .transient import THESIS_MEASURED_TABLE, eddy_map_table
+from .transient import THESIS_MEASURED_TABLE, eddy_map_table, mJ
 from .versioning import version as tool_version
 
 __all__ = ["write_report", "markdown_to_html"]
@@ -101,13 +101,14 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
     md = ["", f"## Transient eddy-current FEA vs hybrid and LPM ({tcfg.magnet}, {tcfg.voltage_V:g} V for "
               f"{tcfg.on_ms:g} ms with reversal)", "",
           "Models against this project's transient FEA (relative to the FEA):", "",
-          "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | LPM | eddy loss mJ | energy balance |",
-          "|---|---|---|---|---|---|---|---|"]
+          "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | LPM | eddy loss mJ | hysteresis mJ "
+          "| energy balance |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for c in recs["transient"]["info"]["cases"]:
         md.append(f"| {c['gap_mm']:.2f} | {c['peak_current_A']:.3f} | {c['hybrid']['peak_current_A']:+.1%} | "
                   f"{c['lpm']['peak_current_A']:+.1%} | {c['peak_force_valve_N']:.1f} | "
                   f"{c['lpm']['peak_force_valve_N']:+.1%} | {c['eddy_loss_J'] * 1e3:.2f} | "
-                  f"{c['energy_balance_error']:.1e} |")
+                  f"{mJ(c.get('hysteresis_J'))} | {c['energy_balance_error']:.1e} |")
     emap = recs["transient"]["info"].get("eddy_map")
     if emap:
         md += ["", "### The eddy branch from a small sine (both magnets)", "", eddy_map_table(emap).rstrip()]
@@ -132,6 +133,16 @@ def _downstream(out, recs, figs, tcfg, scfg) -> list:
             p = rec["info"]["files"].get(key)
             if p and os.path.exists(p):
                 figs.append((f"{k.replace('_', ' ')}: {name}", os.path.relpath(p, out)))
+    md += ["", "Energy per cycle (both strokes with their holds; hysteresis: the iron's loops estimated from the "
+               "peak flux of each pulse, outside the plant's energy balance):", "",
+           "| plant | drawn J | returned J | copper J | eddy mJ | hysteresis mJ | work on the armature J |",
+           "|---|---|---|---|---|---|---|"]
+    for k in ("simulate_identified", "simulate_published"):
+        e = recs[k]["info"].get("energy_per_cycle_J")
+        if e:
+            md.append(f"| {k.replace('simulate_', '')} | {e['supply_J']:.3f} | {e['returned_J']:.3f} | "
+                      f"{e['copper_J']:.3f} | {e['eddy_J'] * 1e3:.2f} | {mJ(e.get('hysteresis_J'))} | "
+                      f"{e['work_on_armature_J']:.3f} |")
     md += ["", "## Sec. 5.4.6 landing-law comparison (published model, full state, no gas)", "",
            "| supply | case | controller | impact velocity m/s | thesis |", "|---|---|---|---|---|"]
     for r in recs["comparison"]["info"]["rows"]:

@@ -28,7 +28,7 @@ from fem.sweep import process_pool, stop_pool
 from fit.csvio import read_force_csv
 from fit.identify import fea_table
 from fit.io import load_identified, read_lookup, write_transient_summary
-from fit.model import IdentifiedModel, eddy_resistance_of, identified_magnet
+from fit.model import IdentifiedModel, eddy_resistance_of, hysteresis_of, identified_magnet
 from fit.validate import example_path
 from geometry import as_dict
 from lpm import strict_json
@@ -46,7 +46,16 @@ from .run_plunger import run_plunger
 from .simulate import comparison_stage, simulate_stage
 from .stages import Stages, file_digest, stage_hash
 from .tables import make_tables
-from .transient import eddy_map_case, eddy_map_jobs, eddy_map_summary, transient_case, transient_jobs, transient_summary
+from .transient import (
+    IRON_LOSS_CURRENTS_A,
+    eddy_map_case,
+    eddy_map_jobs,
+    eddy_map_summary,
+    iron_loss_case,
+    transient_case,
+    transient_jobs,
+    transient_summary,
+)
 from .validate import validate_stage
 
 __all__ = ["register", "command", "run_all"]
@@ -143,6 +152,8 @@ def _submit_ahead(cfg, out, stages, fea_inputs, quick, tasks) -> dict:
         ahead["transient"] = [tasks.submit(transient_case, j) for j in jobs]
         ahead["eddy_map"] = [tasks.submit(eddy_map_case, j) for j in
                              eddy_map_jobs(cfg, MAGNETS, tcfg.eddy_gaps_mm, tcfg.eddy_bias_A, tcfg.eddy_freq_Hz)]
+        ahead["iron_loss"] = [tasks.submit(iron_loss_case, (cfg, m, min(tcfg.eddy_gaps_mm), IRON_LOSS_CURRENTS_A))
+                              for m in MAGNETS]
     if not stages.is_current("simulate_published", _published_inputs(s)):
         job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_published"), None)
         ahead["simulate_published"] = tasks.submit(_simulate_job, job)
@@ -171,11 +182,12 @@ def _transient(cfg, out, stages, fea_inputs, quick, ahead):
         cases = s["cases"] if "cases" in s else [s]
         info = {"magnet": tcfg.magnet, "cases": [
             {k: c[k] for k in ("gap_mm", "peak_current_A", "peak_force_valve_N", "eddy_loss_J",
-                               "energy_balance_error")} | {
+                               "energy_balance_error", "hysteresis_J")} | {
                 "hybrid": c["hybrid"]["relative_to_fea"], "lpm": c["lpm"]["relative_to_fea"],
                 "R_e_from_loss_ohm": c["eddy_lpm"]["R_e_from_loss_ohm"], "R_e_trace_ohm": c["eddy_lpm"]["R_e_ohm"],
                 "R_e_trace_note": c["eddy_lpm"]["identification_note"]} for c in cases]}
         info["eddy_map"] = eddy_map_summary([f.result() for f in ahead["eddy_map"]], out)
+        info["iron_loss"] = {r["magnet"]: r for r in (f.result() for f in ahead["iron_loss"]) if r["lambda_Wb"]}
         write_transient_summary(path, info)
         return ([path] + ([s["table"]] if "table" in s else [])
                 + [os.path.join(out, f) for f in ("eddy_map.nc", "eddy_map.md")]), info, None
@@ -194,7 +206,8 @@ def _simulate_job(job):
     sim, cycles, evo_bar, sub, model = job
     doc = simulate_stage(sim, cycles, evo_bar, writable_dir(sub), model=model)
     return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
-                                         "wall_time_s": doc["config"]["wall_time_s"], "files": doc["files"]}, None
+                                         "wall_time_s": doc["config"]["wall_time_s"], "files": doc["files"],
+                                         "energy_per_cycle_J": doc["energy_per_cycle_J"]}, None
 
 
 def _comparison_job(out):
@@ -283,7 +296,8 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
         rec_v = _validate(cfg, out, stages, tables)
         rec_tr, tcfg = _transient(cfg, out, stages, fea_inputs, quick, ahead)
         model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
-                                eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out)
+                                eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out,
+                                hysteresis=hysteresis_of(rec_tr["info"]))
         sims, scfg = _simulations(cfg, out, stages, model, quick, ahead)
         sims["export"] = _export(out, stages, model)
     finally:

@@ -149,7 +149,9 @@ def command(args: argparse.Namespace) -> int:
                   f"{s['peak_current_A']['max']:.1f} A, bounces {s['bounces']}, lift-offs {s['lift_offs']}")
         e = doc["energy_per_cycle_J"]
         print(f"energy per cycle: {e['supply_J']:.3f} J drawn, {e['returned_J']:.3f} J returned, copper "
-              f"{e['copper_J']:.3f} J, eddy {e['eddy_J']:.3f} J, work on the armature {e['work_on_armature_J']:.3f} J")
+              f"{e['copper_J']:.3f} J, eddy {e['eddy_J']:.3f} J, work on the armature {e['work_on_armature_J']:.3f} J, "
+              + ("hysteresis n/a (no loop data)" if e["hysteresis_J"] is None else
+                 f"hysteresis {e['hysteresis_J'] * 1e3:.2f} mJ (estimated, outside the plant's balance)"))
         print(f"wrote {doc['files']['json']} in {doc['config']['wall_time_s']:.1f} s")
     return 0
 

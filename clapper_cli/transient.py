@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from fem.driver import magnet_model, materials_for
 from fem.io import WaveformError, read_waveform, write_trace
+from fem.ironloss import hysteresis_curve
 from fem.sweep import process_pool
 from fit.eddy import compare_case, eddy_map, eddy_map_dataset, small_signal_eddy
 from fit.figures import transient_comparison
@@ -27,7 +28,12 @@ from .errors import UsageError
 from .ranges import check
 
 __all__ = ["register", "command", "transient_stage", "transient_case", "transient_jobs", "transient_summary",
-           "eddy_map_case", "eddy_map_jobs", "eddy_map_summary", "eddy_map_table"]
+           "eddy_map_case", "eddy_map_jobs", "eddy_map_summary", "eddy_map_table", "iron_loss_case", "mJ",
+           "IRON_LOSS_CURRENTS_A"]
+
+#: The coil currents [A] of the hysteresis-loss curve of each magnet (static solves at the seated gap).
+IRON_LOSS_CURRENTS_A = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 7.0, 10.0, 15.0, 20.0,
+                        30.0, 40.0)
 
 _DEFAULTS = TransientSettings()
 
@@ -37,9 +43,13 @@ def transient_case(job: tuple) -> dict:
     cfg, magnet, gap_mm, waveform, dt_s, theta, out = job
     geom = cfg.actuator.magnet(magnet)
     settings = dataclasses.replace(cfg.solver, element_order=1)
-    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
+    mats = materials_for(geom, cfg.materials_dir)
+    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, mats)
     r, tr = compare_case(model, geom, magnet, waveform, dt_s=dt_s, theta=theta)
     fea = tr["fea"]
+    peak = float(fea.i_A.max())
+    hyst = hysteresis_curve(model, geom, mats, [peak / 4, peak / 2, peak]) if peak > 0 else None
+    r["fea"]["hysteresis_J"] = hyst["hysteresis_J"][-1] if hyst else None
     stem = os.path.join(out, f"transient_{magnet}_{gap_mm:.2f}mm")
     write_trace(stem + ".nc", {"t_s": (fea.t_s, "s"), "voltage_V": (fea.v_V, "V"), "current_A": (fea.i_A, "A"),
                                "flux_linkage_Wb": (fea.lambda_Wb, "Wb"), "torque_Nm": (fea.torque_Nm, "N m"),
@@ -50,7 +60,7 @@ def transient_case(job: tuple) -> dict:
     r["files"] = {"netcdf": stem + ".nc", "png": stem + ".png"}
     flat = {"peak_current_A": r["fea"]["peak_current_A"], "peak_force_valve_N": r["fea"]["peak_force_valve_N"],
             "time_to_peak_current_s": r["fea"]["time_to_peak_current_s"], "eddy_loss_J": r["fea"]["eddy_loss_J"],
-            "energy_balance_error": r["fea"]["energy_balance_error"]}
+            "energy_balance_error": r["fea"]["energy_balance_error"], "hysteresis_J": r["fea"]["hysteresis_J"]}
     return {**flat, **r}
 
 
@@ -63,18 +73,23 @@ THESIS_MEASURED_TABLE = [
     "| peak current | 0.50 | +14 % | not given |", "| peak force | 0.50 | not given | -15 % |"]
 
 
+def mJ(w) -> str:
+    """Return an energy [J] in mJ for a table, or n/a."""
+    return "n/a" if w is None else f"{w * 1e3:.2f}"
+
+
 def _table(results) -> str:
     lines = ["Models against this project's transient FEA (hybrid: the static tables with the circuit ODE; LPM: the "
              "identified model):", "",
-             "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | energy balance |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| gap mm | FEA peak i A | hybrid | LPM | FEA peak F N | hybrid | LPM | eddy loss mJ | hysteresis mJ "
+             "| energy balance |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['gap_mm']:.2f} | {r['peak_current_A']:.3f} | "
                      f"{r['hybrid']['relative_to_fea']['peak_current_A']:+.1%} | "
                      f"{r['lpm']['relative_to_fea']['peak_current_A']:+.1%} | {r['peak_force_valve_N']:.1f} | "
                      f"{r['hybrid']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
                      f"{r['lpm']['relative_to_fea']['peak_force_valve_N']:+.1%} | "
-                     f"{r['eddy_loss_J'] * 1e3:.2f} | {r['energy_balance_error']:.1e} |")
+                     f"{r['eddy_loss_J'] * 1e3:.2f} | {mJ(r.get('hysteresis_J'))} | {r['energy_balance_error']:.1e} |")
     lines += ["", *THESIS_MEASURED_TABLE]
     return "\n".join(lines) + "\n"
 
@@ -111,6 +126,19 @@ def eddy_map_case(job: tuple) -> list[dict]:
     settings = dataclasses.replace(cfg.solver, element_order=1)
     model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
     return [{"magnet": magnet, **small_signal_eddy(model, geom, b, freq_Hz)} for b in biases]
+
+
+def iron_loss_case(job: tuple) -> dict:
+    """Return the hysteresis loss per pulse against the peak flux linkage of one magnet at one gap."""
+    cfg, magnet, gap_mm, currents = job
+    geom = cfg.actuator.magnet(magnet)
+    mats = materials_for(geom, cfg.materials_dir)
+    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, dataclasses.replace(cfg.solver, element_order=1),
+                         mats)
+    curve = hysteresis_curve(model, geom, mats, currents)
+    return {"magnet": magnet, "gap_mm": gap_mm, "materials": sorted({c.name for c in mats.values()}),
+            "model": "Tellinen unipolar loops on the Modelica library's Everett parameters (fem/ironloss.py)",
+            **(curve or {"lambda_Wb": None, "hysteresis_J": None})}
 
 
 def eddy_map_table(emap: dict) -> str:

@@ -406,6 +406,7 @@ class CycleSimulation:
         """Peak current, the release and the 98 % crossings of one control period (the stroke's book only)."""
         p = self.plant
         st.book.peak = max(st.book.peak, st.land.current(p.x), st.other.current(p.x))
+        st.book.peak_lam = max(st.book.peak_lam, st.land.lam)
         yy = st.sign * p.x
         if st.book.t_off is None and yy > -HALF_STROKE_M + RELEASE_GAP_M:
             st.book.t_off = self.t

@@ -24,6 +24,7 @@ class StrokeBook:
     t98a: float | None = None
     t98b: float | None = None
     peak: float = 0.0
+    peak_lam: float = 0.0  # the landing coil's peak flux linkage [Wb] (its pulse's hysteresis loop)
     off_seat: bool = False
     lift_offs: int = 0
     max_lift: float = 0.0
@@ -108,7 +109,8 @@ def stroke_record(st: Stroke, plant: Plant, gamma_unit: float, liftoff_tolerance
     energy = {"supply_J": E["supply_opener_J"] + E["supply_closer_J"],
               "returned_J": E["returned_opener_J"] + E["returned_closer_J"],
               "copper_J": E["copper_opener_J"] + E["copper_closer_J"],
-              "eddy_J": E["eddy_opener_J"] + E["eddy_closer_J"], "work_on_armature_J": E["work_on_armature_J"]}
+              "eddy_J": E["eddy_opener_J"] + E["eddy_closer_J"], "work_on_armature_J": E["work_on_armature_J"],
+              "hysteresis_J": None}  # estimated after the run from the peak flux (clapper_control.simulation)
     return {
         "impact_velocity_m_per_s": float(max(b.impacts)) if b.impacts else None,
         "first_impact_velocity_m_per_s": float(b.impacts[0]) if b.impacts else None,
@@ -119,5 +121,6 @@ def stroke_record(st: Stroke, plant: Plant, gamma_unit: float, liftoff_tolerance
         "release_s": (b.t_off - st.t_cmd) if b.t_off is not None else None,
         "controller_seated_s": st.t_hold - st.t_cmd, "replans": st.replans,
         "energy_J": float(energy["supply_J"]), "energy": energy, "peak_current_A": float(b.peak),
+        "peak_flux_linkage_Wb": float(b.peak_lam),
         "landed": bool(landed), "gas_estimate_bar": st.observer.gamma / gamma_unit if st.opening else None,
     }

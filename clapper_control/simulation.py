@@ -112,6 +112,22 @@ def _rename(rec):
     return out
 
 
+def _hysteresis(cycles: list[dict], curves: dict | None) -> None:
+    """Fill each stroke's ``hysteresis_J``: the landing coil's loop at its peak flux linkage (docs/theory.md §5).
+
+    An estimate beside the plant's energy books, not in them (the plant's flux-current law is single-valued);
+    ``curves`` per magnet {"lambda_Wb", "hysteresis_J"} from the model's FEA (None: left None).
+    """
+    if not curves:
+        return
+    for c in cycles:
+        for d, m in (("open", "opener"), ("close", "closer")):
+            if m in curves:
+                cv = curves[m]
+                c[d]["energy"]["hysteresis_J"] = float(np.interp(c[d]["peak_flux_linkage_Wb"], cv["lambda_Wb"],
+                                                                 cv["hysteresis_J"]))
+
+
 def _scaled_resistance(mags: dict, scale: float) -> dict:
     """Return copies of the plant's magnets with the coil resistance times ``scale`` (a hot coil)."""
     if scale == 1.0:
@@ -178,6 +194,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
                                  {k: v[0] for k, v in nominal.items()})
     cycles, tr = simulate_cycles(plant, controller, pressures, cfg, trace=trace, progress=progress,
                                  initialise=initialise)
+    _hysteresis(cycles, model.hysteresis if model is not None else None)
     summary = summarise(cycles)
     energy = energy_per_cycle(cycles)
     config = {"model": mags.description, "model_dir": model.source if model is not None else None,

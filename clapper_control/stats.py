@@ -8,7 +8,7 @@ __all__ = ["summarise", "energy_per_cycle", "QUANTITIES", "ENERGY_PARTS"]
 
 QUANTITIES = ("impact_velocity_m_per_s", "transition_command_s", "transition_98_s", "release_s", "energy_J",
               "peak_current_A", "controller_seated_s")
-ENERGY_PARTS = ("supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J")
+ENERGY_PARTS = ("supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J", "hysteresis_J")
 
 
 def _stats(vals):
@@ -34,6 +34,10 @@ def summarise(cycles: list[dict]) -> dict:
 
 
 def energy_per_cycle(cycles: list[dict]) -> dict:
-    """Mean energy per cycle [J] (both strokes, each with the hold after it), split by :data:`ENERGY_PARTS`."""
-    per = {k: [sum(c[d]["energy"][k] for d in ("open", "close")) for c in cycles] for k in ENERGY_PARTS}
-    return {k: (float(np.mean(v)) if v else None) for k, v in per.items()}
+    """Mean energy per cycle [J] (both strokes, each with the hold after it), split by :data:`ENERGY_PARTS`.
+
+    A part that some stroke lacks (None: the hysteresis loss of a model without loop data) is None.
+    """
+    per = {k: [[c[d]["energy"][k] for d in ("open", "close")] for c in cycles] for k in ENERGY_PARTS}
+    return {k: (float(np.mean([sum(p) for p in v])) if v and all(x is not None for p in v for x in p) else None)
+            for k, v in per.items()}

@@ -28,7 +28,7 @@ from lpm.saturable import TABLE_B1, SaturableParams
 from .figures import fit_residuals
 from .identify import FeaTable, Identification, fea_table
 from .lookup import LookupTables, axis_units, c_header_text
-from .model import IdentifiedModel, eddy_resistance_of, identified_magnet
+from .model import IdentifiedModel, eddy_resistance_of, hysteresis_of, identified_magnet
 
 __all__ = ["ModelError", "write_identification", "write_lookup", "read_lookup", "save_model", "load_model",
            "load_identified", "write_transient_summary", "read_eddy_resistance", "MODEL_FILES"]
@@ -153,21 +153,26 @@ def read_eddy_resistance(directory: str) -> dict | None:
 
     :class:`ModelError` if the file is not a summary or a resistance is not a positive finite number.
     """
+    return _read_summary(directory)[0]
+
+
+def _read_summary(directory: str) -> tuple[dict | None, dict | None]:
+    """Return the eddy branches and the hysteresis curves of ``transient_summary.json`` (None, None: no file)."""
     p = os.path.join(directory, "transient_summary.json")
     if not os.path.exists(p):
-        return None
+        return None, None
     try:
         with open(p, encoding="utf-8") as fh:
             doc = json.load(fh)
         if not isinstance(doc, dict):
             raise TypeError("a JSON object was expected")
-        eddy = eddy_resistance_of(doc)
+        eddy, hyst = eddy_resistance_of(doc), hysteresis_of(doc)
     except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
         raise ModelError(f"{p}: not a transient summary ({exc})") from None
     for m, r in (eddy or {}).items():
         if not (math.isfinite(r) and r > 0.0):
             raise ModelError(f"{p}: the {m}'s eddy resistance is {r!r} ohm, not a positive finite number")
-    return eddy
+    return eddy, hyst
 
 
 def _read_fit_params(path: str, fit: str | None):
@@ -243,14 +248,15 @@ def load_model(directory: str, fit: str | None = None) -> IdentifiedModel:
         with open(gp, encoding="utf-8") as fh:
             g = json.load(fh)
         f1 = (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"]))
-    return IdentifiedModel(mags["opener"], mags["closer"], f1, read_eddy_resistance(directory), directory)
+    eddy, hyst = _read_summary(directory)
+    return IdentifiedModel(mags["opener"], mags["closer"], f1, eddy, directory, hyst)
 
 
 def save_model(model: IdentifiedModel, directory: str) -> list[str]:
     """Write the files :func:`load_model` reads, except the FEA tables.
 
-    The lookup tables, the controller's parameters (a minimal ``lpm_<magnet>.json``), the gas shape and
-    the eddy branch.  ``pipeline.py fit`` writes richer versions of the same files
+    The lookup tables, the controller's parameters (a minimal ``lpm_<magnet>.json``), the gas shape, the
+    eddy branch and the hysteresis curves.  ``pipeline.py fit`` writes richer versions of the same files
     (:func:`write_identification`).
     """
     out = []
@@ -267,10 +273,11 @@ def save_model(model: IdentifiedModel, directory: str) -> list[str]:
         c1, c2, c3 = model.f1
         write_text_atomic(p, strict_json.dumps({"c1": c1, "c2_per_m": c2, "c3_per_m2": c3}, indent=1))
         out.append(p)
-    if model.eddy_R_ohm:
+    if model.eddy_R_ohm or model.hysteresis:
         p = os.path.join(directory, "transient_summary.json")
         write_transient_summary(p, {"cases": [{"magnet": m, "gap_mm": 0.0, "R_e_from_loss_ohm": r}
-                                              for m, r in model.eddy_R_ohm.items()]})
+                                              for m, r in (model.eddy_R_ohm or {}).items()],
+                                    "iron_loss": model.hysteresis or {}})
         out.append(p)
     return out
 

@@ -22,7 +22,7 @@ from .identify import FeaTable
 from .lookup import LookupTables, TableInterpolant, invert_rows
 
 __all__ = ["MagnetModel", "IdentifiedModel", "plant_tables", "lookup_gap_tables", "identified_magnet",
-           "eddy_resistance_of"]
+           "eddy_resistance_of", "hysteresis_of"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,9 @@ class IdentifiedModel:
         (c1, c2 [1/m], c3 [1/m^2]) of the refitted gas shape, or None (the controller's default).
     eddy_R_ohm : dict or None
         Per magnet the eddy-current LPM's coil-referred resistance [Ω], or None.
+    hysteresis : dict or None
+        Per magnet the iron's hysteresis loss per pulse against the pulse's peak flux linkage
+        (``{"lambda_Wb", "hysteresis_J"}``, ``fem.ironloss.hysteresis_curve``), or None.
     source : str
         Where it was identified (a directory, or "in memory").
     """
@@ -71,6 +74,7 @@ class IdentifiedModel:
     f1: tuple | None = None
     eddy_R_ohm: dict | None = None
     source: str = "in memory"
+    hysteresis: dict | None = None
 
     def magnet(self, name: str) -> MagnetModel:
         """Return the model of ``"opener"`` or ``"closer"``."""
@@ -123,6 +127,24 @@ def identified_magnet(params: LPMParams, lookup: LookupTables, table: FeaTable |
     if table is not None:
         return MagnetModel(params, table.resistance_ohm, table.end_winding_H, plant_tables(table), True, lookup)
     return MagnetModel(params, RESISTANCE_OHM[lookup.magnet], 0.0, lookup_gap_tables(lookup), False, lookup)
+
+
+def hysteresis_of(transient_info: dict) -> dict | None:
+    """Return per magnet the hysteresis loss curve of the run's transient-stage summary (``iron_loss``), or None.
+
+    ValueError if a curve is not finite, non-negative and increasing in flux linkage.
+    """
+    out = {}
+    for magnet, c in (transient_info.get("iron_loss") or {}).items():
+        lam = np.asarray(c["lambda_Wb"], float)
+        W = np.asarray(c["hysteresis_J"], float)
+        if lam.ndim != 1 or lam.shape != W.shape or lam.size < 2 or not (np.all(np.isfinite(lam))
+                                                                          and np.all(np.isfinite(W))):
+            raise ValueError(f"the {magnet}'s hysteresis curve is not two finite series of the same length")
+        if np.any(np.diff(lam) <= 0) or np.any(W < 0):
+            raise ValueError(f"the {magnet}'s hysteresis curve must increase in flux linkage with a loss >= 0")
+        out[magnet] = {"lambda_Wb": lam.tolist(), "hysteresis_J": W.tolist()}
+    return out or None
 
 
 def eddy_resistance_of(transient_info: dict) -> dict | None:

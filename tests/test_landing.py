@@ -393,7 +393,8 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
 def test_energy_per_cycle_is_reported_with_its_split():
     doc, _ = run_simulation(SimConfig.noise_free(), 2, "3")
     e = doc["energy_per_cycle_J"]
-    assert set(e) == {"supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J"}
+    assert set(e) == {"supply_J", "returned_J", "copper_J", "eddy_J", "work_on_armature_J", "hysteresis_J"}
+    assert e["hysteresis_J"] is None  # the published LPM has no loop data
     assert e["supply_J"] > e["copper_J"] > 0 and e["returned_J"] > 0
     rec = doc["cycles"][0]["opener"]["energy"]
     assert rec["supply_J"] == pytest.approx(doc["cycles"][0]["opener"]["energy_J"])

@@ -95,6 +95,40 @@ def test_a_negative_or_non_numeric_eddy_resistance_is_refused_naming_the_file(mo
     assert rc == 2 and len(err) == 1 and "transient_summary.json" in err[0], err
 
 
+def _with_iron_loss(d, lam, W):
+    (d / "transient_summary.json").write_text(json.dumps({"cases": [], "iron_loss": {
+        m: {"lambda_Wb": lam, "hysteresis_J": W} for m in ("opener", "closer")}}))
+
+
+def test_each_stroke_reports_the_hysteresis_loop_of_its_landing_coil_at_its_peak_flux(model_dir, tmp_path):
+    """A linear loss curve (10 mJ per Wb) makes the stroke's hysteresis_J its peak flux linkage / 100; the
+    per-cycle figure is the two strokes' sum; the published model has no loop data: None, not 0."""
+    from clapper_control.config import SimConfig
+    from clapper_control.simulation import run_simulation
+
+    d = _copy(model_dir, tmp_path)
+    _with_iron_loss(d, [0.0, 1.0], [0.0, 0.01])
+    doc, _ = run_simulation(SimConfig.noise_free(), 2, "3", model=load_model(str(d)))
+    for c in doc["cycles"]:
+        for m in ("opener", "closer"):
+            assert c[m]["peak_flux_linkage_Wb"] > 0.01
+            assert c[m]["energy"]["hysteresis_J"] == pytest.approx(c[m]["peak_flux_linkage_Wb"] / 100, rel=1e-12)
+    per_cycle = np.mean([c["opener"]["energy"]["hysteresis_J"] + c["closer"]["energy"]["hysteresis_J"]
+                         for c in doc["cycles"]])
+    assert doc["energy_per_cycle_J"]["hysteresis_J"] == pytest.approx(per_cycle, rel=1e-12)
+    published, _ = run_simulation(SimConfig.noise_free(), 1, "3")
+    assert published["energy_per_cycle_J"]["hysteresis_J"] is None
+
+
+@pytest.mark.parametrize("lam,W", [([0.0, 0.1, 0.05], [0.0, 1e-3, 2e-3]), ([0.0, 0.1], [0.0, -1e-3]),
+                                   ([0.0], [0.0]), ([0.0, float("nan")], [0.0, 1e-3])])
+def test_a_hysteresis_curve_that_is_not_increasing_finite_and_non_negative_is_refused(model_dir, tmp_path, lam, W):
+    d = _copy(model_dir, tmp_path)
+    _with_iron_loss(d, lam, W)
+    with pytest.raises(ModelError, match="transient_summary.json.*hysteresis"):
+        load_model(str(d))
+
+
 def test_a_nan_in_a_converged_cell_is_refused_naming_the_point(tmp_path):
     """One NaN in a converged cell silently dropped that gap row and current column (force 16 % off)."""
     ds = synthetic_table("opener")
