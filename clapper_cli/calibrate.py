@@ -15,10 +15,12 @@ from fit.calibration import (
     evaluate,
     report_rows,
 )
+from geometry.buildability import buildability
 from lpm import strict_json
 from lpm.published import MAGNETS
 
 from .config import Config, load_config
+from .errors import UsageError
 from .ranges import check
 
 __all__ = ["register", "command", "calibration_report"]
@@ -36,16 +38,19 @@ def _summary(rows: list[dict]) -> dict:
     }
 
 
-def calibration_report(cfg: Config, refit: bool = False, verbose: bool = False, max_evaluations: int = 450) -> dict:
-    """Every calibration and informational point (FEA vs the published LPM) and the target summary.
+def calibration_report(cfg: Config, refit: bool = False, verbose: bool = False, max_evaluations: int = 450,
+                       buildable: bool = False) -> dict:
+    """Every calibration and informational point (FEA vs the published LPM), the target summary, buildability.
 
-    With ``refit`` the calibration runs first (from its documented start) and its values are reported.
+    With ``refit`` the calibration runs first (from its documented start, ``buildable``: with the mechanics and
+    winding constraints) and its values are reported.
     """
     out = {}
+    act = cfg.actuator
     if refit:
         res = calibrate(cfg.actuator, max_evaluations=max_evaluations, verbose=verbose,
-                        log=lambda s: print(s, file=sys.stderr, flush=True))
-        rows = res.rows
+                        log=lambda s: print(s, file=sys.stderr, flush=True), buildable=buildable)
+        rows, act = res.rows, res.actuator
         out["calibrated"] = {"values": res.values, "evaluations": res.evaluations, "objective": res.objective,
                              "optimizer": res.message,
                              "geometry": {m: {k: getattr(res.actuator.magnet(m), k) for k in
@@ -55,15 +60,17 @@ def calibration_report(cfg: Config, refit: bool = False, verbose: bool = False, 
     else:
         rows = [r for m in MAGNETS for r in evaluate(cfg.actuator.magnet(m), CALIBRATION_POINTS + INFORMATIONAL_POINTS,
                                                      cfg.actuator.mesh)]
-    return {"points": rows, "summary": _summary(rows), **out}
+    return {"points": rows, "summary": _summary(rows), "buildability": buildability(act), **out}
 
 
 def command(args: argparse.Namespace) -> int:
     """Run ``calibrate``."""
     cfg = load_config(args.config)
     check("--max-evaluations", args.max_evaluations, integer=True)
+    if args.buildable and not args.fit:
+        raise UsageError("calibrate: --buildable constrains the refit; give it with --fit")
     rep = calibration_report(cfg, refit=args.fit, verbose=args.fit and not args.json,
-                             max_evaluations=args.max_evaluations)
+                             max_evaluations=args.max_evaluations, buildable=args.buildable)
     if args.json:
         print(strict_json.dumps(rep, indent=1))
     else:
@@ -71,6 +78,7 @@ def command(args: argparse.Namespace) -> int:
             print(strict_json.dumps(rep["calibrated"]["geometry"], indent=1))
         print(report_rows(rep["points"]))
         print(strict_json.dumps(rep["summary"]))
+        print(strict_json.dumps({"buildability": rep["buildability"]}))
     return 0
 
 
@@ -83,5 +91,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "pivot-clearance, resultant-radius and one-plate constraints (docs/calibration.md)")
     c.add_argument("--max-evaluations", type=int, default=450,
                    help="FEA evaluations the --fit optimiser may use (the default run converged in 220)")
+    c.add_argument("--buildable", action="store_true",
+                   help="with --fit: also the armature inertia within 15 %% of what Table B.2's mass allows, a "
+                        "copper fill <= 0.6 and the stem-side pole edge clear of the valve stem "
+                        "(geometry/buildability.py)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=command)

@@ -41,13 +41,15 @@ from scipy.optimize import minimize
 from fem.driver import SolverSettings, magnet_model, materials_for
 from fem.post import evaluate_point
 from geometry import Actuator, MagnetGeometry, MeshSettings, estimate_end_winding_inductance
+from geometry.buildability import allowed_inertia, armature_inertia, copper_fill, stem_clearance
 from lpm.published import LEVER_MAGNET_M, LEVER_VALVE_M, MAGNETS
 from lpm.saturable import TABLE_B1
 from lpm.saturable import flux_linkage as lpm_flux
 from lpm.saturable import force as lpm_force
 
 __all__ = ["CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "FITTED", "SHARED", "START", "BOUNDS", "FORCE_WEIGHT",
-           "RADIUS_TOLERANCE", "FORCE_TOLERANCE", "evaluate", "calibrate", "apply", "report_rows", "CalibrationResult"]
+           "RADIUS_TOLERANCE", "FORCE_TOLERANCE", "evaluate", "calibrate", "apply", "report_rows", "CalibrationResult",
+           "INERTIA_TOLERANCE", "MAX_COPPER_FILL", "buildable_margins"]
 
 #: (magnet, gap_mm, current_A) of docs/theory.md §3's calibration table, with 0.10 and 0.25 mm at 20 A for both magnets
 CALIBRATION_POINTS = [
@@ -75,6 +77,9 @@ FORCE_WEIGHT = 0.25
 RADIUS_TOLERANCE = 0.15
 #: docs/theory.md §3: the FEA valve force within ±35 % of the published LPM's at every calibration point.
 FORCE_TOLERANCE = 0.35
+#: ``--buildable``: the plate's inertia within this of what Table B.2 allows, the copper fill at most this.
+INERTIA_TOLERANCE = 0.15
+MAX_COPPER_FILL = 0.6
 #: The armature plate reaches this far past the outer pole edge [m], and at least this far past l_v.
 PLATE_OVERHANG_M = 3.0e-3
 LEVER_OVERHANG_M = 2.0e-3
@@ -148,9 +153,25 @@ def _unpack(x, names):
     return dict(zip(names, (float(v) for v in x), strict=True))
 
 
+def buildable_margins(act: Actuator) -> np.ndarray:
+    """Return the ``--buildable`` constraints of an actuator, each >= 0 when met (geometry.buildability).
+
+    The plate's inertia about the pivot within :data:`INERTIA_TOLERANCE` of what Table B.2's identified mass
+    allows, each coil's copper fill at most :data:`MAX_COPPER_FILL`, the stem-side pole edge inside the stem
+    allowance (in mm, so that all are of order one).
+    """
+    r = armature_inertia(act.opener) / allowed_inertia()
+    return np.array([INERTIA_TOLERANCE - (r - 1.0), INERTIA_TOLERANCE + (r - 1.0),
+                     *(MAX_COPPER_FILL - copper_fill(act.magnet(m)) for m in MAGNETS),
+                     stem_clearance(act.opener) * 1e3])
+
+
 def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = False,
-              log: Callable[[str], None] = print) -> CalibrationResult:
-    """Fit :data:`SHARED` and, per magnet, :data:`FITTED` dimensions under the buildability constraints."""
+              log: Callable[[str], None] = print, buildable: bool = False) -> CalibrationResult:
+    """Fit :data:`SHARED` and, per magnet, :data:`FITTED` dimensions under the buildability constraints.
+
+    ``buildable``: also the mechanics and winding constraints of :func:`buildable_margins`.
+    """
     names = list(SHARED) + [f"{m}.{k}" for m in MAGNETS for k in FITTED]
     clearance = {m: act.magnet(m).pivot_clearance_m for m in MAGNETS}
     lo, hi, x0 = [], [], []
@@ -197,9 +218,10 @@ def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = Fals
     ):  # every entry >= 0: the minimax bounds, |T/F_n / l_m - 1| <= 15 %, |F/F_ref - 1| <= 35 %
         el, ef, er = errors(z)
         rel_F = np.expm1(ef)
+        extra = buildable_margins(actuator_at(z[:n])[0]) if buildable else []
         return np.concatenate([z[n] - el, z[n] + el, z[n + 1] - ef, z[n + 1] + ef,
                                RADIUS_TOLERANCE - er, RADIUS_TOLERANCE + er,
-                               FORCE_TOLERANCE - rel_F, FORCE_TOLERANCE + rel_F])
+                               FORCE_TOLERANCE - rel_F, FORCE_TOLERANCE + rel_F, extra])
 
     z0 = np.array(x0) / scale
     el, ef, _ = errors(z0)

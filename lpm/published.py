@@ -12,6 +12,7 @@ import math
 __all__ = [
     "MU0", "NU0", "P_ATM", "MAGNETS", "STROKE_M", "HALF_STROKE_M", "LEVER_VALVE_M", "LEVER_MAGNET_M",
     "RESISTANCE_OHM", "EXCITATION_TURNS", "SENSE_TURNS", "RESISTIVITY_OHM_M", "TABLE_B1_VALUES", "TABLE_B2_VALUES",
+    "VALVE_MASS_KG", "ARMATURE_INERTIA_KG_M2",
     "TABLE_B2_F1", "VALVE_AREA_M2", "DISCHARGE_COEFFICIENT", "GAS_FORCE_COEFFICIENT", "GAMMA_PER_BAR_N",
     "HEAD_VOLUME_M3", "BORE_M", "EXHAUST_VALVES_PER_CYLINDER", "TABLE_4_1_GAPS_MM", "TABLE_4_1_MMF_AT",
     "TABLE_6_1_GAPS_MM", "TABLE_6_1_MMF_AT", "SUPPLY_V", "CURRENT_LIMIT_A", "SEATING_VELOCITY_MAX_M_PER_S",
@@ -54,6 +55,10 @@ TABLE_B1_VALUES = {
 #: Table B.2: grey-box identified mechanics (effective mass; docs/theory.md §12 on m_v + I_o/l_v^2);
 #: ``lpm.mechanics.TABLE_B2`` holds them as :class:`~lpm.mechanics.MechParams`.
 TABLE_B2_VALUES = {"m_kg": 0.116, "b_N_s_per_m": 3.390, "k_N_per_m": 117.010e3, "F_v_N": 23.402}
+#: Table B.2's split of the mass: the valve's own m_v [kg] and the armature's (and torsion bar's) inertia about the
+#: pivot I_o [kg m^2] (m_v + I_o/l_v^2 = 0.080 kg, not the identified 0.116 kg: docs/theory.md §12).
+VALVE_MASS_KG = 0.037
+ARMATURE_INERTIA_KG_M2 = 6.190e-5
 #: Table B.2's gas-shape coefficients c1 [1], c2 [1/m], c3 [1/m^2] as printed (docs/theory.md §12: inconsistent).
 TABLE_B2_F1 = (0.997, 31.875, -11437.5)
 #: Valve face area A_v [m^2], discharge coefficient C_d and gas-force coefficient C_gf (Table B.2).
