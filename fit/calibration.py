@@ -182,11 +182,13 @@ def calibrate(act: Actuator, *, max_evaluations: int = 400, verbose: bool = Fals
         hi.append(b[1])
         x0.append(max(START[k], lo[-1]))
     scale = np.array([max(abs(v), 1e-3) for v in x0])
+    lo_b, hi_b = np.array(lo, float), np.array(hi, float)
     mesh = act.mesh
     cache: dict = {}
 
     def actuator_at(x: np.ndarray):
-        vals = _unpack(np.asarray(x) * scale, names)
+        # COBYQA may probe a point a little outside the bounds; the geometry is evaluated inside them
+        vals = _unpack(np.clip(np.asarray(x) * scale, lo_b, hi_b), names)
         shared = {k: vals[k] for k in SHARED}
         per = {m: {**shared, **{k: vals[f"{m}.{k}"] for k in FITTED}} for m in MAGNETS}
         return _plate(Actuator(opener=apply(act.opener, per["opener"]), closer=apply(act.closer, per["closer"]),

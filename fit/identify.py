@@ -56,6 +56,9 @@ class FeaTable:
         The geometry's residual magnetic gap at the seat, in valve travel [m].
     geometry_hash, grid : str
         Provenance.
+    coenergy_J : ndarray or None, shape (gaps, currents)
+        Magnetic coenergy (end winding included) [J]: with the flux linkage and the force, the plant's one
+        coenergy (:class:`fit.coenergy.CoenergyInterpolant`).  Not part of :meth:`content_digest`.
     """
 
     magnet: str
@@ -71,6 +74,12 @@ class FeaTable:
     seat_residual_gap_m: float
     geometry_hash: str
     grid: str
+    coenergy_J: np.ndarray | None = None
+
+    def converged_coenergy(self) -> np.ndarray:
+        """Return the coenergy on the block of :meth:`converged_block`."""
+        ok = np.isfinite(self.flux_linkage_Wb)
+        return self.coenergy_J[np.ix_(np.all(ok, axis=1), np.all(ok, axis=0))]
 
     def converged_block(self):
         """(gap, current, lambda, F, sense) restricted to the gaps and currents where every point converged."""
@@ -105,12 +114,13 @@ def fea_table(ds: xr.Dataset) -> FeaTable:
     lam = np.where(ok, ds.flux_linkage_Wb.values, np.nan)
     F = np.where(ok, ds.force_valve_N.values, np.nan)
     sense = np.where(ok, ds.sense_flux_linkage_Wb.values, np.nan) * geom["turns"] / geom["sense_turns"]
+    W = np.where(ok, ds.coenergy_J.values, np.nan)
     return FeaTable(magnet=ds.attrs["magnet"], gap_m=gap, current_A=cur, flux_linkage_Wb=lam, force_N=F,
                     sense_Wb=sense, turns=int(geom["turns"]), sense_turns=int(geom["sense_turns"]),
                     resistance_ohm=float(geom.get("resistance_ohm", RESISTANCE_OHM[ds.attrs["magnet"]])),
                     end_winding_H=float(geom.get("end_winding_inductance_H", 0.0)),
                     seat_residual_gap_m=float(geom.get("seat_residual_gap_m", SEAT_RESIDUAL_GAP_M[ds.attrs["magnet"]])),
-                    geometry_hash=str(ds.attrs["geometry_hash"]), grid=str(ds.attrs["grid"]))
+                    geometry_hash=str(ds.attrs["geometry_hash"]), grid=str(ds.attrs["grid"]), coenergy_J=W)
 
 
 @dataclass(frozen=True)

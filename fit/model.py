@@ -18,6 +18,7 @@ from lpm.forms import LPMParams
 from lpm.magnets import GapTables
 from lpm.published import RESISTANCE_OHM
 
+from .coenergy import CoenergyInterpolant
 from .identify import FeaTable
 from .lookup import LookupTables, TableInterpolant, invert_rows
 
@@ -85,24 +86,23 @@ def plant_tables(table: FeaTable, n_gap: int = 321, n_cur: int = 401, n_lam: int
                  i_max: float = 40.0) -> GapTables:
     """Sample the hybrid plant's tables from the FEA table on a **logarithmic gap grid**.
 
-    lambda, F, i(lambda) and the sensed flux from the monotone interpolant (fine where the field changes
-    fastest).
+    lambda and F from the table's one coenergy (:class:`fit.coenergy.CoenergyInterpolant`: the force is the
+    gap derivative of the coenergy whose current derivative is the flux linkage), i(lambda) its inverse, the
+    sensed flux from the monotone interpolant; the grid is fine where the field changes fastest.
 
     The exported regular tables (uniform gap steps of 40 um) erred by up to ~15 % in the current below
     0.1 mm; this grid keeps the plant's own round trip i -> lambda -> i within ~0.1 %.
     """
     gap, cur, lam, F, sense = table.converged_block()
-    L = TableInterpolant(gap, cur, lam)
-    Fi = TableInterpolant(gap, cur, F)
     off = table.seat_residual_gap_m
+    one = CoenergyInterpolant(gap, cur, lam, F, table.converged_coenergy(), off)
     g0 = float(gap.min())
     lg0 = math.log(g0 + off)
     lg = np.linspace(lg0, math.log(min(float(gap.max()), 8e-3) + off), n_gap)
     g = np.clip(np.exp(lg) - off, float(gap.min()), float(gap.max()))
     di = i_max / (n_cur - 1)
     ci = np.linspace(0.0, i_max, n_cur)
-    lam_t = L.grid(g, ci)
-    F_t = np.maximum(Fi.grid(g, ci), 0.0)
+    lam_t, F_t = one.grid(g, ci)
     S_t = TableInterpolant(gap, cur, sense).grid(g, ci)
     lam_max = float(np.nanmax(lam_t))
     cur_t = invert_rows(ci, lam_t, np.linspace(0, lam_max, n_lam), clamp=False)

@@ -257,14 +257,16 @@ def test_tables_round_trip_through_netcdf_and_csv_with_units(quick_tables, tmp_p
 @pytest.mark.slow
 def test_the_default_grid_resolves_the_saturation_knee_near_the_seat():
     """Held-out FEA points near the seat (0.04, 0.06, 0.085 mm x 1.5-4.5 A, the holding and landing currents)
-    against the plant's interpolation (fit.lookup.TableInterpolant, monotone PCHIP) of tables on the default
-    grid's MMFs: within 1 % in flux and 2 % in force (measured 0.44 / 0.89 % on this coarse mesh). Table 4.1's
-    MMFs alone (the negative control) jump 100 -> 200 A-turns across the knee: 4.9 / 9.5 %."""
+    against the interpolation of tables on the default grid's MMFs, the lookups' (fit.lookup.TableInterpolant,
+    monotone PCHIP) and the plant's one coenergy (fit.coenergy.CoenergyInterpolant): within 1 % in flux and
+    2 % in force (measured on this coarse mesh: 0.44 / 0.89 % with PCHIP, 0.05 / 0.10 % from the coenergy).
+    Table 4.1's MMFs alone (the negative control) jump 100 -> 200 A-turns across the knee: 4.9 / 9.5 %."""
     import numpy as np
 
     from fem.driver import SolverSettings, continuation, magnet_model, materials_for
     from fem.grids import GRIDS
     from fem.post import raw_point, scale_point
+    from fit.coenergy import CoenergyInterpolant
     from fit.lookup import TableInterpolant
     from geometry import MeshSettings, default_opener
 
@@ -275,7 +277,7 @@ def test_the_default_grid_resolves_the_saturation_knee_near_the_seat():
 
     def point(model, sol, m):
         sc = scale_point(raw_point(model, sol, geom, False), geom, m)
-        return sc["flux_linkage_Wb"], sc["force_valve_N"]
+        return sc["flux_linkage_Wb"], sc["force_valve_N"], sc["coenergy_J"]
 
     ref = {}
     for g, i in held:
@@ -284,13 +286,19 @@ def test_the_default_grid_resolves_the_saturation_knee_near_the_seat():
     worst = {}
     for name in ("thesis", "table-4.1"):
         mmfs = GRIDS[name].mmf_At
-        tab = np.zeros((2, len(gaps), len(mmfs)))
+        tab = np.zeros((3, len(gaps), len(mmfs)))
         for k, g in enumerate(gaps):
             model = magnet_model(geom, g * 1e-3, mesh, st, mats)
             for j, (m, sol) in enumerate(continuation(model, mmfs, st.tol)):
                 tab[:, k, j] = point(model, sol, m)
-        L, F = (TableInterpolant(np.array(gaps) * 1e-3, np.array(mmfs) / geom.turns, t) for t in tab)
+        gm, cur = np.array(gaps) * 1e-3, np.array(mmfs) / geom.turns
+        L, F = (TableInterpolant(gm, cur, t) for t in tab[:2])
         worst[name] = (max(abs(float(L(g * 1e-3, i)[0]) / ref[g, i][0] - 1) for g, i in held),
                        max(abs(float(F(g * 1e-3, i)[0]) / ref[g, i][1] - 1) for g, i in held))
+        one = CoenergyInterpolant(gm, cur, *tab, geom.seat_residual_gap_m)
+        err = [(float(lam[0, 0]) / ref[g, i][0] - 1, float(f[0, 0]) / ref[g, i][1] - 1)
+               for (g, i), (lam, f) in ((h, one.grid([h[0] * 1e-3], [h[1]])) for h in held)]
+        worst[name + " coenergy"] = tuple(np.max(np.abs(err), axis=0))
     assert worst["thesis"][0] < 0.01 and worst["thesis"][1] < 0.02, worst
+    assert worst["thesis coenergy"][0] < 0.01 and worst["thesis coenergy"][1] < 0.02, worst
     assert worst["table-4.1"][0] > 0.03 and worst["table-4.1"][1] > 0.06, worst
