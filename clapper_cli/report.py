@@ -12,6 +12,7 @@ from urllib.parse import quote, unquote
 from clapper_control.config import SimConfig
 from fem.grids import Grid
 from fem.tables import software_versions
+from geometry.buildability import buildability
 from lpm.atomic import write_text_atomic
 from lpm.saturable import TABLE_B1
 
@@ -37,6 +38,24 @@ def _figures(out: str, rec_t: dict, rec_v: dict) -> list:
     figs.append(("validation error map (Fig. 7.5 style) on the example dataset",
                  os.path.basename(rec_v["info"]["files"]["error_map"])))
     return figs
+
+
+def _buildability(cfg: Config) -> list:
+    """Whether the geometry could be built with the published mechanics and winding (docs/calibration.md)."""
+    b = buildability(cfg.actuator)
+    fill, fill_b1 = b["copper_fill"], b["copper_fill_table_b1_resistivity"]
+    return ["## Could this armature and these coils be built? (geometry/buildability.py)", "",
+            f"- armature plate: {b['armature_mass_kg']:.3f} kg, inertia about the pivot "
+            f"{b['armature_inertia_kg_m2']:.3g} kg m², {b['inertia_ratio']:.2f} x what Table B.2's identified "
+            f"moving mass allows ({b['allowed_inertia_kg_m2']:.3g} kg m²); the plant uses Table B.2's mass, so "
+            "mechanics and magnetics describe different armatures by that factor. No uniform plate that carries "
+            "Table B.1's saturation flux at 1.6 T and reaches the valve can be below "
+            f"{b['least_uniform_plate_inertia_kg_m2']['1.6 T']:.3g} kg m².",
+            "- copper fill of a coil side for the published resistance (annealed copper): opener "
+            f"{fill['opener']:.2f}, closer {fill['closer']:.2f} (with Table B.1's copper resistivity "
+            f"{fill_b1['opener']:.2f} / {fill_b1['closer']:.2f})",
+            f"- the opener's outer pole edge {'clears' if b['stem_clearance_m'] >= 0 else 'overlaps'} the valve "
+            f"stem's allowance by {abs(b['stem_clearance_m']) * 1e3:.1f} mm", ""]
 
 
 def _fea_and_fit(recs: dict) -> list:
@@ -274,6 +293,7 @@ def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, 
           f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "
           f"This run: {wall_s:.1f} s; stages " + ", ".join(f"{k} {v}" for k, v in stages.ran.items())
           + f" (wall time when each last ran: {times}).", ""]
+    md += _buildability(cfg)
     md += _fea_and_fit(recs)
     md += _downstream(out, recs, figs, tcfg, scfg)
     md += _export_section(out, recs.get("export"))

@@ -40,7 +40,7 @@ def test_run_quick_writes_every_artefact(quick_run):
     emap = json.loads((quick_run / "transient_summary.json").read_text())["eddy_map"]
     plant = json.loads((quick_run / "simulate_identified" / "simulate.json").read_text())["config"]
     assert plant["eddy_current_lpm_R_ohm"] == {m: emap[m]["R_e_plant_ohm"] for m in ("opener", "closer")}
-    assert "The eddy branch from a small sine" in md
+    assert "The eddy branch from a small sine" in md and "Could this armature and these coils be built" in md
     for tag in ("identified", "published"):
         for f in ("simulate.json", "simulate_traces.png", "simulate_phase_plane.png",
                   "simulate_impact_histograms.png"):
