@@ -152,6 +152,7 @@ class LawSettings:
     profile_slew_fraction: float
     profile_force_floor: float
     profile_seat_gap_m: float
+    profile_seated_margin: float
 
 
 @dataclass(frozen=True)
@@ -283,6 +284,7 @@ class SimConfig:
     profile_slew_fraction: float = 0.2           # ... the profile's pull rises at this fraction of the bridge's rate
     profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
     profile_seat_gap_m: float = 5e-6             # ... and never below the spring's this close to the seat
+    profile_seated_margin: float = 0.1           # ... and, measured at the seat, this much above the spring's
     # the controller's spring k: "landing" moved by each opener landing's force bias at the seat, "flight"
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
@@ -335,7 +337,7 @@ class SimConfig:
         return LawSettings(self.poles, self.v_final_m_per_s, self.overtravel_m, self.integral,
                            self.integral_gain_N_per_m_s, self.integral_limit_N, self.supply_V, self.seated_tolerance_m,
                            self.profile_velocity_gain_per_s, self.profile_force_gain_per_s, self.profile_slew_fraction,
-                           self.profile_force_floor, self.profile_seat_gap_m)
+                           self.profile_force_floor, self.profile_seat_gap_m, self.profile_seated_margin)
 
     @cached_property
     def reference(self) -> ReferenceSettings:

@@ -327,7 +327,7 @@ class ProfileLanding(FlatnessLanding):
         self.K_v, self.K_F = c.profile_velocity_gain_per_s, c.profile_force_gain_per_s
         self.K_i = self.K_v * self.K_v / 4.0
         self.rho, self.floor = c.profile_slew_fraction, c.profile_force_floor
-        self.seat_gap = c.profile_seat_gap_m
+        self.seat_gap, self.seated_margin = c.profile_seat_gap_m, c.profile_seated_margin
         self.a_dec = 0.0
 
     def start(self, y: float, yd: float, lam: float, F_d: float):
@@ -405,7 +405,9 @@ class ProfileLanding(FlatnessLanding):
         a_star = -dvdg * yd + self.K_v * ev
         spring = m.k_N_per_m * y - self.F_pre + F_d
         F_star = max(m.m_kg * a_star + m.b_N_s_per_m * yd + spring + self.F_I, self.floor * spring, 0.0)
-        if HALF_STROKE_M - y < self.seat_gap:  # the last micrometres: no more braking, the pull holds the seat
+        if seated:  # measured at the seat while the estimate still lags: pull it there, with a margin over the
+            F_star = max(F_star, (1.0 + self.seated_margin) * spring)  # model's push (no impact left to soften)
+        elif HALF_STROKE_M - y < self.seat_gap:  # the last micrometres: no more braking, the pull holds the seat
             F_star = max(F_star, spring)
         F, F_y, F_lam, i_m = force_derivatives(self.ctrl, y, max(lam, 1e-9))
         num = self.K_F * (F_star - F) - F_y * yd

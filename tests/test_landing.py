@@ -164,6 +164,27 @@ def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the
     assert raising == (seat_gap_m > 0), (u, mag.R * i)
 
 
+@pytest.mark.parametrize("margin", [SimConfig.profile_seated_margin, 0.0])
+def test_measured_at_the_seat_the_profile_law_pulls_above_the_spring_while_its_estimate_lags(margin):
+    """Contact made (the measured position at the seat) while the estimate is still 20 um out, with a pull 5 %
+    above the model's push: without a margin the law keeps tracking its profile and brakes (lowers the flux),
+    which on the one-coenergy plant lifted 1 % of the armatures 5-7 um off the seat after contact; with the
+    default 10 % margin over the push it raises the pull instead."""
+    mags = _published()
+    m = TABLE_B2
+    cfg = SimConfig.noise_free(controller="profile", profile_seated_margin=margin)
+    mag = mags["opener"]
+    law = ProfileLanding(mag, m, m.F_v_N, cfg.law, None, 2e-3)
+    law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
+    y = HALF_STROKE_M - 20e-6
+    spring = m.k_N_per_m * HALF_STROKE_M - m.F_v_N
+    i = mag.current_for_force(20e-6, 1.05 * spring)
+    lam = mag.flux(20e-6, i)
+    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0, y_meas=HALF_STROKE_M)
+    raising = u > mag.R * i  # dlambda/dt = u - R i
+    assert raising == (margin > 0.05), (u, mag.R * i)
+
+
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
     law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N,
                          SimConfig.noise_free(controller="profile").law, None, 2e-3)
