@@ -90,11 +90,11 @@ def test_a_table_plant_closes_its_energy_books_over_a_cycle():
     from clapper_control.cycle import CycleSimulation
     from clapper_control.landing import nominal_references
     from clapper_control.models import ControllerModel, PlantModel
-    from clapper_control.plant import ENERGY_NAMES
     from lpm.magnets import SaturableMagnet
     from lpm.mechanics import TABLE_B2
     from lpm.published import RESISTANCE_OHM
     from lpm.saturable import TABLE_B1
+    from tests.test_landing import cycle_energy_books
 
     plant = {}
     for m in ("opener", "closer"):
@@ -104,17 +104,6 @@ def test_a_table_plant_closes_its_energy_books_over_a_cycle():
     cfg = SimConfig.noise_free()
     nominal = {k: v[0] for k, v in nominal_references(ctrl, TABLE_B2, cfg.reference).items()}
     sim = CycleSimulation(PlantModel(plant), ControllerModel(ctrl, nominal=nominal), cfg)
-    p = sim.plant
-
-    def stored():
-        return sim.o.stored_energy(p.x) + sim.c.stored_energy(p.x)
-
-    W0, E0 = stored(), dict(zip(ENERGY_NAMES, p.energy, strict=True))
-    sim.hold(sim.c, sim.o, cfg.hold_s)
-    sim.stroke(sim.o, sim.c, 3.0)
-    sim.stroke(sim.c, sim.o, 0.0)
-    E = {k: v - E0[k] for k, v in zip(ENERGY_NAMES, p.energy, strict=True)}
-    supply = E["supply_opener_J"] + E["supply_closer_J"]
-    balance = supply - (E["copper_opener_J"] + E["copper_closer_J"] + (stored() - W0) + E["work_on_armature_J"])
+    supply, balance, E = cycle_energy_books(sim, cfg)
     assert supply > 0.1 and abs(E["work_on_armature_J"]) > 1e-3
     assert abs(balance) <= 1e-4 * supply, (balance, supply)

@@ -143,18 +143,21 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     assert g0 / v0 < law.tf < g0 / cfg.v_final_m_per_s
 
 
+def _engaged_profile_law(**settings):
+    """The published opener's profile law, engaged at 1.5 mm at 2.2 m/s (the settings changed as given)."""
+    mag, m = _published()["opener"], TABLE_B2
+    law = ProfileLanding(mag, m, m.F_v_N, SimConfig.noise_free(controller="profile", **settings).law, None, 2e-3)
+    law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
+    return mag, m, law
+
+
 @pytest.mark.parametrize("seat_gap_m", [SimConfig.profile_seat_gap_m, 0.0])
 def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the_seat(seat_gap_m):
     """3 um from the seat, faster than the profile, with a pull below the spring's: far from the seat the law
     would brake (lower the flux); in the last 5 um (the default) it raises the pull to the spring's instead,
     so that the armature is not thrown off the seat after contact (the 3000 rpm lift-offs).  Without: it brakes.
     """
-    mags = _published()
-    m = TABLE_B2
-    cfg = SimConfig.noise_free(controller="profile", profile_seat_gap_m=seat_gap_m)
-    mag = mags["opener"]
-    law = ProfileLanding(mag, m, m.F_v_N, cfg.law, None, 2e-3)
-    law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
+    mag, m, law = _engaged_profile_law(profile_seat_gap_m=seat_gap_m)
     y = HALF_STROKE_M - 3e-6
     spring = m.k_N_per_m * y - m.F_v_N
     i = mag.current_for_force(3e-6, 0.8 * spring)
@@ -170,12 +173,7 @@ def test_measured_at_the_seat_the_profile_law_pulls_above_the_spring_while_its_e
     above the model's push: without a margin the law keeps tracking its profile and brakes (lowers the flux),
     which on the one-coenergy plant lifted 1 % of the armatures 5-7 um off the seat after contact; with the
     default 10 % margin over the push it raises the pull instead."""
-    mags = _published()
-    m = TABLE_B2
-    cfg = SimConfig.noise_free(controller="profile", profile_seated_margin=margin)
-    mag = mags["opener"]
-    law = ProfileLanding(mag, m, m.F_v_N, cfg.law, None, 2e-3)
-    law.start(HALF_STROKE_M - 1.5e-3, 2.2, 0.05, 0.0)
+    mag, m, law = _engaged_profile_law(profile_seated_margin=margin)
     y = HALF_STROKE_M - 20e-6
     spring = m.k_N_per_m * HALF_STROKE_M - m.F_v_N
     i = mag.current_for_force(20e-6, 1.05 * spring)
@@ -376,6 +374,23 @@ def test_a_bouncing_stop_is_counted_as_bounces():
 
 
 # -- energy bookkeeping ---------------------------------------------------------------------------------------
+def cycle_energy_books(sim: CycleSimulation, cfg: SimConfig):
+    """Run a hold and two strokes; return (supply [J], supply - losses - stored change - work [J], the parts)."""
+    p = sim.plant
+
+    def stored():
+        return sim.o.stored_energy(p.x) + sim.c.stored_energy(p.x)
+
+    W0, E0 = stored(), dict(zip(ENERGY_NAMES, p.energy, strict=True))
+    sim.hold(sim.c, sim.o, cfg.hold_s)
+    sim.stroke(sim.o, sim.c, 3.0)
+    sim.stroke(sim.c, sim.o, 0.0)
+    E = {k: v - E0[k] for k, v in zip(ENERGY_NAMES, p.energy, strict=True)}
+    supply = E["supply_opener_J"] + E["supply_closer_J"]
+    losses = E["copper_opener_J"] + E["copper_closer_J"] + E["eddy_opener_J"] + E["eddy_closer_J"]
+    return supply, supply - (losses + (stored() - W0) + E["work_on_armature_J"]), E
+
+
 @pytest.mark.parametrize("R_e", [0.0, 4.0])
 def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_cycle(R_e):
     """Supply = copper + eddy + change of the stored magnetic energy + electromagnetic work on the armature.
@@ -391,19 +406,7 @@ def test_energy_drawn_equals_losses_plus_stored_energy_change_plus_work_over_a_c
     eddy = {"opener": R_e, "closer": R_e}
     sim = CycleSimulation(PlantModel(mags, eddy_R_ohm=eddy), ControllerModel(mags, eddy_R_ohm=eddy, nominal=nominal),
                           cfg)
-    p = sim.plant
-
-    def stored():
-        return sim.o.stored_energy(p.x) + sim.c.stored_energy(p.x)
-
-    W0, E0 = stored(), dict(zip(ENERGY_NAMES, p.energy, strict=True))
-    sim.hold(sim.c, sim.o, cfg.hold_s)
-    sim.stroke(sim.o, sim.c, 3.0)
-    sim.stroke(sim.c, sim.o, 0.0)
-    E = {k: v - E0[k] for k, v in zip(ENERGY_NAMES, p.energy, strict=True)}
-    supply = E["supply_opener_J"] + E["supply_closer_J"]
-    losses = E["copper_opener_J"] + E["copper_closer_J"] + E["eddy_opener_J"] + E["eddy_closer_J"]
-    balance = supply - (losses + (stored() - W0) + E["work_on_armature_J"])
+    supply, balance, E = cycle_energy_books(sim, cfg)
     assert supply > 0.1 and E["work_on_armature_J"] != 0.0
     assert (E["eddy_opener_J"] > 0) == (R_e > 0)
     assert abs(balance) <= 2e-7 * supply, (balance, supply)
