@@ -38,13 +38,18 @@ IRON_LOSS_CURRENTS_A = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.
 _DEFAULTS = TransientSettings()
 
 
+def _p1_model(cfg: Config, magnet: str, gap_mm: float):
+    """Return (geometry, materials, P1 model) of one magnet at one held gap: what the transient FEA needs."""
+    geom = cfg.actuator.magnet(magnet)
+    mats = materials_for(geom, cfg.materials_dir)
+    settings = dataclasses.replace(cfg.solver, element_order=1)
+    return geom, mats, magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, mats)
+
+
 def transient_case(job: tuple) -> dict:
     """One transient comparison (a picklable job for the process pool); writes its netCDF trace and PNG."""
     cfg, magnet, gap_mm, waveform, dt_s, theta, out = job
-    geom = cfg.actuator.magnet(magnet)
-    settings = dataclasses.replace(cfg.solver, element_order=1)
-    mats = materials_for(geom, cfg.materials_dir)
-    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, mats)
+    geom, mats, model = _p1_model(cfg, magnet, gap_mm)
     r, tr = compare_case(model, geom, magnet, waveform, dt_s=dt_s, theta=theta)
     fea = tr["fea"]
     peak = float(fea.i_A.max())
@@ -122,22 +127,18 @@ def eddy_map_jobs(cfg: Config, magnets: Sequence[str], gaps_mm: Sequence[float],
 def eddy_map_case(job: tuple) -> list[dict]:
     """Return the small-signal eddy points of one magnet at one held gap, one per bias current."""
     cfg, magnet, gap_mm, biases, freq_Hz = job
-    geom = cfg.actuator.magnet(magnet)
-    settings = dataclasses.replace(cfg.solver, element_order=1)
-    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, settings, materials_for(geom, cfg.materials_dir))
+    geom, _, model = _p1_model(cfg, magnet, gap_mm)
     return [{"magnet": magnet, **small_signal_eddy(model, geom, b, freq_Hz)} for b in biases]
 
 
 def iron_loss_case(job: tuple) -> dict:
     """Return the hysteresis loss per pulse against the peak flux linkage of one magnet at one gap."""
     cfg, magnet, gap_mm, currents = job
-    geom = cfg.actuator.magnet(magnet)
-    mats = materials_for(geom, cfg.materials_dir)
-    model = magnet_model(geom, gap_mm * 1e-3, cfg.actuator.mesh, dataclasses.replace(cfg.solver, element_order=1),
-                         mats)
+    geom, mats, model = _p1_model(cfg, magnet, gap_mm)
     curve = hysteresis_curve(model, geom, mats, currents)
     return {"magnet": magnet, "gap_mm": gap_mm, "materials": sorted({c.name for c in mats.values()}),
-            "model": "Tellinen unipolar loops on the Modelica library's Everett parameters (fem/ironloss.py)",
+            "model": "Tellinen pulse loops (0 <= B <= B_pk) on the Modelica library's Everett parameters "
+                     "(fem/ironloss.py)",
             **(curve or {"lambda_Wb": None, "hysteresis_J": None})}
 
 

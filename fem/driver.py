@@ -14,8 +14,8 @@ from .materials import BHCurve, load_bh_curve
 from .post import PointResult, evaluate_point
 from .static import StaticModel, build_model
 
-__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "continuation", "solve_gap_sweep",
-           "secant_predictor"]
+__all__ = ["SolverSettings", "materials_for", "magnet_model", "solve_point", "continuation", "solve_currents",
+           "solve_gap_sweep", "secant_predictor"]
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,19 @@ def continuation(model: StaticModel, mmfs_At: Sequence[float], tol: float, todo:
         if sol.converged:
             hist.append((m, sol.a))
         yield m, sol
+
+
+def solve_currents(model: StaticModel, geom: MagnetGeometry, currents_A: Sequence[float], tol: float = 1e-8):
+    """Return ``[(current, solution)]`` of ``model`` at the coil currents by :func:`continuation` (ascending).
+
+    RuntimeError naming the current where a solve fails.
+    """
+    out = []
+    for m, sol in continuation(model, [float(c) * geom.turns for c in currents_A], tol):
+        if isinstance(sol, Exception) or not sol.converged:
+            raise RuntimeError(f"static solve at {m / geom.turns:g} A did not converge")
+        out.append((m / geom.turns, sol))
+    return out
 
 
 def solve_gap_sweep(geom: MagnetGeometry, gap_m: float, mmfs_At: Sequence[float], mesh: MeshSettings,

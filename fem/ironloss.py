@@ -27,16 +27,14 @@ from functools import lru_cache
 import numpy as np
 
 from geometry.params import MagnetGeometry
+from lpm.published import MU0
 
-from .driver import secant_predictor
+from .driver import solve_currents
 from .post import element_B, flux_linkage
-from .static import StaticModel
+from .static import StaticModel, element_areas
 
 __all__ = ["EverettParameters", "EVERETT", "limiting_loop", "tellinen_path", "unipolar_loop", "loop_table",
            "pulse_hysteresis_loss", "hysteresis_curve"]
-
-MU0 = 4e-7 * np.pi
-
 
 @dataclass(frozen=True)
 class EverettParameters:
@@ -152,9 +150,7 @@ def pulse_hysteresis_loss(model: StaticModel, a: np.ndarray, geom: MagnetGeometr
         raise ValueError("the hysteresis loss needs element_order 1 (P1): one flux density per element")
     Bx, By = element_B(model, a)
     b = np.hypot(Bx, By)
-    p, t = model.mesh.p, model.mesh.t
-    area = 0.5 * np.abs((p[0, t[1]] - p[0, t[0]]) * (p[1, t[2]] - p[1, t[0]])
-                        - (p[0, t[2]] - p[0, t[0]]) * (p[1, t[1]] - p[1, t[0]]))
+    area = element_areas(model.mesh)
     total = 0.0
     for region, curve in materials.items():
         if region not in model.mesh.subdomains:
@@ -175,13 +171,8 @@ def hysteresis_curve(model: StaticModel, geom: MagnetGeometry, materials: dict, 
     grade has no loop parameters.  A stroke whose landing coil peaks at flux linkage lambda loses
     ``hysteresis_J`` interpolated there.
     """
-    hist: list = []
     out = {"current_A": [], "lambda_Wb": [], "hysteresis_J": []}
-    for c in sorted(float(c) for c in currents_A):
-        sol = model.solve(c * geom.turns, secant_predictor(hist, c))
-        if not sol.converged:
-            raise RuntimeError(f"static solve at {c:g} A did not converge")
-        hist.append((c, sol.a))
+    for c, sol in solve_currents(model, geom, currents_A):
         w = pulse_hysteresis_loss(model, sol.a, geom, materials)
         if w is None:
             return None

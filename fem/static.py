@@ -31,7 +31,7 @@ from .kernel import P1Kernel
 from .linsolve import factorize
 from .materials import BHCurve
 
-__all__ = ["StaticModel", "StaticSolution", "StrandedCoil", "build_model"]
+__all__ = ["StaticModel", "StaticSolution", "StrandedCoil", "build_model", "element_areas"]
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ class StaticModel:
         j = np.zeros(self.mesh.nelements)
         for sign, regs in ((1.0, coil.positive), (-1.0, coil.negative)):
             els = np.concatenate([self.mesh.subdomains[r] for r in regs])
-            area = _areas(self.mesh)[els].sum()
+            area = element_areas(self.mesh)[els].sum()
             j[els] = sign / area
         jq = np.repeat(j[:, None], self.basis.nqp if hasattr(self.basis, "nqp") else self.basis.X.shape[1], axis=1)
         return forms.coil_current_load.assemble(self.basis, j=jq)
@@ -316,7 +316,8 @@ class StaticModel:
         return x, it, res, bool(res <= tol)
 
 
-def _areas(mesh: MeshTri) -> np.ndarray:
+def element_areas(mesh: MeshTri) -> np.ndarray:
+    """Return the area [m^2] of every triangle of ``mesh``."""
     p, t = mesh.p, mesh.t
     x, y = p[0, t], p[1, t]
     return 0.5 * np.abs((x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0]))

@@ -38,7 +38,7 @@ from geometry.regions import ARMATURE, CORE_LEGS, CORE_ROOT
 from lpm.circuit import Waveform
 from lpm.published import RESISTIVITY_OHM_M
 
-from .driver import secant_predictor
+from .driver import secant_predictor, solve_currents
 from .post import field_energy, flux_linkage, maxwell_torque
 from .static import StaticModel, factorize
 
@@ -287,14 +287,9 @@ def theta_step(prob: CoupledProblem, xn: np.ndarray, i_n: float, g_n: np.ndarray
 
 def bias_state(model: StaticModel, geom: MagnetGeometry, bias_A: float, steps: int = 6) -> np.ndarray:
     """Reduced potentials of the magnetostatic equilibrium at the coil current ``bias_A`` [A] (continuation)."""
-    hist: list = []
-    sol = None
-    for c in np.linspace(0.0, bias_A, steps + 1)[1:]:
-        sol = model.solve(c * geom.turns, secant_predictor(hist, c))
-        if not sol.converged:
-            raise RuntimeError(f"static solve at {c:g} A did not converge")
-        hist.append((c, sol.a))
-    return model.restrict(sol.a) if sol is not None else np.zeros(model.nred)
+    if bias_A <= 0.0:
+        return np.zeros(model.nred)
+    return model.restrict(solve_currents(model, geom, np.linspace(0.0, bias_A, steps + 1)[1:])[-1][1].a)
 
 
 def sine_response(prob: CoupledProblem, x0: np.ndarray, bias_A: float, amp_A: float, freq_Hz: float,

@@ -66,12 +66,7 @@ class CoenergyInterpolant:
         c = np.asarray(current_A, float)
         if g.min() < self.gap[0] - 1e-15 or g.max() > self.gap[-1] + 1e-15:
             raise ValueError("gaps outside the table's range")
-        uo = np.log(g + self.off)
-        zero = np.zeros(g.size)
-        W = np.column_stack([zero] + [h(uo) for h in self._W])
-        dW = np.column_stack([zero] + [h(uo, 1) for h in self._W])
-        L = np.column_stack([zero] + [p(uo) for p in self._lam])
-        dL = np.column_stack([zero] + [p(uo, 1) for p in self._lam])
+        W, dW, L, dL = self._nodes(g)
         lam = np.empty((g.size, c.size))
         F = np.empty_like(lam)
         for k in range(g.size):
@@ -81,9 +76,13 @@ class CoenergyInterpolant:
 
     def coenergy(self, gap_m: ArrayLike, current_A: ArrayLike) -> np.ndarray:
         """Return W' [J] on the tensor grid (the function whose derivatives :meth:`grid` gives)."""
-        uo = np.log(np.asarray(gap_m, float) + self.off)
-        zero = np.zeros(uo.size)
-        W = np.column_stack([zero] + [h(uo) for h in self._W])
-        L = np.column_stack([zero] + [p(uo) for p in self._lam])
+        W, _, L, _ = self._nodes(np.asarray(gap_m, float))
         c = np.asarray(current_A, float)
-        return np.array([CubicHermiteSpline(self.cur, W[k], L[k])(c) for k in range(uo.size)])
+        return np.array([CubicHermiteSpline(self.cur, W[k], L[k])(c) for k in range(W.shape[0])])
+
+    def _nodes(self, g: np.ndarray):
+        """W', dW'/du, lambda, dlambda/du at the gaps ``g`` and every current node (i = 0 first)."""
+        uo = np.log(g + self.off)
+        zero = np.zeros(uo.size)
+        return tuple(np.column_stack([zero] + [f(uo, d) for f in fs])
+                     for fs, d in ((self._W, 0), (self._W, 1), (self._lam, 0), (self._lam, 1)))
