@@ -108,6 +108,10 @@ def compare_case(model: StaticModel, geom: MagnetGeometry, magnet: str, waveform
     return out, {"fea": fea, "hybrid": hyb, "lpm": lpm, "hybrid_eddy": hyb_e}
 
 
+#: The small-signal experiment reads its admittance from this many last periods of the sine.
+FIT_PERIODS = 2
+
+
 def _phasor(t: np.ndarray, y: np.ndarray, w: float) -> complex:
     """Return Y of y(t) ~ c0 + c1 t + Re(Y e^{jwt}) by least squares (the drift term absorbs a slow transient)."""
     A = np.column_stack([np.ones_like(t), t - t[0], np.cos(w * t), np.sin(w * t)])
@@ -115,7 +119,8 @@ def _phasor(t: np.ndarray, y: np.ndarray, w: float) -> complex:
     return complex(c[2], -c[3])
 
 
-def admittance(t: np.ndarray, i: np.ndarray, lam: np.ndarray, freq_Hz: float, dt: float, fit_periods: int = 2) -> dict:
+def admittance(t: np.ndarray, i: np.ndarray, lam: np.ndarray, freq_Hz: float, dt: float,
+               fit_periods: int = FIT_PERIODS) -> dict:
     r"""Small-signal admittance :math:`Y = \hat\imath / (j\omega\hat\lambda)` of a sine response over its last periods.
 
     The samples come from Crank-Nicolson steps of ``dt`` [s], which map the continuous system's frequency
@@ -155,7 +160,7 @@ def small_signal_eddy(model: StaticModel, geom: MagnetGeometry, bias_A: float, f
     amp = max(amp_fraction * bias_A, 0.02)
     r = sine_response(prob, x0, bias_A, amp, freq_Hz, steps_per_period, periods)
     y = admittance(r["t"], r["i"], r["lam"], freq_Hz, r["dt"])
-    m = 2 * steps_per_period  # the fitted periods' steps
+    m = FIT_PERIODS * steps_per_period  # the fitted periods' steps
     emf = np.diff(r["lam"])[-m:] / r["dt"]
     pe = float(np.mean(r["pe"][-m:]))
     # the EMF's own mean (the drift of a bias that has not quite settled) dissipates nothing in a parallel branch
