@@ -153,6 +153,7 @@ class LawSettings:
     profile_force_floor: float
     profile_seat_gap_m: float
     profile_seated_margin: float
+    profile_contact_gap_m: float
 
 
 @dataclass(frozen=True)
@@ -285,6 +286,7 @@ class SimConfig:
     profile_force_floor: float = 0.0             # ... the pull never below this fraction of the spring's
     profile_seat_gap_m: float = 5e-6             # ... and never below the spring's this close to the seat
     profile_seated_margin: float = 0.1           # ... and, measured at the seat, this much above the spring's
+    profile_contact_gap_m: float = 2e-6          # ... as also once its estimate is this close to the seat
     # the controller's spring k: "landing" moved by each opener landing's force bias at the seat, "flight"
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
@@ -337,7 +339,8 @@ class SimConfig:
         return LawSettings(self.poles, self.v_final_m_per_s, self.overtravel_m, self.integral,
                            self.integral_gain_N_per_m_s, self.integral_limit_N, self.supply_V, self.seated_tolerance_m,
                            self.profile_velocity_gain_per_s, self.profile_force_gain_per_s, self.profile_slew_fraction,
-                           self.profile_force_floor, self.profile_seat_gap_m, self.profile_seated_margin)
+                           self.profile_force_floor, self.profile_seat_gap_m, self.profile_seated_margin,
+                           self.profile_contact_gap_m)
 
     @cached_property
     def reference(self) -> ReferenceSettings:

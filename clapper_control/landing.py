@@ -314,7 +314,11 @@ class ProfileLanding(FlatnessLanding):
     :math:`a^* = -\frac{dv^*}{dg}\dot y + K_v (v^* - \dot y)`, :math:`\dot F_I = m\,\tfrac{K_v^2}{4}(v^* - \dot y)`
     (frozen while the bridge saturates in its direction, and once the measured position is seated);
     :math:`F^* = m a^* + b\dot y + k y - F_{pre} + F_d + F_I`, optionally never below
-    ``profile_force_floor`` times the spring's :math:`k y - F_{pre} + F_d`.
+    ``profile_force_floor`` times the spring's :math:`k y - F_{pre} + F_d`.  Near the seat there is no impact
+    left to soften: within ``profile_seat_gap_m`` (by the estimate) :math:`F^*` is at least the spring's, and at
+    contact (the measured position seated, or the estimate within ``profile_contact_gap_m``) at least
+    :math:`1 +` ``profile_seated_margin`` times it, so that the pull at contact exceeds the push by more than
+    the model's error there (the armature is not pushed back off the seat).
     Inner loop (the flux-driven model's force, exact in :math:`\lambda`):
     :math:`u = R i + (K_F (F^* - F(y, \lambda)) - F_y \dot y)/F_\lambda`.
     """
@@ -328,6 +332,7 @@ class ProfileLanding(FlatnessLanding):
         self.K_i = self.K_v * self.K_v / 4.0
         self.rho, self.floor = c.profile_slew_fraction, c.profile_force_floor
         self.seat_gap, self.seated_margin = c.profile_seat_gap_m, c.profile_seated_margin
+        self.contact_gap = c.profile_contact_gap_m
         self.a_dec = 0.0
 
     def start(self, y: float, yd: float, lam: float, F_d: float):
@@ -405,8 +410,9 @@ class ProfileLanding(FlatnessLanding):
         a_star = -dvdg * yd + self.K_v * ev
         spring = m.k_N_per_m * y - self.F_pre + F_d
         F_star = max(m.m_kg * a_star + m.b_N_s_per_m * yd + spring + self.F_I, self.floor * spring, 0.0)
-        if seated:  # measured at the seat while the estimate still lags: pull it there, with a margin over the
-            F_star = max(F_star, (1.0 + self.seated_margin) * spring)  # model's push (no impact left to soften)
+        if seated or HALF_STROKE_M - y <= self.contact_gap:  # at the seat by the measurement (the estimate may
+            # lag) or by the estimate: no impact left to soften, pull it there with a margin over the model's push
+            F_star = max(F_star, (1.0 + self.seated_margin) * spring)
         elif HALF_STROKE_M - y < self.seat_gap:  # the last micrometres: no more braking, the pull holds the seat
             F_star = max(F_star, spring)
         F, F_y, F_lam, i_m = force_derivatives(self.ctrl, y, max(lam, 1e-9))

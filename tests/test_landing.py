@@ -183,6 +183,22 @@ def test_measured_at_the_seat_the_profile_law_pulls_above_the_spring_while_its_e
     assert raising == (margin > 0.05), (u, mag.R * i)
 
 
+@pytest.mark.parametrize("contact_gap_m", [SimConfig.profile_contact_gap_m, 0.0])
+def test_with_its_estimate_at_the_seat_the_profile_law_pulls_above_the_spring(contact_gap_m):
+    """The estimate 1.5 um from the seat (no seated measurement yet), arriving faster than the profile, with a
+    pull 5 % above the model's push: with the default 2 um contact gap the law raises the pull to its seated
+    margin (the 3000 rpm openings that arrived at ~0.1 m/s and were pushed 5-7 um back off the seat);
+    without it the law only holds the spring's push and lowers the flux."""
+    mag, m, law = _engaged_profile_law(profile_contact_gap_m=contact_gap_m)
+    y = HALF_STROKE_M - 1.5e-6
+    spring = m.k_N_per_m * y - m.F_v_N
+    i = mag.current_for_force(1.5e-6, 1.05 * spring)
+    lam = mag.flux(1.5e-6, i)
+    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0)
+    raising = u > mag.R * i  # dlambda/dt = u - R i
+    assert raising == (contact_gap_m > 1.5e-6), (u, mag.R * i)
+
+
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
     law = ProfileLanding(_published()["opener"], TABLE_B2, TABLE_B2.F_v_N,
                          SimConfig.noise_free(controller="profile").law, None, 2e-3)
