@@ -70,12 +70,14 @@ def test_gap_variance_is_the_noise_through_the_position_inverse(sensors):
 
 def _estimate_error(predict):
     cfg = dataclasses.replace(SimConfig(), sensor_delay_s=60e-6, predict_delay=predict)
-    _, tr = run_simulation(cfg, 2, "random:1:5", trace=True)
+    _, tr = run_simulation(cfg, 6, "random:1:5", trace=True)
     x, xe, mode = np.array(tr["x"]), np.array(tr["x_est"]), np.array(tr["mode"])
     moving = np.isin(mode, ("feedforward", "landing")) & np.isfinite(xe)
     return float(np.sqrt(np.mean((xe[moving] - x[moving]) ** 2)))
 
 
 def test_delay_prediction_brings_the_estimate_to_the_present():
+    """With 60 us of sensor delay the predicted estimate's RMS position error while moving is 0.41-0.48 of the
+    delayed one's over 6 cycles (seeds 0 and 1, measured); over 2 cycles one realisation came to 0.60."""
     late, ahead = _estimate_error(False), _estimate_error(True)
     assert ahead < 0.6 * late, (ahead, late)

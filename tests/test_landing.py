@@ -362,8 +362,12 @@ def test_driving_the_releasing_coil_brings_a_low_pressure_opening_to_its_engagem
 
 # -- honest landings ------------------------------------------------------------------------------------------
 def test_a_lift_off_during_the_hold_is_counted_and_the_plant_state_stays_continuous():
-    # a hold current far below what holds the armature against the spring: it must leave the seat
-    cfg = SimConfig.noise_free(i_hold_A=0.8, hold_band_A=0.05)
+    # a hold current far below what holds the armature against the spring (0.8 A pulls 208 / 290 N against a
+    # push of 445 / 491 N), held for 20 ms: the hold free-wheels the landing's current down towards it (a few
+    # mA per ms at the seat's inductance), and once it is below the push's current the armature must leave
+    # the seat.  (With the default 2 ms hold the current stays above it: the lift-offs this test once saw
+    # were landings thrown off the seat after contact, which the profile law's seated margin prevents.)
+    cfg = SimConfig.noise_free(i_hold_A=0.8, hold_band_A=0.05, hold_s=20e-3)
     mags = _published()
     cycles, tr = simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0, 2.0], cfg, trace=True)
     strokes = [c[d] for c in cycles for d in ("open", "close")]
