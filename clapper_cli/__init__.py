@@ -1,7 +1,8 @@
 """Top floor: the command line.
 
 One module per subcommand, each a thin adapter from arguments to the library functions of the
-floors below; ``run`` composes the same stage functions with values in memory.
+floors below; ``run`` composes the same stage functions with values in memory.  The argparse tree is
+``clapper_cli.parsers``: it names each command's module, which is imported only when the command runs.
 
 Every user error ends in one line on stderr and exit status 2.
 """
@@ -12,18 +13,15 @@ import argparse
 import os
 import sys
 
-from fem.materials import MaterialError
-from geometry import GeometryError
 from lpm.atomic import disk_full, quiet_full_disk_errors
+from lpm.errors import InputError
 
-from . import calibrate, export, fit, mechanics, pullin, run, simulate, static, tables, transient, validate
-from .common import Parser
-from .errors import UsageError
+from .errors import Interrupted, UsageError
+from .parsers import DESCRIPTION, Parser
+from .parsers import build_parser as _build_tree
 from .versioning import version
 
-__all__ = ["main", "build_parser", "UsageError"]
-
-DESCRIPTION = "Command line of the hinged-actuator toolchain."
+__all__ = ["main", "build_parser", "UsageError", "DESCRIPTION"]
 
 
 class _Version(argparse.Action):
@@ -38,14 +36,9 @@ class _Version(argparse.Action):
 
 
 def build_parser() -> Parser:
-    """Build the argparse tree of all subcommands."""
+    """Build the argparse tree of all subcommands (``clapper_cli.parsers``; no command module is imported)."""
     prog = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "pipeline.py"
-    p = Parser(prog=prog if prog in ("pipeline.py", "clapper-valve") else "pipeline.py", description=DESCRIPTION)
-    p.add_argument("--version", action=_Version, help="print the version (and the git commit) and exit")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for module in (static, calibrate, tables, fit, validate, mechanics, transient, simulate, pullin, export, run):
-        module.register(sub)
-    return p
+    return _build_tree(prog if prog in ("pipeline.py", "clapper-valve") else "pipeline.py", _Version)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,10 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (UsageError, GeometryError, MaterialError) as exc:
+    except (UsageError, InputError) as exc:  # InputError: a geometry or a material the model cannot use
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except tables.Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
+    except Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
         print(f"error: {exc}" + (" (SIGTERM)" if terminated.is_set() else ""), file=sys.stderr)
         return 143 if terminated.is_set() else 130
     except KeyboardInterrupt:

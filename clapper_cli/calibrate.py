@@ -7,10 +7,8 @@ import sys
 
 from fit.calibration import (
     CALIBRATION_POINTS,
-    FITTED,
     INFORMATIONAL_POINTS,
     RADIUS_TOLERANCE,
-    SHARED,
     calibrate,
     evaluate,
     report_rows,
@@ -23,7 +21,7 @@ from .config import Config, load_config
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "calibration_report"]
+__all__ = ["command", "calibration_report"]
 
 
 def _summary(rows: list[dict]) -> dict:
@@ -80,20 +78,3 @@ def command(args: argparse.Namespace) -> int:
         print(strict_json.dumps(rep["summary"]))
         print(strict_json.dumps({"buildability": rep["buildability"]}))
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``calibrate`` subcommand."""
-    c = sub.add_parser("calibrate", help="default geometry vs the published LPM (docs/theory.md §3)")
-    c.add_argument("--config")
-    c.add_argument("--fit", action="store_true",
-                   help=f"refit the shared {', '.join(SHARED)} and per magnet {', '.join(FITTED)} under the "
-                        "pivot-clearance, resultant-radius and one-plate constraints (docs/calibration.md)")
-    c.add_argument("--max-evaluations", type=int, default=450,
-                   help="FEA evaluations the --fit optimiser may use (the default run converged in 220)")
-    c.add_argument("--buildable", action="store_true",
-                   help="with --fit: also the armature inertia within 15 %% of what Table B.2's mass allows, a "
-                        "copper fill <= 0.6 and the stem-side pole edge clear of the valve stem "
-                        "(geometry/buildability.py)")
-    c.add_argument("--json", action="store_true")
-    c.set_defaults(func=command)

@@ -15,15 +15,7 @@ from lpm.atomic import remove_stale_temporaries
 from .errors import UsageError
 from .ranges import RANGES, check
 
-__all__ = ["Parser", "refuse_hinged_options", "emit", "gap_m", "writable_dir", "connect", "parse_points", "read_table"]
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with its errors as :class:`UsageError` (one line, exit 2)."""
-
-    def error(self, message: str):  # one line, exit 2
-        """Raise the argparse error as a :class:`UsageError`."""
-        raise UsageError(f"{self.prog}: {message}")
+__all__ = ["refuse_hinged_options", "emit", "gap_m", "writable_dir", "connect", "parse_points", "read_table"]
 
 
 def refuse_hinged_options(args: argparse.Namespace, command: str, *dests: str) -> None:

@@ -36,7 +36,7 @@ from .common import emit, writable_dir
 from .errors import UsageError
 from .versioning import version
 
-__all__ = ["register", "command", "export_stage", "FORMATS"]
+__all__ = ["command", "export_stage", "FORMATS"]
 
 FORMATS = ("fmu", "simscape", "modelica", "python_control")
 FMU_NAME = "clapper_plant.fmu"
@@ -199,26 +199,3 @@ def command(args: argparse.Namespace) -> int:
             print(f"FMU replay of 2 recorded cycles: largest difference {worst:.1e} of range; fmpy validation: "
                   f"{'passed' if c['fmpy_validate_fmu'] == [] else c['fmpy_validate_fmu']}")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``export`` subcommand."""
-    e = sub.add_parser("export", help="the identified actuator for other tools: FMU (FMI 2.0 co-simulation), "
-                                      "Simscape .mat, Modelica package, python-control example")
-    e.add_argument("--model", required=True, help="directory with the identified model (what fit and transient "
-                                                  "wrote; a run's --out)")
-    e.add_argument("--out", help="output directory (default: MODEL/export)")
-    e.add_argument("--fmu", action="store_true", help="the FMU (needs a C compiler: gcc or clang, or CC)")
-    e.add_argument("--simscape", action="store_true", help="simscape_<magnet>.mat for the FEM-Parameterized "
-                                                           "Linear Actuator block")
-    e.add_argument("--modelica", action="store_true", help="the Modelica package ClapperValve/")
-    e.add_argument("--python-control", dest="python_control", action="store_true",
-                   help="python_control_example.py (needs the [export] extra)")
-    e.add_argument("--magnet", choices=["opener", "closer", "both"], default="both",
-                   help="magnets of the Simscape files (default both; the FMU always has both)")
-    e.add_argument("--communication-step-us", type=float, default=CONTROL_PERIOD_S * 1e6,
-                   help="the FMU's default communication step and the one its check replays at: a whole multiple "
-                        "of the 20 us internal step (default 20)")
-    e.add_argument("--no-check", action="store_true", help="skip the replay checks (about 10 s)")
-    e.add_argument("--json", action="store_true")
-    e.set_defaults(func=command)

@@ -20,7 +20,7 @@ from .common import emit, read_table, writable_dir
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "fit_stage"]
+__all__ = ["command", "fit_stage"]
 
 
 def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_float32: bool = False):
@@ -72,18 +72,3 @@ def command(args: argparse.Namespace) -> int:
         print(f"gas f1: c = {gas['c1']:.4g}, {gas['c2_per_m']:.4g} 1/m, {gas['c3_per_m2']:.4g} 1/m^2 "
               f"(Table B.2: 0.997, 31.875, -11437.5)")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``fit`` subcommand."""
-    f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
-    f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
-    f.add_argument("--out", help="output directory (default: the tables directory)")
-    f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
-    f.add_argument("--lookup-scale", type=float, default=1.0,
-                   help="points per axis of the lookup tables and C header times this (default 1: 201 x 201 "
-                        "(gap, current), 313 x 800 position; the accuracy against the FEA table is in lpm_*.json)")
-    f.add_argument("--header-float32", action="store_true",
-                   help="store the C header's tables as float (half the size; lookups in double)")
-    f.add_argument("--json", action="store_true")
-    f.set_defaults(func=command)

@@ -7,12 +7,11 @@ import argparse
 from fit.csvio import DataError, read_release_csv
 from fit.mechanics import IdentificationError, identify_mechanics
 from lpm import strict_json
-from lpm.mechanics import TABLE_B2
 
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command"]
+__all__ = ["command"]
 
 
 def command(args: argparse.Namespace) -> int:
@@ -32,12 +31,3 @@ def command(args: argparse.Namespace) -> int:
         print(f"m {p['m_kg']:.4f} kg, b {p['b_N_s_per_m']:.3f} N s/m, F_v {p['F_v_N']:.2f} N "
               f"(k {p['k_N_per_m']:.0f} N/m given); fit {r['fit_percent']:.1f} % on the {r['held_out']}")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``identify-mechanics`` subcommand."""
-    im = sub.add_parser("identify-mechanics", help="m, b, F_v from free-release records (k given)")
-    im.add_argument("--data", required=True, help="CSV: t_s, x_m[, v_m_per_s][, record]")
-    im.add_argument("--k-N-per-m", type=float, default=TABLE_B2.k_N_per_m, help="spring stiffness from a static test")
-    im.add_argument("--json", action="store_true")
-    im.set_defaults(func=command)

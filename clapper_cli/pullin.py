@@ -30,7 +30,7 @@ from lpm.figure import fixed_layout, new_figure
 from .common import emit, writable_dir
 from .errors import UsageError
 
-__all__ = ["register", "command", "pullin_stage", "PLUNGER_CURRENTS_A"]
+__all__ = ["command", "pullin_stage", "PLUNGER_CURRENTS_A"]
 
 #: The tables' current axis [A]: dense where the pull-in lives (up to the 1.2 A of 12 V on 10 ohm).
 PLUNGER_CURRENTS_A = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.5])
@@ -171,23 +171,3 @@ def command(args: argparse.Namespace) -> int:
         print(f"bounces in {args.t_end_ms:g} ms: {o['bounces']} (library FEA, 16 ms: {r['bounces']}); energy drawn "
               f"{doc['energy_J']:.3f} J; wrote {', '.join(doc['files'].values())}")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``pull-in`` subcommand."""
-    p = sub.add_parser("pull-in", help="the plunger's pull-in stroke on its FEA tables vs the Modelica library's FEA")
-    p.add_argument("--voltage-V", type=float, default=12.0, help="voltage step on the 10 ohm coil (default 12)")
-    p.add_argument("--load-kg", type=float, default=0.01, help="load mass on the armature (default 0.01)")
-    p.add_argument("--spring-N-per-m", type=float, default=0.0, help="return spring (default none)")
-    p.add_argument("--t-end-ms", type=float, default=16.0, help="simulated time (default 16 ms)")
-    p.add_argument("--order", type=int, choices=[1, 2], default=2, help="element order of the tables (default 2)")
-    p.add_argument("--gaps", type=int, default=12, help="gaps of the tables, log-spaced 0.25-5 mm (default 12)")
-    p.add_argument("--tables", help="read the tables from this fea_plunger.nc instead of solving them")
-    p.add_argument("--eddy-R-ohm", type=float, default=0.0, help="eddy-current branch, coil-referred (default none)")
-    p.add_argument("--identify-eddy", action="store_true",
-                   help="identify the eddy branch from the transient FEA at 1 mm first (about 20 s)")
-    p.add_argument("--conductivity-MS-per-m", type=float, default=6.0,
-                   help="the steel's conductivity for --identify-eddy (default 6; 9SMnPb28 is 5-7 MS/m)")
-    p.add_argument("--out", default="out")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=command)

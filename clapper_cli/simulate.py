@@ -9,9 +9,8 @@ import time
 
 from tqdm import tqdm
 
-from clapper_control.config import CONTROLLERS, ESTIMATORS, NOISE_FREE, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from clapper_control.config import NOISE_FREE, SimConfig
 from clapper_control.figures import simulation_figures
-from clapper_control.models import LEVER_CONVENTIONS
 from clapper_control.simulation import Scenario, pressure_sequence, run_simulation
 from clapper_control.study import thesis_comparison
 from fit.io import ModelError, load_model
@@ -24,7 +23,7 @@ from .config import SimulateSettings
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
+__all__ = ["command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
 
 FIGURE_FILES = {"traces": "simulate_traces.png", "phase_plane": "simulate_phase_plane.png",
                 "histograms": "simulate_impact_histograms.png"}
@@ -154,80 +153,3 @@ def command(args: argparse.Namespace) -> int:
                  f"hysteresis {e['hysteresis_J'] * 1e3:.2f} mJ (estimated, outside the plant's balance)"))
         print(f"wrote {doc['files']['json']} in {doc['config']['wall_time_s']:.1f} s")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``simulate`` subcommand (defaults from ``clapper_cli.config.SimulateSettings`` and ``SimConfig``)."""
-    d, c = _DEFAULTS, SimConfig()
-    sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
-    sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
-                                    "default: the published Table B.1 LPM for both")
-    sm.add_argument("--cycles", type=int, default=d.cycles)
-    sm.add_argument("--evo-bar", default=d.evo_bar, help="P, random:LO:HI or alternate:LO:HI [bar gauge]")
-    sm.add_argument("--rpm", type=float, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
-    sm.add_argument("--seed", type=int, default=d.seed)
-    sm.add_argument("--controller", choices=list(CONTROLLERS), default=d.controller)
-    sm.add_argument("--supply-V", type=float, default=d.supply_V)
-    sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
-    sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
-    sm.add_argument("--sensing", choices=list(SENSING), default=d.sensing)
-    sm.add_argument("--lever-convention", choices=list(LEVER_CONVENTIONS), default="energy",
-                    help="'thesis' multiplies the magnet forces by l_m/l_v as (4.19)-(4.20) do (not energy-consistent)")
-    sm.add_argument("--current-noise-A", type=float, default=c.current_noise_A,
-                    help="Hall sensor noise (standard deviation)")
-    sm.add_argument("--flux-noise-Wb", type=float, default=c.flux_noise_Wb,
-                    help="flux integrator noise (standard deviation)")
-    sm.add_argument("--flux-drift-Wb-per-s", type=float, default=c.flux_drift_Wb_per_s,
-                    help="flux integrator drift c_fd")
-    sm.add_argument("--adc-bits", type=int, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
-    sm.add_argument("--noise-free", action="store_true",
-                    help="noise-free sensors, the reference case: no noise, quantisation or drift (overrides the "
-                         "four sensor flags above)")
-    sm.add_argument("--eddy-R-ohm", type=float,
-                    help="eddy-current LPM in the plant: parallel resistance [ohm] "
-                         "(default: from DIR/transient_summary.json with --model, else none)")
-    sm.add_argument("--controller-model", metavar="DIR2",
-                    help="the controller's model from another identification (another mesh, geometry or steel); "
-                         "the plant stays --model's")
-    sm.add_argument("--plant-resistance-scale", type=float, default=1.0,
-                    help="plant coil resistance x this (hot coil: ~1.4 at 120 C); the controller keeps its nominal R")
-    sm.add_argument("--sensor-delay-us", type=float, default=0.0,
-                    help="the controller uses samples this late (rounded to whole 20 us control periods)")
-    sm.add_argument("--flux-sensor-gain", type=float, default=1.0,
-                    help="the plant's flux integrators read this times the flux change (an RC tolerance the "
-                         "controller does not know; 0.97: 3 %% low)")
-    sm.add_argument("--no-seat-calibration", action="store_true",
-                    help="do not calibrate the flux sensing at the seat during each hold (default: calibrate)")
-    sm.add_argument("--no-delay-prediction", action="store_true",
-                    help="use the delayed estimate as it is (default: predicted over the known sensor delay)")
-    sm.add_argument("--estimator", choices=list(ESTIMATORS), default=c.estimator,
-                    help="state estimator: fixed-pole nonlinear observer (poles) or an extended Kalman filter "
-                         "weighted by the sensors' noise (kalman); docs/simulate.md compares them")
-    sm.add_argument("--preload-sigma", type=float, default=0.0, help="per-cycle relative spread of the spring preload")
-    sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
-    sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
-    sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
-    sm.add_argument("--hold-ms", type=float, default=c.hold_s * 1e3,
-                    help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
-    sm.add_argument("--pre-release-ms", type=float, default=c.pre_release_s * 1e3,
-                    help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
-    sm.add_argument("--pre-release-A", type=float, default=c.pre_release_A,
-                    help="the hold current of that last part [A]; its pull must still beat the spring's push")
-    sm.add_argument("--release-V", type=float, default=None,
-                    help="a separate discharge path: the releasing coil discharges at this voltage [V] "
-                         "(default: the bridge's -V, the supply)")
-    sm.add_argument("--plant-supply-V", type=float, default=None,
-                    help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
-    sm.add_argument("--discharge-scale", type=float, default=1.0,
-                    help="the plant's blowdown discharge coefficient x this; the observer keeps its gas shape")
-    sm.add_argument("--evo-crank-offset-deg", type=float, default=0.0,
-                    help="the plant's crank angle at EVO shifted by this [deg] (engine speed); the observer keeps its")
-    sm.add_argument("--stiffness-estimate", choices=STIFFNESS_ESTIMATES, default="landing",
-                    help="the controller's spring stiffness: moved by each opener landing's force bias at the seat "
-                         "(landing, default), identified from each closing flight (flight), or the model's (off)")
-    sm.add_argument("--initialise", action="store_true",
-                    help="start from rest at the spring equilibrium: the initialisation swing first (Fig. 5.2)")
-    sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")
-    sm.add_argument("--out", default="out")
-    sm.add_argument("--json", action="store_true")
-    sm.set_defaults(func=command)

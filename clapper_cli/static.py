@@ -28,7 +28,7 @@ from .config import Config, load_config
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "solve_static", "solve_plunger_static"]
+__all__ = ["command", "solve_static", "solve_plunger_static"]
 
 
 def solve_static(cfg: Config, magnet: str, gap_mm: float, mmf_At: float, *, mesh_scale: float = 1.0,
@@ -120,23 +120,3 @@ def command(args: argparse.Namespace) -> int:
               f"F_valve {out['force_valve_N']:.1f} N, Newton {out['newton_iterations']} it, "
               f"residual {out['residual']:.1e}, converged {out['converged']}")
     return 0 if out["converged"] else 1
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``static`` subcommand."""
-    s = sub.add_parser("static", help="one nonlinear magnetostatic solve")
-    s.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default) or the axisymmetric plunger (docs/plunger.md)")
-    s.add_argument("--magnet", choices=["opener", "closer"], help="hinged: the magnet (required)")
-    s.add_argument("--gap-mm", type=float, required=True,
-                   help="hinged: valve gap [mm], 0.02..8.00; plunger: working gap [mm], 0.25..5")
-    s.add_argument("--mmf-At", type=float, help="hinged: ampere-turns N i [A] (required)")
-    s.add_argument("--current-A", type=float, help="plunger: coil current [A] (required)")
-    s.add_argument("--config", help="TOML config file")
-    s.add_argument("--boundary", choices=["kelvin", "dirichlet"])
-    s.add_argument("--element-order", type=int, choices=[1, 2], help="default: the config's (hinged), 2 (plunger)")
-    s.add_argument("--mesh-scale", type=float, default=1.0, help="multiplies every element size")
-    s.add_argument("--export", metavar="DIR", help="write mesh.msh, problem.json, solution.vtu (and field.png, "
-                                                   "hinged)")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=command)

@@ -15,7 +15,7 @@ from tqdm import tqdm
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 from fem.figures import field, flux_vs_current, force_vs_gap, geometry_mesh
-from fem.grids import GRIDS, MAX_POINTS, Grid, GridError, work_estimate
+from fem.grids import GRIDS, Grid, GridError, work_estimate
 from fem.io import load_grid_file, write_tables
 from fem.sweep import process_pool, stop_pool, sweep
 from fem.tables import build_dataset
@@ -24,18 +24,10 @@ from lpm.published import MAGNETS
 
 from .common import connect, emit, parse_points, writable_dir
 from .config import Config, load_config
-from .errors import UsageError
+from .errors import Interrupted, UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "make_tables", "Interrupted"]
-
-
-class Interrupted(Exception):
-    """Ctrl-C during a sweep; the finished points are kept in the cache."""
-
-    def __init__(self, cache: str):
-        n = sum(len(fs) for _, _, fs in os.walk(cache)) if os.path.isdir(cache) else 0
-        super().__init__(f"interrupted; {n} finished points are kept in {cache}; run the same command to resume")
+__all__ = ["command", "make_tables", "Interrupted"]
 
 
 def _field_task(name, geom, cfg, mats, g, m, out, vtu, with_mesh) -> dict:
@@ -218,26 +210,3 @@ def command(args: argparse.Namespace) -> int:
                   f"{v['wall_time_s']:.1f} s; unconverged {len(v['unconverged'])}, failed {len(v['failed'])}; "
                   f"wrote {v['files']['netcdf']}")
     return 1 if bad else 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``tables`` subcommand."""
-    t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
-    t.add_argument("--magnet", choices=["opener", "closer", "both"], default="both")
-    g = t.add_mutually_exclusive_group()
-    g.add_argument("--grid", choices=sorted(GRIDS), default="thesis")
-    g.add_argument("--grid-file", help="TOML with arrays gap_mm = [...] and mmf_At = [...]")
-    t.add_argument("--config", help="TOML config file")
-    t.add_argument("--workers", type=int,
-                   help="local worker processes (default: all cores, or in process when the job is too small to "
-                        "pay for starting them; 1 = in process)")
-    t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
-    t.add_argument("--connect-timeout-s", type=float, default=10.0, help="how long to try the scheduler")
-    t.add_argument("--max-points", type=int, default=MAX_POINTS,
-                   help="refuse a grid of more points per magnet than this before any work (default %(default)s)")
-    t.add_argument("--out", default="out")
-    t.add_argument("--field-points", default="0.49:1000,1.98:1000",
-                   help="GAP_MM:MMF_AT,... points whose flux lines and |B| are plotted ('' for none)")
-    t.add_argument("--vtu", action="store_true", help="also export VTU + problem.json of the field points")
-    t.add_argument("--json", action="store_true", help="print a JSON summary; no progress bar")
-    t.set_defaults(func=command)

@@ -27,7 +27,7 @@ from .config import Config, TransientSettings, load_config
 from .errors import UsageError
 from .ranges import check
 
-__all__ = ["register", "command", "transient_stage", "transient_case", "transient_jobs", "transient_summary",
+__all__ = ["command", "transient_stage", "transient_case", "transient_jobs", "transient_summary",
            "eddy_map_case", "eddy_map_jobs", "eddy_map_summary", "eddy_map_table", "iron_loss_case", "mJ",
            "IRON_LOSS_CURRENTS_A"]
 
@@ -244,32 +244,3 @@ def _small_signal_command(args: argparse.Namespace, cfg: Config) -> int:
     if emit(emap, args.json):
         print(eddy_map_table(emap), end="")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``transient`` subcommand."""
-    d = _DEFAULTS
-    tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
-    tr.add_argument("--magnet", choices=["opener", "closer"])
-    tr.add_argument("--gap-mm", type=float)
-    tr.add_argument("--thesis-gaps", action="store_true",
-                    help=f"the thesis gaps {', '.join(f'{g:.2f}' for g in THESIS_GAPS_MM)} mm")
-    tr.add_argument("--voltage-V", type=float, default=d.voltage_V)
-    tr.add_argument("--on-ms", type=float, default=d.on_ms, help="time at +V before the reversal")
-    tr.add_argument("--end-ms", type=float, default=d.end_ms, help="simulated time")
-    tr.add_argument("--constant", action="store_true", help="hold the voltage (no reversal)")
-    tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
-    tr.add_argument("--scheme", choices=["be", "cn"], default=d.scheme)
-    tr.add_argument("--dt-us", type=float, default=d.dt_us)
-    tr.add_argument("--small-signal", action="store_true",
-                    help="instead of the pulse: the eddy branch R_e(gap, bias) of both magnets (or --magnet) from a "
-                         "small sine about each bias current, at --gap-mm or the config's eddy_gaps_mm; writes "
-                         "eddy_map.nc and eddy_map.md")
-    tr.add_argument("--bias-A", type=float, nargs="+",
-                    help=f"--small-signal bias currents (default {' '.join(f'{b:g}' for b in d.eddy_bias_A)})")
-    tr.add_argument("--freq-Hz", type=float, help=f"--small-signal sine frequency (default {d.eddy_freq_Hz:g})")
-    tr.add_argument("--workers", type=int)
-    tr.add_argument("--config")
-    tr.add_argument("--out", default="out")
-    tr.add_argument("--json", action="store_true")
-    tr.set_defaults(func=command)

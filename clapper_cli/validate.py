@@ -26,7 +26,7 @@ from .common import emit, read_table, refuse_hinged_options, writable_dir
 from .config import Config, load_config
 from .errors import UsageError
 
-__all__ = ["register", "command", "validate_stage", "plunger_validation_stage"]
+__all__ = ["command", "validate_stage", "plunger_validation_stage"]
 
 #: The name of the plunger's validation files: the reference is the Modelica library's FEA, not a measurement.
 PLUNGER_REFERENCE_NAME = "plunger_msl_fea"
@@ -163,22 +163,3 @@ def command(args: argparse.Namespace) -> int:
                   f"RMS rel {a['rms_rel']:.3f}")
         print(f"wrote {summary['files']['csv']} and {summary['files']['error_map']}")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``validate`` subcommand."""
-    v = sub.add_parser("validate", help="force data vs FEA tables and LPM")
-    v.add_argument("--measured", help="CSV: gap_mm, current_A or mmf_At, force_N[, magnet] "
-                                      "(default: the example generated from the published LPM, NOT measured)")
-    v.add_argument("--magnet", choices=["opener", "closer"])
-    v.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): force data against the tables and the LPM; plunger: the axisymmetric FEA "
-                        "against the Modelica library's FEA at 1.2 A (about 2 s per position at P2)")
-    v.add_argument("--order", type=int, choices=[1, 2], help="plunger: element order (default 2)")
-    v.add_argument("--positions-mm", help="plunger: reference positions to solve, e.g. 0.25,1,5 (default all 20)")
-    v.add_argument("--tables", help="directory with fea_<magnet>.nc (and lpm_<magnet>.json) (default out)")
-    v.add_argument("--config")
-    v.add_argument("--solve", action="store_true", help="new static solves instead of table interpolation")
-    v.add_argument("--out", help="output directory (default: the tables directory)")
-    v.add_argument("--json", action="store_true")
-    v.set_defaults(func=command)

@@ -20,7 +20,8 @@ from .seatcal import SeatCalibrationSettings
 
 __all__ = ["MagnetSettings", "SimConfig", "BridgeSettings", "HoldSettings", "SensorSettings", "ObserverSettings",
            "FeedforwardSettings", "LawSettings", "ReferenceSettings", "LandingSettings", "StiffnessSettings",
-           "NOISE_FREE", "CONTROLLERS", "ESTIMATORS", "SENSING", "STIFFNESS_ESTIMATES", "OPENER_SETTINGS",
+           "NOISE_FREE", "CONTROLLERS", "ESTIMATORS", "SENSING", "STIFFNESS_ESTIMATES", "LEVER_CONVENTIONS",
+           "OPENER_SETTINGS",
            "CLOSER_SETTINGS"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
@@ -29,6 +30,9 @@ ESTIMATORS = ("kalman", "poles")
 #: How the controller's spring stiffness is estimated (``SimConfig.stiffness_estimate``).
 STIFFNESS_ESTIMATES = ("landing", "flight", "off")
 SENSING = ("flux", "ideal")
+#: How the magnet forces enter the mechanics (``clapper_control.models.control_magnets``): valve-equivalent
+#: from the coenergy, or times l_m/l_v as the thesis' (4.19)-(4.20) do.
+LEVER_CONVENTIONS = ("energy", "thesis")
 
 
 @dataclass(frozen=True)
@@ -206,7 +210,7 @@ class SimConfig:
     """Controller and sensor settings of the cycle simulation (SI units), flat as the command line has them.
 
     The defaults are the thesis' where it gives them (docs/theory.md §8, §10) and the project's tuning
-    otherwise (see the README's controller design notes).  Each component of the loop is given its own
+    otherwise (see docs/commands.md, controller design notes).  Each component of the loop is given its own
     slice (:attr:`bridge`, :attr:`hold`, :attr:`sensors`, :attr:`observer`, :attr:`feedforward`, :attr:`law`,
     :attr:`reference`, :attr:`landing`, :attr:`stiffness`), never the whole.  The controller's model data
     (its gas shape, its magnets) is not here: it is the controller's model (``clapper_control.models``).

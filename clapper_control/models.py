@@ -20,11 +20,10 @@ from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import LEVER_MAGNET_M, LEVER_VALVE_M, MAGNETS, RESISTANCE_OHM
 from lpm.saturable import TABLE_B1
 
+from .config import LEVER_CONVENTIONS
 from .sensors import PositionTable
 
 __all__ = ["ControlMagnets", "control_magnets", "LEVER_CONVENTIONS", "PlantModel", "ControllerModel"]
-
-LEVER_CONVENTIONS = ("energy", "thesis")
 
 
 @dataclass(frozen=True)

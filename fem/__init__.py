@@ -4,22 +4,26 @@ The nonlinear static solver, the sweep over the air-gap x MMF grid with its cach
 transient eddy-current solver.
 """
 
-from .cache import materials_digest, solve_key
-from .driver import SolverSettings, magnet_model, materials_for, secant_predictor, solve_gap_sweep, solve_point
-from .grids import GRIDS, Grid, GridError, make_grid
-from .materials import BHCurve, LinearMaterial, MaterialError, load_bh_curve
-from .post import (
-    PointResult,
-    coenergy,
-    evaluate_point,
-    flux_linkage,
-    maxwell_torque,
-    maxwell_torque_forms,
-    virtual_work_torque,
-)
-from .static import StaticModel, StaticSolution, StrandedCoil, build_model
-from .tables import VARIABLES, build_dataset, software_versions
-from .transient import TransientResult, run_transient, static_curve
+import lazy_loader
+
+#: each submodule's names exported here; a submodule is imported on the first use of one of them
+#: (PEP 562 through lazy_loader), so that importing one module of the package does not import them all
+_EXPORTS = {
+    "cache": ["materials_digest", "solve_key"],
+    "driver": [
+        "SolverSettings", "magnet_model", "materials_for", "secant_predictor", "solve_gap_sweep", "solve_point"
+    ],
+    "grids": ["GRIDS", "Grid", "GridError", "make_grid"],
+    "materials": ["BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve"],
+    "post": [
+        "PointResult", "coenergy", "evaluate_point", "flux_linkage", "maxwell_torque", "maxwell_torque_forms",
+        "virtual_work_torque"
+    ],
+    "static": ["StaticModel", "StaticSolution", "StrandedCoil", "build_model"],
+    "tables": ["VARIABLES", "build_dataset", "software_versions"],
+    "transient": ["TransientResult", "run_transient", "static_curve"],
+}
+__getattr__, __dir__, _ = lazy_loader.attach(__name__, submodules=[], submod_attrs=_EXPORTS)
 
 __all__ = [
     "materials_digest", "solve_key", "SolverSettings", "magnet_model", "materials_for", "secant_predictor",

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import PchipInterpolator
 
+from lpm.errors import InputError
 from lpm.published import MU0, NU0
 from lpm.textfiles import TextFileError, read_text
 
@@ -42,19 +43,15 @@ __all__ = ["BHCurve", "LinearMaterial", "MaterialError", "load_bh_curve", "defau
            "STEEL_9SMNPB28"]
 
 
-class MaterialError(ValueError):
+class MaterialError(InputError):
     """A B-H file that cannot be used."""
 
 
 def default_materials_dir() -> str:
-    """Directory holding the shipped B-H curves (``materials/`` of the package, or ``../shared``)."""
+    """Directory holding the B-H curves: ``$SOLENOID_MATERIALS`` if it is a directory, else the shipped ``fem/data``."""
     here = os.path.dirname(os.path.abspath(__file__))
-    for cand in (os.environ.get("SOLENOID_MATERIALS", ""),
-                 os.path.join(here, "data"),
-                 os.path.join(os.path.dirname(here), "..", "shared", "materials")):
-        if cand and os.path.isdir(cand):
-            return os.path.abspath(cand)
-    return os.path.join(here, "data")
+    env = os.environ.get("SOLENOID_MATERIALS", "")
+    return os.path.abspath(env) if env and os.path.isdir(env) else os.path.join(here, "data")
 
 
 #: Physical range of a soft-magnetic B-H curve: saturation below 3 T (the best FeCo alloys reach 2.4 T),

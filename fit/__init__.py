@@ -5,35 +5,34 @@ gas-shape refit, the eddy-current branch, mechanical grey-box identification, va
 data, the geometry calibration.
 """
 
-from .calibration import CALIBRATION_POINTS, INFORMATIONAL_POINTS, CalibrationResult, calibrate, evaluate, report_rows
-from .csvio import DataError, read_csv_columns, read_force_csv, read_release_csv
-from .eddy import compare_case, eddy_resistance_from_loss, fit_eddy_resistance
-from .gas_fit import fit_f1
-from .identify import (
-    CONTROL_REGION_M,
-    FeaTable,
-    Identification,
-    fea_force_interpolant,
-    fea_table,
-    identify_magnet,
-)
-from .io import (
-    MODEL_FILES,
-    ModelError,
-    load_identified,
-    load_model,
-    read_lookup,
-    save_model,
-    write_identification,
-    write_lookup,
-    write_transient_summary,
-)
-from .lookup import LookupTables, TableInterpolant, build_lookup, c_header_text, invert_rows
-from .lsq import LsqResult, least_squares_fit
-from .mechanics import IdentificationError, fit_percent, identify_mechanics
-from .model import IdentifiedModel, MagnetModel, eddy_resistance_of, identified_magnet, lookup_gap_tables, plant_tables
-from .saturable_fit import PARAM_NAMES, FitError, FitResult, fit_saturable
-from .validate import EXAMPLE_NAME, compare, error_statistics, example_path
+import lazy_loader
+
+#: each submodule's names exported here; a submodule is imported on the first use of one of them
+#: (PEP 562 through lazy_loader), so that importing one module of the package does not import them all
+_EXPORTS = {
+    "calibration": [
+        "CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "CalibrationResult", "calibrate", "evaluate", "report_rows"
+    ],
+    "csvio": ["DataError", "read_csv_columns", "read_force_csv", "read_release_csv"],
+    "eddy": ["compare_case", "eddy_resistance_from_loss", "fit_eddy_resistance"],
+    "gas_fit": ["fit_f1"],
+    "identify": [
+        "CONTROL_REGION_M", "FeaTable", "Identification", "fea_force_interpolant", "fea_table", "identify_magnet"
+    ],
+    "io": [
+        "MODEL_FILES", "ModelError", "load_identified", "load_model", "read_lookup", "save_model",
+        "write_identification", "write_lookup", "write_transient_summary"
+    ],
+    "lookup": ["LookupTables", "TableInterpolant", "build_lookup", "c_header_text", "invert_rows"],
+    "lsq": ["LsqResult", "least_squares_fit"],
+    "mechanics": ["IdentificationError", "fit_percent", "identify_mechanics"],
+    "model": [
+        "IdentifiedModel", "MagnetModel", "eddy_resistance_of", "identified_magnet", "lookup_gap_tables", "plant_tables"
+    ],
+    "saturable_fit": ["PARAM_NAMES", "FitError", "FitResult", "fit_saturable"],
+    "validate": ["EXAMPLE_NAME", "compare", "error_statistics", "example_path"],
+}
+__getattr__, __dir__, _ = lazy_loader.attach(__name__, submodules=[], submod_attrs=_EXPORTS)
 
 __all__ = [
     "CALIBRATION_POINTS", "INFORMATIONAL_POINTS", "CalibrationResult", "calibrate", "evaluate", "report_rows",

@@ -27,6 +27,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
+from lpm.errors import InputError
 from lpm.published import (
     EXCITATION_TURNS,
     HALF_STROKE_M,
@@ -54,7 +55,7 @@ SEAT_RESIDUAL_GAP_M = {m: round(v["kappa_m"] - HALF_STROKE_M, 12) for m, v in TA
 PIVOT_CLEARANCE_M = 4.0e-3
 
 
-class GeometryError(ValueError):
+class GeometryError(InputError):
     """A dimension set that cannot describe a valid actuator."""
 
 

@@ -3,15 +3,23 @@
 Imports nothing else of the project; every other floor may import it.
 """
 
-from . import published
-from .atomic import atomic_path, publish, save_figure, write_bytes_atomic, write_text_atomic
-from .circuit import CircuitCurve, Waveform, constant_waveform, lpm_curve, peaks, simulate_circuit, thesis_waveform
-from .gas import GasParams, blowdown_opening, curtain_area, cylinder_volume, f1, mass_flow
-from .magnets import GapTables, SaturableMagnet, TableMagnet, coenergy_rows
-from .mechanics import TABLE_B2, MechParams, free_response
-from .numerics import bilinear, bilinear_cell, bisect, linear, linear_cell, log_gap_index
-from .saturable import TABLE_B1, SaturableParams, coenergy, dlambda_di, dlambda_dx, flux_linkage, force
-from .textfiles import TextFileError, read_text
+import lazy_loader
+
+#: each submodule's names exported here; a submodule is imported on the first use of one of them
+#: (PEP 562 through lazy_loader), so that importing one module of the package does not import them all
+_EXPORTS = {
+    "atomic": ["atomic_path", "publish", "save_figure", "write_bytes_atomic", "write_text_atomic"],
+    "circuit": [
+        "CircuitCurve", "Waveform", "constant_waveform", "lpm_curve", "peaks", "simulate_circuit", "thesis_waveform"
+    ],
+    "gas": ["GasParams", "blowdown_opening", "curtain_area", "cylinder_volume", "f1", "mass_flow"],
+    "magnets": ["GapTables", "SaturableMagnet", "TableMagnet", "coenergy_rows"],
+    "mechanics": ["TABLE_B2", "MechParams", "free_response"],
+    "numerics": ["bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "log_gap_index"],
+    "saturable": ["TABLE_B1", "SaturableParams", "coenergy", "dlambda_di", "dlambda_dx", "flux_linkage", "force"],
+    "textfiles": ["TextFileError", "read_text"],
+}
+__getattr__, __dir__, _ = lazy_loader.attach(__name__, submodules=["published"], submod_attrs=_EXPORTS)
 
 __all__ = [
     "published", "atomic_path", "publish", "save_figure", "write_bytes_atomic", "write_text_atomic",

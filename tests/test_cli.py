@@ -297,3 +297,51 @@ def _parser_with(func):
         p._subparsers._group_actions[0].choices["simulate"].set_defaults(func=func)
         return p
     return parser
+
+
+def test_the_command_line_reference_in_docs_is_generated_from_the_parser():
+    """docs/cli.md is what ``python -m clapper_cli.reference`` prints: an option added, renamed or re-documented
+    without regenerating it fails here."""
+    from pathlib import Path
+
+    import clapper_cli
+    from clapper_cli.reference import cli_reference
+
+    text = (Path(__file__).parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
+    regenerate = "regenerate it: python -m clapper_cli.reference > docs/cli.md"
+    assert text == cli_reference(clapper_cli.build_parser()), regenerate
+
+
+def test_every_option_of_every_command_has_a_help_text_and_shows_its_default(monkeypatch):
+    import argparse
+
+    import clapper_cli
+    from clapper_cli.reference import options, subcommands
+
+    parser = clapper_cli.build_parser()
+    bare = [f"{name} {a.option_strings}" for name, sp in subcommands(parser).items() for a in options(sp)
+            if not (a.help or "").strip()]
+    assert not bare, bare
+    simulate = subcommands(parser)["simulate"]
+    monkeypatch.setenv("COLUMNS", "400")  # one line per option: the check does not depend on the terminal
+    text = simulate.format_help()
+    assert "(default: 200)" in text and "(default: 0)" in text  # --cycles, --seed (0 is a default too)
+    assert isinstance(simulate.formatter_class(prog="x"), argparse.HelpFormatter)
+
+
+def test_the_parser_is_built_without_the_numerical_stack_and_names_a_runnable_module_per_command():
+    """``--help`` and a refused option cost the parser alone (~0.25 s instead of ~2.5 s): building the parser
+    imports none of numpy, scipy, scikit-fem, gmsh, xarray, matplotlib; each subcommand names the module whose
+    ``command(args)`` runs it."""
+    import importlib
+
+    import clapper_cli
+    from clapper_cli.reference import subcommands
+
+    heavy = "('numpy', 'scipy', 'skfem', 'gmsh', 'xarray', 'matplotlib')"
+    code = f"import sys, clapper_cli; clapper_cli.build_parser(); print(*(m for m in {heavy} if m in sys.modules))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "", r.stdout
+    for name, sp in subcommands(clapper_cli.build_parser()).items():
+        func = sp.get_default("func")
+        assert callable(importlib.import_module(func.module).command), name

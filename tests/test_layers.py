@@ -151,3 +151,14 @@ def test_the_checker_sees_a_violation():
     found = [(_resolve("lpm.magnets", n, False), [a.name for a in n.names]) for n in tree.body]
     assert _floor(found[0][0]) > _floor("lpm.magnets")
     assert found[1][1][0].startswith("_")
+
+
+@pytest.mark.parametrize("package", [p for p in FLOORS if p not in ("pipeline", "clapper_cli")])
+def test_every_name_a_package_exports_resolves(package):
+    """The packages import their submodules on first use (lazy_loader): every name in ``__all__`` must still
+    resolve, to the object of the submodule that defines it."""
+    import importlib
+
+    pkg = importlib.import_module(package)
+    missing = [n for n in pkg.__all__ if not hasattr(pkg, n)]
+    assert not missing, missing
