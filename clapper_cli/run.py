@@ -58,7 +58,7 @@ from .transient import (
 )
 from .validate import validate_stage
 
-__all__ = ["register", "command", "run_all"]
+__all__ = ["command", "run_all"]
 
 
 def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, pool):
@@ -263,6 +263,17 @@ class _Deferred:
 #: The stages of ``run`` in the order they report.
 RUN_STAGES = ("tables", "fit", "validate", "transient", "simulate_identified", "simulate_published",
               "thesis_comparison", "export")
+#: what each stage does, said on the line that starts it
+RUN_STAGE_ABOUT = {
+    "tables": "static FEA of both magnets over the air-gap x MMF grid",
+    "fit": "LPM forms, lookup tables and C headers from the tables",
+    "validate": "the example force data against the tables and the LPM",
+    "transient": "eddy-current FEA: the pulse at the thesis gaps, the small-signal eddy map, the iron loss",
+    "simulate_identified": "closed-loop cycles on the identified model",
+    "simulate_published": "closed-loop cycles on the published Table B.1 model",
+    "thesis_comparison": "the landing laws of Sec. 5.4.6 beside the thesis",
+    "export": "FMU, Simscape, Modelica and python-control files of the identified model",
+}
 
 
 def _stderr_line(text: str) -> None:
@@ -280,7 +291,7 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in MAGNETS}
     workers = workers or os.cpu_count() or 1
     client = connect(scheduler) if scheduler else None
-    stages = Stages(out, log=log, plan=RUN_STAGES)
+    stages = Stages(out, log=log, plan=RUN_STAGES, about=RUN_STAGE_ABOUT)
     # one pool of worker processes for the whole run: the tables' points, then the transient cases and the
     # published-model simulation, which need no fit and run there while this process fits and validates
     pool = process_pool(workers) if workers > 1 else None
@@ -326,19 +337,3 @@ def command(args: argparse.Namespace) -> int:
         print(" ".join(f"{k}: {v};" for k, v in summary["stages"].items()) + f" wrote {summary['report']['markdown']} "
               f"and {summary['report']['html']} in {summary['wall_time_s']:.1f} s")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``run`` subcommand."""
-    r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
-                                   "controller simulations -> report")
-    r.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): the thesis actuator; plunger: the Modelica library's solenoid, validated "
-                        "against its FEA (docs/plunger.md)")
-    r.add_argument("--config")
-    r.add_argument("--quick", action="store_true", help="the quick grid (CI, a few minutes at most)")
-    r.add_argument("--out", default="out")
-    r.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
-    r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
-    r.add_argument("--json", action="store_true")
-    r.set_defaults(func=command)

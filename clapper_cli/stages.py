@@ -40,9 +40,14 @@ class Stages:
     A stage whose inputs hash is unchanged and whose outputs all exist is not run again.
     """
 
-    def __init__(self, out: str, log: Callable[[str], None] | None = None, plan: tuple[str, ...] = ()):
-        """``log``: where a line goes when a stage starts and ends (``plan``: the stages in order, to number them)."""
-        self.log, self.plan = log, plan
+    def __init__(self, out: str, log: Callable[[str], None] | None = None, plan: tuple[str, ...] = (),
+                 about: dict[str, str] | None = None):
+        """Read the records of ``out``.
+
+        ``log``: where a line goes when a stage starts and ends; ``plan``: the stages in order, to number them;
+        ``about``: what each does, said when it starts.
+        """
+        self.log, self.plan, self.about = log, plan, about or {}
         self.path = os.path.join(out, ".stages.json")
         try:
             with open(self.path, encoding="utf-8") as fh:
@@ -71,7 +76,7 @@ class Stages:
                 self.log(f"{step}{name}: up to date, reused")
             return self.done[name], (load() if load else None)
         if self.log:
-            self.log(f"{step}{name} ...")
+            self.log(f"{step}{name}: {self.about[name]} ..." if name in self.about else f"{step}{name} ...")
         t0 = time.perf_counter()
         outputs, info, value = compute()
         took = waited = time.perf_counter() - t0

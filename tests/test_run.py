@@ -153,6 +153,10 @@ def test_run_says_which_stage_it_is_in_on_stderr_and_keeps_stdout_for_the_result
     assert lines[0] == "[1/2] a ..." and lines[1].startswith("[1/2] a: done in ")
     assert lines[2] == "[2/2] b ..." and lines[3].startswith("[2/2] b: done in 3.0 s, in a worker")
     assert lines[4] == "[1/2] a: up to date, reused"
+    (tmp_path / "said").mkdir()  # ... and what a stage does, where the run says it
+    said = Stages(str(tmp_path / "said"), log=lines.append, plan=("a",), about={"a": "solves"})
+    said.run("a", "h", lambda: ([], {}, None))
+    assert lines[5] == "[1/1] a: solves ..."
 
 
 def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside_file(tmp_path):
