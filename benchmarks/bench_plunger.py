@@ -8,7 +8,7 @@ Prints, at 1.2 A:
   armature flux and force), with both force methods;
 * mesh convergence at 0.25, 1 and 5 mm (element sizes x1, x0.5) for P1 and P2;
 * the open boundary: the air disc at 4 and 8 actuator sizes;
-* the readings SPEC leaves open: coil inner radius at the armature (no guide clearance) instead of beyond it;
+* the readings the dimensions leave open: coil inner radius at the armature (no guide clearance) instead of beyond it;
 * wall time per point.
 """
 

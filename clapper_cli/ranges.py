@@ -1,7 +1,7 @@
 """The physical range of every numeric command-line flag and ``[transient]``/``[simulate]`` config value.
 
 Checked before any work starts (``check``): a value outside its range is one line naming the flag and
-the range, exit status 2, nothing written.  The README's tables list the same ranges (a test keeps them
+the range, exit status 2, nothing written.  docs/commands.md lists the same ranges (a test keeps them
 in step).  Geometry, mesh, B-H and data-file ranges are checked where those inputs are read
 (``geometry.params``, ``fem.materials``, ``fem.io``, ``fit.csvio``).
 """

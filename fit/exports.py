@@ -25,7 +25,7 @@ from .model import IdentifiedModel
 
 __all__ = ["simscape_arrays", "modelica_package", "modelica_table_text", "SIMSCAPE_NOTE"]
 
-#: How the block is set up with the arrays (also in the README).
+#: How the block is set up with the arrays (also in docs/export.md).
 SIMSCAPE_NOTE = (
     "FEM-Parameterized Linear Actuator: Current vector, i = i_A; Stroke vector, x = x_m; Flux linkage matrix, "
     "Phi(i,x) = Phi_Wb (or the partial derivatives dPhidx_Wb_per_m and dPhidi_Wb_per_A); Force matrix, "

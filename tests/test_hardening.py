@@ -83,11 +83,11 @@ REFUSED = [
 ]
 
 
-def test_the_readme_lists_every_flag_range_as_the_checker_has_it():
-    """The README's table of physical ranges against ``clapper_cli.ranges.RANGES``, row for row."""
+def test_the_docs_list_every_flag_range_as_the_checker_has_it():
+    """docs/commands.md's table of physical ranges against ``clapper_cli.ranges.RANGES``, row for row."""
     from clapper_cli.ranges import RANGES
 
-    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    readme = (Path(__file__).parents[1] / "docs" / "commands.md").read_text(encoding="utf-8")
     for name, (lo, hi, unit, why) in RANGES.items():
         assert f"| `{name}` | {lo:g} … {hi:g} | {unit} | {why} |" in readme, name
 
