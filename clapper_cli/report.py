@@ -87,12 +87,16 @@ def _fea_and_fit(recs: dict) -> list:
            f"(Table B.2: 0.997, 31.875, -11437.5); f1(4 mm) = {g['f1_at_4mm']:.3f} "
            f"(Table B.2's: {g['table_B2']['f1_at_4mm']:.3f}). {g['note']}", "",
            "## Validation on the example dataset (published LPM on the Table 6.1 grid, NOT measurements)", "",
-           "| model | region | n | RMS [N] | max [N] | RMS rel | max rel |", "|---|---|---|---|---|---|---|"]
-    for w, st in recs["validate"]["info"]["statistics"].items():
-        for region, b in st.items():
-            if b["n"]:
-                md.append(f"| {w.upper()} | {region} | {b['n']} | {b['rms_abs_N']:.1f} | {b['max_abs_N']:.1f} | "
-                          f"{b['rms_rel']:.3f} | {b['max_rel']:.3f} |")
+           "| magnet | model | region | n | RMS [N] | max [N] | RMS rel | max rel |",
+           "|---|---|---|---|---|---|---|---|"]
+    info = recs["validate"]["info"]
+    # per magnet (a stage record of an older run has the overall statistics only)
+    for mag, stats in info.get("statistics_by_magnet", {"both": info["statistics"]}).items():
+        for w, st in stats.items():
+            for region, b in st.items():
+                if b["n"]:
+                    md.append(f"| {mag} | {w.upper()} | {region} | {b['n']} | {b['rms_abs_N']:.1f} | "
+                              f"{b['max_abs_N']:.1f} | {b['rms_rel']:.3f} | {b['max_rel']:.3f} |")
     return md
 
 

@@ -17,7 +17,7 @@ from fit.figures import error_map, plunger_validation
 from fit.identify import fea_force_interpolant, fea_table
 from fit.io import load_identified
 from fit.reference import PLUNGER_REFERENCE_CURRENT_A, compare_plunger, plunger_fea_reference
-from fit.validate import compare, example_path, repeat_statistics
+from fit.validate import compare, error_statistics, example_path, repeat_statistics
 from geometry.plunger import ARMATURE, STATOR, PlungerGeometry
 from lpm.atomic import atomic_path, save_figure
 from lpm.forms import form_force as lpm_force
@@ -72,13 +72,16 @@ def validate_stage(cfg: Config, points: dict, name: str, out: str, *, tables: di
         lpm_F[sel] = lpm_force(p, g * 1e-3, i)
         fea[sel] = _solved_forces(cfg, m, g, i) if tables is None else fea_force_interpolant(tables[m])(g * 1e-3, i)
     cols, stats = compare(points, fea, lpm_F)
+    by_magnet = {m: {w: error_statistics(cols["measured_N"][sel], cols[f"{w}_N"][sel], cols["gap_mm"][sel])
+                     for w in ("fea", "lpm")} for m in mags for sel in [cols["magnet"] == m]}
     csv_path = os.path.join(out, f"validation_{name}.csv")
     png_path = os.path.join(out, f"validation_{name}.png")
     _write_columns(csv_path, cols)
     save_figure(error_map(cols), png_path)
     return {"points": int(cols["row"].size), "magnets": mags,
             "fea_source": "new static solves (--solve)" if tables is None else "FEA tables, monotone interpolation",
-            "lpm_source": lpm_source, "statistics": stats, "repeats": repeat_statistics(points),
+            "lpm_source": lpm_source, "statistics": stats, "statistics_by_magnet": by_magnet,
+            "repeats": repeat_statistics(points),
             "files": {"csv": csv_path, "error_map": png_path}}
 
 
@@ -157,9 +160,10 @@ def command(args: argparse.Namespace) -> int:
     summary = {"measured": measured, **validate_stage(cfg, pts, os.path.splitext(os.path.basename(measured))[0], out,
                                                       tables=tables, lpm=lpm)}
     if emit(summary, args.json):
-        for w in ("fea", "lpm"):
-            a = summary["statistics"][w]["all"]
-            print(f"{w.upper()}: {a['n']} points, RMS {a['rms_abs_N']:.1f} N, max {a['max_abs_N']:.1f} N, "
-                  f"RMS rel {a['rms_rel']:.3f}")
+        for m, stats in summary["statistics_by_magnet"].items():
+            for w in ("fea", "lpm"):
+                a = stats[w]["all"]
+                print(f"{m} {w.upper()}: {a['n']} points, RMS {a['rms_abs_N']:.1f} N, max {a['max_abs_N']:.1f} N, "
+                      f"RMS rel {a['rms_rel']:.3f}")
         print(f"wrote {summary['files']['csv']} and {summary['files']['error_map']}")
     return 0

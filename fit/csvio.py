@@ -49,15 +49,45 @@ def _rows(path):
     return [n for n, _ in lines], [line for _, line in lines]
 
 
+def _delimiter(header_line: str) -> str:
+    """Return the cells' delimiter, read from the header row: ',' or, in a spreadsheet's export, ';' or a tab."""
+    if "," in header_line:
+        return ","
+    return next((d for d in (";", "\t") if d in header_line), ",")
+
+
+def _canonical_header(path, lineno, header, names) -> list[str]:
+    """Return the header with each quantity matched case-blind (``Gap_mm`` is ``gap_mm``); units stay exact."""
+    out = []
+    for h in header:
+        quantity, _, unit = h.partition("_")
+        match = [a for a in names if a != h and a.partition("_")[0].lower() == quantity.lower()]
+        exact = [a for a in match if a.partition("_")[2] == unit]
+        if exact:
+            out.append(exact[0])
+            continue
+        blind = [a for a in match if a.partition("_")[2].lower() == unit.lower() and unit]
+        if blind:  # 'GAP_MM', 'force_n': a unit symbol's case is its meaning (mm, MM; N, n)
+            raise DataError(f"{path}: row {lineno}: column {h!r}: unit symbols are case-sensitive; "
+                            f"write {blind[0]!r}")
+        out.append(h)
+    return out
+
+
 def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), numeric: set[str] | None = None,
                      units: dict | None = None):
     """Rows of a CSV as {column: list}; strict about names, units and numbers.
 
     ``units`` maps a physical prefix to (expected name, wrong-unit names) so
-    that e.g. ``gap_m`` is reported as a unit mismatch instead of a missing column.
+    that e.g. ``gap_m`` is reported as a unit mismatch instead of a missing column.  The delimiter is ','
+    or, as a spreadsheet exports it, ';' or a tab (read from the header row); a column's quantity is
+    matched case-blind (``Gap_mm``), its unit exactly.
     """
     linenos, lines = _rows(path)
-    header = [h.strip() for h in next(csv.reader([lines[0]]))]
+    delim = _delimiter(lines[0])
+    header = [h.strip() for h in next(csv.reader([lines[0]], delimiter=delim))]
+    names = {a for r in required for a in (r if isinstance(r, tuple) else (r,))} | set(optional)
+    header = _canonical_header(path, linenos[0], header, names)
     units = units or {}
     for h in header:
         for expected, wrong in units.values():
@@ -72,7 +102,7 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
         if not any(a in header for a in alts):
             raise DataError(f"{path}: row {linenos[0]}: missing column {' or '.join(repr(a) for a in alts)} "
                             f"(header: {', '.join(header)})")
-    allowed = {a for r in required for a in (r if isinstance(r, tuple) else (r,))} | set(optional)
+    allowed = names
     extra = [h for h in header if h not in allowed]
     if extra:
         raise DataError(f"{path}: row {linenos[0]}: unknown column {extra[0]!r} "
@@ -81,10 +111,10 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
         raise DataError(f"{path}: no data rows")
     rows = None
     numeric = set(numeric if numeric is not None else allowed)
-    fast = _fast_columns(path, header, linenos, lines, numeric)
+    fast = _fast_columns(path, header, linenos, lines, numeric, delim)
     if fast is not None:
         return fast
-    rows = list(csv.reader(lines[1:]))
+    rows = list(csv.reader(lines[1:], delimiter=delim))
     cols = {h: [] for h in header}
     for n, row in zip(linenos[1:], rows, strict=True):
         if len(row) != len(header):
@@ -95,7 +125,8 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
                 try:
                     v = float(cell)
                 except ValueError:
-                    raise DataError(f"{path}: row {n}: column {h!r}: {cell!r} is not a number") from None
+                    comma = " (a decimal comma? write a decimal point)" if delim != "," and "," in cell else ""
+                    raise DataError(f"{path}: row {n}: column {h!r}: {cell!r} is not a number{comma}") from None
                 if not math.isfinite(v):
                     raise DataError(f"{path}: row {n}: column {h!r}: {cell!r} is not a finite number")
                 cols[h].append(v)
@@ -106,7 +137,7 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
     return cols
 
 
-def _fast_columns(path, header, linenos, lines, numeric):
+def _fast_columns(path, header, linenos, lines, numeric, delim=","):
     """Return the columns parsed in C (``numpy.loadtxt``) when the file is plain and every cell parses.
 
     None for quoted cells, ragged rows or a cell that does not parse: the row-by-row parser then finds and
@@ -116,14 +147,14 @@ def _fast_columns(path, header, linenos, lines, numeric):
     joined = "\n".join(body)
     # no quotes; the comma total of a rectangular file (a long row needs a short one to balance it, and
     # loadtxt refuses the short one)
-    if '"' in joined or joined.count(",") != len(body) * (len(header) - 1):
+    if '"' in joined or joined.count(delim) != len(body) * (len(header) - 1):
         return None
     idx = {h: k for k, h in enumerate(header)}
     num = [h for h in header if h in numeric]
     try:
-        a = (np.loadtxt(body, delimiter=",", usecols=[idx[h] for h in num], ndmin=2, dtype=float, comments=None)
+        a = (np.loadtxt(body, delimiter=delim, usecols=[idx[h] for h in num], ndmin=2, dtype=float, comments=None)
              if num else np.empty((len(body), 0)))
-        txt = {h: np.char.strip(np.loadtxt(body, delimiter=",", usecols=[idx[h]], dtype=str, ndmin=1,
+        txt = {h: np.char.strip(np.loadtxt(body, delimiter=delim, usecols=[idx[h]], dtype=str, ndmin=1,
                                            comments=None)) for h in header if h not in numeric}
     except ValueError:
         return None
@@ -132,7 +163,7 @@ def _fast_columns(path, header, linenos, lines, numeric):
     finite = np.isfinite(a)
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
-        cell = body[r].split(",")[idx[num[c]]].strip()
+        cell = body[r].split(delim)[idx[num[c]]].strip()
         raise DataError(f"{path}: row {linenos[1 + r]}: column {num[c]!r}: {cell!r} is not a finite number")
     cols = {h: a[:, k].copy() for k, h in enumerate(num)}
     cols.update(txt)

@@ -42,34 +42,46 @@ ERROR_MAP_SCATTER_MAX = 20000
 def error_map(cols: dict):
     """Relative force error of the FEA and the LPM over (gap, current), thesis Fig. 7.5 style.
 
-    ``cols``: the comparison columns of :func:`fit.validate.compare`.  Up to
-    :data:`ERROR_MAP_SCATTER_MAX` points one marker each; beyond, the mean error in 60 x 40 bins
-    (log gap x current), so that a 10^6-row file draws in a second.
+    ``cols``: the comparison columns of :func:`fit.validate.compare`.  One row of panels per magnet (FEA,
+    LPM), all on one colour scale.  Up to :data:`ERROR_MAP_SCATTER_MAX` points of a magnet one marker each;
+    beyond, the mean error in 60 x 40 bins (log gap x current), so that a 10^6-row file draws in a second.
     """
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     from scipy.stats import binned_statistic_2d
 
-    fig = new_figure(figsize=(11, 4.5), dpi=110)
-    axes = fig.subplots(1, 2, sharey=True)
-    g = np.maximum(np.asarray(cols["gap_mm"], float), 1e-3)  # the seat (gap 0) drawn at 1 um on the log axis
-    i = np.asarray(cols["current_A"], float)
-    for ax, w in zip(axes, ("fea", "lpm"), strict=True):
-        e = np.asarray(cols[f"{w}_rel_error"], float) * 100
-        lim = max(5.0, float(np.nanpercentile(np.abs(e), 98))) if e.size else 5.0
-        if e.size <= ERROR_MAP_SCATTER_MAX:
-            sc = ax.scatter(g, i, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=22, edgecolors="k", linewidths=0.2)
-            title = "data"
-        else:
-            ok = np.isfinite(e)
-            gx = np.log10(g[ok])
-            st = binned_statistic_2d(gx, i[ok], e[ok], "mean", bins=(60, 40))
-            sc = ax.pcolormesh(10 ** st.x_edge, st.y_edge, st.statistic.T, cmap="coolwarm", vmin=-lim, vmax=lim)
-            title = f"{e.size} points, bin means"
-        ax.set_xscale("log")
-        ax.set_xlabel("valve gap [mm]")
-        ax.set_title(f"{w.upper()} - {title}, relative force error [%]")
-        fig.colorbar(sc, ax=ax)
-    axes[0].set_ylabel("current [A]")
-    fixed_layout(fig, wspace=0.15)
+    magnets = sorted(set(np.asarray(cols["magnet"]).tolist())) or ["opener"]
+    fig = new_figure(figsize=(11, 1.0 + 3.8 * len(magnets)), dpi=110)
+    axes = np.atleast_2d(fig.subplots(len(magnets), 2, sharey="row", squeeze=False))
+    g_all = np.maximum(np.asarray(cols["gap_mm"], float), 1e-3)  # the seat (gap 0) drawn at 1 um on the log axis
+    i_all = np.asarray(cols["current_A"], float)
+    errors = {w: np.asarray(cols[f"{w}_rel_error"], float) * 100 for w in ("fea", "lpm")}
+    both = np.concatenate([e[np.isfinite(e)] for e in errors.values()])
+    lim = max(5.0, float(np.percentile(np.abs(both), 98))) if both.size else 5.0
+    for row, mag in zip(axes, magnets, strict=True):
+        sel = np.asarray(cols["magnet"]) == mag
+        g, i = g_all[sel], i_all[sel]
+        for ax, w in zip(row, ("fea", "lpm"), strict=True):
+            e = errors[w][sel]
+            if e.size <= ERROR_MAP_SCATTER_MAX:
+                sc = ax.scatter(g, i, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=22, edgecolors="k",
+                                linewidths=0.2)
+                title = f"{e.size} points"
+            else:
+                ok = np.isfinite(e)
+                st = binned_statistic_2d(np.log10(g[ok]), i[ok], e[ok], "mean", bins=(60, 40))
+                sc = ax.pcolormesh(10 ** st.x_edge, st.y_edge, st.statistic.T, cmap="coolwarm", vmin=-lim, vmax=lim)
+                title = f"{e.size} points, bin means"
+            ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))  # 0.01, 0.1, 1: no 10^-2 labels
+            ax.xaxis.set_minor_formatter(NullFormatter())  # few points: the minor labels overlap
+            ax.set_xlabel("valve gap [mm]")
+            ax.set_title(f"{mag}, {w.upper()}: relative force error [%] ({title})", fontsize=9)
+        row[0].set_ylabel("current [A]")
+    fig.suptitle("validation: (model - data) / data, one colour scale for every panel")
+    fixed_layout(fig, top_in=0.55, right_in=1.1, wspace=0.15, hspace=0.5)
+    w, h = fig.get_size_inches()
+    top, bottom = axes[0, -1].get_position().y1, axes[-1, -1].get_position().y0
+    fig.colorbar(sc, cax=fig.add_axes((1 - 0.8 / w, bottom, 0.15 / w, top - bottom)), label="relative error [%]")
     return fig
 
 

@@ -490,3 +490,51 @@ def test_repeated_bench_points_are_kept_and_their_spread_is_reported(table_dir, 
     assert rc == 0 and s["points"] == 6
     rep = s["repeats"]
     assert rep == {"points": 3, "readings": 6, "repeated_points": 2, "max_spread_N": 4.0, "mean_spread_N": 2.75}
+
+
+def test_a_spreadsheet_export_is_read_as_the_plain_file_is(tmp_path):
+    """';'- and tab-separated exports and a capitalised header ('Gap_mm') give the same points as the plain
+    comma file; a unit whose case changes its meaning ('gap_MM', 'force_n') and a decimal comma say so."""
+    from fit.csvio import DataError, read_force_csv
+
+    rows = [(0.5, 5.0, 100.0, "opener"), (1.0, 2.5, 60.0, "closer"), (0.25, 7.0, 300.0, "opener")]
+    plain = tmp_path / "plain.csv"
+    plain.write_text("gap_mm,current_A,force_N,magnet\n" + "".join(f"{g},{i},{F},{m}\n" for g, i, F, m in rows))
+    ref = read_force_csv(str(plain))
+    for name, sep, head in (("semi", ";", "Gap_mm;Current_A;Force_N;Magnet"),
+                            ("tab", "\t", "gap_mm\tcurrent_A\tforce_N\tmagnet")):
+        f = tmp_path / f"{name}.csv"
+        f.write_text(head + "\n" + "".join(sep.join(map(str, r)) + "\n" for r in rows))
+        got = read_force_csv(str(f))
+        for k in ("gap_mm", "current_A", "force_N", "magnet"):
+            assert np.array_equal(got[k], ref[k]), (name, k)
+    for head, msg in (("gap_MM,current_A,force_N", "unit symbols are case-sensitive; write 'gap_mm'"),
+                      ("gap_mm,current_A,force_n", "write 'force_N'")):
+        f = tmp_path / "case.csv"
+        f.write_text(head + "\n0.5,5,100\n")
+        with pytest.raises(DataError, match=msg):
+            read_force_csv(str(f))
+    f = tmp_path / "comma.csv"
+    f.write_text("gap_mm;current_A;force_N\n0,5;5;100\n")
+    with pytest.raises(DataError, match="'0,5' is not a number \\(a decimal comma"):
+        read_force_csv(str(f))
+
+
+def test_validation_statistics_are_given_per_magnet(table_dir, tmp_path, capsys):
+    """Opener and closer rows in one file: each magnet's statistics are those of its rows alone."""
+    mixed = [(0.49, 20.0, 200.0, "opener"), (1.98, 30.0, 150.0, "opener"), (0.49, 20.0, 90.0, "closer"),
+             (0.10, 10.0, 400.0, "closer"), (1.98, 30.0, 80.0, "closer")]
+    files = {}
+    for name, sel in (("mixed", None), ("opener", "opener"), ("closer", "closer")):
+        f = tmp_path / f"{name}.csv"
+        f.write_text("gap_mm,current_A,force_N,magnet\n" + "".join(
+            f"{g},{i},{F},{m}\n" for g, i, F, m in mixed if sel in (None, m)))
+        rc = pipeline.main(["validate", "--measured", str(f), "--tables", str(table_dir), "--out",
+                            str(tmp_path / name), "--json"])
+        files[name] = json.loads(capsys.readouterr().out)
+        assert rc == 0
+    by = files["mixed"]["statistics_by_magnet"]
+    assert sorted(by) == ["closer", "opener"]
+    for m in ("opener", "closer"):
+        assert by[m] == files[m]["statistics"], m
+    assert by["opener"]["fea"]["all"]["n"] == 2 and by["closer"]["lpm"]["all"]["n"] == 3
