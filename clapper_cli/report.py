@@ -30,6 +30,8 @@ def _figures(out: str, rec_t: dict, rec_v: dict) -> list:
     figs = []
     for m in ("opener", "closer"):
         figs += [(f"{m}: force vs gap (Fig. 7.1/7.3 style)", f"fea_{m}_force_vs_gap.png"),
+                 (f"{m}: magnet pull against the spring over the stroke (Fig. 7.4 style)",
+                  f"fea_{m}_force_vs_spring.png"),
                  (f"{m}: flux linkage vs current", f"fea_{m}_flux_vs_current.png"),
                  (f"{m}: LPM fit residuals", f"lpm_{m}_residuals.png")]
     figs = [(f"geometry and mesh: {p[5:-4].replace('_', ' at ')}", p) for p in written

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from fem.driver import materials_for, solve_point
 from fem.export import export_problem
-from fem.figures import field, flux_vs_current, force_vs_gap, geometry_mesh
+from fem.figures import field, flux_vs_current, force_against_spring, force_vs_gap, geometry_mesh
 from fem.grids import GRIDS, Grid, GridError, work_estimate
 from fem.io import load_grid_file, write_tables
 from fem.sweep import process_pool, stop_pool, sweep
@@ -56,7 +56,8 @@ def _magnet_tables_task(name, geom, cfg, mats, grid, pts, stats, out, want_datas
     ds = build_dataset(name, geom, cfg.actuator.mesh, cfg.solver, mats, grid, pts, stats)
     files = write_tables(ds, out)
     for fn, fig in ((f"fea_{name}_force_vs_gap.png", force_vs_gap), (f"fea_{name}_flux_vs_current.png",
-                                                                      flux_vs_current)):
+                                                                      flux_vs_current),
+                    (f"fea_{name}_force_vs_spring.png", force_against_spring)):
         files[fn] = os.path.join(out, fn)
         save_figure(fig(ds), files[fn])
     nodes = [int(ds.mesh_nodes.min()), int(ds.mesh_nodes.max())]

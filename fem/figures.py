@@ -9,11 +9,13 @@ import xarray as xr
 
 from geometry import regions as R
 from lpm.figure import fixed_layout, new_figure
+from lpm.mechanics import TABLE_B2
+from lpm.published import HALF_STROKE_M
 
 from .post import element_B
 from .static import StaticModel, StaticSolution
 
-__all__ = ["force_vs_gap", "flux_vs_current", "field", "geometry_mesh"]
+__all__ = ["force_vs_gap", "force_against_spring", "flux_vs_current", "field", "geometry_mesh", "region_outline"]
 
 
 
@@ -39,6 +41,43 @@ def force_vs_gap(ds: xr.Dataset):
     return fig
 
 
+def force_against_spring(ds: xr.Dataset, currents_A: tuple = (1.0, 2.0, 4.0, 7.0, 10.0, 15.0, 20.0)):
+    """Plot the magnet's pull at a few coil currents against the spring's push over the stroke (thesis Fig. 7.4).
+
+    Both valve-equivalent, on a linear gap axis: at gap g the valve sits at y = S/2 - g from the centre and the
+    spring pushes it off the magnet with k y - F_pre (Table B.2; F_pre = +F_v toward the opener, -F_v toward
+    the closer), negative beyond mid-stroke where it helps.  Where a current's curve lies above the line the
+    magnet can hold or pull in the armature at that gap.
+    """
+    import matplotlib
+
+    turns = json.loads(ds.attrs["geometry_json"])["turns"]
+    magnet = ds.attrs["magnet"]
+    g = ds.gap_mm.values
+    i_grid = ds.mmf_At.values / turns
+    fig = new_figure(figsize=(7, 5), dpi=120)
+    ax = fig.subplots()
+    cmap = matplotlib.colormaps["viridis"]
+    shown = [i for i in currents_A if i_grid.min() <= i <= i_grid.max()]
+    for k, i in enumerate(shown):
+        f = np.array([np.interp(i, i_grid, ds.force_valve_N.sel(gap_mm=gg).values) for gg in g])
+        ax.plot(g, f, "-", lw=1.2, color=cmap(k / max(len(shown) - 1, 1)), label=f"{i:g} A")
+    F_pre = TABLE_B2.F_v_N if magnet == "opener" else -TABLE_B2.F_v_N
+    gs = np.linspace(0.0, g.max(), 200)
+    ax.plot(gs, TABLE_B2.k_N_per_m * (HALF_STROKE_M - gs * 1e-3) - F_pre, "k--", lw=1.5,
+            label="spring push k y - F_pre")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlim(0.0, g.max())
+    ax.set_ylim(-0.2 * TABLE_B2.k_N_per_m * HALF_STROKE_M, 2.5 * TABLE_B2.k_N_per_m * HALF_STROKE_M)
+    ax.set_xlabel("valve gap [mm]")
+    ax.set_ylabel("valve-equivalent force [N]")
+    ax.set_title(f"{magnet}: magnet pull against the spring (Table B.2)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, title=f"coil current ({turns} turns)", title_fontsize=7)
+    fixed_layout(fig)
+    return fig
+
+
 def flux_vs_current(ds: xr.Dataset):
     """Flux linkage vs current for each gap (magnetisation curves)."""
     import matplotlib
@@ -60,8 +99,20 @@ def flux_vs_current(ds: xr.Dataset):
     return fig
 
 
+def region_outline(t: np.ndarray, elements: np.ndarray) -> np.ndarray:
+    """Return the outline of a region: the edges (pairs of node indices) of ``elements`` that only one of them has.
+
+    ``t``: the mesh's triangles (3 x n); interior edges are shared by two of the region's triangles.
+    """
+    tri = t[:, elements]
+    edges = np.sort(np.concatenate([tri[[0, 1]], tri[[1, 2]], tri[[2, 0]]], axis=1), axis=0).T
+    uniq, count = np.unique(edges, axis=0, return_counts=True)
+    return uniq[count == 1]
+
+
 def field(model: StaticModel, sol: StaticSolution, zoom: bool = True):
-    """Flux lines (contours of A_z) over |B| (thesis Fig. 7.11/7.12)."""
+    """Flux lines (contours of A_z) over |B| (thesis Fig. 7.11/7.12), the iron and coil regions outlined."""
+    from matplotlib.collections import LineCollection
     from matplotlib.tri import Triangulation
 
     keep = np.ones(model.mesh.nelements, bool)
@@ -78,9 +129,9 @@ def field(model: StaticModel, sol: StaticSolution, zoom: bool = True):
     tp = ax.tripcolor(tri, facecolors=babs[keep], cmap="viridis", shading="flat", vmin=0, vmax=max(2.2, babs.max()))
     a = sol.a[: model.mesh.p.shape[1]]
     ax.tricontour(tri, a, levels=25, colors="w", linewidths=0.5)
-    for name in (R.ARMATURE, R.CORE_LEGS, R.CORE_ROOT, R.COIL_POS, R.COIL_NEG):
-        els = model.mesh.subdomains[name]
-        ax.triplot(Triangulation(p[0], p[1], model.mesh.t.T[els]), lw=0.05, color="k", alpha=0.3)
+    for name in (R.ARMATURE, R.CORE_LEGS, R.CORE_ROOT, R.COIL_POS, R.COIL_NEG):  # the regions' outlines
+        edges = region_outline(model.mesh.t, model.mesh.subdomains[name])
+        ax.add_collection(LineCollection(p.T[edges], colors="#ff5a36", linewidths=0.7))
     fig.colorbar(tp, ax=ax, label="|B| [T]")
     if zoom:
         xs = p[0, np.unique(model.mesh.t[:, model.mesh.subdomains[R.ARMATURE]])]

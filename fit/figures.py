@@ -5,33 +5,46 @@ from __future__ import annotations
 import numpy as np
 
 from lpm.figure import fixed_layout, new_figure
+from lpm.forms import form_flux
 
-from .identify import FeaTable
+from .identify import CONTROL_REGION_M, FeaTable
 from .reference import PLUNGER_QUANTITIES
 
 __all__ = ["fit_residuals", "error_map", "transient_comparison", "plunger_validation"]
 
 
 
-def fit_residuals(table: FeaTable, fits: dict):
-    """Relative flux-linkage residual maps of the fits over (gap, current)."""
+def fit_residuals(table: FeaTable, forms: dict, selected: str):
+    """Draw the flux-linkage residual maps over (gap, current) of every LPM form, all on one colour scale.
+
+    ``forms``: name -> fit with ``params``; the ``selected`` one is marked; the dashed line bounds the control
+    region they were fitted on.
+    """
     g = table.gap_m * 1e3
     i = table.current_A
     lam = table.flux_linkage_Wb
-    fig = new_figure(figsize=(5 * len(fits), 4.2), dpi=110)
-    axes = np.atleast_1d(fig.subplots(1, len(fits), sharey=True))
-    for ax, (name, f) in zip(axes, fits.items(), strict=True):
-        rel = 100 * f.residual_lambda_Wb / lam
-        lim = max(1.0, float(np.nanpercentile(np.abs(rel), 98)))
-        m = ax.pcolormesh(g, i, rel.T, cmap="coolwarm", vmin=-lim, vmax=lim, shading="nearest")
+    G, Ic = np.meshgrid(table.gap_m, i, indexing="ij")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = {name: 100 * (np.asarray(form_flux(f.params, G, Ic)) / lam - 1) for name, f in forms.items()}
+    shown = np.concatenate([r[np.isfinite(r) & (G <= CONTROL_REGION_M)] for r in rel.values()])
+    lim = max(1.0, float(np.percentile(np.abs(shown), 98))) if shown.size else 1.0
+    fig = new_figure(figsize=(4.6 * len(forms) + 1.0, 4.2), dpi=110)
+    axes = np.atleast_1d(fig.subplots(1, len(forms), sharey=True))
+    for ax, name in zip(axes, forms, strict=True):
+        m = ax.pcolormesh(g, i, rel[name].T, cmap="coolwarm", vmin=-lim, vmax=lim, shading="nearest")
+        ax.axvline(CONTROL_REGION_M * 1e3, color="k", ls="--", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("valve gap [mm]")
-        ax.set_title(f"{name}: (LPM - FEA)/FEA lambda [%]", fontsize=9)
-        fig.colorbar(m, ax=ax)
+        ax.set_title(f"{name}{' (selected)' if name == selected else ''}", fontsize=9,
+                     fontweight="bold" if name == selected else "normal")
     axes[0].set_ylabel("current [A]")
-    fig.suptitle(f"{table.magnet}: saturable LPM fit residuals")
-    fixed_layout(fig, top_in=0.6, wspace=0.15)
+    fig.suptitle(f"{table.magnet}: (LPM - FEA) / FEA flux linkage [%], one colour scale; fitted left of the dashed "
+                 "line", fontsize=10)
+    fixed_layout(fig, top_in=0.6, right_in=1.1, wspace=0.15)
+    w, _ = fig.get_size_inches()
+    box = axes[-1].get_position()
+    fig.colorbar(m, cax=fig.add_axes((1 - 0.8 / w, box.y0, 0.15 / w, box.height)), label="[%]")
     return fig
 
 

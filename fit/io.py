@@ -111,7 +111,7 @@ def write_identification(ident: Identification, table: FeaTable, out_dir: str, f
     """
     files = write_lookup(ident.lookup, out_dir, float32)
     png = os.path.join(out_dir, f"lpm_{ident.magnet}_residuals.png")
-    save_figure(fit_residuals(table, ident.fits), png)
+    save_figure(fit_residuals(table, ident.forms, ident.selected), png)
     files["residual_plot"] = png
     doc = json.loads(json.dumps(ident.document))
     doc["lookup"] = {"files": dict(files), **doc["lookup"]}

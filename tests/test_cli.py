@@ -144,7 +144,7 @@ def test_tables_json_summary_and_files(tmp_path, capsys):
     c = s["magnets"]["closer"]
     assert (c["computed"], c["reused"], c["unconverged"], c["failed"]) == (2, 0, [], [])
     for f in ("fea_closer.nc", "fea_closer.csv", "fea_closer_force_vs_gap.png", "fea_closer_flux_vs_current.png",
-              "field_closer_0.3mm_1200At.png"):
+              "fea_closer_force_vs_spring.png", "field_closer_0.3mm_1200At.png"):
         assert (out / f).exists(), f
 
 

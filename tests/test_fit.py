@@ -538,3 +538,54 @@ def test_validation_statistics_are_given_per_magnet(table_dir, tmp_path, capsys)
     for m in ("opener", "closer"):
         assert by[m] == files[m]["statistics"], m
     assert by["opener"]["fea"]["all"]["n"] == 2 and by["closer"]["lpm"]["all"]["n"] == 3
+
+
+@pytest.mark.parametrize("magnet,sign", [("opener", -1), ("closer", 1)])
+def test_the_force_against_spring_figure_draws_table_B2s_push_and_the_tables_pull(magnet, sign):
+    """Fig. 7.4 style: the spring's line is k (S/2 - g) -+ F_v (the preload toward the opener), zero near mid-
+    stroke; each current's curve is the table's valve force at that current."""
+    from fem.figures import force_against_spring
+    from lpm.mechanics import TABLE_B2
+    from lpm.published import HALF_STROKE_M
+
+    ds = synthetic_table(magnet)
+    fig = force_against_spring(ds, currents_A=(10.0,))
+    ax = fig.axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    x, y = lines["spring push k y - F_pre"].get_data()
+    assert y[0] == pytest.approx(TABLE_B2.k_N_per_m * HALF_STROKE_M + sign * TABLE_B2.F_v_N, rel=1e-12)
+    assert np.interp(0.0, -np.asarray(y), np.asarray(x)) == pytest.approx(4.0 + sign * TABLE_B2.F_v_N
+                                                                          / TABLE_B2.k_N_per_m * 1e3, rel=1e-6)
+    gx, gy = lines["10 A"].get_data()
+    turns = json.loads(ds.attrs["geometry_json"])["turns"]
+    k = int(np.argmin(np.abs(ds.mmf_At.values - 10.0 * turns)))
+    assert ds.mmf_At.values[k] == pytest.approx(10.0 * turns)  # 10 A is on the synthetic grid
+    assert np.allclose(gy, ds.force_valve_N.values[:, k], rtol=1e-12)
+
+
+def test_the_residual_and_error_maps_share_one_colour_scale_and_mark_the_selected_form(table_dir, tmp_path):
+    """Every panel of the LPM residual map and of the validation map has the same colour limits (one scale to
+    compare them by); the selected form's panel says so; the validation map has a row per magnet."""
+    from fem.io import read_tables
+    from fit.figures import error_map, fit_residuals
+    from fit.identify import fea_table, identify_magnet
+    from fit.validate import compare
+
+    t = fea_table(read_tables(str(table_dir / "fea_opener.nc")))
+    ident = identify_magnet(t)
+    fig = fit_residuals(t, ident.forms, ident.selected)
+    from matplotlib.collections import PathCollection, QuadMesh
+
+    panels = fig.axes[:len(ident.forms)]  # then the colour bar's own axes
+    meshes = [c for ax in panels for c in ax.collections if isinstance(c, QuadMesh)]
+    assert len(meshes) == len(ident.forms) and len({m.get_clim() for m in meshes}) == 1
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert [s for s in titles if "(selected)" in s] == [f"{ident.selected} (selected)"]
+    pts = {"row": np.arange(4), "magnet": np.array(["opener", "opener", "closer", "closer"]),
+           "gap_mm": np.array([0.1, 1.0, 0.1, 1.0]), "current_A": np.array([5.0, 10.0, 5.0, 10.0]),
+           "force_N": np.array([100.0, 50.0, 120.0, 60.0])}
+    cols, _ = compare(pts, pts["force_N"] * np.array([1.1, 0.9, 1.3, 1.0]), pts["force_N"] * 0.95)
+    fig = error_map(cols)
+    scatters = [c for ax in fig.axes for c in ax.collections if isinstance(c, PathCollection)]
+    assert len(scatters) == 4 and len({s.get_clim() for s in scatters}) == 1
+    assert sorted(ax.get_title().split(",")[0] for ax in fig.axes if ax.get_title()) == ["closer"] * 2 + ["opener"] * 2

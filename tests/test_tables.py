@@ -302,3 +302,15 @@ def test_the_default_grid_resolves_the_saturation_knee_near_the_seat():
     assert worst["thesis"][0] < 0.01 and worst["thesis"][1] < 0.02, worst
     assert worst["thesis coenergy"][0] < 0.01 and worst["thesis coenergy"][1] < 0.02, worst
     assert worst["table-4.1"][0] > 0.03 and worst["table-4.1"][1] > 0.06, worst
+
+
+def test_a_region_outline_is_its_boundary_not_its_inner_edges():
+    """Two triangles of a unit square and a third beside it outside the region: the square's outline is its
+    four sides; the shared diagonal and the outside triangle are not in it."""
+    from fem.figures import region_outline
+
+    t = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 2]]).T  # nodes 0-3 the square, 4 outside
+    edges = {tuple(e) for e in region_outline(t, np.array([0, 1])).tolist()}
+    assert edges == {(0, 1), (1, 2), (2, 3), (0, 3)}
+    assert {tuple(e) for e in region_outline(t, np.array([0, 1, 2])).tolist()} == {(0, 1), (2, 3), (0, 3), (1, 4),
+                                                                                  (2, 4)}
