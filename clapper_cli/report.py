@@ -24,8 +24,11 @@ from .versioning import version as tool_version
 __all__ = ["write_report", "markdown_to_html"]
 
 
-def _figures(out: str, rec_t: dict, rec_v: dict) -> list:
-    """Return the figures of this run: named by the stage records (what the stages wrote), not by the directory."""
+def _figures(out: str, rec_t: dict, rec_v: dict, rec_tr: dict | None = None) -> list:
+    """Return the figures of this run: named by the stage records (what the stages wrote), not by the directory.
+
+    ``rec_t``, ``rec_v``, ``rec_tr``: the records of the tables, validate and transient stages.
+    """
     written = sorted({os.path.basename(p) for p in rec_t.get("outputs", []) if isinstance(p, str)})
     figs = []
     for m in ("opener", "closer"):
@@ -39,6 +42,9 @@ def _figures(out: str, rec_t: dict, rec_v: dict) -> list:
     figs += [(p, p) for p in written if p.startswith("field_") and p.endswith(".png")]
     figs.append(("validation error map (Fig. 7.5 style) on the example dataset",
                  os.path.basename(rec_v["info"]["files"]["error_map"])))
+    pulses = sorted(os.path.basename(p) for p in (rec_tr or {}).get("outputs", [])
+                    if isinstance(p, str) and os.path.basename(p).startswith("transient_") and p.endswith(".png"))
+    figs += [(f"transient FEA against the hybrid and LPM models: {p[10:-4].replace('_', ' at ')}", p) for p in pulses]
     return figs
 
 
@@ -293,7 +299,7 @@ def _file_index(out: str, recs: dict) -> list:
 def write_report(out: str, cfg: Config, grid: Grid, stages: Stages, recs: dict, tcfg: TransientSettings,
                  scfg: SimulateSettings, wall_s: float) -> dict:
     """Write report.md and report.html from the run's stage records; returns their paths."""
-    figs = _figures(out, recs["tables"], recs["validate"])
+    figs = _figures(out, recs["tables"], recs["validate"], recs.get("transient"))
     times = ", ".join(f"{k} {v.get('wall_time_s', 0)} s" for k, v in stages.done.items())
     md = ["# Hinged actuator: end-to-end run", "",
           f"Grid: **{grid.name}** ({len(grid.gap_mm)} gaps x {len(grid.mmf_At)} MMFs per magnet). "

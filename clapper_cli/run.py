@@ -190,6 +190,7 @@ def _transient(cfg, out, stages, fea_inputs, quick, ahead):
         info["iron_loss"] = {r["magnet"]: r for r in (f.result() for f in ahead["iron_loss"]) if r["lambda_Wb"]}
         write_transient_summary(path, info)
         return ([path] + ([s["table"]] if "table" in s else [])
+                + [c["files"][k] for c in cases for k in ("netcdf", "png")]
                 + [os.path.join(out, f) for f in ("eddy_map.nc", "eddy_map.md")]), info, None
 
     rec, _ = stages.run("transient", _transient_inputs(fea_inputs, tcfg), compute)

@@ -30,7 +30,12 @@ def test_run_quick_writes_every_artefact(quick_run):
     assert (quick_run / "report.md").exists() and (quick_run / "report.html").exists()
     html = (quick_run / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table" in html
+    import html5lib  # a browser's parser, strict: the first parse error raises
+
+    html5lib.HTMLParser(strict=True).parse(html)
     md = (quick_run / "report.md").read_text()
+    for fig in ("transient_opener_0.50mm.png", "fea_opener_force_vs_spring.png", "simulate_traces.png"):
+        assert f"{fig})" in md, fig  # every stage's figures are in the report
     assert "Table B.1" in md and "NOT measurements" in md and "Not built yet" not in md
     assert "Transient eddy-current FEA" in md and "Controller simulation" in md and "Sec. 5.4.6" in md
     assert "geometry and mesh" in md
@@ -185,6 +190,22 @@ def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside
     assert base64.b64encode(b"\x89PNG outside").decode() not in html
     assert base64.b64encode(b"\x89PNG odd").decode() in html
     assert html.count("not embedded") == 2  # the link and the file outside
+
+
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+@pytest.mark.skipif(BROWSER is None, reason="no headless browser on this machine (CI installs Debian's chromium)")
+def test_the_report_renders_in_a_headless_browser(quick_run):
+    """A real browser (headless Chromium) loads report.html from disk: its DOM has the report's title and every
+    embedded figure as an image element."""
+    html = (quick_run / "report.html").read_text()
+    n_img = html.count('<img src="data:image/png;base64,')
+    r = subprocess.run([BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
+                        (quick_run / "report.html").as_uri()], capture_output=True, text=True, timeout=120)
+    dom = r.stdout
+    assert r.returncode == 0 and "Hinged actuator: end-to-end run</h1>" in dom, r.stderr[-500:]
+    assert n_img >= 15 and dom.count("<img ") == n_img, (n_img, dom.count("<img "))
 
 
 def test_the_report_renders_markdown_and_escapes_markup(tmp_path):
