@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import tempfile
 
 from fem.grids import MMF_MAX_AT
@@ -15,7 +16,13 @@ from lpm.atomic import remove_stale_temporaries
 from .errors import UsageError
 from .ranges import RANGES, check
 
-__all__ = ["refuse_hinged_options", "emit", "gap_m", "writable_dir", "connect", "parse_points", "read_table"]
+__all__ = ["stderr_line", "refuse_hinged_options", "emit", "gap_m", "writable_dir", "connect", "parse_points",
+           "read_table"]
+
+
+def stderr_line(text: str) -> None:
+    """Print one progress line on stderr at once (stdout keeps the command's result)."""
+    print(text, file=sys.stderr, flush=True)
 
 
 def refuse_hinged_options(args: argparse.Namespace, command: str, *dests: str) -> None:

@@ -132,6 +132,7 @@ def _tables(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--vtu", action="store_true",
                    help="export VTU + problem.json of the field points instead of their figures")
     t.add_argument("--json", action="store_true", help="print a JSON summary; no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no progress bar (warnings and errors still print)")
     t.set_defaults(func=Command("clapper_cli.tables"))
 
 
@@ -291,6 +292,7 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--thesis-comparison", action="store_true", help="the Sec. 5.4.6 study beside the thesis")
     sm.add_argument("--out", default="out", help="output directory (simulate.json, figures)")
     sm.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+    sm.add_argument("--quiet", action="store_true", help="no progress bar (errors still print)")
     sm.set_defaults(func=Command("clapper_cli.simulate"))
 
 
@@ -351,5 +353,7 @@ def _run(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", default="out", help="output directory (every stage's files and report.html)")
     r.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
+    r.add_argument("--quiet", action="store_true",
+                   help="no stage lines and no progress bars on stderr (errors still print)")
     r.add_argument("--json", action="store_true", help="print the stages' summary as JSON instead of text")
     r.set_defaults(func=Command("clapper_cli.run"))

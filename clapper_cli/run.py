@@ -35,7 +35,7 @@ from lpm import strict_json
 from lpm.circuit import thesis_waveform
 from lpm.published import MAGNETS
 
-from .common import connect, refuse_hinged_options, writable_dir
+from .common import connect, refuse_hinged_options, stderr_line, writable_dir
 from .config import Config, load_config
 from .errors import UsageError
 from .export import FORMATS, export_stage
@@ -61,14 +61,14 @@ from .validate import validate_stage
 __all__ = ["command", "run_all"]
 
 
-def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, pool):
+def _tables(cfg, grid, out, mats, stages, workers, client, scheduler, quick, pool, quiet):
     inputs = stage_hash({m: as_dict(cfg.actuator.magnet(m)) for m in MAGNETS}, as_dict(cfg.actuator.mesh),
                         dataclasses.asdict(cfg.solver), {m: materials_digest(mats[m]) for m in MAGNETS},
                         dataclasses.asdict(grid))
 
     def compute():
         summary, datasets = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=scheduler,
-                                        quiet=not sys.stderr.isatty(),
+                                        quiet=quiet,
                                         field_points=[(0.5, 500.0)] if quick else [(0.49, 1000.0), (1.98, 1000.0)],
                                         pool=pool)
         if any(v["unconverged"] or v["failed"] for v in summary["magnets"].values()):
@@ -277,15 +277,11 @@ RUN_STAGE_ABOUT = {
 }
 
 
-def _stderr_line(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
-
-
 def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None = None,
-            scheduler: str | None = None, log: Callable[[str], None] | None = _stderr_line) -> dict:
+            scheduler: str | None = None, log: Callable[[str], None] | None = stderr_line) -> dict:
     """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time).
 
-    ``log`` gets a line as each stage starts and ends (default: stderr; None: silent).
+    ``log`` gets a line as each stage starts and ends (default: stderr; None: silent, and no progress bar).
     """
     t_start = time.perf_counter()
     grid = GRIDS["quick" if quick else "thesis"]
@@ -299,7 +295,7 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
     try:
         try:
             fea_inputs, rec_t, tables, datasets = _tables(cfg, grid, out, mats, stages, workers, client, scheduler,
-                                                          quick, pool)
+                                                          quick, pool, quiet=log is None or not sys.stderr.isatty())
         finally:
             if client is not None:
                 client.close()
@@ -327,11 +323,13 @@ def command(args: argparse.Namespace) -> int:
         check("--workers", args.workers, integer=True)
     if args.actuator == "plunger":
         refuse_hinged_options(args, "run", "config", "scheduler")
-        summary = run_plunger(writable_dir(args.out), quick=args.quick, workers=args.workers)
+        summary = run_plunger(writable_dir(args.out), quick=args.quick, workers=args.workers,
+                              log=None if args.quiet else stderr_line)
     else:
         cfg = load_config(args.config)
         out = writable_dir(args.out)
-        summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler)
+        summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
+                          log=None if args.quiet else stderr_line)
     if args.json:
         print(strict_json.dumps(summary, indent=1))
     else:

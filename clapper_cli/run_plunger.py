@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import time
 from collections.abc import Callable
 
@@ -23,6 +22,7 @@ from geometry.plunger import PlungerGeometry
 from lpm import strict_json
 from lpm.atomic import write_text_atomic
 
+from .common import stderr_line
 from .pullin import identify_eddy, pullin_stage
 from .report import markdown_to_html
 from .stages import Stages, stage_hash
@@ -95,12 +95,8 @@ def _report(out: str, recs: dict, wall_s: float) -> dict:
     return {"markdown": md_path, "html": html_path}
 
 
-def _stderr_line(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
-
-
 def run_plunger(out: str, *, quick: bool = False, workers: int | None = None,
-                log: Callable[[str], None] | None = _stderr_line) -> dict:
+                log: Callable[[str], None] | None = stderr_line) -> dict:
     """Run the plunger's chain into ``out``.
 
     ``quick``: P1 and three validation positions (0.25, 1, 5 mm), a coarser transient over 2 ms, pull-in tables

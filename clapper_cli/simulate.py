@@ -133,7 +133,7 @@ def command(args: argparse.Namespace) -> int:
                         evo_crank_offset_deg=args.evo_crank_offset_deg, restitution=args.restitution,
                         flux_sensor_gain=args.flux_sensor_gain)
     doc = simulate_stage(cfg, args.cycles, args.evo_bar, out, model=model,
-                         progress=not args.json and sys.stderr.isatty(),
+                         progress=not (args.json or args.quiet) and sys.stderr.isatty(),
                          scenario=scenario, initialise=args.initialise, lever_convention=args.lever_convention,
                          eddy_R_ohm=args.eddy_R_ohm, controller_model=ctrl_model)
     if emit(doc, args.json):

@@ -198,9 +198,10 @@ def command(args: argparse.Namespace) -> int:
     client = connect(args.scheduler, args.connect_timeout_s) if args.scheduler else None
     try:
         out = writable_dir(args.out)
+        quiet = args.json or args.quiet or not sys.stderr.isatty()
         summary, _ = make_tables(cfg, grid, out, mats, workers=workers, client=client, scheduler=args.scheduler,
-                                 field_points=points, vtu=args.vtu, quiet=args.json or not sys.stderr.isatty(),
-                                 serial_if_small=args.workers is None, want_datasets=False)
+                                 field_points=points, vtu=args.vtu, quiet=quiet, serial_if_small=args.workers is None,
+                                 want_datasets=False)
     finally:  # Interrupted (Ctrl-C, SIGTERM) goes up to clapper_cli.main: one line, exit 130 or 143
         if client is not None:
             client.close()

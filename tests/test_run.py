@@ -294,3 +294,21 @@ def test_export_without_a_c_compiler_or_python_control_is_one_line_exit_2(quick_
     rc = pipeline.main(["export", "--model", str(quick_run), "--out", str(out), "--python-control"])
     err = capsys.readouterr().err
     assert rc == 2 and "python-control is not installed" in err and not any(out.iterdir())
+
+
+@pytest.mark.parametrize("quiet", [True, False])
+def test_run_quiet_says_nothing_on_stderr(monkeypatch, tmp_path, quiet):
+    """``run --quiet`` hands the stages no line writer (so no stage lines and no progress bars); without it the
+    stage lines go to stderr."""
+    import clapper_cli.run as run_cli
+    from clapper_cli.common import stderr_line
+
+    seen = {}
+
+    def fake_run_all(cfg, out, **kw):
+        seen.update(kw)
+        return {"stages": {}, "report": {"markdown": "m", "html": "h"}, "wall_time_s": 0.0}
+
+    monkeypatch.setattr(run_cli, "run_all", fake_run_all)
+    rc = pipeline.main(["run", "--quick", "--out", str(tmp_path)] + (["--quiet"] if quiet else []))
+    assert rc == 0 and (seen["log"] is None) == quiet and (quiet or seen["log"] is stderr_line)
