@@ -52,7 +52,7 @@ from .feedforward import capture_current, current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
 from .initialise import swing_closed
-from .landing import landing_law, nominal_references
+from .landing import NOMINAL_REFERENCE_LAWS, landing_law, nominal_references
 from .models import ControllerModel, PlantModel
 from .observer import stroke_observer
 from .plant import MagnetChannel, Plant
@@ -100,7 +100,8 @@ class CycleSimulation:
         self.tr = {k: [] for k in TRACE_KEYS} if trace else None
         nominal = controller.nominal
         if nominal is None:
-            nominal = {k: v[0] for k, v in nominal_references(controller.magnets, mech, cfg.reference).items()}
+            nominal = ({k: v[0] for k, v in nominal_references(controller.magnets, mech, cfg.reference).items()}
+                       if cfg.controller in NOMINAL_REFERENCE_LAWS else {})
         self.laws = {s: landing_law(cfg.controller, self.views[s].ctrl, mech, s * mech.F_v_N, cfg.law,
                                     nominal.get(name), cfg.magnet(name).t_land_s)
                      for s, name in ((1, "opener"), (-1, "closer"))}

@@ -36,8 +36,8 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
 from .config import CONTROLLERS, LawSettings, ReferenceSettings, SimConfig
 from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
 
-__all__ = ["nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding", "PILanding", "LTILanding",
-           "LandingLaw", "landing_law"]
+__all__ = ["NOMINAL_REFERENCE_LAWS", "nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding",
+           "PILanding", "LTILanding", "LandingLaw", "landing_law"]
 
 
 #: Nominal references already optimised in this process: inputs digest -> result (see nominal_references).
@@ -445,6 +445,11 @@ class LandingLaw(Protocol):
                 y_meas: float | None = None) -> float: ...
 
     def with_mech(self, mech: MechParams) -> LandingLaw: ...  # noqa: D102
+
+
+#: The landing laws that track the SLSQP nominal reference (``profile`` plans its own from the engagement state):
+#: only for them is it optimised (~3 s a simulation on the identified model).
+NOMINAL_REFERENCE_LAWS = frozenset({"flatness", "pi", "lti-linear", "lti-saturable"})
 
 
 def landing_law(kind: str, ctrl: MagnetModel, mech: MechParams, F_pre: float, settings: LawSettings,

@@ -19,7 +19,7 @@ from lpm.published import EXHAUST_VALVES_PER_CYLINDER
 
 from .config import SimConfig
 from .cycle import simulate_cycles
-from .landing import nominal_references
+from .landing import NOMINAL_REFERENCE_LAWS, nominal_references
 from .models import ControllerModel, PlantModel, control_magnets
 from .release import seat_push_N
 from .stats import energy_per_cycle, summarise
@@ -186,7 +186,8 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
     mech = TABLE_B2
     plant_mech = dataclasses.replace(mech, k_N_per_m=mech.k_N_per_m * sc.stiffness_scale,
                                      b_N_s_per_m=mech.b_N_s_per_m * sc.damping_scale)
-    nominal = nominal_references(mags.ctrl, mech, cfg.reference)
+    tracks_nominal = cfg.controller in NOMINAL_REFERENCE_LAWS
+    nominal = nominal_references(mags.ctrl, mech, cfg.reference) if tracks_nominal else {}
     plant = PlantModel(_scaled_resistance(mags.plant, sc.plant_resistance_scale), plant_mech, gas, eddy,
                        (sc.plant_supply_V or cfg.supply_V) / cfg.supply_V, sc.restitution,
                        _cycle_mechanics(plant_mech, sc, var_rng, n_cycles), sc.flux_sensor_gain)
@@ -217,7 +218,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "holding_margin_N": {m: mags.ctrl[m].force(0.0, min(cfg.i_hold_A, cfg.pre_release_A) - cfg.hold_band_A)
                                    - seat_push_N(mech, m == "closer") for m in mags.ctrl},
               "nominal_references": {m: {k: v for k, v in nominal[m][1].items() if k != "end_residuals"}
-                                     for m in nominal},
+                                     for m in nominal} or None,  # None: the landing law plans its own
               "pwm": "H-bridge averaged over the 50 kHz PWM period",
               "force_convention": "energy-consistent (docs/theory.md §3)" if lever_convention == "energy" else
               "thesis (4.19)-(4.20): magnet forces x l_m/l_v (energy-inconsistent, for comparison only)"}
