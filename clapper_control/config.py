@@ -268,7 +268,10 @@ class SimConfig:
     predict_delay: bool = True         # the estimate predicted over the known sensor delay
     gamma0_bar: float = 1.0
     gas_planning_margin_bar: float = 2.0  # the feedforward plans with the gas estimate less this (pessimistic)
-    timeout_s: float = 12e-3
+    # a transition still not seated after this is handed to the hold (full voltage to the hold current): long
+    # enough for an opening that stalled at ~2 mm and that the landing coil pulls in (12.3 ms at 3000 rpm with
+    # a 10 % stiffer spring; with 12 ms the hold took it at 21 um and it landed at 0.2 m/s, with 16 ms 0.135)
+    timeout_s: float = 16e-3
     poles: tuple = FLATNESS_POLES_RAD_S
     seed: int = 0
     force_correction: bool = True      # identified tables: the landing law's acceleration from the force table
