@@ -8,6 +8,7 @@ import pytest
 
 from fit.coenergy import CoenergyInterpolant
 from fit.identify import fea_table
+from fit.lookup import TableInterpolant
 from fit.model import plant_tables
 from lpm.magnets import TableMagnet
 from lpm.saturable import coenergy, flux_linkage, force
@@ -80,18 +81,13 @@ def test_the_plant_is_conservative_around_closed_paths(table):
         assert abs(total) < 1e-3 * scale, (g0, g1, i0, i1, total, scale)
 
 
-def test_a_table_plant_closes_its_energy_books_over_a_cycle():
-    """Supply = copper + change of the stored magnetic energy (lambda i - W' of the plant's own tables) +
-    work on the armature, over a hold and two strokes of a plant on tables from FEA-like data whose force is
-    3 % off its coenergy: closes to 4.5e-5 of the supply (measured; what is left is the round trip of the
-    inverse table i(gap, lambda)).  With the force interpolated apart from the flux the books miss by 2.0e-2
-    (measured), the FEA's 3 % in the work on the armature."""
+def _table_plant_books(refine: int = 1, substeps: int = 1, separate_force: bool = False):
+    """(supply [J], the books' residual [J]) of a hold and two strokes on a table plant whose FEA force is 3 % off
+    its coenergy: tables ``refine`` times denser on each axis, ``substeps`` RK4 steps per 20 us period."""
     from clapper_control.config import SimConfig
     from clapper_control.cycle import CycleSimulation
-    from clapper_control.landing import nominal_references
     from clapper_control.models import ControllerModel, PlantModel
     from lpm.magnets import SaturableMagnet
-    from lpm.mechanics import TABLE_B2
     from lpm.published import RESISTANCE_OHM
     from lpm.saturable import TABLE_B1
     from tests.test_landing import cycle_energy_books
@@ -99,11 +95,37 @@ def test_a_table_plant_closes_its_energy_books_over_a_cycle():
     plant = {}
     for m in ("opener", "closer"):
         t = fea_table(synthetic_table(m, params=TABLE_B1[m]))
-        plant[m] = TableMagnet(plant_tables(dataclasses.replace(t, force_N=t.force_N * 1.03)), RESISTANCE_OHM[m])
+        t = dataclasses.replace(t, force_N=t.force_N * 1.03)
+        tabs = plant_tables(t, n_gap=320 * refine + 1, n_cur=400 * refine + 1, n_lam=1600 * refine + 1)
+        if separate_force:  # the force interpolated apart from the flux, as before the one coenergy
+            tabs = dataclasses.replace(tabs, force=TableInterpolant(t.gap_m, t.current_A, t.force_N).grid(
+                np.exp(tabs.log_gap0 + tabs.log_gap_step * np.arange(tabs.flux.shape[0])) - tabs.gap_offset_m,
+                np.arange(tabs.flux.shape[1]) * tabs.current_step_A))
+        plant[m] = TableMagnet(tabs, RESISTANCE_OHM[m])
     ctrl = {m: SaturableMagnet(TABLE_B1[m], RESISTANCE_OHM[m]) for m in ("opener", "closer")}
-    cfg = SimConfig.noise_free()
-    nominal = {k: v[0] for k, v in nominal_references(ctrl, TABLE_B2, cfg.reference).items()}
-    sim = CycleSimulation(PlantModel(plant), ControllerModel(ctrl, nominal=nominal), cfg)
+    cfg = SimConfig.noise_free(substeps=substeps)
+    sim = CycleSimulation(PlantModel(plant), ControllerModel(ctrl, nominal={}), cfg)
     supply, balance, E = cycle_energy_books(sim, cfg)
     assert supply > 0.1 and abs(E["work_on_armature_J"]) > 1e-3
+    return supply, balance
+
+
+def test_a_table_plant_closes_its_energy_books_over_a_cycle():
+    """Supply = copper + change of the stored magnetic energy (lambda i - W' of the plant's own tables) +
+    work on the armature, over a hold and two strokes of a plant on tables from FEA-like data whose force is
+    3 % off its coenergy: 4.5e-5 of the supply with the default tables and the 20 us step (measured); what is
+    left is discretisation, ~2e-5 from the tables' resolution and ~2.5e-5 from the step (tables x2 at 20 us:
+    2.5e-5; x1 at 5 us: 2.0e-5; x2 at 5 us: 1.7e-6): with the tables twice as dense on each axis and 2.5 us
+    steps the books close to 5.8e-7 (x4 tables: 4.7e-7).  With the force interpolated apart from the flux they
+    miss by ~2e-2 however fine the steps, the FEA's 3 % in the work on the armature."""
+    supply, balance = _table_plant_books()
     assert abs(balance) <= 1e-4 * supply, (balance, supply)
+    supply, balance = _table_plant_books(refine=2, substeps=8)
+    assert abs(balance) <= 1e-6 * supply, (balance, supply)
+
+
+def test_with_the_force_apart_from_the_flux_no_refinement_closes_the_books():
+    """Negative control of the refinement above: the same dense tables and fine steps, the force interpolated
+    apart from the flux: the books stay open by the FEA force's 3 % of the work."""
+    supply, balance = _table_plant_books(refine=2, substeps=8, separate_force=True)
+    assert abs(balance) > 1e-3 * supply, (balance, supply)
