@@ -136,6 +136,8 @@ def load_config(path: str | None) -> Config:
         if not isinstance(md, str):
             raise UsageError(f"config {path}: materials_dir must be a string (a directory)")
         md = os.path.join(os.path.dirname(os.path.abspath(path)), md)
+        if not os.path.isdir(md):  # not silently the shipped curves instead
+            raise UsageError(f"config {path}: materials_dir {raw['materials_dir']!r}: no such directory ({md})")
     tr = _section(raw, "transient", TransientSettings, path)
     sm = _section(raw, "simulate", SimulateSettings, path)
     _check_downstream(tr, sm, path)

@@ -18,9 +18,29 @@ from lpm.published import CONTROL_PERIOD_S, TABLE_B2_VALUES, THESIS_GAPS_MM
 from .errors import UsageError
 from .settings import SimulateSettings, TransientSettings
 
-__all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION"]
+__all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION", "real", "whole"]
 
 DESCRIPTION = "Command line of the hinged-actuator toolchain."
+
+
+def real(text: str) -> float:
+    """Read an option's number as ``float`` does, but refuse digit-group underscores (``0_5`` would be 5)."""
+    if "_" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number (an underscore is not a decimal point)")
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def whole(text: str) -> int:
+    """Read an option's whole number as ``int`` does, but refuse digit-group underscores (``1_5`` would be 15)."""
+    if "_" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number (no underscores)")
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
 
 
 @dataclass(frozen=True)
@@ -75,16 +95,16 @@ def _static(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
                    help="hinged (default) or the axisymmetric plunger (docs/plunger.md)")
     s.add_argument("--magnet", choices=["opener", "closer"], help="hinged: the magnet (required)")
-    s.add_argument("--gap-mm", type=float, required=True,
+    s.add_argument("--gap-mm", type=real, required=True,
                    help="hinged: valve gap [mm], 0.02..8.00; plunger: working gap [mm], 0.25..5")
-    s.add_argument("--mmf-At", type=float, help="hinged: ampere-turns N i [A] (required)")
-    s.add_argument("--current-A", type=float, help="plunger: coil current [A] (required)")
+    s.add_argument("--mmf-At", type=real, help="hinged: ampere-turns N i [A] (required)")
+    s.add_argument("--current-A", type=real, help="plunger: coil current [A] (required)")
     s.add_argument("--config", help="TOML config file (default: the built-in model)")
     s.add_argument("--boundary", choices=["kelvin", "dirichlet"],
                    help="outer boundary: Kelvin transformation (open space) or A = 0 on the box "
                         "(default: the config's)")
-    s.add_argument("--element-order", type=int, choices=[1, 2], help="default: the config's (hinged), 2 (plunger)")
-    s.add_argument("--mesh-scale", type=float, default=1.0, help="multiplies every element size")
+    s.add_argument("--element-order", type=whole, choices=[1, 2], help="default: the config's (hinged), 2 (plunger)")
+    s.add_argument("--mesh-scale", type=real, default=1.0, help="multiplies every element size")
     s.add_argument("--export", metavar="DIR", help="write mesh.msh, problem.json, solution.vtu (and field.png, "
                                                    "hinged)")
     s.add_argument("--json", action="store_true", help="print the result as JSON instead of text")
@@ -99,7 +119,7 @@ def _calibrate(sub: argparse._SubParsersAction) -> None:
                    help="refit the default geometry (one armature plate for both magnets: depth and thickness; per "
                         "magnet: inner pole edge, pole width, window, root, pole-shoe overhang and height) under the "
                         "pivot-clearance, resultant-radius and one-plate constraints (docs/calibration.md)")
-    c.add_argument("--max-evaluations", type=int, default=450,
+    c.add_argument("--max-evaluations", type=whole, default=450,
                    help="FEA evaluations the --fit optimiser may use (the default run converged in 220)")
     c.add_argument("--buildable", action="store_true",
                    help="with --fit: also the armature inertia within 15 %% of what Table B.2's mass allows, a "
@@ -119,12 +139,12 @@ def _tables(sub: argparse._SubParsersAction) -> None:
                         "measurement: Table 6.1; quick: 6 gaps x 4 MMFs for checks")
     g.add_argument("--grid-file", help="TOML with arrays gap_mm = [...] and mmf_At = [...]")
     t.add_argument("--config", help="TOML config file")
-    t.add_argument("--workers", type=int,
+    t.add_argument("--workers", type=whole,
                    help="local worker processes (default: all cores, or in process when the job is too small to "
                         "pay for starting them; 1 = in process)")
     t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
-    t.add_argument("--connect-timeout-s", type=float, default=10.0, help="how long to try the scheduler")
-    t.add_argument("--max-points", type=int, default=MAX_POINTS,
+    t.add_argument("--connect-timeout-s", type=real, default=10.0, help="how long to try the scheduler")
+    t.add_argument("--max-points", type=whole, default=MAX_POINTS,
                    help="refuse a grid of more points per magnet than this before any work (default %(default)s)")
     t.add_argument("--out", default="out", help="output directory (fea_<magnet>.nc and the solve cache)")
     t.add_argument("--field-points", default="0.49:1000,1.98:1000",
@@ -142,7 +162,7 @@ def _fit(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
     f.add_argument("--out", help="output directory (default: the tables directory)")
     f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both", help="which magnet to fit")
-    f.add_argument("--lookup-scale", type=float, default=1.0,
+    f.add_argument("--lookup-scale", type=real, default=1.0,
                    help="points per axis of the lookup tables and C header times this (default 1: 201 x 201 "
                         "(gap, current), 313 x 800 position; the accuracy against the FEA table is in lpm_*.json)")
     f.add_argument("--header-float32", action="store_true",
@@ -161,7 +181,7 @@ def _validate(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
                    help="hinged (default): force data against the tables and the LPM; plunger: the axisymmetric FEA "
                         "against the Modelica library's FEA at 1.2 A (about 2 s per position at P2)")
-    v.add_argument("--order", type=int, choices=[1, 2], help="plunger: element order (default 2)")
+    v.add_argument("--order", type=whole, choices=[1, 2], help="plunger: element order (default 2)")
     v.add_argument("--positions-mm", help="plunger: reference positions to solve, e.g. 0.25,1,5 (default all 20)")
     v.add_argument("--tables", help="directory with fea_<magnet>.nc (and lpm_<magnet>.json) (default out)")
     v.add_argument("--config", help="TOML config file (with --solve; default: the built-in model)")
@@ -175,7 +195,7 @@ def _mechanics(sub: argparse._SubParsersAction) -> None:
     """Add the ``identify-mechanics`` subcommand."""
     im = sub.add_parser("identify-mechanics", help="m, b, F_v from free-release records (k given)")
     im.add_argument("--data", required=True, help="CSV: t_s, x_m[, v_m_per_s][, record]")
-    im.add_argument("--k-N-per-m", type=float, default=TABLE_B2_VALUES["k_N_per_m"],
+    im.add_argument("--k-N-per-m", type=real, default=TABLE_B2_VALUES["k_N_per_m"],
                     help="spring stiffness from a static test")
     im.add_argument("--json", action="store_true", help="print the result as JSON instead of text")
     im.set_defaults(func=Command("clapper_cli.mechanics"))
@@ -187,27 +207,27 @@ def _transient(sub: argparse._SubParsersAction) -> None:
     tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
     tr.add_argument("--magnet", choices=["opener", "closer"],
                     help="the magnet (default: the opener; both with --small-signal)")
-    tr.add_argument("--gap-mm", type=float,
+    tr.add_argument("--gap-mm", type=real,
                     help="fixed valve gap [mm] (the pulse needs it or --thesis-gaps; --small-signal default: the "
                          "config's eddy_gaps_mm)")
     tr.add_argument("--thesis-gaps", action="store_true",
                     help=f"the thesis gaps {', '.join(f'{g:.2f}' for g in THESIS_GAPS_MM)} mm")
-    tr.add_argument("--voltage-V", type=float, default=d.voltage_V, help="pulse voltage [V]")
-    tr.add_argument("--on-ms", type=float, default=d.on_ms, help="time at +V before the reversal")
-    tr.add_argument("--end-ms", type=float, default=d.end_ms, help="simulated time")
+    tr.add_argument("--voltage-V", type=real, default=d.voltage_V, help="pulse voltage [V]")
+    tr.add_argument("--on-ms", type=real, default=d.on_ms, help="time at +V before the reversal")
+    tr.add_argument("--end-ms", type=real, default=d.end_ms, help="simulated time")
     tr.add_argument("--constant", action="store_true", help="hold the voltage (no reversal)")
     tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
     tr.add_argument("--scheme", choices=["be", "cn"], default=d.scheme,
                     help="time integration: backward Euler (be) or Crank-Nicolson (cn)")
-    tr.add_argument("--dt-us", type=float, default=d.dt_us, help="time step [us]")
+    tr.add_argument("--dt-us", type=real, default=d.dt_us, help="time step [us]")
     tr.add_argument("--small-signal", action="store_true",
                     help="instead of the pulse: the eddy branch R_e(gap, bias) of both magnets (or --magnet) from a "
                          "small sine about each bias current, at --gap-mm or the config's eddy_gaps_mm; writes "
                          "eddy_map.nc and eddy_map.md")
-    tr.add_argument("--bias-A", type=float, nargs="+",
+    tr.add_argument("--bias-A", type=real, nargs="+",
                     help=f"--small-signal bias currents (default {' '.join(f'{b:g}' for b in d.eddy_bias_A)})")
-    tr.add_argument("--freq-Hz", type=float, help=f"--small-signal sine frequency (default {d.eddy_freq_Hz:g})")
-    tr.add_argument("--workers", type=int, help="local worker processes for --thesis-gaps (default: all cores)")
+    tr.add_argument("--freq-Hz", type=real, help=f"--small-signal sine frequency (default {d.eddy_freq_Hz:g})")
+    tr.add_argument("--workers", type=whole, help="local worker processes for --thesis-gaps (default: all cores)")
     tr.add_argument("--config", help="TOML config file (default: the built-in model)")
     tr.add_argument("--out", default="out", help="output directory")
     tr.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
@@ -220,42 +240,42 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
     sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
                                     "default: the published Table B.1 LPM for both")
-    sm.add_argument("--cycles", type=int, default=d.cycles, help="engine cycles (an opening and a closing each)")
+    sm.add_argument("--cycles", type=whole, default=d.cycles, help="engine cycles (an opening and a closing each)")
     sm.add_argument("--evo-bar", default=d.evo_bar, help="P, random:LO:HI or alternate:LO:HI [bar gauge]")
-    sm.add_argument("--rpm", type=float, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
-    sm.add_argument("--seed", type=int, default=d.seed,
+    sm.add_argument("--rpm", type=real, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
+    sm.add_argument("--seed", type=whole, default=d.seed,
                     help="seed of the random EVO pressures, sensor noise and spreads")
     sm.add_argument("--controller", choices=list(CONTROLLERS), default=d.controller,
                     help="landing law (docs/simulate.md compares them)")
-    sm.add_argument("--supply-V", type=float, default=d.supply_V, help="H-bridge supply [V] as the controller knows it")
-    sm.add_argument("--stiffness-scale", type=float, default=1.0, help="plant spring stiffness x this")
-    sm.add_argument("--damping-scale", type=float, default=1.0, help="plant damping x this")
+    sm.add_argument("--supply-V", type=real, default=d.supply_V, help="H-bridge supply [V] as the controller knows it")
+    sm.add_argument("--stiffness-scale", type=real, default=1.0, help="plant spring stiffness x this")
+    sm.add_argument("--damping-scale", type=real, default=1.0, help="plant damping x this")
     sm.add_argument("--sensing", choices=list(SENSING), default=d.sensing,
                     help="what the controller measures: the coil currents and flux integrators (flux), or the plant's "
                          "state (ideal, a reference only)")
     sm.add_argument("--lever-convention", choices=list(LEVER_CONVENTIONS), default="energy",
                     help="'thesis' multiplies the magnet forces by l_m/l_v as (4.19)-(4.20) do (not energy-consistent)")
-    sm.add_argument("--current-noise-A", type=float, default=c.current_noise_A,
+    sm.add_argument("--current-noise-A", type=real, default=c.current_noise_A,
                     help="Hall sensor noise (standard deviation)")
-    sm.add_argument("--flux-noise-Wb", type=float, default=c.flux_noise_Wb,
+    sm.add_argument("--flux-noise-Wb", type=real, default=c.flux_noise_Wb,
                     help="flux integrator noise (standard deviation)")
-    sm.add_argument("--flux-drift-Wb-per-s", type=float, default=c.flux_drift_Wb_per_s,
+    sm.add_argument("--flux-drift-Wb-per-s", type=real, default=c.flux_drift_Wb_per_s,
                     help="flux integrator drift c_fd")
-    sm.add_argument("--adc-bits", type=int, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
+    sm.add_argument("--adc-bits", type=whole, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
     sm.add_argument("--noise-free", action="store_true",
                     help="noise-free sensors, the reference case: no noise, quantisation or drift (overrides the "
                          "four sensor flags above)")
-    sm.add_argument("--eddy-R-ohm", type=float,
+    sm.add_argument("--eddy-R-ohm", type=real,
                     help="eddy-current LPM in the plant: parallel resistance [ohm] "
                          "(default: from DIR/transient_summary.json with --model, else none)")
     sm.add_argument("--controller-model", metavar="DIR2",
                     help="the controller's model from another identification (another mesh, geometry or steel); "
                          "the plant stays --model's")
-    sm.add_argument("--plant-resistance-scale", type=float, default=1.0,
+    sm.add_argument("--plant-resistance-scale", type=real, default=1.0,
                     help="plant coil resistance x this (hot coil: ~1.4 at 120 C); the controller keeps its nominal R")
-    sm.add_argument("--sensor-delay-us", type=float, default=0.0,
+    sm.add_argument("--sensor-delay-us", type=real, default=0.0,
                     help="the controller uses samples this late (rounded to whole 20 us control periods)")
-    sm.add_argument("--flux-sensor-gain", type=float, default=1.0,
+    sm.add_argument("--flux-sensor-gain", type=real, default=1.0,
                     help="the plant's flux integrators read this times the flux change (an RC tolerance the "
                          "controller does not know; 0.97: 3 %% low)")
     sm.add_argument("--no-seat-calibration", action="store_true",
@@ -265,24 +285,24 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--estimator", choices=list(ESTIMATORS), default=c.estimator,
                     help="state estimator: fixed-pole nonlinear observer (poles) or an extended Kalman filter "
                          "weighted by the sensors' noise (kalman); docs/simulate.md compares them")
-    sm.add_argument("--preload-sigma", type=float, default=0.0, help="per-cycle relative spread of the spring preload")
-    sm.add_argument("--damping-sigma", type=float, default=0.0, help="per-cycle relative spread of the damping")
-    sm.add_argument("--evo-sigma-bar", type=float, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
-    sm.add_argument("--restitution", type=float, default=0.0, help="stops' coefficient of restitution (0: plastic)")
-    sm.add_argument("--hold-ms", type=float, default=c.hold_s * 1e3,
+    sm.add_argument("--preload-sigma", type=real, default=0.0, help="per-cycle relative spread of the spring preload")
+    sm.add_argument("--damping-sigma", type=real, default=0.0, help="per-cycle relative spread of the damping")
+    sm.add_argument("--evo-sigma-bar", type=real, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
+    sm.add_argument("--restitution", type=real, default=0.0, help="stops' coefficient of restitution (0: plastic)")
+    sm.add_argument("--hold-ms", type=real, default=c.hold_s * 1e3,
                     help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
-    sm.add_argument("--pre-release-ms", type=float, default=c.pre_release_s * 1e3,
+    sm.add_argument("--pre-release-ms", type=real, default=c.pre_release_s * 1e3,
                     help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
-    sm.add_argument("--pre-release-A", type=float, default=c.pre_release_A,
+    sm.add_argument("--pre-release-A", type=real, default=c.pre_release_A,
                     help="the hold current of that last part [A]; its pull must still beat the spring's push")
-    sm.add_argument("--release-V", type=float, default=None,
+    sm.add_argument("--release-V", type=real, default=None,
                     help="a separate discharge path: the releasing coil discharges at this voltage [V] "
                          "(default: the bridge's -V, the supply)")
-    sm.add_argument("--plant-supply-V", type=float, default=None,
+    sm.add_argument("--plant-supply-V", type=real, default=None,
                     help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
-    sm.add_argument("--discharge-scale", type=float, default=1.0,
+    sm.add_argument("--discharge-scale", type=real, default=1.0,
                     help="the plant's blowdown discharge coefficient x this; the observer keeps its gas shape")
-    sm.add_argument("--evo-crank-offset-deg", type=float, default=0.0,
+    sm.add_argument("--evo-crank-offset-deg", type=real, default=0.0,
                     help="the plant's crank angle at EVO shifted by this [deg] (engine speed); the observer keeps its")
     sm.add_argument("--stiffness-estimate", choices=STIFFNESS_ESTIMATES, default="landing",
                     help="the controller's spring stiffness: moved by each opener landing's force bias at the seat "
@@ -299,17 +319,17 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
 def _pullin(sub: argparse._SubParsersAction) -> None:
     """Add the ``pull-in`` subcommand."""
     p = sub.add_parser("pull-in", help="the plunger's pull-in stroke on its FEA tables vs the Modelica library's FEA")
-    p.add_argument("--voltage-V", type=float, default=12.0, help="voltage step on the 10 ohm coil (default 12)")
-    p.add_argument("--load-kg", type=float, default=0.01, help="load mass on the armature (default 0.01)")
-    p.add_argument("--spring-N-per-m", type=float, default=0.0, help="return spring (default none)")
-    p.add_argument("--t-end-ms", type=float, default=16.0, help="simulated time (default 16 ms)")
-    p.add_argument("--order", type=int, choices=[1, 2], default=2, help="element order of the tables (default 2)")
-    p.add_argument("--gaps", type=int, default=12, help="gaps of the tables, log-spaced 0.25-5 mm (default 12)")
+    p.add_argument("--voltage-V", type=real, default=12.0, help="voltage step on the 10 ohm coil (default 12)")
+    p.add_argument("--load-kg", type=real, default=0.01, help="load mass on the armature (default 0.01)")
+    p.add_argument("--spring-N-per-m", type=real, default=0.0, help="return spring (default none)")
+    p.add_argument("--t-end-ms", type=real, default=16.0, help="simulated time (default 16 ms)")
+    p.add_argument("--order", type=whole, choices=[1, 2], default=2, help="element order of the tables (default 2)")
+    p.add_argument("--gaps", type=whole, default=12, help="gaps of the tables, log-spaced 0.25-5 mm (default 12)")
     p.add_argument("--tables", help="read the tables from this fea_plunger.nc instead of solving them")
-    p.add_argument("--eddy-R-ohm", type=float, default=0.0, help="eddy-current branch, coil-referred (default none)")
+    p.add_argument("--eddy-R-ohm", type=real, default=0.0, help="eddy-current branch, coil-referred (default none)")
     p.add_argument("--identify-eddy", action="store_true",
                    help="identify the eddy branch from the transient FEA at 1 mm first (about 20 s)")
-    p.add_argument("--conductivity-MS-per-m", type=float, default=6.0,
+    p.add_argument("--conductivity-MS-per-m", type=real, default=6.0,
                    help="the steel's conductivity for --identify-eddy (default 6; 9SMnPb28 is 5-7 MS/m)")
     p.add_argument("--out", default="out", help="output directory")
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of text")
@@ -331,7 +351,7 @@ def _export(sub: argparse._SubParsersAction) -> None:
                    help="python_control_example.py (needs the [export] extra)")
     e.add_argument("--magnet", choices=["opener", "closer", "both"], default="both",
                    help="magnets of the Simscape files (default both; the FMU always has both)")
-    e.add_argument("--communication-step-us", type=float, default=CONTROL_PERIOD_S * 1e6,
+    e.add_argument("--communication-step-us", type=real, default=CONTROL_PERIOD_S * 1e6,
                    help="the FMU's default communication step and the one its check replays at: a whole multiple "
                         "of the 20 us internal step (default 20)")
     e.add_argument("--no-check", action="store_true", help="skip the replay checks (about 10 s)")
@@ -351,7 +371,7 @@ def _run(sub: argparse._SubParsersAction) -> None:
                    help="the quick grid (6 gaps x 4 MMFs), one transient gap, 10 cycles per simulation "
                         "(CI; about 40 s)")
     r.add_argument("--out", default="out", help="output directory (every stage's files and report.html)")
-    r.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    r.add_argument("--workers", type=whole, help="local worker processes (default: all cores)")
     r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
     r.add_argument("--quiet", action="store_true",
                    help="no stage lines and no progress bars on stderr (errors still print)")

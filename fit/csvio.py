@@ -115,6 +115,9 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
     if fast is not None:
         return fast
     rows = list(csv.reader(lines[1:], delimiter=delim))
+    if len(rows) != len(lines) - 1:  # a quoted cell ran over its line's end: the reader joined lines
+        n = next(n for n, line in zip(linenos[1:], lines[1:], strict=True) if line.count('"') % 2)
+        raise DataError(f"{path}: row {n}: a quoted cell runs past the end of the line (no line breaks in cells)")
     cols = {h: [] for h in header}
     for n, row in zip(linenos[1:], rows, strict=True):
         if len(row) != len(header):
@@ -123,9 +126,12 @@ def read_csv_columns(path: str, required: Sequence, optional: Sequence = (), num
             cell = cell.strip()
             if h in numeric:
                 try:
+                    if "_" in cell:  # Python's float reads '0_5' as 5
+                        raise ValueError(cell)
                     v = float(cell)
                 except ValueError:
-                    comma = " (a decimal comma? write a decimal point)" if delim != "," and "," in cell else ""
+                    comma = (" (a decimal comma? write a decimal point)" if delim != "," and "," in cell else
+                             " (an underscore is not a decimal point)" if "_" in cell else "")
                     raise DataError(f"{path}: row {n}: column {h!r}: {cell!r} is not a number{comma}") from None
                 if not math.isfinite(v):
                     raise DataError(f"{path}: row {n}: column {h!r}: {cell!r} is not a finite number")
@@ -147,7 +153,7 @@ def _fast_columns(path, header, linenos, lines, numeric, delim=","):
     joined = "\n".join(body)
     # no quotes; the comma total of a rectangular file (a long row needs a short one to balance it, and
     # loadtxt refuses the short one)
-    if '"' in joined or joined.count(delim) != len(body) * (len(header) - 1):
+    if '"' in joined or "_" in joined or joined.count(delim) != len(body) * (len(header) - 1):
         return None
     idx = {h: k for k, h in enumerate(header)}
     num = [h for h in header if h in numeric]

@@ -67,6 +67,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, argv, ms
     ("opener = 5\n", "'opener' must be a table"),
     ("solver = 3\n", "'solver' must be a table"),
     ("materials_dir = 5\n", "materials_dir must be a string"),
+    ("materials_dir = \"no_such_dir\"\n", "materials_dir 'no_such_dir': no such directory"),  # not the shipped
     ("[solver]\nvirtual_work = \"no\"\n", "solver.virtual_work must be of type bool"),
     ("[solver]\nelement_order = true\n", "solver.element_order must be of type int"),
     ("[mesh]\nscale = 100.0\n", "mesh.scale must be a number in [0.25, 4]"),

@@ -385,6 +385,8 @@ BAD_FORCE = [
     ("gap_m,current_A,force_N\n0.0001,5,10\n", "column 'gap_m' has the wrong units"),
     ("gap_mm,current_A,force_kN\n0.1,5,10\n", "column 'force_kN' has the wrong units"),
     ("gap_mm,current_A,force_N\n0.1,five,10\n", "row 2: column 'current_A': 'five' is not a number"),
+    ("gap_mm,current_A,force_N\n0_5,5,10\n", "row 2: column 'gap_mm': '0_5' is not a number (an underscore"),
+    ('gap_mm,current_A,force_N\n0.1,"5\n",10\n0.2,5,10\n', "row 2: a quoted cell runs past the end of the line"),
     ("gap_mm,current_A,force_N\n0.1,5,10\n0.2,5,nan\n", "row 3: column 'force_N': 'nan' is not a finite number"),
     ("gap_mm,current_A,force_N\n-0.1,5,10\n", "row 2: negative gap_mm"),
     ("gap_mm,current_A,force_N\n9.0,5,10\n", "row 2: gap_mm 9 is beyond the stroke"),

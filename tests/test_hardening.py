@@ -80,6 +80,9 @@ REFUSED = [
     (["transient", "--small-signal", "--gap-mm", "0.5", "--freq-Hz", "1e6"], "--freq-Hz"),
     (["transient", "--small-signal", "--gap-mm", "9"], "--gap-mm"),
     (["identify-mechanics", "--data", "x.csv", "--k-N-per-m", "-1"], "--k-N-per-m"),
+    # Python's float and int read digit-group underscores: 0_5 would be a 5 mm gap, 1_5 fifteen cycles
+    (["static", "--magnet", "opener", "--gap-mm", "0_5", "--mmf-At", "500"], "--gap-mm"),
+    (["simulate", "--cycles", "1_5"], "--cycles"),
 ]
 
 
