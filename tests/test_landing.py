@@ -151,20 +151,25 @@ def _engaged_profile_law(**settings):
     return mag, m, law
 
 
+def _raises_the_flux(gap_m, pull_over_push, y_meas=None, seat_spring=False, **settings):
+    """Whether the engaged profile law raises the flux (dlambda/dt = u - R i > 0) at ``gap_m`` moving at 0.3 m/s
+    with a pull ``pull_over_push`` times the spring's push (at the present gap, or at the seat); (bool, u, R i)."""
+    mag, m, law = _engaged_profile_law(**settings)
+    y = HALF_STROKE_M - gap_m
+    spring = m.k_N_per_m * (HALF_STROKE_M if seat_spring else y) - m.F_v_N
+    i = mag.current_for_force(gap_m, pull_over_push * spring)
+    u = law.voltage(1e-3, y, 0.3, mag.flux(gap_m, i), i, 0.0, y_meas=y_meas)
+    return u > mag.R * i, u, mag.R * i
+
+
 @pytest.mark.parametrize("seat_gap_m", [SimConfig.profile_seat_gap_m, 0.0])
 def test_within_the_last_micrometres_the_profile_law_stops_braking_and_holds_the_seat(seat_gap_m):
     """3 um from the seat, faster than the profile, with a pull below the spring's: far from the seat the law
     would brake (lower the flux); in the last 5 um (the default) it raises the pull to the spring's instead,
     so that the armature is not thrown off the seat after contact (the 3000 rpm lift-offs).  Without: it brakes.
     """
-    mag, m, law = _engaged_profile_law(profile_seat_gap_m=seat_gap_m)
-    y = HALF_STROKE_M - 3e-6
-    spring = m.k_N_per_m * y - m.F_v_N
-    i = mag.current_for_force(3e-6, 0.8 * spring)
-    lam = mag.flux(3e-6, i)
-    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0)
-    raising = u > mag.R * i  # dlambda/dt = u - R i
-    assert raising == (seat_gap_m > 0), (u, mag.R * i)
+    raising, u, Ri = _raises_the_flux(3e-6, 0.8, profile_seat_gap_m=seat_gap_m)
+    assert raising == (seat_gap_m > 0), (u, Ri)
 
 
 @pytest.mark.parametrize("margin", [SimConfig.profile_seated_margin, 0.0])
@@ -173,14 +178,9 @@ def test_measured_at_the_seat_the_profile_law_pulls_above_the_spring_while_its_e
     above the model's push: without a margin the law keeps tracking its profile and brakes (lowers the flux),
     which on the one-coenergy plant lifted 1 % of the armatures 5-7 um off the seat after contact; with the
     default 10 % margin over the push it raises the pull instead."""
-    mag, m, law = _engaged_profile_law(profile_seated_margin=margin)
-    y = HALF_STROKE_M - 20e-6
-    spring = m.k_N_per_m * HALF_STROKE_M - m.F_v_N
-    i = mag.current_for_force(20e-6, 1.05 * spring)
-    lam = mag.flux(20e-6, i)
-    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0, y_meas=HALF_STROKE_M)
-    raising = u > mag.R * i  # dlambda/dt = u - R i
-    assert raising == (margin > 0.05), (u, mag.R * i)
+    raising, u, Ri = _raises_the_flux(20e-6, 1.05, y_meas=HALF_STROKE_M, seat_spring=True,
+                                      profile_seated_margin=margin)
+    assert raising == (margin > 0.05), (u, Ri)
 
 
 @pytest.mark.parametrize("contact_gap_m", [SimConfig.profile_contact_gap_m, 0.0])
@@ -189,14 +189,8 @@ def test_with_its_estimate_at_the_seat_the_profile_law_pulls_above_the_spring(co
     pull 5 % above the model's push: with the default 2 um contact gap the law raises the pull to its seated
     margin (the 3000 rpm openings that arrived at ~0.1 m/s and were pushed 5-7 um back off the seat);
     without it the law only holds the spring's push and lowers the flux."""
-    mag, m, law = _engaged_profile_law(profile_contact_gap_m=contact_gap_m)
-    y = HALF_STROKE_M - 1.5e-6
-    spring = m.k_N_per_m * y - m.F_v_N
-    i = mag.current_for_force(1.5e-6, 1.05 * spring)
-    lam = mag.flux(1.5e-6, i)
-    u = law.voltage(1e-3, y, 0.3, lam, i, 0.0)
-    raising = u > mag.R * i  # dlambda/dt = u - R i
-    assert raising == (contact_gap_m > 1.5e-6), (u, mag.R * i)
+    raising, u, Ri = _raises_the_flux(1.5e-6, 1.05, profile_contact_gap_m=contact_gap_m)
+    assert raising == (contact_gap_m > 1.5e-6), (u, Ri)
 
 
 def test_an_engagement_too_fast_for_any_feasible_profile_uses_the_full_rate():
