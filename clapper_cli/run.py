@@ -155,7 +155,7 @@ def _submit_ahead(cfg, out, stages, fea_inputs, quick, tasks) -> dict:
         ahead["iron_loss"] = [tasks.submit(iron_loss_case, (cfg, m, min(tcfg.eddy_gaps_mm), IRON_LOSS_CURRENTS_A))
                               for m in MAGNETS]
     if not stages.is_current("simulate_published", _published_inputs(s)):
-        job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_published"), None)
+        job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_published"), None, False)
         ahead["simulate_published"] = tasks.submit(_simulate_job, job)
     if not stages.is_current("thesis_comparison", _COMPARISON_INPUTS):
         ahead["thesis_comparison"] = tasks.submit(_comparison_job, out)
@@ -203,9 +203,9 @@ MODEL_FILES = ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json", "lpm_c
 
 
 def _simulate_job(job):
-    """One simulation stage's work (in a worker process when run has one)."""
-    sim, cycles, evo_bar, sub, model = job
-    doc = simulate_stage(sim, cycles, evo_bar, writable_dir(sub), model=model)
+    """One simulation stage's work (in a worker process when run has one; a progress bar only in this one)."""
+    sim, cycles, evo_bar, sub, model, progress = job
+    doc = simulate_stage(sim, cycles, evo_bar, writable_dir(sub), model=model, progress=progress)
     return list(doc["files"].values()), {"summary": doc["summary"], "model": doc["config"]["model"],
                                          "wall_time_s": doc["config"]["wall_time_s"], "files": doc["files"],
                                          "energy_per_cycle_J": doc["energy_per_cycle_J"]}, None
@@ -216,11 +216,11 @@ def _comparison_job(out):
     return [res["files"]["table"]], {"rows": res["rows"]}, None
 
 
-def _simulations(cfg, out, stages, model, quick, ahead):
+def _simulations(cfg, out, stages, model, quick, ahead, quiet):
     s, sim = _simulate_settings(cfg, quick)
     model_files = [os.path.join(out, f) for f in MODEL_FILES]
     identified = stage_hash([file_digest(f) for f in model_files], dataclasses.asdict(s))
-    job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_identified"), model)
+    job = (sim, s.cycles, s.evo_bar, os.path.join(out, "simulate_identified"), model, not quiet)
     recs = {"simulate_identified": stages.run("simulate_identified", identified, lambda: _simulate_job(job))[0]}
     recs["simulate_published"] = stages.run("simulate_published", _published_inputs(s),
                                             lambda: ahead["simulate_published"].result())[0]
@@ -292,10 +292,11 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
     # one pool of worker processes for the whole run: the tables' points, then the transient cases and the
     # published-model simulation, which need no fit and run there while this process fits and validates
     pool = process_pool(workers) if workers > 1 else None
+    quiet = log is None or not sys.stderr.isatty()  # progress bars on a terminal only, and not with --quiet
     try:
         try:
             fea_inputs, rec_t, tables, datasets = _tables(cfg, grid, out, mats, stages, workers, client, scheduler,
-                                                          quick, pool, quiet=log is None or not sys.stderr.isatty())
+                                                          quick, pool, quiet)
         finally:
             if client is not None:
                 client.close()
@@ -306,7 +307,7 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
         model = IdentifiedModel(*(identified_magnet(*fitted[m], tables[m]) for m in MAGNETS), f1=f1,
                                 eddy_R_ohm=eddy_resistance_of(rec_tr["info"]), source=out,
                                 hysteresis=hysteresis_of(rec_tr["info"]))
-        sims, scfg = _simulations(cfg, out, stages, model, quick, ahead)
+        sims, scfg = _simulations(cfg, out, stages, model, quick, ahead, quiet)
         sims["export"] = _export(out, stages, model)
     finally:
         if pool is not None:

@@ -86,16 +86,19 @@ def flux_vs_current(ds: xr.Dataset):
     ax = fig.subplots()
     cmap = matplotlib.colormaps["plasma"]
     gg = ds.gap_mm.values
-    i = ds.mmf_At.values / json.loads(ds.attrs["geometry_json"])["turns"]
+    turns = json.loads(ds.attrs["geometry_json"])["turns"]
+    i = ds.mmf_At.values / turns
     for k, g in enumerate(gg):
         ax.plot(i, ds.flux_linkage_Wb.sel(gap_mm=g).values, "o-", ms=2.5, lw=1,
                 color=cmap(k / max(len(gg), 1)), label=f"{g:g} mm")
     ax.set_xlabel("current [A]")
+    ax.secondary_xaxis("top", functions=(lambda a: a * turns, lambda m: m / turns)).set_xlabel(
+        f"MMF [A-turns] ({turns} turns)", fontsize=8)
     ax.set_ylabel("flux linkage [Wb]")
     ax.set_title(f"{ds.attrs['magnet']}: static FEA flux linkage")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
-    fixed_layout(fig)
+    fixed_layout(fig, top_in=0.85)
     return fig
 
 
