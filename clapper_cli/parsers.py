@@ -231,6 +231,7 @@ def _transient(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--config", help="TOML config file (default: the built-in model)")
     tr.add_argument("--out", default="out", help="output directory")
     tr.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar (errors still print)")
     tr.set_defaults(func=Command("clapper_cli.transient"))
 
 

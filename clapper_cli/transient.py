@@ -10,7 +10,10 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
 from collections.abc import Sequence
+
+from tqdm import tqdm
 
 from fem.driver import magnet_model, materials_for
 from fem.io import WaveformError, read_waveform, write_trace
@@ -168,14 +171,23 @@ def eddy_map_summary(results: list[list[dict]], out: str) -> dict:
 
 
 def transient_stage(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform: Waveform, dt_s: float, theta: float,
-                    out: str, workers: int = 1, table: bool = False) -> dict:
-    """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return :func:`transient_summary`."""
+                    out: str, workers: int = 1, table: bool = False, progress: bool = False) -> dict:
+    """Run every gap of ``gaps_mm`` (in parallel on ``workers`` processes); return :func:`transient_summary`.
+
+    ``progress``: a bar over the gaps on stderr.
+    """
     jobs = transient_jobs(cfg, magnet, gaps_mm, waveform, dt_s, theta, out)
-    if len(jobs) > 1 and workers > 1:
-        with process_pool(min(workers, len(jobs))) as pool:
-            results = list(pool.map(transient_case, jobs))
-    else:
-        results = [transient_case(j) for j in jobs]
+    results = []
+    with tqdm(total=len(jobs), desc="transient", unit="gap", file=sys.stderr, disable=not progress) as bar:
+        if len(jobs) > 1 and workers > 1:
+            with process_pool(min(workers, len(jobs))) as pool:
+                for r in pool.map(transient_case, jobs):
+                    results.append(r)
+                    bar.update(1)
+        else:
+            for j in jobs:
+                results.append(transient_case(j))
+                bar.update(1)
     return transient_summary(results, magnet, out, table)
 
 
@@ -210,7 +222,8 @@ def command(args: argparse.Namespace) -> int:
         gap_m(g)
     out = writable_dir(args.out)
     summary = transient_stage(cfg, magnet, gaps, wf, args.dt_us * 1e-6, theta, out,
-                              workers=args.workers or os.cpu_count() or 1, table=args.thesis_gaps)
+                              workers=args.workers or os.cpu_count() or 1, table=args.thesis_gaps,
+                              progress=not (args.json or args.quiet) and sys.stderr.isatty())
     results = summary["cases"] if "cases" in summary else [summary]
     if emit(summary, args.json):
         for r in results:
