@@ -19,7 +19,6 @@ from lpm import strict_json
 from lpm.atomic import save_figure, write_text_atomic
 
 from .common import emit, writable_dir
-from .config import SimulateSettings
 from .errors import UsageError
 from .ranges import check
 
@@ -27,7 +26,6 @@ __all__ = ["command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
 
 FIGURE_FILES = {"traces": "simulate_traces.png", "phase_plane": "simulate_phase_plane.png",
                 "histograms": "simulate_impact_histograms.png"}
-_DEFAULTS = SimulateSettings()
 
 
 def simulate_stage(cfg: SimConfig, n_cycles: int, evo_spec: str, out: str, *, model: IdentifiedModel | None = None,

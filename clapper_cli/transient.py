@@ -26,7 +26,7 @@ from lpm.circuit import Waveform, constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
 from .common import emit, gap_m, writable_dir
-from .config import Config, TransientSettings, load_config
+from .config import Config, load_config
 from .errors import UsageError
 from .ranges import check
 
@@ -38,7 +38,6 @@ __all__ = ["command", "transient_stage", "transient_case", "transient_jobs", "tr
 IRON_LOSS_CURRENTS_A = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 7.0, 10.0, 15.0, 20.0,
                         30.0, 40.0)
 
-_DEFAULTS = TransientSettings()
 
 
 def _p1_model(cfg: Config, magnet: str, gap_mm: float):
