@@ -16,7 +16,7 @@ import sys
 from lpm.atomic import disk_full, quiet_full_disk_errors
 from lpm.errors import InputError
 
-from .errors import Interrupted, UsageError
+from .errors import Interrupted, Stopped, UsageError
 from .parsers import DESCRIPTION, Parser
 from .parsers import build_parser as _build_tree
 from .versioning import version
@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, InputError) as exc:  # InputError: a geometry or a material the model cannot use
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except Stopped as exc:  # a sweep whose cluster went away: the finished points are kept
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except Interrupted as exc:  # Ctrl-C in a sweep (``run``'s tables stage): the finished points are kept
         print(f"error: {exc}" + (" (SIGTERM)" if terminated.is_set() else ""), file=sys.stderr)
         return 143 if terminated.is_set() else 130

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import sys
@@ -64,14 +65,21 @@ def writable_dir(path: str, flag: str = "--out") -> str:
     return path
 
 
-def connect(address: str, timeout_s: float = 10.0):
-    """Connect a dask.distributed Client to ``address`` with at least one worker (else a one-line UsageError)."""
+def connect(address: str, timeout_s: float = 10.0, verbose: bool = False):
+    """Connect a dask.distributed Client to ``address`` with at least one worker (else a one-line UsageError).
+
+    Distributed's own log lines (a lost scheduler's reconnection attempts, warnings) stay off the terminal
+    unless ``verbose``: the command reports what matters in one line.
+    """
     check("--connect-timeout-s", timeout_s)
     try:
         from dask.distributed import Client
     except ImportError:
         raise UsageError(f"--scheduler {address}: needs Dask distributed (pip install 'clapper-valve[cluster]')") \
             from None
+    if not verbose:  # distributed configures its own loggers (distributed.client, ...) with levels of their own
+        for name in ["distributed", *(n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]:
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         client = Client(address, timeout=f"{timeout_s}s")
     except (OSError, ValueError, TypeError) as exc:

@@ -144,6 +144,7 @@ def _tables(sub: argparse._SubParsersAction) -> None:
                         "pay for starting them; 1 = in process)")
     t.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (runs the tasks there)")
     t.add_argument("--connect-timeout-s", type=real, default=10.0, help="how long to try the scheduler")
+    t.add_argument("--verbose", action="store_true", help="with --scheduler: Dask distributed's own log lines too")
     t.add_argument("--max-points", type=whole, default=MAX_POINTS,
                    help="refuse a grid of more points per magnet than this before any work (default %(default)s)")
     t.add_argument("--out", default="out", help="output directory (fea_<magnet>.nc and the solve cache)")
@@ -374,6 +375,7 @@ def _run(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", default="out", help="output directory (every stage's files and report.html)")
     r.add_argument("--workers", type=whole, help="local worker processes (default: all cores)")
     r.add_argument("--scheduler", help="Dask scheduler address for the FEA tables")
+    r.add_argument("--verbose", action="store_true", help="with --scheduler: Dask distributed's own log lines too")
     r.add_argument("--quiet", action="store_true",
                    help="no stage lines and no progress bars on stderr (errors still print)")
     r.add_argument("--json", action="store_true", help="print the stages' summary as JSON instead of text")

@@ -278,7 +278,8 @@ RUN_STAGE_ABOUT = {
 
 
 def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None = None,
-            scheduler: str | None = None, log: Callable[[str], None] | None = stderr_line) -> dict:
+            scheduler: str | None = None, log: Callable[[str], None] | None = stderr_line,
+            verbose: bool = False) -> dict:
     """Run the whole main job into ``out``; return the run's summary (stages, report files, wall time).
 
     ``log`` gets a line as each stage starts and ends (default: stderr; None: silent, and no progress bar).
@@ -287,7 +288,7 @@ def run_all(cfg: Config, out: str, *, quick: bool = False, workers: int | None =
     grid = GRIDS["quick" if quick else "thesis"]
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in MAGNETS}
     workers = workers or os.cpu_count() or 1
-    client = connect(scheduler) if scheduler else None
+    client = connect(scheduler, verbose=verbose) if scheduler else None
     stages = Stages(out, log=log, plan=RUN_STAGES, about=RUN_STAGE_ABOUT)
     # one pool of worker processes for the whole run: the tables' points, then the transient cases and the
     # published-model simulation, which need no fit and run there while this process fits and validates
@@ -330,7 +331,7 @@ def command(args: argparse.Namespace) -> int:
         cfg = load_config(args.config)
         out = writable_dir(args.out)
         summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
-                          log=None if args.quiet else stderr_line)
+                          log=None if args.quiet else stderr_line, verbose=args.verbose)
     if args.json:
         print(strict_json.dumps(summary, indent=1))
     else:

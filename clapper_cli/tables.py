@@ -17,14 +17,14 @@ from fem.export import export_problem
 from fem.figures import field, flux_vs_current, force_against_spring, force_vs_gap, geometry_mesh
 from fem.grids import GRIDS, Grid, GridError, work_estimate
 from fem.io import load_grid_file, write_tables
-from fem.sweep import process_pool, stop_pool, sweep
+from fem.sweep import SchedulerLost, process_pool, stop_pool, sweep
 from fem.tables import build_dataset
 from lpm.atomic import remove_stale_temporaries, save_figure
 from lpm.published import MAGNETS
 
 from .common import connect, emit, parse_points, writable_dir
 from .config import Config, load_config
-from .errors import Interrupted, UsageError
+from .errors import Interrupted, Stopped, UsageError
 from .ranges import check
 
 __all__ = ["command", "make_tables", "Interrupted"]
@@ -152,6 +152,8 @@ def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: 
                 "solve_time_s": round(stats.solve_time_s, 3),
                 "mesh_nodes": nodes, "geometry_hash": geometry_hash, "files": files,
             }
+    except SchedulerLost as exc:  # stop here: the tables would need the points the cluster took with it
+        raise Stopped(str(exc), cache) from None
     except KeyboardInterrupt:
         cancelled.set()
         if pool is not None and not owned:  # the caller's pool: its queued and running tasks end here too
@@ -195,7 +197,7 @@ def command(args: argparse.Namespace) -> int:
     magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
     _check_work(grid, len(magnets), workers, args.max_points, args.scheduler is not None)
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in magnets}
-    client = connect(args.scheduler, args.connect_timeout_s) if args.scheduler else None
+    client = connect(args.scheduler, args.connect_timeout_s, args.verbose) if args.scheduler else None
     try:
         out = writable_dir(args.out)
         quiet = args.json or args.quiet or not sys.stderr.isatty()

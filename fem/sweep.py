@@ -29,7 +29,8 @@ from .driver import SolverSettings, continuation, magnet_model
 from .grids import Grid
 from .post import raw_point
 
-__all__ = ["GapTask", "GapResult", "run_gap", "SweepStats", "sweep", "process_pool", "stop_pool", "start_worker_server"]
+__all__ = ["GapTask", "GapResult", "run_gap", "SweepStats", "sweep", "process_pool", "stop_pool", "start_worker_server",
+           "SchedulerLost"]
 
 
 @dataclass
@@ -326,22 +327,37 @@ def _run_on_processes(tasks, cache_root, workers, pool, collect, stats, cancel=N
         ex.shutdown(wait=True)
 
 
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler went away during a sweep; every point finished before it is in the cache."""
+
+
 def _run_on_dask(tasks, client, collect, stats):
     from dask.distributed import as_completed as das_completed
 
     futs = {client.submit(run_gap, t, pure=False): t for t in tasks}
     try:
         for fut in das_completed(list(futs)):
-            _collect_future(fut, futs[fut], collect, stats)
+            _collect_future(fut, futs[fut], collect, stats, client)
+    except SchedulerLost:
+        raise
     except BaseException:
         client.cancel(list(futs))
         raise
 
 
-def _collect_future(fut, task, collect, stats):
+def _collect_future(fut, task, collect, stats, client=None):
+    """Collect one gap's result: a worker that died fails its points; a lost Dask scheduler raises SchedulerLost."""
     try:
         res = fut.result()
-    except Exception as exc:  # the worker died (not a solver failure): report, keep going
+    except BaseException as exc:  # a worker died (not a solver failure): report, keep going; the scheduler: stop
+        lost = client is not None and (client.status != "running" or "Cancelled" in type(exc).__name__
+                                       or type(exc).__name__ == "CommClosedError")
+        if lost:
+            address = getattr(getattr(client, "scheduler", None), "address", "")
+            raise SchedulerLost(f"the Dask scheduler {address} went away during the sweep ({type(exc).__name__})") \
+                from None
+        if not isinstance(exc, Exception):
+            raise
         for m in task.todo:
             stats.failed.append((task.gap_mm, m, f"worker failed: {type(exc).__name__}: {exc}"))
         return

@@ -222,3 +222,50 @@ def test_a_fit_of_another_fea_table_of_the_same_geometry_is_refused(model_dir, t
     write_tables(ds, str(d))
     with pytest.raises(ModelError, match="lpm_closer.json and lookup_closer.nc were fitted to another FEA table"):
         load_model(str(d))
+
+
+@pytest.mark.extras
+@pytest.mark.slow
+def test_a_scheduler_that_dies_mid_sweep_is_one_line_and_the_finished_points_resume_locally(tmp_path):
+    """A real scheduler and worker (the dask CLI), killed once the sweep has cached its first points: one line on
+    stderr, exit 1, no distributed log lines; the same command without --scheduler then reuses what was kept."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("dask.distributed")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    port = 8700 + os.getpid() % 200
+    addr = f"tcp://127.0.0.1:{port}"
+    sched = subprocess.Popen([sys.executable, "-c", "from distributed.cli.dask_scheduler import main; main()",
+                              "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = subprocess.Popen([sys.executable, "-c", "from distributed.cli.dask_worker import main; main()", addr,
+                               "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "pipeline.py", "tables", "--grid", "quick", "--magnet", "opener", "--out", str(out),
+           "--field-points", ""]
+    try:
+        tables = subprocess.Popen(cmd + ["--scheduler", addr, "--connect-timeout-s", "30"], cwd=root,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cache = out / ".cache" / "fea"
+        deadline = time.time() + 120
+        while time.time() < deadline and not (cache.is_dir() and any(cache.rglob("*.npz"))):
+            time.sleep(0.2)
+        assert tables.poll() is None, tables.communicate()
+        sched.send_signal(signal.SIGKILL)
+        _, err = tables.communicate(timeout=90)
+    finally:
+        for p in (sched, worker):
+            p.kill()
+            p.wait()
+    lines = err.strip().splitlines()
+    assert tables.returncode == 1 and len(lines) == 1, err[-3000:]
+    assert "went away during the sweep" in lines[0] and "finished points are kept" in lines[0], lines
+    kept = len(list((out / ".cache" / "fea").rglob("*.npz")))
+    again = subprocess.run(cmd + ["--workers", "1", "--json"], cwd=root, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    summary = json.loads(again.stdout)["magnets"]["opener"]
+    assert kept >= 1 and summary["reused"] >= 1 and summary["reused"] + summary["computed"] == summary["points"]
