@@ -85,6 +85,15 @@ class _Inline:
         return fut
 
 
+def _magnet_summary(stats, nodes, geometry_hash, files) -> dict:
+    """Return one magnet's part of the tables summary (what its sweep did, its mesh, its files)."""
+    return {"points": stats.points, "computed": stats.computed, "reused": stats.reused,
+            "discarded_cache_entries": len(stats.discarded), "unconverged": [list(p) for p in stats.unconverged],
+            "failed": [list(p) for p in stats.failed], "wall_time_s": round(stats.wall_time_s, 3),
+            "solve_time_s": round(stats.solve_time_s, 3), "mesh_nodes": nodes, "geometry_hash": geometry_hash,
+            "files": files}
+
+
 def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: int = 1, client=None,
                 scheduler: str = "", field_points: Sequence[tuple[float, float]] = (), vtu: bool = False,
                 quiet: bool = True, serial_if_small: bool = False, pool=None, want_datasets: bool = True):
@@ -144,14 +153,7 @@ def make_tables(cfg: Config, grid: Grid, out: str, materials: dict, *, workers: 
             files, nodes, geometry_hash, datasets[name] = table_fut.result()
             for f in field_futs[name]:
                 files.update(f.result())
-            summary["magnets"][name] = {
-                "points": stats.points, "computed": stats.computed, "reused": stats.reused,
-                "discarded_cache_entries": len(stats.discarded),
-                "unconverged": [list(p) for p in stats.unconverged],
-                "failed": [list(p) for p in stats.failed], "wall_time_s": round(stats.wall_time_s, 3),
-                "solve_time_s": round(stats.solve_time_s, 3),
-                "mesh_nodes": nodes, "geometry_hash": geometry_hash, "files": files,
-            }
+            summary["magnets"][name] = _magnet_summary(stats, nodes, geometry_hash, files)
     except SchedulerLost as exc:  # stop here: the tables would need the points the cluster took with it
         raise Stopped(str(exc), cache) from None
     except KeyboardInterrupt:
