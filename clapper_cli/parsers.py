@@ -96,7 +96,7 @@ def _static(sub: argparse._SubParsersAction) -> None:
                    help="hinged (default) or the axisymmetric plunger (docs/plunger.md)")
     s.add_argument("--magnet", choices=["opener", "closer"], help="hinged: the magnet (required)")
     s.add_argument("--gap-mm", type=real, required=True,
-                   help="hinged: valve gap [mm], 0.02..8.00; plunger: working gap [mm], 0.25..5")
+                   help="hinged: valve gap [mm], 0 (the seat) to 8; plunger: working gap [mm], 0.25 to 5")
     s.add_argument("--mmf-At", type=real, help="hinged: ampere-turns N i [A] (required)")
     s.add_argument("--current-A", type=real, help="plunger: coil current [A] (required)")
     s.add_argument("--config", help="TOML config file (default: the built-in model)")
