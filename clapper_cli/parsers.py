@@ -18,7 +18,7 @@ from lpm.published import CONTROL_PERIOD_S, TABLE_B2_VALUES, THESIS_GAPS_MM
 from .errors import UsageError
 from .settings import SimulateSettings, TransientSettings
 
-__all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION", "real", "whole"]
+__all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION", "has_default", "real", "whole"]
 
 DESCRIPTION = "Command line of the hinged-actuator toolchain."
 
@@ -54,13 +54,21 @@ class Command:
         return importlib.import_module(self.module).command(args)
 
 
+def has_default(action: argparse.Action) -> bool:
+    """Whether an option has a default worth showing (not None, not a flag's False, not suppressed).
+
+    Identity, not equality: a default of 0 is shown (``0 == False``).
+    """
+    d = action.default
+    return not (d is None or d is False or d is argparse.SUPPRESS)
+
+
 class HelpFormatter(argparse.HelpFormatter):
     """argparse's help with every option's default shown, unless its help already says it or there is none."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        absent = action.default is None or action.default is False or action.default is argparse.SUPPRESS
-        if absent or not action.option_strings or "default" in text:
+        if not has_default(action) or not action.option_strings or "default" in text:
             return text
         return text + " (default: %(default)s)"
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from .parsers import has_default
+
 __all__ = ["subcommands", "options", "cli_reference"]
 
 HEADER = """# Command-line reference
@@ -21,15 +23,17 @@ compute and write and their measured figures.
 """
 
 
+def _subparsers(parser: argparse.ArgumentParser) -> argparse._SubParsersAction:
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+
+
 def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
     """Return the subcommand parsers of ``parser`` by name, in the order they were added."""
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return dict(sub.choices)
+    return dict(_subparsers(parser).choices)
 
 
 def _summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return {a.dest: a.help or "" for a in sub._choices_actions}
+    return {a.dest: a.help or "" for a in _subparsers(parser)._choices_actions}
 
 
 def options(parser: argparse.ArgumentParser) -> list[argparse.Action]:
@@ -56,10 +60,7 @@ def _value(action: argparse.Action) -> str:
 
 
 def _default(action: argparse.Action) -> str:
-    d = action.default
-    if d is None or d is False or d is argparse.SUPPRESS:
-        return ""
-    return f"`{d}`"
+    return f"`{action.default}`" if has_default(action) else ""
 
 
 def cli_reference(parser: argparse.ArgumentParser) -> str:

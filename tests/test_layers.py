@@ -162,3 +162,19 @@ def test_every_name_a_package_exports_resolves(package):
     pkg = importlib.import_module(package)
     missing = [n for n in pkg.__all__ if not hasattr(pkg, n)]
     assert not missing, missing
+
+
+@pytest.mark.parametrize("package", [p for p in FLOORS if p not in ("pipeline", "clapper_cli")])
+def test_a_lazy_packages_all_lists_exactly_what_it_exports(package):
+    """``__all__`` and the lazy export table are written side by side in each package: a test holds them equal,
+    so a name added to one and not the other fails here."""
+    import importlib
+
+    tree = _tree(MODULES[package])
+    table = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                 and getattr(n.targets[0], "id", "") == "_EXPORTS")
+    attach = next(n.value for n in tree.body if isinstance(n, ast.Assign) and isinstance(n.value, ast.Call)
+                  and getattr(n.value.func, "attr", "") == "attach")
+    submodules = ast.literal_eval(next(k.value for k in attach.keywords if k.arg == "submodules"))
+    exported = {*submodules, *(n for names in table.values() for n in names)}
+    assert set(importlib.import_module(package).__all__) == exported
