@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from concurrent.futures import BrokenExecutor
 
 from lpm.atomic import disk_full, quiet_full_disk_errors
 from lpm.errors import InputError
@@ -62,6 +63,15 @@ def main(argv: list[str] | None = None) -> int:
         print("error: terminated (SIGTERM)" if terminated.is_set() else "error: interrupted", file=sys.stderr)
         return 143 if terminated.is_set() else 130
     except Exception as exc:
+        if _caused_by(exc, MemoryError):  # numpy's, SuperLU's, or one a library re-raised as its own error
+            print(f"error: out of memory{_where(args)}; files already written are whole and a sweep's finished "
+                  "points are kept (a coarser mesh, a smaller grid, fewer --workers or more memory)", file=sys.stderr)
+            return 1
+        if _caused_by(exc, BrokenExecutor):
+            print("error: a worker process was killed (by the system's out-of-memory killer or a signal)"
+                  f"{_where(args)}; files already written are whole and a sweep's finished points are kept (fewer"
+                  " --workers needs less memory)", file=sys.stderr)
+            return 1
         full = disk_full(exc)
         out = getattr(args, "out", None)
         if full is None and out is not None and _nearly_full(out):
@@ -71,6 +81,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no space left on the device{full}; the finished work is kept, free space and run the "
               "command again (it resumes)", file=sys.stderr)
         return 1
+
+
+def _where(args) -> str:
+    """`` under OUT`` for a command that writes into a directory, else ""."""
+    out = getattr(args, "out", None) or getattr(args, "export", None)
+    return f" under {out}" if isinstance(out, str) else ""
+
+
+def _caused_by(exc: BaseException, kind: type) -> bool:
+    """Whether ``exc`` or anything in its cause/context chain is a ``kind``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _terminate_as_interrupt():

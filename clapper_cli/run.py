@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -27,7 +26,7 @@ from fem.io import read_tables
 from fem.sweep import process_pool, stop_pool
 from fit.csvio import read_force_csv
 from fit.identify import fea_table
-from fit.io import load_identified, read_lookup, write_transient_summary
+from fit.io import load_identified, read_gas_shape, read_lookup, write_transient_summary
 from fit.model import IdentifiedModel, eddy_resistance_of, hysteresis_of, identified_magnet
 from fit.validate import example_path
 from geometry import as_dict
@@ -99,10 +98,8 @@ def _fit(out, stages, datasets):
         return files + [os.path.join(out, "gas_f1.json")], summary, value
 
     def load():
-        with open(os.path.join(out, "gas_f1.json"), encoding="utf-8") as fh:
-            g = json.load(fh)
         return ({m: (load_identified(out, m)[0], read_lookup(os.path.join(out, f"lookup_{m}.nc"))) for m in MAGNETS},
-                (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"])))
+                read_gas_shape(os.path.join(out, "gas_f1.json")))
 
     return stages.run("fit", stage_hash([file_digest(f) for f in fea_files]), compute, load)
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 
 from lpm import strict_json
 from lpm.atomic import write_text_atomic
+from lpm.textfiles import read_text
 
 __all__ = ["Stages", "stage_hash", "file_digest"]
 
@@ -50,8 +52,7 @@ class Stages:
         self.log, self.plan, self.about = log, plan, about or {}
         self.path = os.path.join(out, ".stages.json")
         try:
-            with open(self.path, encoding="utf-8") as fh:
-                done = json.load(fh)
+            done = json.loads(read_text(self.path, "stage record"))
         except (OSError, ValueError):
             done = {}
         # a record of another shape (a foreign or damaged file) is dropped: that stage runs again
@@ -71,10 +72,15 @@ class Stages:
         """
         step = f"[{self.plan.index(name) + 1}/{len(self.plan)}] " if name in self.plan else ""
         if self.is_current(name, inputs):
-            self.ran[name] = "cached"
-            if self.log:
-                self.log(f"{step}{name}: up to date, reused")
-            return self.done[name], (load() if load else None)
+            try:  # the readers check what they read back: a damaged or foreign output is made again
+                value = load() if load else None
+            except (OSError, ValueError) as exc:
+                print(f"warning: {step}{name}: {exc}; running the stage again", file=sys.stderr, flush=True)
+            else:
+                self.ran[name] = "cached"
+                if self.log:
+                    self.log(f"{step}{name}: up to date, reused")
+                return self.done[name], value
         if self.log:
             self.log(f"{step}{name}: {self.about[name]} ..." if name in self.about else f"{step}{name} ...")
         t0 = time.perf_counter()

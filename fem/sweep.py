@@ -356,8 +356,8 @@ def _collect_future(fut, task, collect, stats, client=None):
             address = getattr(getattr(client, "scheduler", None), "address", "")
             raise SchedulerLost(f"the Dask scheduler {address} went away during the sweep ({type(exc).__name__})") \
                 from None
-        if not isinstance(exc, Exception):
-            raise
+        if not isinstance(exc, Exception) or type(exc).__name__ == "BrokenProcessPool":
+            raise  # a pool worker killed (the system's OOM killer, a signal): the pool is gone, the command stops
         for m in task.todo:
             stats.failed.append((task.gap_mm, m, f"worker failed: {type(exc).__name__}: {exc}"))
         return

@@ -20,8 +20,8 @@ _EXPORTS = {
         "CONTROL_REGION_M", "FeaTable", "Identification", "fea_force_interpolant", "fea_table", "identify_magnet"
     ],
     "io": [
-        "MODEL_FILES", "ModelError", "load_identified", "load_model", "read_lookup", "save_model",
-        "write_identification", "write_lookup", "write_transient_summary"
+        "GAS_SHAPE_KEYS", "MODEL_FILES", "ModelError", "load_identified", "load_model", "read_gas_shape",
+        "read_lookup", "save_model", "write_identification", "write_lookup", "write_transient_summary"
     ],
     "lookup": ["LookupTables", "TableInterpolant", "build_lookup", "c_header_text", "invert_rows"],
     "lsq": ["LsqResult", "least_squares_fit"],
@@ -39,8 +39,8 @@ __all__ = [
     "DataError", "read_csv_columns", "read_force_csv", "read_release_csv",
     "compare_case", "eddy_resistance_from_loss", "fit_eddy_resistance", "fit_f1",
     "CONTROL_REGION_M", "FeaTable", "Identification", "fea_force_interpolant", "fea_table", "identify_magnet",
-    "MODEL_FILES", "ModelError", "load_identified", "load_model", "read_lookup", "save_model",
-    "write_identification", "write_lookup", "write_transient_summary",
+    "GAS_SHAPE_KEYS", "MODEL_FILES", "ModelError", "load_identified", "load_model", "read_gas_shape",
+    "read_lookup", "save_model", "write_identification", "write_lookup", "write_transient_summary",
     "LookupTables", "TableInterpolant", "build_lookup", "c_header_text", "invert_rows",
     "LsqResult", "least_squares_fit", "IdentificationError", "fit_percent", "identify_mechanics",
     "IdentifiedModel", "MagnetModel", "eddy_resistance_of", "identified_magnet", "lookup_gap_tables", "plant_tables",

@@ -24,6 +24,7 @@ from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.forms import form_of, params_from
 from lpm.published import MAGNETS
 from lpm.saturable import TABLE_B1, SaturableParams
+from lpm.textfiles import read_text
 
 from .figures import fit_residuals
 from .identify import FeaTable, Identification, fea_table
@@ -31,10 +32,13 @@ from .lookup import LookupTables, axis_units, c_header_text
 from .model import IdentifiedModel, eddy_resistance_of, hysteresis_of, identified_magnet
 
 __all__ = ["ModelError", "write_identification", "write_lookup", "read_lookup", "save_model", "load_model",
-           "load_identified", "write_transient_summary", "read_eddy_resistance", "MODEL_FILES"]
+           "load_identified", "write_transient_summary", "read_eddy_resistance", "read_gas_shape", "MODEL_FILES",
+           "GAS_SHAPE_KEYS"]
 
 #: The files a model directory must have (``fea_*.nc``, ``gas_f1.json``, ``transient_summary.json`` are optional).
 MODEL_FILES = ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json", "lpm_closer.json")
+#: The coefficients of ``gas_f1.json`` (:func:`lpm.gas.f1`), in order.
+GAS_SHAPE_KEYS = ("c1", "c2_per_m", "c3_per_m2")
 
 
 class ModelError(ValueError):
@@ -162,8 +166,7 @@ def _read_summary(directory: str) -> tuple[dict | None, dict | None]:
     if not os.path.exists(p):
         return None, None
     try:
-        with open(p, encoding="utf-8") as fh:
-            doc = json.load(fh)
+        doc = json.loads(read_text(p, "transient summary"))
         if not isinstance(doc, dict):
             raise TypeError("a JSON object was expected")
         eddy, hyst = eddy_resistance_of(doc), hysteresis_of(doc)
@@ -175,13 +178,34 @@ def _read_summary(directory: str) -> tuple[dict | None, dict | None]:
     return eddy, hyst
 
 
+def read_gas_shape(path: str) -> tuple[float, float, float]:
+    """Return the gas shape (c1, c2 per m, c3 per m²) of a ``gas_f1.json``; :class:`ModelError` naming the file.
+
+    The shape f1 = c1 + c2 x_L + c3 x_L² is the cylinder pressure's share on the valve, so f1(0) = c1 > 0.
+    """
+    try:
+        doc = json.loads(read_text(path, "gas shape"))
+        if not isinstance(doc, dict):
+            raise TypeError("a JSON object was expected")
+        values = [doc[k] for k in GAS_SHAPE_KEYS]
+    except (OSError, ValueError, TypeError) as exc:
+        raise ModelError(f"{path}: not a gas shape ({exc})") from None
+    except KeyError as exc:
+        raise ModelError(f"{path}: not a gas shape (no {exc.args[0]})") from None
+    for k, v in zip(GAS_SHAPE_KEYS, values, strict=True):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ModelError(f"{path}: {k} is {v!r}, not a finite number")
+    if values[0] <= 0.0:
+        raise ModelError(f"{path}: c1 = {values[0]!r}, but the pressure's share at the seat must be positive")
+    return tuple(float(v) for v in values)
+
+
 def _read_fit_params(path: str, fit: str | None):
     """Return the controller's parameters of an ``lpm_<magnet>.json``.
 
     The selected form, a named saturable fit (``fit``), or the recommended saturable fit of a file without forms.
     """
-    with open(path, encoding="utf-8") as fh:
-        d = json.load(fh)
+    d = json.loads(read_text(path, "identification"))
     if not isinstance(d, dict):
         raise ValueError(f"{os.path.basename(path)} is not an identification document")
     if fit is None and "selected" in d:
@@ -242,12 +266,8 @@ def load_model(directory: str, fit: str | None = None) -> IdentifiedModel:
             raise ModelError(f"{directory}: cannot read the {m} model ({exc})") from None
         _check_provenance(directory, m, table, lookup, fit_doc, params)
         mags[m] = identified_magnet(params, lookup, table)
-    f1 = None
     gp = os.path.join(directory, "gas_f1.json")
-    if os.path.exists(gp):
-        with open(gp, encoding="utf-8") as fh:
-            g = json.load(fh)
-        f1 = (float(g["c1"]), float(g["c2_per_m"]), float(g["c3_per_m2"]))
+    f1 = read_gas_shape(gp) if os.path.exists(gp) else None
     eddy, hyst = _read_summary(directory)
     return IdentifiedModel(mags["opener"], mags["closer"], f1, eddy, directory, hyst)
 

@@ -17,7 +17,7 @@ _EXPORTS = {
     "mechanics": ["TABLE_B2", "MechParams", "free_response"],
     "numerics": ["bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "log_gap_index"],
     "saturable": ["TABLE_B1", "SaturableParams", "coenergy", "dlambda_di", "dlambda_dx", "flux_linkage", "force"],
-    "textfiles": ["TextFileError", "read_text"],
+    "textfiles": ["TEXT_INPUT_MAX_BYTES", "TextFileError", "read_text"],
 }
 __getattr__, __dir__, _ = lazy_loader.attach(__name__, submodules=["published"], submod_attrs=_EXPORTS)
 
@@ -28,6 +28,6 @@ __all__ = [
     "GapTables", "SaturableMagnet", "TableMagnet", "coenergy_rows",
     "TABLE_B2", "MechParams", "free_response",
     "bilinear", "bilinear_cell", "bisect", "linear", "linear_cell", "log_gap_index",
-    "TextFileError", "read_text",
+    "TEXT_INPUT_MAX_BYTES", "TextFileError", "read_text",
     "TABLE_B1", "SaturableParams", "coenergy", "dlambda_di", "dlambda_dx", "flux_linkage", "force",
 ]

@@ -31,7 +31,8 @@ def test_the_link_checker_sees_a_broken_link():
 
 def test_no_page_or_module_cites_a_file_outside_the_repository():
     """The docs, the code and the written outputs cite docs/ or the thesis, never the brief's SPEC."""
-    files = [*PAGES, *ROOT.glob("*/*.py"), *ROOT.glob("benchmarks/*.py")]
+    files = [*PAGES, *ROOT.glob("*/*.py"), *ROOT.glob("benchmarks/*.py"), *ROOT.glob("*/data/*.csv"),
+             *ROOT.glob("*/data/*.md")]
     cites = [str(f.relative_to(ROOT)) for f in files if "tests" not in f.parts
              and re.search(r"\bSPEC\b|\.\./shared", f.read_text(encoding="utf-8"))]
     assert not cites, cites

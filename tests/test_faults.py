@@ -90,6 +90,54 @@ def test_killing_a_command_ends_its_workers_and_its_output(tmp_path):
         p.stdout.close()
 
 
+def _parent(pid: int) -> int:
+    with open(f"/proc/{pid}/stat") as fh:
+        return int(fh.read().rsplit(")", 1)[1].split()[1])
+
+
+@pytest.mark.slow
+def test_a_worker_killed_by_the_system_is_one_line_and_the_sweep_resumes(tmp_path):
+    """What the out-of-memory killer does to a pool worker (SIGKILL): it was a BrokenProcessPool traceback."""
+    p, procs = _sweep_with_workers(tmp_path / "out", stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.time()  # once some points are kept
+        while time.time() - t0 < 120 and len(list((tmp_path / "out").rglob("*.npz"))) < 20:
+            time.sleep(0.1)
+        worker = next(q for q in procs if _parent(q) != p.pid)  # a fork of the worker server, not the server
+        os.kill(worker, signal.SIGKILL)
+        _, err = p.communicate(timeout=120)
+        lines = err.strip().splitlines()
+        assert p.returncode == 1 and len(lines) == 1, err[-2000:]
+        assert lines[0].startswith("error: a worker process was killed") and str(tmp_path / "out") in lines[0]
+        assert not (alive := _left_alive(procs)), f"processes left: {alive}"
+    finally:
+        _kill_all(procs)
+    r = subprocess.run([sys.executable, "pipeline.py", "tables", "--grid", "thesis", "--magnet", "opener",
+                        "--workers", "2", "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0 and " 0 reused" not in r.stdout and "reused" in r.stdout, r.stdout + r.stderr[-2000:]
+
+
+def test_a_broken_pool_stops_the_sweep_where_a_failing_worker_only_fails_its_points():
+    """A killed worker is not a solver failure: its gap's points must not be recorded as failed and the rest go on."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+    from types import SimpleNamespace
+
+    from fem.sweep import SweepStats, _collect_future
+
+    task = SimpleNamespace(todo=("opener",), gap_mm=0.5)
+    failing, broken = Future(), Future()
+    failing.set_exception(RuntimeError("gmsh could not mesh"))
+    broken.set_exception(BrokenProcessPool("A child process terminated abruptly"))
+    stats = SweepStats(points=2)
+    _collect_future(failing, task, None, stats)
+    assert len(stats.failed) == 1
+    with pytest.raises(BrokenProcessPool):
+        _collect_future(broken, task, None, stats)
+    assert len(stats.failed) == 1
+
+
 def _state(pid: int) -> str:
     try:
         with open(f"/proc/{pid}/stat") as fh:
@@ -156,3 +204,38 @@ def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path)
         assert not [f for _, _, fs in os.walk(out) for f in fs if f.startswith(".tmp-")]
     finally:
         _kill_all(procs)
+
+
+_UNDER_A_MEMORY_LIMIT = """
+import os, resource, sys
+import numpy, scipy.sparse.linalg, skfem, gmsh  # the footprint of every import, before the limit
+import pipeline
+import fem.static
+def vm_bytes():
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
+limit = vm_bytes() + int(sys.argv[1]) * 2**20
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+raise SystemExit(pipeline.main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize("mesh_scale, fits", [(1.0, True), (0.25, False)])
+def test_running_out_of_memory_is_one_line_and_writes_nothing(tmp_path, mesh_scale, fits):
+    """400 MB of address space beyond the imports: the default mesh solves, a 4x finer one does not fit.
+
+    It was a MemoryError traceback from SuperLU.  (SuperLU is chosen because MKL maps its libraries
+    lazily and aborts by itself when a mapping is refused.)
+    """
+    out = tmp_path / "export"
+    r = subprocess.run([sys.executable, "-c", _UNDER_A_MEMORY_LIMIT, "400", "static", "--magnet", "opener",
+                        "--gap-mm", "0.5", "--mmf-At", "1000", "--element-order", "2", "--mesh-scale",
+                        str(mesh_scale), "--export", str(out)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300, env={**os.environ, "CLAPPER_LINEAR_SOLVER": "superlu"})
+    lines = r.stderr.strip().splitlines()
+    if fits:  # the control: the limit is not so tight that every solve fails
+        assert r.returncode == 0 and (out / "problem.json").exists(), r.stderr[-2000:]
+    else:
+        assert r.returncode == 1 and len(lines) == 1, r.stderr[-2000:]
+        assert lines[0].startswith(f"error: out of memory under {out};"), lines
+        assert not out.exists()

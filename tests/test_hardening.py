@@ -135,6 +135,25 @@ def test_a_utf8_bom_is_accepted_in_configs_and_csv_headers(tmp_path, capsys):
     assert read_waveform(str(w)).v_V.tolist() == [42.0, 42.0]
 
 
+@pytest.mark.parametrize("over", [True, False])
+def test_a_text_input_above_the_size_limit_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch, over):
+    """A 10^7-row CSV was a MemoryError under a 2.5 GB limit; the limit (64 MiB) is lowered to keep the file small."""
+    from lpm import textfiles
+
+    f = tmp_path / "big.csv"
+    f.write_text("gap_mm,current_A,force_N\n" + "0.5,10,300\n" * 2000)  # 22 kB
+    limit = f.stat().st_size - 1 if over else f.stat().st_size
+    monkeypatch.setattr(textfiles.read_text, "__defaults__", ("file", limit))
+    rc = pipeline.main(["validate", "--measured", str(f), "--magnet", "opener", "--tables", str(tmp_path),
+                        "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    if over:
+        assert rc == 2 and len(err) == 1 and str(f) in err[0] and "MiB limit for a text input" in err[0], err
+        assert not (tmp_path / "o").exists()
+    else:  # the control: at the limit it is read (and then refused for want of tables, not for its size)
+        assert rc == 2 and "limit" not in err[0] and "fea_opener.nc" in err[0], err
+
+
 def _release_csv(path, x):
     t = np.arange(x.size) * 5e-5
     path.write_text("t_s,x_m\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, x, strict=True)))

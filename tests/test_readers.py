@@ -70,6 +70,30 @@ def test_a_non_finite_model_parameter_is_refused(model_dir, tmp_path):
         load_model(str(d))
 
 
+@pytest.mark.parametrize("text, why", [
+    ('{"c1": 1.0, "c2_per_m"', "not a gas shape"),          # truncated: was a JSONDecodeError traceback
+    ('[1.0, -55.9, -2e4]', "not a gas shape"),
+    ('{"c1": 1.0, "c2_per_m": -55.9}', "no c3_per_m2"),
+    ('{"c1": 1.0, "c2_per_m": NaN, "c3_per_m2": -2e4}', "c2_per_m is nan"),
+    ('{"c1": "1", "c2_per_m": -55.9, "c3_per_m2": -2e4}', "c1 is '1'"),
+    ('{"c1": -1.0, "c2_per_m": -55.9, "c3_per_m2": -2e4}', "at the seat must be positive"),
+])
+def test_a_damaged_gas_shape_is_one_line_naming_the_file(model_dir, tmp_path, capsys, text, why):
+    d = _copy(model_dir, tmp_path)
+    (d / "gas_f1.json").write_text(text)
+    with pytest.raises(ModelError, match=why):
+        load_model(str(d))
+    rc = pipeline.main(["simulate", "--model", str(d), "--cycles", "1", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "gas_f1.json" in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_gas_shape_read_back_is_the_one_written(model_dir):
+    doc = json.loads((model_dir / "gas_f1.json").read_text())
+    assert load_model(str(model_dir)).f1 == (doc["c1"], doc["c2_per_m"], doc["c3_per_m2"])
+
+
 def _with_eddy_map(d, opener_R_e_ohm):
     emap = {"opener": {"R_e_plant_ohm": opener_R_e_ohm}, "closer": {"R_e_plant_ohm": 6000.0}}
     (d / "transient_summary.json").write_text(json.dumps({

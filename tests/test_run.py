@@ -164,6 +164,33 @@ def test_run_says_which_stage_it_is_in_on_stderr_and_keeps_stdout_for_the_result
     assert lines[5] == "[1/1] a: solves ..."
 
 
+def test_a_cached_stage_whose_output_reads_back_damaged_runs_again(tmp_path, capsys):
+    from clapper_cli.stages import Stages
+    from fit.io import ModelError
+
+    def damaged():
+        raise ModelError("out/gas_f1.json: not a gas shape")
+
+    st = Stages(str(tmp_path), plan=("a",))
+    st.run("a", "h", lambda: ([], {}, 1))
+    again = Stages(str(tmp_path), plan=("a",))
+    assert again.run("a", "h", lambda: ([], {}, 2), lambda: 1)[1] == 1 and again.ran["a"] == "cached"
+    assert again.run("a", "h", lambda: ([], {}, 2), damaged)[1] == 2 and again.ran["a"] == "ran"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("warning: [1/1] a: out/gas_f1.json: not a gas shape"), err
+
+
+def test_run_remakes_a_damaged_gas_shape_and_keeps_the_rest(quick_run, tmp_path, capsys):
+    out = tmp_path / "copy"
+    shutil.copytree(quick_run, out)
+    (out / "gas_f1.json").write_text('{"c1": 1.0, "c2_per_m"')  # truncated
+    capsys.readouterr()
+    rc = pipeline.main(["run", "--quick", "--out", str(out), "--json", "--workers", "1"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["stages"]["fit"] == "ran" and s["stages"]["tables"] == "cached", s["stages"]
+    assert json.loads((out / "gas_f1.json").read_text()) == json.loads((quick_run / "gas_f1.json").read_text())
+
+
 def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside_file(tmp_path):
     """A stray field_*.png, a symlink to a file outside and a name with brackets: the report neither embeds them
     nor breaks on them; the figures it embeds are the ones the stage records name."""
