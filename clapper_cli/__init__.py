@@ -67,15 +67,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: out of memory{_where(args)}; files already written are whole and a sweep's finished "
                   "points are kept (a coarser mesh, a smaller grid, fewer --workers or more memory)", file=sys.stderr)
             return 1
-        if _caused_by(exc, BrokenExecutor):
-            print("error: a worker process was killed (by the system's out-of-memory killer or a signal)"
-                  f"{_where(args)}; files already written are whole and a sweep's finished points are kept (fewer"
-                  " --workers needs less memory)", file=sys.stderr)
-            return 1
         full = disk_full(exc)
         out = getattr(args, "out", None)
         if full is None and out is not None and _nearly_full(out):
             full = f" under {out}"  # e.g. a worker that died writing, or a library that hides the errno
+        if full is None and _caused_by(exc, BrokenExecutor):
+            print("error: a worker process was killed (by the system's out-of-memory killer or a signal)"
+                  f"{_where(args)}; files already written are whole and a sweep's finished points are kept (fewer"
+                  " --workers needs less memory)", file=sys.stderr)
+            return 1
         if full is None:
             raise
         print(f"error: no space left on the device{full}; the finished work is kept, free space and run the "

@@ -15,7 +15,7 @@ from lpm.atomic import atomic_path, write_text_atomic
 from lpm.circuit import Waveform
 from lpm.textfiles import TextFileError, read_text
 
-from .grids import Grid, GridError, make_grid
+from .grids import MAX_POINTS, Grid, GridError, make_grid
 from .tables import VARIABLES
 
 __all__ = ["read_toml", "load_grid_file", "write_tables", "read_tables", "read_waveform", "WaveformError",
@@ -74,6 +74,12 @@ def write_tables(ds: xr.Dataset, out_dir: str) -> dict:
     return {"netcdf": nc, "csv": csv_path, "csv_metadata": meta_path}
 
 
+#: The most points a table read back may have: 50 x the sweep's default limit (a 400 x 250 thesis-size grid is
+#: 100 000).  A compressed netCDF of this size is a few MB on disk but gigabytes in memory; beyond it the file
+#: is refused before its variables are read.
+TABLE_MAX_POINTS = 50 * MAX_POINTS
+
+
 class TableError(ValueError):
     """An FEA table file that is not one, or not of the magnet asked for (one line naming the file)."""
 
@@ -85,25 +91,14 @@ def read_tables(path: str, magnet: str | None = None) -> xr.Dataset:
     the magnet named in it (``magnet``, when given), the grid's physical range, and finite flux linkage, force
     and coenergy wherever the table says a point converged. :class:`TableError` names the file and the problem.
     """
-    name = os.path.basename(path)
     try:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            ds = ds.load()
+        with xr.open_dataset(path, engine="h5netcdf") as lazy:
+            _check_table_schema(path, lazy, magnet)  # before the variables are read: a foreign or huge file stops here
+            ds = lazy.load()
     except (OSError, ValueError) as exc:
+        if isinstance(exc, TableError):
+            raise
         raise TableError(f"{path}: not a readable netCDF file ({exc})") from None
-    missing = [v for v in VARIABLES if v not in ds] + [a for a in ("magnet", "geometry_hash", "geometry_json", "grid")
-                                                      if a not in ds.attrs]
-    if missing:
-        raise TableError(f"{path}: not an FEA table of this tool (no {', '.join(missing)})")
-    if any(ds[v].dims != ("gap_mm", "mmf_At") for v in VARIABLES):
-        raise TableError(f"{path}: the variables are not on (gap_mm, mmf_At)")
-    if magnet is not None and ds.attrs["magnet"] != magnet:
-        raise TableError(f"{path}: holds the table of the {ds.attrs['magnet']}, not of the {magnet}")
-    try:
-        make_grid(str(ds.attrs["grid"]), [float(g) for g in ds.gap_mm.values], [float(m) for m in ds.mmf_At.values],
-                  where=name)
-    except GridError as exc:
-        raise TableError(f"{path}: {exc}") from None
     ok = ds.converged.values.astype(bool)
     for v in ("flux_linkage_Wb", "force_valve_N", "coenergy_J"):
         bad = ok & ~np.isfinite(ds[v].values)
@@ -112,6 +107,28 @@ def read_tables(path: str, magnet: str | None = None) -> xr.Dataset:
             raise TableError(f"{path}: {v} is not finite at gap {float(ds.gap_mm[i]):g} mm, "
                              f"{float(ds.mmf_At[j]):g} A-turns although the point is marked converged")
     return ds
+
+
+def _check_table_schema(path: str, ds: xr.Dataset, magnet: str | None) -> None:
+    """Check the variables, dims, magnet and grid of a table opened lazily (only its coordinates are read)."""
+    missing = [v for v in VARIABLES if v not in ds] + [a for a in ("magnet", "geometry_hash", "geometry_json", "grid")
+                                                      if a not in ds.attrs]
+    if missing:
+        raise TableError(f"{path}: not an FEA table of this tool (no {', '.join(missing)})")
+    if any(ds[v].dims != ("gap_mm", "mmf_At") for v in VARIABLES):
+        raise TableError(f"{path}: the variables are not on (gap_mm, mmf_At)")
+    if magnet is not None and ds.attrs["magnet"] != magnet:
+        raise TableError(f"{path}: holds the table of the {ds.attrs['magnet']}, not of the {magnet}")
+    points = ds.sizes["gap_mm"] * ds.sizes["mmf_At"]
+    if points > TABLE_MAX_POINTS:
+        raise TableError(f"{path}: {ds.sizes['gap_mm']} x {ds.sizes['mmf_At']} points, more than the "
+                         f"{TABLE_MAX_POINTS} a table of this tool can hold (sweeps stop at {MAX_POINTS} unless "
+                         "lifted); not read")
+    try:
+        make_grid(str(ds.attrs["grid"]), [float(g) for g in ds.gap_mm.values], [float(m) for m in ds.mmf_At.values],
+                  where=os.path.basename(path))
+    except GridError as exc:
+        raise TableError(f"{path}: {exc}") from None
 
 
 class WaveformError(ValueError):

@@ -180,6 +180,22 @@ def test_a_netcdf_that_is_not_an_fea_table_and_a_table_of_the_other_magnet_are_r
         read_tables(str(tmp_path / "fea_closer.nc"), "opener")
 
 
+def test_a_table_too_large_to_hold_is_refused_before_its_variables_are_read(tmp_path, monkeypatch):
+    """A compressed netCDF of 10^6+ points is a few MB on disk; its variables would take gigabytes."""
+    from fem import io as fem_io
+
+    write_tables(synthetic_table("opener"), str(tmp_path))
+    path = str(tmp_path / "fea_opener.nc")
+    ds = read_tables(path)  # the control: at the real limit it reads
+    n = ds.sizes["gap_mm"] * ds.sizes["mmf_At"]
+    monkeypatch.setattr(fem_io, "TABLE_MAX_POINTS", n - 1)
+    loads = []
+    monkeypatch.setattr(xr.Dataset, "load", lambda self, **kw: loads.append(1) or self)
+    with pytest.raises(TableError, match=f"more than the {n - 1} a table"):
+        read_tables(path)
+    assert not loads
+
+
 def test_an_mmf_beyond_any_bh_data_is_refused_in_a_grid():
     with pytest.raises(GridError, match="outside"):
         make_grid("g", [0.5], [100.0, 1e9])

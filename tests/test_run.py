@@ -183,12 +183,15 @@ def test_a_cached_stage_whose_output_reads_back_damaged_runs_again(tmp_path, cap
 def test_run_remakes_a_damaged_gas_shape_and_keeps_the_rest(quick_run, tmp_path, capsys):
     out = tmp_path / "copy"
     shutil.copytree(quick_run, out)
+    argv = ["run", "--quick", "--out", str(out), "--json", "--workers", "1"]
+    assert pipeline.main(argv) == 0  # current with the default config (another test may have run an edited one)
+    good = json.loads((out / "gas_f1.json").read_text())
     (out / "gas_f1.json").write_text('{"c1": 1.0, "c2_per_m"')  # truncated
     capsys.readouterr()
-    rc = pipeline.main(["run", "--quick", "--out", str(out), "--json", "--workers", "1"])
+    rc = pipeline.main(argv)
     s = json.loads(capsys.readouterr().out)
     assert rc == 0 and s["stages"]["fit"] == "ran" and s["stages"]["tables"] == "cached", s["stages"]
-    assert json.loads((out / "gas_f1.json").read_text()) == json.loads((quick_run / "gas_f1.json").read_text())
+    assert json.loads((out / "gas_f1.json").read_text()) == good
 
 
 def test_the_report_embeds_only_what_the_stages_wrote_never_a_link_or_an_outside_file(tmp_path):
