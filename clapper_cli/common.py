@@ -17,8 +17,8 @@ from lpm.atomic import remove_stale_temporaries
 from .errors import UsageError
 from .ranges import RANGES, check
 
-__all__ = ["stderr_line", "refuse_hinged_options", "emit", "gap_m", "writable_dir", "connect", "parse_points",
-           "read_table"]
+__all__ = ["stderr_line", "refuse_hinged_options", "refuse_plunger_options", "emit", "gap_m", "writable_dir",
+           "connect", "parse_points", "read_table"]
 
 
 def stderr_line(text: str) -> None:
@@ -28,9 +28,18 @@ def stderr_line(text: str) -> None:
 
 def refuse_hinged_options(args: argparse.Namespace, command: str, *dests: str) -> None:
     """One line and exit 2 if any option ``dests`` (argparse names) was given to ``command --actuator plunger``."""
+    _refuse_family_options(args, command, "plunger", "hinged", dests)
+
+
+def refuse_plunger_options(args: argparse.Namespace, command: str, *dests: str) -> None:
+    """One line and exit 2 if any plunger-only option ``dests`` was given to ``command`` of the hinged actuator."""
+    _refuse_family_options(args, command, "hinged", "plunger", dests)
+
+
+def _refuse_family_options(args, command: str, family: str, owner: str, dests) -> None:
     given = ["--" + d.replace("_", "-") for d in dests if getattr(args, d) not in (None, False)]
     if given:
-        raise UsageError(f"{command} --actuator plunger: {', '.join(given)} belongs to the hinged actuator")
+        raise UsageError(f"{command} --actuator {family}: {', '.join(given)} belongs to the {owner} actuator")
 
 
 def emit(summary: dict, as_json: bool) -> bool:

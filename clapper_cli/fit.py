@@ -18,6 +18,7 @@ from lpm.published import MAGNETS
 
 from .common import emit, read_table, writable_dir
 from .errors import UsageError
+from .plunger import fit_command
 from .ranges import check
 
 __all__ = ["command", "fit_stage"]
@@ -55,7 +56,9 @@ def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_flo
 
 def command(args: argparse.Namespace) -> int:
     """Run ``fit``."""
-    magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
+    if args.actuator == "plunger":
+        return fit_command(args)
+    magnets = list(MAGNETS) if args.magnet in (None, "both") else [args.magnet]
     datasets = {m: read_table(args.tables, m) for m in magnets}
     out = writable_dir(args.out or args.tables)
     check("--lookup-scale", args.lookup_scale)

@@ -21,6 +21,8 @@ from .settings import SimulateSettings, TransientSettings
 __all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION", "has_default", "real", "whole"]
 
 DESCRIPTION = "Command line of the hinged-actuator toolchain."
+#: The field plots of ``tables`` by default (GAP_MM:MMF_AT pairs).
+DEFAULT_FIELD_POINTS = "0.49:1000,1.98:1000"
 
 
 def real(text: str) -> float:
@@ -140,11 +142,15 @@ def _calibrate(sub: argparse._SubParsersAction) -> None:
 def _tables(sub: argparse._SubParsersAction) -> None:
     """Add the ``tables`` subcommand."""
     t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
-    t.add_argument("--magnet", choices=["opener", "closer", "both"], default="both", help="which magnet's tables")
+    t.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
+                   help="hinged (default): both magnets over the air-gap x MMF grid; plunger: the axisymmetric "
+                        "solenoid over gap x current into fea_plunger.nc (docs/plunger.md)")
+    t.add_argument("--magnet", choices=["opener", "closer", "both"],
+                   help="hinged: which magnet's tables (default: both)")
     g = t.add_mutually_exclusive_group()
-    g.add_argument("--grid", choices=sorted(GRIDS), default="thesis",
-                   help="thesis: Table 4.1 and the seat, refined across the saturation knee; table-4.1: as published; "
-                        "measurement: Table 6.1; quick: 6 gaps x 4 MMFs for checks")
+    g.add_argument("--grid", choices=sorted(GRIDS),
+                   help="hinged (default: thesis): thesis: Table 4.1 and the seat, refined across the saturation knee; "
+                        "table-4.1: as published; measurement: Table 6.1; quick: 6 gaps x 4 MMFs for checks")
     g.add_argument("--grid-file", help="TOML with arrays gap_mm = [...] and mmf_At = [...]")
     t.add_argument("--config", help="TOML config file")
     t.add_argument("--workers", type=whole,
@@ -156,8 +162,12 @@ def _tables(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--max-points", type=whole, default=MAX_POINTS,
                    help="refuse a grid of more points per magnet than this before any work (default %(default)s)")
     t.add_argument("--out", default="out", help="output directory (fea_<magnet>.nc and the solve cache)")
-    t.add_argument("--field-points", default="0.49:1000,1.98:1000",
-                   help="GAP_MM:MMF_AT,... points whose flux lines and |B| are plotted ('' for none)")
+    t.add_argument("--field-points",
+                   help="hinged: GAP_MM:MMF_AT,... points whose flux lines and |B| are plotted ('' for none; default: "
+                        f"{DEFAULT_FIELD_POINTS})")
+    t.add_argument("--gaps", type=whole,
+                   help="plunger: gaps log-spaced from 0.25 to 5 mm, 4..60 (default 12)")
+    t.add_argument("--order", type=whole, choices=[1, 2], help="plunger: element order (default 2)")
     t.add_argument("--vtu", action="store_true",
                    help="export VTU + problem.json of the field points instead of their figures")
     t.add_argument("--json", action="store_true", help="print a JSON summary; no progress bar")
@@ -170,7 +180,10 @@ def _fit(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
     f.add_argument("--out", help="output directory (default: the tables directory)")
-    f.add_argument("--magnet", choices=["opener", "closer", "both"], default="both", help="which magnet to fit")
+    f.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
+                   help="hinged (default): both magnets' fea_<magnet>.nc; plunger: fea_plunger.nc, every plunger "
+                        "form (lpm.forms.PLUNGER_FORMS) into lpm_plunger.json and lookup_plunger.nc")
+    f.add_argument("--magnet", choices=["opener", "closer", "both"], help="hinged: which magnet to fit (default: both)")
     f.add_argument("--lookup-scale", type=real, default=1.0,
                    help="points per axis of the lookup tables and C header times this (default 1: 201 x 201 "
                         "(gap, current), 313 x 800 position; the accuracy against the FEA table is in lpm_*.json)")

@@ -17,12 +17,13 @@ import numpy as np
 import xarray as xr
 
 from clapper_control.pullin import PullInSettings, TableActuator, figures_of_merit, pull_in
-from fem.axisym import build_axisym_model, characteristic_tables
+from fem.axisym import PLUNGER_TABLE_CURRENTS_A, build_axisym_model, plunger_table
 from fem.axisym_transient import transient_step_response
+from fem.io import TableError, read_plunger_table
 from fem.materials import STEEL_9SMNPB28
 from fit.eddy import eddy_resistance_from_loss
 from fit.reference import plunger_pullin_reference
-from geometry.plunger import ARMATURE, PLUNGER_GAP_MAX_M, PLUNGER_GAP_MIN_M, STATOR, PlungerGeometry, build_plunger_mesh
+from geometry.plunger import ARMATURE, STATOR, PlungerGeometry, build_plunger_mesh
 from lpm import strict_json
 from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.figure import fixed_layout, new_figure
@@ -30,26 +31,22 @@ from lpm.figure import fixed_layout, new_figure
 from .common import emit, writable_dir
 from .errors import UsageError
 
-__all__ = ["command", "pullin_stage", "PLUNGER_CURRENTS_A"]
+__all__ = ["command", "pullin_stage", "write_plunger_table", "read_table"]
 
-#: The tables' current axis [A]: dense where the pull-in lives (up to the 1.2 A of 12 V on 10 ohm).
-PLUNGER_CURRENTS_A = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.5])
-
-
-def _tables(geom: PlungerGeometry, order: int, n_gaps: int, path: str) -> xr.Dataset:
-    gaps = np.geomspace(PLUNGER_GAP_MIN_M, PLUNGER_GAP_MAX_M, n_gaps)
-    mats = {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}
-    t = characteristic_tables(geom, gaps, PLUNGER_CURRENTS_A, mats, order)
-    ds = xr.Dataset({"flux_linkage_Wb": (("gap_m", "current_A"), t["flux_linkage_Wb"], {"units": "Wb"}),
-                     "force_N": (("gap_m", "current_A"), t["force_N"],
-                                 {"units": "N", "note": "negative: closing the gap"})},
-                    coords={"gap_m": ("gap_m", gaps, {"units": "m"}),
-                            "current_A": ("current_A", PLUNGER_CURRENTS_A, {"units": "A"})},
-                    attrs={"actuator": "plunger", "element_order": order, "material": STEEL_9SMNPB28.name,
-                           "geometry": strict_json.dumps(dataclasses.asdict(geom))})
+def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: str, progress=None) -> xr.Dataset:
+    """Solve the plunger's table (``fem.axisym.plunger_table``) and write it to ``path`` atomically."""
+    ds = plunger_table(geom, n_gaps, order, {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}, progress)
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return ds
+
+
+def read_table(path: str) -> xr.Dataset:
+    """Return the checked plunger table of ``path`` (``fem.io.read_plunger_table``); UsageError if unusable."""
+    try:
+        return read_plunger_table(path)
+    except TableError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def identify_eddy(geom: PlungerGeometry, conductivity_S_per_m: float, gap_m: float = 1e-3, size_scale: float = 1.0,
@@ -99,7 +96,7 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
     """Solve (or read) the tables, run the pull-in, compare with the library's FEA; write the files."""
     geom = geom or PlungerGeometry()
     nc = os.path.join(out, "fea_plunger.nc")
-    ds = xr.load_dataset(tables, engine="h5netcdf") if tables else _tables(geom, order, n_gaps, nc)
+    ds = read_table(tables) if tables else write_plunger_table(geom, order, n_gaps, nc)
     act = TableActuator(ds["gap_m"].values, ds["current_A"].values, ds["flux_linkage_Wb"].values,
                         ds["force_N"].values)
     res = pull_in(act, settings)
@@ -143,6 +140,8 @@ def command(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.tables and not os.path.isfile(args.tables):
         raise UsageError(f"--tables {args.tables}: no such file")
+    if args.tables:
+        read_table(args.tables)  # checked before anything is written
     if not 4 <= args.gaps <= 60:
         raise UsageError(f"--gaps {args.gaps}: between 4 and 60 gaps")
     out = writable_dir(args.out)
@@ -152,7 +151,7 @@ def command(args: argparse.Namespace) -> int:
         eddy = identify_eddy(geom, args.conductivity_MS_per_m * 1e6)
         settings = dataclasses.replace(settings, eddy_R_ohm=eddy["R_e_ohm"])
     if not args.tables:
-        print(f"solving the plunger's tables: {args.gaps} gaps x {PLUNGER_CURRENTS_A.size - 1} currents at "
+        print(f"solving the plunger's tables: {args.gaps} gaps x {PLUNGER_TABLE_CURRENTS_A.size - 1} currents at "
               f"P{args.order} ...", file=sys.stderr, flush=True)
     doc = pullin_stage(out, settings, args.order, args.gaps, args.tables, geom)
     if eddy is not None:

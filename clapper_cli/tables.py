@@ -22,9 +22,11 @@ from fem.tables import build_dataset
 from lpm.atomic import remove_stale_temporaries, save_figure
 from lpm.published import MAGNETS
 
-from .common import connect, emit, parse_points, writable_dir
+from .common import connect, emit, parse_points, refuse_plunger_options, writable_dir
 from .config import Config, load_config
 from .errors import Interrupted, Stopped, UsageError
+from .parsers import DEFAULT_FIELD_POINTS
+from .plunger import tables_command
 from .ranges import check
 
 __all__ = ["command", "make_tables", "Interrupted"]
@@ -185,18 +187,21 @@ def _check_work(grid, n_magnets: int, workers: int, max_points: int, cluster: bo
 
 def command(args: argparse.Namespace) -> int:
     """Run ``tables``; exit 1 if a point did not converge, 130 on Ctrl-C."""
+    if args.actuator == "plunger":
+        return tables_command(args)
+    refuse_plunger_options(args, "tables", "gaps", "order")
     cfg = load_config(args.config)
     try:
-        grid = load_grid_file(args.grid_file) if args.grid_file else GRIDS[args.grid]
+        grid = load_grid_file(args.grid_file) if args.grid_file else GRIDS[args.grid or "thesis"]
     except GridError as exc:
         raise UsageError(str(exc)) from None
-    points = parse_points(args.field_points)
+    points = parse_points(DEFAULT_FIELD_POINTS if args.field_points is None else args.field_points)
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
     check("--max-points", args.max_points, integer=True)
     check("--connect-timeout-s", args.connect_timeout_s)
     workers = args.workers or os.cpu_count() or 1
-    magnets = list(MAGNETS) if args.magnet == "both" else [args.magnet]
+    magnets = list(MAGNETS) if args.magnet in (None, "both") else [args.magnet]
     _check_work(grid, len(magnets), workers, args.max_points, args.scheduler is not None)
     mats = {m: materials_for(cfg.actuator.magnet(m), cfg.materials_dir) for m in magnets}
     client = connect(args.scheduler, args.connect_timeout_s, args.verbose) if args.scheduler else None

@@ -23,6 +23,7 @@ the virtual work :math:`\partial W'/\partial z` at constant current, the armatur
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,14 +32,25 @@ from scipy.sparse.linalg import spsolve
 from skfem import Basis, BilinearForm, ElementTriP1, ElementTriP2, Functional, LinearForm, MeshTri, asm
 from skfem.helpers import dot, grad
 
-from geometry.plunger import AIR, ARMATURE, AXIS, COIL, OUTER, STATOR, PlungerMesh, build_plunger_mesh
+from geometry.plunger import (
+    AIR,
+    ARMATURE,
+    AXIS,
+    COIL,
+    OUTER,
+    PLUNGER_GAP_MAX_M,
+    PLUNGER_GAP_MIN_M,
+    STATOR,
+    PlungerMesh,
+    build_plunger_mesh,
+)
 from lpm.published import NU0
 
 __all__ = ["AxisymModel", "AxisymSolution", "build_axisym_model", "solve_axisym", "load", "residual", "tangent",
            "stiffness", "flux_linkage",
            "coenergy", "maxwell_force_z", "virtual_work_force_z", "flux_through_disc", "armature_indicator",
            "armature_flux", "characteristic", "characteristic_tables", "stored_energy", "flux_linkage_of",
-           "element_B"]
+           "element_B", "PLUNGER_TABLE_CURRENTS_A", "plunger_table"]
 
 
 @BilinearForm
@@ -343,3 +355,31 @@ def characteristic_tables(geom, gaps_m, currents_A, materials: dict, order: int 
             progress(1)
     return {"gap_m": gaps, "current_A": cur, "flux_linkage_Wb": lam, "force_N": force,
             "newton_iterations": iterations}
+
+
+#: The plunger table's current axis [A]: dense up to the 1.2 A of 12 V on 10 ohm (the pull-in), then to 3 A.
+PLUNGER_TABLE_CURRENTS_A = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.5,
+                                     2.0, 2.5, 3.0])
+
+
+def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None):
+    """Return the plunger's characteristic table as an ``xarray.Dataset`` with units (written as ``fea_plunger.nc``).
+
+    ``n_gaps`` gaps log-spaced from the stop at 0.25 mm to 5 mm (denser towards the stop) x
+    :data:`PLUNGER_TABLE_CURRENTS_A`; flux linkage [Wb] and the Maxwell-stress force [N] (negative: closing).
+    """
+    import json
+
+    import xarray as xr
+
+    gaps = np.geomspace(PLUNGER_GAP_MIN_M, PLUNGER_GAP_MAX_M, n_gaps)
+    t = characteristic_tables(geom, gaps, PLUNGER_TABLE_CURRENTS_A, materials, order, progress=progress)
+    names = sorted({m.name for m in materials.values()})
+    return xr.Dataset({"flux_linkage_Wb": (("gap_m", "current_A"), t["flux_linkage_Wb"], {"units": "Wb"}),
+                       "force_N": (("gap_m", "current_A"), t["force_N"], {"units": "N",
+                                                                          "note": "negative: closing the gap"})},
+                      coords={"gap_m": ("gap_m", gaps, {"units": "m"}),
+                              "current_A": ("current_A", PLUNGER_TABLE_CURRENTS_A, {"units": "A"})},
+                      attrs={"actuator": "plunger", "element_order": order, "material": ", ".join(names),
+                             "geometry": json.dumps(dataclasses.asdict(geom), sort_keys=True),
+                             "newton_iterations": int(t["newton_iterations"])})

@@ -18,8 +18,8 @@ from lpm.textfiles import TextFileError, read_text
 from .grids import MAX_POINTS, Grid, GridError, make_grid
 from .tables import VARIABLES
 
-__all__ = ["read_toml", "load_grid_file", "write_tables", "read_tables", "read_waveform", "WaveformError",
-           "write_trace"]
+__all__ = ["read_toml", "load_grid_file", "write_tables", "read_tables", "read_plunger_table", "read_waveform",
+           "WaveformError", "write_trace"]
 
 
 def read_toml(path: str, label: str, error: type[Exception] = ValueError) -> dict:
@@ -129,6 +129,41 @@ def _check_table_schema(path: str, ds: xr.Dataset, magnet: str | None) -> None:
                   where=os.path.basename(path))
     except GridError as exc:
         raise TableError(f"{path}: {exc}") from None
+
+
+def read_plunger_table(path: str) -> xr.Dataset:
+    """Open a plunger table (``fem.axisym.plunger_table``, ``fea_plunger.nc``) and check what it holds.
+
+    The two variables on (gap_m, current_A) with their units, the family named in it, strictly increasing
+    axes within the stoppers (0.25-5 mm) and 0-100 A, finite values, a flux linkage that is not negative and a
+    force that closes the gap.  :class:`TableError` names the file and the problem.
+    """
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as lazy:
+            want = {"flux_linkage_Wb": "Wb", "force_N": "N"}
+            bad = [v for v, u in want.items() if v not in lazy or lazy[v].attrs.get("units") != u
+                   or lazy[v].dims != ("gap_m", "current_A")]
+            if bad or lazy.attrs.get("actuator") != "plunger":
+                raise TableError(f"{path}: not a plunger table of this tool (no {', '.join(bad) or 'actuator'} as "
+                                 "written by tables --actuator plunger)")
+            if lazy.sizes["gap_m"] * lazy.sizes["current_A"] > TABLE_MAX_POINTS:
+                raise TableError(f"{path}: more than {TABLE_MAX_POINTS} points; not read")
+            ds = lazy.load()
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, TableError):
+            raise
+        raise TableError(f"{path}: not a readable netCDF file ({exc})") from None
+    g, c = ds.gap_m.values, ds.current_A.values
+    for name, a, lo, hi in (("gap_m", g, 0.2e-3, 5.2e-3), ("current_A", c, 0.0, 100.0)):
+        if a.size < 4 or not (np.all(np.isfinite(a)) and np.all(np.diff(a) > 0) and a[0] >= lo and a[-1] <= hi):
+            raise TableError(f"{path}: the {name} axis must be at least 4 strictly increasing values in "
+                             f"[{lo:g}, {hi:g}]")
+    lam, F = ds.flux_linkage_Wb.values, ds.force_N.values
+    if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(F))):
+        raise TableError(f"{path}: a flux linkage or force is not finite")
+    if np.any(lam < 0) or np.any(F > 0):
+        raise TableError(f"{path}: a negative flux linkage or a force that opens the gap (the force is negative)")
+    return ds
 
 
 class WaveformError(ValueError):

@@ -44,7 +44,7 @@ FORCE_FLOOR_N = 20.0
 #: The control region's currents [A] (with gaps up to 2 mm).
 CONTROL_CURRENT_A = (0.5, 40.0)
 #: Parameters each form keeps at their start value.
-FIXED = {"saturable": (), "saturable_leakage": (), "two_reluctance": ("kappa_m",)}
+FIXED = {"saturable": (), "saturable_leakage": (), "two_reluctance": ("kappa_m",), "fringing": ()}
 
 
 @dataclass(frozen=True)
@@ -95,21 +95,22 @@ def _select(gap, cur, lam, F, max_gap_m, currents):
 
 def fit_form(form: str, gap_m: ArrayLike, current_A: ArrayLike, lambda_Wb: ArrayLike, force_N: ArrayLike, *,
              start: LPMParams, max_gap_m: float = 2.0e-3, currents: Sequence[float] = CONTROL_CURRENT_A,
-             force_floor_N: float = FORCE_FLOOR_N) -> FormFit:
+             force_floor_N: float = FORCE_FLOOR_N, fixed: Sequence[str] | None = None) -> FormFit:
     """Fit ``form`` from ``start`` to the control-region samples (see the module docstring for the weights).
 
     ``force_floor_N``: forces below it are not fitted (the hinged magnets' 20 N; a smaller actuator needs less).
+    ``fixed``: the parameters kept at their start values (default :data:`FIXED` of the form).
     """
     x, i, y, f = _select(gap_m, current_A, lambda_Wb, force_N, max_gap_m, currents)
     if x.size < 8:
         raise ValueError(f"{form}: only {x.size} usable samples in the control region (need at least 8)")
-    fixed = {k: getattr(start, k) for k in FIXED[form]}
+    fixed = {k: getattr(start, k) for k in (FIXED[form] if fixed is None else fixed)}
     names = [fl.name for fl in dataclasses.fields(start) if fl.name not in fixed]
     strong = np.abs(f) > force_floor_N
 
     def resid(theta: np.ndarray):
-        p = _from_log(form, theta, names, fixed)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # a trial step far out (an overflowing exp) is a large residual
+            p = _from_log(form, theta, names, fixed)
             r_lam = form_flux(p, x, i) / y - 1
             r_F = FORCE_WEIGHT * (form_force(p, x[strong], i[strong]) / f[strong] - 1)
         r = np.concatenate([r_lam, r_F])

@@ -29,6 +29,19 @@ the published form has no term for.  The gap offset :math:`\kappa - S/2` and the
 reluctance cannot be told apart in the unsaturated regime, so the fit fixes the former to the geometry's
 seat residual.
 
+(d) **fringing** (:class:`FringingParams`, for the plunger family): the two-reluctance circuit without the
+leakage inductance, whose gap permeance has a fringing part that *does* change with the gap,
+
+.. math:: P(d) = \frac{\beta}{d} + \varphi\,\ln\!\left(1 + \frac{w}{d}\right),\qquad
+          F = \frac{\lambda_m^2}{2}\,\frac{-P'(d)}{P^2},\quad -P'(d) = \frac{\beta}{d^2} + \frac{\varphi w}{d(d+w)}.
+
+The logarithm is Roters' permeance of the flux that bulges out of a gap between two faces, over a rim of
+width ``w`` (per unit length of the rim, :math:`(\mu_0/\pi)\ln(1 + \pi w/d)` for a half annulus; ``phi``
+carries :math:`N^2\mu_0` times the rim's length over pi).  A plunger's working gap opens to several
+millimetres, where that flux is a large share of the whole and carries force; a constant fringe permeance
+carries none.  It has the same six parameters as the two-reluctance form, and its gap offset is fitted
+(the logarithm's shape tells it from the iron reluctance).
+
 Vectorised model functions (``flux``, ``force``, ``coenergy`` on arrays, for fitting) and scalar magnets
 (:class:`LeakageMagnet`, :class:`TwoReluctanceMagnet`, pure ``math``, for the 50 kHz controller) implement
 the same formulas; ``tests/test_forms.py`` checks F = dW'/dx, lambda = dW'/di and the inverses.
@@ -50,8 +63,9 @@ from .saturable import coenergy as sat_coenergy
 from .saturable import flux_linkage as sat_flux
 from .saturable import force as sat_force
 
-__all__ = ["FORMS", "LeakageParams", "TwoReluctanceParams", "form_of", "params_from", "magnet_for",
-           "LeakageMagnet", "TwoReluctanceMagnet", "form_flux", "form_force", "form_coenergy", "PARAMETERS"]
+__all__ = ["FORMS", "PLUNGER_FORMS", "FringingParams", "LeakageParams", "TwoReluctanceParams", "form_of",
+           "params_from", "magnet_for", "LeakageMagnet", "TwoReluctanceMagnet", "form_flux", "form_force",
+           "form_coenergy", "PARAMETERS"]
 
 #: The form names, in order of complexity.
 FORMS = ("saturable", "saturable_leakage", "two_reluctance")
@@ -96,9 +110,40 @@ class TwoReluctanceParams:
     fringe_H: float
 
 
-PARAMETERS = {"saturable": SaturableParams, "saturable_leakage": LeakageParams, "two_reluctance": TwoReluctanceParams}
+@dataclass(frozen=True)
+class FringingParams:
+    """Form (d): gap permeance beta/d + phi ln(1 + w/d) in series with the saturating iron reluctance.
+
+    Parameters
+    ----------
+    psi_Wb : float
+        Saturation flux linkage of the main path [Wb].
+    beta_m_per_A : float
+        Face permeance coefficient [H m] (the face term of the gap permeance is beta / d).
+    kappa_m : float
+        kappa [m]: kappa - S/2 is the gap offset (d = kappa - S/2 + gap).
+    iron_A_per_Wb : float
+        Unsaturated iron reluctance as current per flux linkage, a [A/Wb].
+    fringe_coeff_H : float
+        Fringing permeance coefficient phi [H] (N^2 mu0 times the rim's length over pi).
+    fringe_width_m : float
+        Width w [m] of the rim over which the flux fringes.
+    """
+
+    psi_Wb: float
+    beta_m_per_A: float
+    kappa_m: float
+    iron_A_per_Wb: float
+    fringe_coeff_H: float
+    fringe_width_m: float
+
+
+PARAMETERS = {"saturable": SaturableParams, "saturable_leakage": LeakageParams, "two_reluctance": TwoReluctanceParams,
+              "fringing": FringingParams}
 #: The parameters of any form.
-LPMParams = SaturableParams | LeakageParams | TwoReluctanceParams
+LPMParams = SaturableParams | LeakageParams | TwoReluctanceParams | FringingParams
+#: The forms offered to the plunger family (the hinged magnets are fitted with :data:`FORMS`).
+PLUNGER_FORMS = FORMS + ("fringing",)
 
 
 def form_of(p: LPMParams) -> str:
@@ -123,7 +168,21 @@ def _offset(p):
 
 
 def _perm(p, d):
+    """Return the gap permeance P(d) [H] of form (c) or (d)."""
+    if isinstance(p, FringingParams):
+        return p.beta_m_per_A / d + p.fringe_coeff_H * np.log1p(p.fringe_width_m / d)
     return p.beta_m_per_A / d + p.fringe_H
+
+
+def _perm_slope(p, d):
+    """Return -dP/dd [H/m] of form (c) or (d)."""
+    if isinstance(p, FringingParams):
+        return p.beta_m_per_A / (d * d) + p.fringe_coeff_H * p.fringe_width_m / (d * (d + p.fringe_width_m))
+    return p.beta_m_per_A / (d * d)
+
+
+def _leakage(p):
+    return getattr(p, "leakage_H", 0.0)
 
 
 def _h(p, lm):
@@ -173,20 +232,20 @@ def _main_flux(p, d, i, iters=100):
 
 def _two_flux(p, gap, i):
     d = _offset(p) + np.asarray(gap, float)
-    return _main_flux(p, d, i) + p.leakage_H * np.asarray(i, float)
+    return _main_flux(p, d, i) + _leakage(p) * np.asarray(i, float)
 
 
 def _two_force(p, gap, i):
     d = _offset(p) + np.asarray(gap, float)
     P = _perm(p, d)
-    return 0.5 * _main_flux(p, d, i) ** 2 * (p.beta_m_per_A / (d * d)) / (P * P)
+    return 0.5 * _main_flux(p, d, i) ** 2 * _perm_slope(p, d) / (P * P)
 
 
 def _two_coenergy(p, gap, i):
     d = _offset(p) + np.asarray(gap, float)
     i = np.asarray(i, float)
     lm = _main_flux(p, d, i)
-    return lm * lm / (2 * _perm(p, d)) + lm * _h(p, lm) - _H(p, lm) + 0.5 * p.leakage_H * i * i
+    return lm * lm / (2 * _perm(p, d)) + lm * _h(p, lm) - _H(p, lm) + 0.5 * _leakage(p) * i * i
 
 
 def _leak_sat(p):
@@ -419,5 +478,7 @@ def magnet_for(p: LPMParams, R_ohm: float, lever: float = 1.0):
         return LeakageMagnet(p, R_ohm, lever)
     if isinstance(p, TwoReluctanceParams):
         return TwoReluctanceMagnet(p, R_ohm, lever)
+    if isinstance(p, FringingParams):  # the plunger's dynamics run on its FEA tables
+        raise TypeError("the fringing form has no controller magnet (the plunger family's plant is its FEA tables)")
     raise TypeError(f"not an LPM parameter set: {type(p).__name__}")
 

@@ -10,6 +10,8 @@ import pytest
 import fit.forms_fit as FF
 from lpm.forms import (
     FORMS,
+    PLUNGER_FORMS,
+    FringingParams,
     LeakageParams,
     TwoReluctanceParams,
     form_coenergy,
@@ -24,12 +26,14 @@ P = {
     "saturable": TABLE_B1["opener"],
     "saturable_leakage": LeakageParams(0.12, 7.0e-5, 4.09e-3, 2.0e-3, 0.6e-3),
     "two_reluctance": TwoReluctanceParams(0.128, 5.3e-6, 4.104e-3, 20.0, 0.9e-3, 4e-3),
+    # the plunger's fit (docs/plunger.md): face and rim permeance, 0.22 mm offset, 957 turns
+    "fringing": FringingParams(0.185, 3.7e-5, HALF_STROKE_M + 0.22e-3, 0.028, 0.021, 0.019),
 }
 GAPS = np.array([0.0, 0.05e-3, 0.3e-3, 1.0e-3, 2.0e-3, 6.0e-3])
 CURRENTS = np.array([0.5, 3.0, 8.0, 20.0, 40.0])
 
 
-@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("form", PLUNGER_FORMS)
 def test_force_and_flux_are_the_derivatives_of_the_coenergy(form):
     p = P[form]
     G, Ic = np.meshgrid(GAPS + 1e-4, CURRENTS, indexing="ij")
@@ -164,4 +168,48 @@ def test_model_selection_prefers_the_form_that_made_the_data():
         G, Ic, lam, F = _synthetic(P[form])
         # the seat residual is the geometry's, known to the fit (as the FEA table carries it)
         fits, selected = FF.fit_forms("opener", G, Ic, lam, F, seat_residual_gap_m=P[form].kappa_m - HALF_STROKE_M)
+        assert selected == form, {k: round(v.bic, 1) for k, v in fits.items()}
+
+
+# -- the plunger family's fit (fit.plunger_fit) -----------------------------------------------------------------
+def _plunger_synthetic(p, noise=0.002):
+    gaps = np.geomspace(0.25e-3, 5e-3, 12)
+    cur = np.array([0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.2, 1.5, 2.0, 2.5, 3.0])
+    G, Ic = np.meshgrid(gaps, cur, indexing="ij")
+    rng = np.random.default_rng(1)
+    lam = form_flux(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
+    F = form_force(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
+    return G, Ic, lam, F
+
+
+_PLUNGER_KW = {"max_gap_m": 5.1e-3, "currents": (0.05, 3.0), "force_floor_N": 0.5}
+
+
+@pytest.mark.parametrize("optimise", [True, False])
+def test_the_fringing_fit_recovers_the_plunger_parameters_from_a_start_20_to_30_percent_away(optimise, monkeypatch):
+    p = P["fringing"]
+    G, Ic, lam, F = _plunger_synthetic(p)
+    if not optimise:  # the negative control: with the optimiser off the same check fails
+        real = FF.least_squares_fit
+        monkeypatch.setattr(FF, "least_squares_fit", lambda fun, theta0, **kw: dataclasses.replace(
+            real(fun, theta0, **{**kw, "max_nfev": 1}), theta=np.asarray(theta0, float)))
+    r = FF.fit_form("fringing", G, Ic, lam, F, start=_off("fringing", p), **_PLUNGER_KW)
+    errors = {k: abs((getattr(r.params, k) - (HALF_STROKE_M if k == "kappa_m" else 0.0))
+                     / (v - (HALF_STROKE_M if k == "kappa_m" else 0.0)) - 1)
+              for k, v in dataclasses.asdict(p).items()}
+    if optimise:
+        assert max(errors.values()) < 0.03, errors
+        assert r.lambda_rel_rms < 0.005 and r.force_rel_rms < 0.005
+    else:
+        assert r.lambda_rel_rms > 0.02 and max(errors.values()) > 0.2
+
+
+def test_plunger_model_selection_prefers_the_form_that_made_the_data():
+    from fit.plunger_fit import fit_plunger_forms
+    from geometry.plunger import PlungerGeometry
+
+    made = {"fringing": P["fringing"],  # and a plunger whose fringing permeance does not change with the gap
+            "two_reluctance": TwoReluctanceParams(0.19, 1.2e-4, HALF_STROKE_M + 0.4e-3, 0.02, 1e-3, 0.018)}
+    for form, p in made.items():
+        fits, selected = fit_plunger_forms(PlungerGeometry(), *_plunger_synthetic(p))
         assert selected == form, {k: round(v.bic, 1) for k, v in fits.items()}

@@ -1,0 +1,118 @@
+"""``tables --actuator plunger`` and ``fit --actuator plunger``: the plunger family's tables, LPM fits and lookups.
+
+``tables`` solves the axisymmetric FEA over the plunger's gap x current table and writes ``fea_plunger.nc``
+(the table ``pull-in`` runs on).  ``fit`` fits every form of ``lpm.forms.PLUNGER_FORMS`` to it
+(``fit.plunger_fit``), selects one by BIC, and writes ``lpm_plunger.json`` and the lookup tables
+(``lookup_plunger.nc``/``.csv``, ``fluxdat_plunger.h``) of the table itself, as for the hinged magnets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+import numpy as np
+
+from fit.io import write_lookup
+from fit.lookup import LookupResolution, build_lookup
+from fit.plunger_fit import PLUNGER_FIT_CURRENTS_A, PLUNGER_TARGETS, fit_plunger_forms, targets_met
+from geometry.plunger import PLUNGER_GAP_MAX_M, PlungerGeometry
+from lpm import strict_json
+from lpm.atomic import write_text_atomic
+
+from .common import emit, refuse_hinged_options, writable_dir
+from .errors import UsageError
+from .pullin import read_table, write_plunger_table
+from .ranges import check
+
+__all__ = ["tables_command", "fit_command", "fit_plunger_stage", "PLUNGER_TABLE_FILE"]
+
+PLUNGER_TABLE_FILE = "fea_plunger.nc"
+
+
+def tables_command(args: argparse.Namespace) -> int:
+    """Run ``tables --actuator plunger``."""
+    refuse_hinged_options(args, "tables", "magnet", "grid", "grid_file", "config", "scheduler", "field_points", "vtu")
+    n_gaps = 12 if args.gaps is None else args.gaps
+    if not 4 <= n_gaps <= 60:
+        raise UsageError(f"--gaps {n_gaps}: between 4 and 60 gaps")
+    order = 2 if args.order is None else args.order
+    out = writable_dir(args.out)
+    path = os.path.join(out, PLUNGER_TABLE_FILE)
+    quiet = args.json or args.quiet or not sys.stderr.isatty()
+    t0 = time.perf_counter()
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_gaps, desc="plunger gaps", unit="gap", file=sys.stderr)
+    try:
+        ds = write_plunger_table(PlungerGeometry(), order, n_gaps, path, bar.update if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = {"actuator": "plunger", "gaps": n_gaps, "currents": int(ds.sizes["current_A"]) - 1,
+               "element_order": order, "newton_iterations": int(ds.attrs["newton_iterations"]),
+               "wall_time_s": round(time.perf_counter() - t0, 2), "files": {"netcdf": path}}
+    if emit(summary, args.json):
+        print(f"plunger: {n_gaps} gaps x {summary['currents']} currents at P{order} in {summary['wall_time_s']:.1f} s; "
+              f"wrote {path}")
+    return 0
+
+
+def _resolution(scale: float) -> LookupResolution:
+    """Return the plunger's lookup resolution: its gaps, its currents, the position table over its current range."""
+    d = LookupResolution(gap_max_m=PLUNGER_GAP_MAX_M, cur_max_A=PLUNGER_FIT_CURRENTS_A[1],
+                         pos_cur=PLUNGER_FIT_CURRENTS_A, pos_gap_max_m=PLUNGER_GAP_MAX_M)
+    return dataclasses.replace(d, **{k: max(int(round(getattr(d, k) * scale)), 8) for k in
+                                     ("n_gap", "n_cur", "n_lam", "pos_n_cur", "pos_n_lam")})
+
+
+def fit_plunger_stage(ds, source: str, out: str, *, lookup_scale: float = 1.0, header_float32: bool = False) -> dict:
+    """Fit the plunger forms to the table ``ds`` (read from ``source``), write the files, return the summary."""
+    geom = PlungerGeometry()
+    gaps, cur = ds.gap_m.values, ds.current_A.values
+    lam, attraction = ds.flux_linkage_Wb.values, -ds.force_N.values  # the forms' force closes the gap, positive
+    X, Ic = np.meshgrid(gaps, cur, indexing="ij")
+    fits, selected = fit_plunger_forms(geom, X, Ic, lam, attraction)
+    lookup = build_lookup("plunger", gaps, cur, lam, attraction, resolution=_resolution(lookup_scale),
+                          source=f"{os.path.basename(source)} (axisymmetric FEA, P{ds.attrs.get('element_order')})")
+    files = write_lookup(lookup, out, header_float32)
+    doc = {"actuator": "plunger", "selected": selected, "targets": PLUNGER_TARGETS,
+           "targets_met": targets_met(fits[selected]),
+           "forms": {k: {**f.summary(), "targets_met": targets_met(f)} for k, f in fits.items()},
+           "force_sign": "the forms' force is the attraction (closing the gap), positive; the table's is negative",
+           "fit_region": {"gap_m": [float(gaps[0]), float(gaps[-1])], "current_A": list(PLUNGER_FIT_CURRENTS_A),
+                          "force_floor_N": 0.5},
+           "source": {"table": source, "geometry": ds.attrs.get("geometry"),
+                      "element_order": ds.attrs.get("element_order")},
+           "lookup": {"files": [files["netcdf"], files["c_header"], files["csv_metadata"], *files["csv"].values()]}}
+    path = os.path.join(out, "lpm_plunger.json")
+    write_text_atomic(path, strict_json.dumps(doc, indent=1))
+    doc["files"] = {"lpm": path, "lookup": files["netcdf"], "c_header": files["c_header"]}
+    return doc
+
+
+def fit_command(args: argparse.Namespace) -> int:
+    """Run ``fit --actuator plunger``."""
+    refuse_hinged_options(args, "fit", "magnet")
+    check("--lookup-scale", args.lookup_scale)
+    source = os.path.join(args.tables, PLUNGER_TABLE_FILE)
+    if not os.path.isfile(source):
+        raise UsageError(f"--tables {args.tables}: no {PLUNGER_TABLE_FILE} (run tables --actuator plunger first)")
+    ds = read_table(source)
+    out = writable_dir(args.out or args.tables)
+    doc = fit_plunger_stage(ds, source, out, lookup_scale=args.lookup_scale, header_float32=args.header_float32)
+    if emit(doc, args.json):
+        for name, f in doc["forms"].items():
+            print(f"plunger form {name:18s} lambda rel RMS {f['lambda_rel_rms']:.1%} max {f['lambda_rel_max']:.1%}, "
+                  f"force rel RMS {f['force_rel_rms']:.1%} max {f['force_rel_max']:.1%}, BIC {f['bic']:.0f}"
+                  + ("  <- selected" if name == doc["selected"] else ""))
+        met = doc["targets_met"]
+        print(f"targets (lambda RMS <= 4 %, max <= 10 %, force RMS <= 8 %): "
+              f"{'met' if all(met.values()) else 'missed: ' + ', '.join(k for k, v in met.items() if not v)}; "
+              f"wrote {', '.join(doc['files'].values())} and the lookup CSVs")
+    return 0
