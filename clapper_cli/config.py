@@ -1,7 +1,9 @@
 """The run's configuration: one TOML file, typed sections whose defaults come from the library dataclasses.
 
-Tables ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``), ``[mesh]`` (``geometry.MeshSettings``),
-``[solver]`` (``fem.SolverSettings``), ``[transient]`` (:class:`TransientSettings`), ``[simulate]``
+Tables ``[actuator]`` (``family = "hinged"`` or ``"plunger"``: the family a command works on when it is not
+given ``--actuator``), ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``), ``[plunger]``
+(``geometry.plunger.PlungerGeometry``), ``[mesh]`` (``geometry.MeshSettings``), ``[solver]``
+(``fem.SolverSettings``), ``[transient]`` (:class:`TransientSettings`), ``[simulate]``
 (:class:`SimulateSettings`) and the top-level key ``materials_dir``.  Every key is optional; an unknown
 key, a value of the wrong type or out of its range is a :class:`~clapper_cli.errors.UsageError`.
 """
@@ -17,12 +19,16 @@ from clapper_control.simulation import pressure_sequence
 from fem.driver import SolverSettings
 from fem.io import read_toml
 from geometry import Actuator, GeometryError, actuator_from_dict
+from geometry.plunger import PlungerGeometry
 
 from .errors import UsageError
 from .ranges import RANGES, check
 from .settings import SimulateSettings, TransientSettings
 
-__all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver"]
+__all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver", "FAMILIES", "family_of"]
+
+#: The actuator families (``--actuator``, ``[actuator] family``).
+FAMILIES = ("hinged", "plunger")
 
 
 @dataclass(frozen=True)
@@ -34,6 +40,13 @@ class Config:
     materials_dir: str | None = None
     transient: TransientSettings = field(default_factory=TransientSettings)
     simulate: SimulateSettings = field(default_factory=SimulateSettings)
+    family: str = "hinged"
+    plunger: PlungerGeometry = field(default_factory=PlungerGeometry)
+
+
+def family_of(args, cfg: Config) -> str:
+    """Return the family a command works on: ``--actuator`` if given, else the config's ``[actuator] family``."""
+    return getattr(args, "actuator", None) or cfg.family
 
 
 def _typed(value, default, where):
@@ -118,11 +131,11 @@ def load_config(path: str | None) -> Config:
     if path is None:
         return Config()
     raw = read_toml(path, "config", UsageError)
-    allowed = {"opener", "closer", "mesh", "solver", "materials_dir", "transient", "simulate"}
+    allowed = {"actuator", "opener", "closer", "plunger", "mesh", "solver", "materials_dir", "transient", "simulate"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise UsageError(f"config {path}: unknown key {unknown[0]!r}")
-    for k in ("opener", "closer", "mesh", "solver"):
+    for k in ("actuator", "opener", "closer", "plunger", "mesh", "solver"):
         if k in raw and not isinstance(raw[k], dict):
             raise UsageError(f"config {path}: {k!r} must be a table")
     try:
@@ -141,4 +154,33 @@ def load_config(path: str | None) -> Config:
     tr = _section(raw, "transient", TransientSettings, path)
     sm = _section(raw, "simulate", SimulateSettings, path)
     _check_downstream(tr, sm, path)
-    return Config(actuator=act, solver=solver, materials_dir=md, transient=tr, simulate=sm)
+    return Config(actuator=act, solver=solver, materials_dir=md, transient=tr, simulate=sm,
+                  family=_family(raw, path), plunger=_plunger(raw, path))
+
+
+def _family(raw: dict, path: str) -> str:
+    sec = raw.get("actuator", {})
+    unknown = sorted(set(sec) - {"family"})
+    if unknown:
+        raise UsageError(f"config {path}: unknown key 'actuator.{unknown[0]}'")
+    family = sec.get("family", "hinged")
+    if family not in FAMILIES:
+        raise UsageError(f"config {path}: actuator.family {family!r}: one of {', '.join(FAMILIES)}")
+    return family
+
+
+def _plunger(raw: dict, path: str) -> PlungerGeometry:
+    """Return the ``[plunger]`` table over the library's dimensions (one line for a dimension that cannot be built)."""
+    sec = raw.get("plunger", {})
+    base = PlungerGeometry()
+    names = {f.name for f in dataclasses.fields(PlungerGeometry)} - {"name"}
+    kw = {}
+    for k, v in sec.items():
+        if k not in names:
+            raise UsageError(f"config {path}: unknown key 'plunger.{k}'")
+        default = 0.0 if k == "coil_inner_radius_m" else getattr(base, k)
+        kw[k] = _typed(v, default, f"config {path}: plunger.{k}")
+    try:
+        return PlungerGeometry(**kw)
+    except GeometryError as exc:
+        raise UsageError(f"config {path}: {exc}") from None

@@ -17,6 +17,7 @@ from lpm.atomic import write_text_atomic
 from lpm.published import MAGNETS
 
 from .common import emit, read_table, writable_dir
+from .config import family_of, load_config
 from .errors import UsageError
 from .plunger import fit_command
 from .ranges import check
@@ -56,7 +57,7 @@ def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_flo
 
 def command(args: argparse.Namespace) -> int:
     """Run ``fit``."""
-    if args.actuator == "plunger":
+    if family_of(args, load_config(args.config)) == "plunger":
         return fit_command(args)
     magnets = list(MAGNETS) if args.magnet in (None, "both") else [args.magnet]
     datasets = {m: read_table(args.tables, m) for m in magnets}

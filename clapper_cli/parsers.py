@@ -21,6 +21,8 @@ from .settings import SimulateSettings, TransientSettings
 __all__ = ["Command", "HelpFormatter", "Parser", "build_parser", "DESCRIPTION", "has_default", "real", "whole"]
 
 DESCRIPTION = "Command line of the hinged-actuator toolchain."
+#: The start of every ``--actuator`` help: where the family comes from when the option is not given.
+FAMILY_HELP = "the family (default: the config's [actuator] family, else hinged); "
 #: The field plots of ``tables`` by default (GAP_MM:MMF_AT pairs).
 DEFAULT_FIELD_POINTS = "0.49:1000,1.98:1000"
 
@@ -102,8 +104,8 @@ def build_parser(prog: str = "pipeline.py", version_action: type[argparse.Action
 def _static(sub: argparse._SubParsersAction) -> None:
     """Add the ``static`` subcommand."""
     s = sub.add_parser("static", help="one nonlinear magnetostatic solve")
-    s.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default) or the axisymmetric plunger (docs/plunger.md)")
+    s.add_argument("--actuator", choices=["hinged", "plunger"],
+                   help=FAMILY_HELP + "hinged or the axisymmetric plunger (docs/plunger.md)")
     s.add_argument("--magnet", choices=["opener", "closer"], help="hinged: the magnet (required)")
     s.add_argument("--gap-mm", type=real, required=True,
                    help="hinged: valve gap [mm], 0 (the seat) to 8; plunger: working gap [mm], 0.25 to 5")
@@ -142,8 +144,8 @@ def _calibrate(sub: argparse._SubParsersAction) -> None:
 def _tables(sub: argparse._SubParsersAction) -> None:
     """Add the ``tables`` subcommand."""
     t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
-    t.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): both magnets over the air-gap x MMF grid; plunger: the axisymmetric "
+    t.add_argument("--actuator", choices=["hinged", "plunger"],
+                   help=FAMILY_HELP + "hinged: both magnets over the air-gap x MMF grid; plunger: the axisymmetric "
                         "solenoid over gap x current into fea_plunger.nc (docs/plunger.md)")
     t.add_argument("--magnet", choices=["opener", "closer", "both"],
                    help="hinged: which magnet's tables (default: both)")
@@ -180,10 +182,11 @@ def _fit(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
     f.add_argument("--out", help="output directory (default: the tables directory)")
-    f.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): both magnets' fea_<magnet>.nc; plunger: fea_plunger.nc, every plunger "
+    f.add_argument("--actuator", choices=["hinged", "plunger"],
+                   help=FAMILY_HELP + "hinged: both magnets' fea_<magnet>.nc; plunger: fea_plunger.nc, every plunger "
                         "form (lpm.forms.PLUNGER_FORMS) into lpm_plunger.json and lookup_plunger.nc")
     f.add_argument("--magnet", choices=["opener", "closer", "both"], help="hinged: which magnet to fit (default: both)")
+    f.add_argument("--config", help="TOML config file: only its [actuator] family is read here")
     f.add_argument("--lookup-scale", type=real, default=1.0,
                    help="points per axis of the lookup tables and C header times this (default 1: 201 x 201 "
                         "(gap, current), 313 x 800 position; the accuracy against the FEA table is in lpm_*.json)")
@@ -200,9 +203,9 @@ def _validate(sub: argparse._SubParsersAction) -> None:
                                       "(default: the example generated from the published LPM, NOT measured)")
     v.add_argument("--magnet", choices=["opener", "closer"],
                    help="hinged: the magnet of a CSV without a magnet column (default: the opener)")
-    v.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): force data against the tables and the LPM; plunger: the axisymmetric FEA "
-                        "against the Modelica library's FEA at 1.2 A (about 2 s per position at P2)")
+    v.add_argument("--actuator", choices=["hinged", "plunger"],
+                   help=FAMILY_HELP + "hinged: force data against the tables and the LPM; plunger: the axisymmetric "
+                        "FEA against the Modelica library's FEA at 1.2 A (about 2 s per position at P2)")
     v.add_argument("--order", type=whole, choices=[1, 2], help="plunger: element order (default 2)")
     v.add_argument("--positions-mm", help="plunger: reference positions to solve, e.g. 0.25,1,5 (default all 20)")
     v.add_argument("--tables", help="directory with fea_<magnet>.nc (and lpm_<magnet>.json) (default out)")
@@ -227,6 +230,9 @@ def _transient(sub: argparse._SubParsersAction) -> None:
     """Add the ``transient`` subcommand."""
     d = TransientSettings()
     tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
+    tr.add_argument("--actuator", choices=["hinged", "plunger"],
+                    help=FAMILY_HELP + "hinged: the thesis pulse on one magnet; plunger: a voltage step at 0.25, 1 and "
+                         "5 mm (or --gap-mm), energy books and the eddy branch R_e of each (docs/plunger.md)")
     tr.add_argument("--magnet", choices=["opener", "closer"],
                     help="the magnet (default: the opener; both with --small-signal)")
     tr.add_argument("--gap-mm", type=real,
@@ -234,14 +240,15 @@ def _transient(sub: argparse._SubParsersAction) -> None:
                          "config's eddy_gaps_mm)")
     tr.add_argument("--thesis-gaps", action="store_true",
                     help=f"the thesis gaps {', '.join(f'{g:.2f}' for g in THESIS_GAPS_MM)} mm")
-    tr.add_argument("--voltage-V", type=real, default=d.voltage_V, help="pulse voltage [V]")
-    tr.add_argument("--on-ms", type=real, default=d.on_ms, help="time at +V before the reversal")
-    tr.add_argument("--end-ms", type=real, default=d.end_ms, help="simulated time")
+    tr.add_argument("--voltage-V", type=real,
+                    help=f"pulse (plunger: step) voltage [V] (default: {d.voltage_V:g}; plunger 12)")
+    tr.add_argument("--on-ms", type=real, help=f"hinged: time at +V before the reversal (default {d.on_ms:g})")
+    tr.add_argument("--end-ms", type=real, help=f"simulated time (default: {d.end_ms:g}; plunger 4)")
     tr.add_argument("--constant", action="store_true", help="hold the voltage (no reversal)")
     tr.add_argument("--waveform", help="CSV t_s,v_V: piecewise-linear voltage")
-    tr.add_argument("--scheme", choices=["be", "cn"], default=d.scheme,
-                    help="time integration: backward Euler (be) or Crank-Nicolson (cn)")
-    tr.add_argument("--dt-us", type=real, default=d.dt_us, help="time step [us]")
+    tr.add_argument("--scheme", choices=["be", "cn"],
+                    help=f"time integration: backward Euler (be) or Crank-Nicolson (cn) (default: {d.scheme})")
+    tr.add_argument("--dt-us", type=real, help=f"time step [us] (default: {d.dt_us:g}; plunger 20)")
     tr.add_argument("--small-signal", action="store_true",
                     help="instead of the pulse: the eddy branch R_e(gap, bias) of both magnets (or --magnet) from a "
                          "small sine about each bias current, at --gap-mm or the config's eddy_gaps_mm; writes "
@@ -343,6 +350,7 @@ def _pullin(sub: argparse._SubParsersAction) -> None:
     """Add the ``pull-in`` subcommand."""
     p = sub.add_parser("pull-in", help="the plunger's pull-in stroke on its FEA tables vs the Modelica library's FEA")
     p.add_argument("--voltage-V", type=real, default=12.0, help="voltage step on the 10 ohm coil (default 12)")
+    p.add_argument("--config", help="TOML config file: its [plunger] dimensions (with --tables: the table's own)")
     p.add_argument("--load-kg", type=real, default=0.01, help="load mass on the armature (default 0.01)")
     p.add_argument("--spring-N-per-m", type=real, default=0.0, help="return spring (default none)")
     p.add_argument("--t-end-ms", type=real, default=16.0, help="simulated time (default 16 ms)")
@@ -386,9 +394,9 @@ def _run(sub: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
     r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
                                    "controller simulations -> report")
-    r.add_argument("--actuator", choices=["hinged", "plunger"], default="hinged",
-                   help="hinged (default): the thesis actuator; plunger: the Modelica library's solenoid, validated "
-                        "against its FEA (docs/plunger.md)")
+    r.add_argument("--actuator", choices=["hinged", "plunger"],
+                   help=FAMILY_HELP + "hinged: the thesis actuator; plunger: the Modelica library's solenoid, "
+                        "validated against its FEA (docs/plunger.md)")
     r.add_argument("--config", help="TOML config file (default: the built-in model)")
     r.add_argument("--quick", action="store_true",
                    help="the quick grid (6 gaps x 4 MMFs), one transient gap, 10 cycles per simulation "

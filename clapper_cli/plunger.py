@@ -25,17 +25,22 @@ from lpm.atomic import write_text_atomic
 
 from .common import emit, refuse_hinged_options, writable_dir
 from .errors import UsageError
-from .pullin import read_table, write_plunger_table
+from .pullin import identify_eddy, read_table, table_geometry, write_plunger_table
 from .ranges import check
 
-__all__ = ["tables_command", "fit_command", "fit_plunger_stage", "PLUNGER_TABLE_FILE"]
+__all__ = ["tables_command", "fit_command", "fit_plunger_stage", "plunger_transient_command", "PLUNGER_TABLE_FILE",
+           "PLUNGER_CONDUCTIVITY_S_PER_M", "PLUNGER_TRANSIENT_GAPS_MM"]
 
 PLUNGER_TABLE_FILE = "fea_plunger.nc"
+#: The conductivity of 9SMnPb28 the transient uses (5-7 MS/m; ``pull-in --conductivity-MS-per-m`` sets it there).
+PLUNGER_CONDUCTIVITY_S_PER_M = 6e6
+#: The fixed positions of ``transient --actuator plunger`` [mm]: the stop, the middle, the open end.
+PLUNGER_TRANSIENT_GAPS_MM = (0.25, 1.0, 5.0)
 
 
-def tables_command(args: argparse.Namespace) -> int:
-    """Run ``tables --actuator plunger``."""
-    refuse_hinged_options(args, "tables", "magnet", "grid", "grid_file", "config", "scheduler", "field_points", "vtu")
+def tables_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
+    """Run ``tables --actuator plunger`` on ``geom`` (the config's ``[plunger]``)."""
+    refuse_hinged_options(args, "tables", "magnet", "grid", "grid_file", "scheduler", "field_points", "vtu")
     n_gaps = 12 if args.gaps is None else args.gaps
     if not 4 <= n_gaps <= 60:
         raise UsageError(f"--gaps {n_gaps}: between 4 and 60 gaps")
@@ -50,7 +55,7 @@ def tables_command(args: argparse.Namespace) -> int:
 
         bar = tqdm(total=n_gaps, desc="plunger gaps", unit="gap", file=sys.stderr)
     try:
-        ds = write_plunger_table(PlungerGeometry(), order, n_gaps, path, bar.update if bar else None)
+        ds = write_plunger_table(geom, order, n_gaps, path, bar.update if bar else None)
     finally:
         if bar is not None:
             bar.close()
@@ -72,8 +77,11 @@ def _resolution(scale: float) -> LookupResolution:
 
 
 def fit_plunger_stage(ds, source: str, out: str, *, lookup_scale: float = 1.0, header_float32: bool = False) -> dict:
-    """Fit the plunger forms to the table ``ds`` (read from ``source``), write the files, return the summary."""
-    geom = PlungerGeometry()
+    """Fit the plunger forms to the table ``ds`` (read from ``source``), write the files, return the summary.
+
+    The start values come from the geometry the table was solved for.
+    """
+    geom = table_geometry(ds)
     gaps, cur = ds.gap_m.values, ds.current_A.values
     lam, attraction = ds.flux_linkage_Wb.values, -ds.force_N.values  # the forms' force closes the gap, positive
     X, Ic = np.meshgrid(gaps, cur, indexing="ij")
@@ -115,4 +123,45 @@ def fit_command(args: argparse.Namespace) -> int:
         print(f"targets (lambda RMS <= 4 %, max <= 10 %, force RMS <= 8 %): "
               f"{'met' if all(met.values()) else 'missed: ' + ', '.join(k for k, v in met.items() if not v)}; "
               f"wrote {', '.join(doc['files'].values())} and the lookup CSVs")
+    return 0
+
+
+def plunger_transient_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
+    """Run ``transient --actuator plunger``: a voltage step at fixed positions, its energy books and eddy branch."""
+    refuse_hinged_options(args, "transient", "magnet", "thesis_gaps", "on_ms", "constant", "waveform", "small_signal",
+                          "bias_A", "freq_Hz", "workers")
+    voltage = 12.0 if args.voltage_V is None else args.voltage_V
+    end_ms = 4.0 if args.end_ms is None else args.end_ms
+    dt_us = 20.0 if args.dt_us is None else args.dt_us
+    for flag, val in (("--dt-us", dt_us), ("--end-ms", end_ms), ("--voltage-V", voltage)):
+        check(flag, val)
+    if not 0 < voltage <= 100:
+        raise UsageError(f"--voltage-V {voltage:g}: the plunger's 10 ohm coil takes (0, 100] V")
+    gaps_mm = list(PLUNGER_TRANSIENT_GAPS_MM) if args.gap_mm is None else [args.gap_mm]
+    for g in gaps_mm:
+        if not 0.25 <= g <= 5.0:
+            raise UsageError(f"--gap-mm {g:g}: the plunger's stoppers hold it in [0.25, 5] mm")
+    if end_ms * 1e3 / dt_us > 20000:
+        raise UsageError(f"--end-ms {end_ms:g} at --dt-us {dt_us:g}: more than 20000 steps")
+    theta = 0.5 if (args.scheme or "cn") == "cn" else 1.0
+    out = writable_dir(args.out)
+    cases = []
+    for g in gaps_mm:
+        cases.append(identify_eddy(geom, PLUNGER_CONDUCTIVITY_S_PER_M, g * 1e-3, t_end_s=end_ms * 1e-3,
+                                   voltage_V=voltage, dt_s=dt_us * 1e-6, theta=theta, trace=True))
+    csv_path = os.path.join(out, "transient_plunger.csv")
+    rows = [f"{g:g},{t:.9g},{i:.9g},{lam:.9g}\n" for g, c in zip(gaps_mm, cases, strict=True)
+            for t, i, lam in zip(c["t_s"], c["current_A"], c["flux_linkage_Wb"], strict=True)]
+    write_text_atomic(csv_path, "gap_mm,t_s,current_A,flux_linkage_Wb\n" + "".join(rows))
+    doc = {"actuator": "plunger", "cases": [{k: v for k, v in c.items() if not isinstance(v, np.ndarray)}
+                                            for c in cases],
+           "note": "solid 9SMnPb28 steel at 6 MS/m; R_e dissipates the FEA's eddy loss for its flux trace",
+           "files": {"trace": csv_path, "summary": os.path.join(out, "transient_plunger.json")}}
+    write_text_atomic(doc["files"]["summary"], strict_json.dumps(doc, indent=1))
+    if emit(doc, args.json):
+        for c in doc["cases"]:
+            print(f"plunger {c['gap_m'] * 1e3:g} mm, {c['voltage_V']:g} V step: eddy loss "
+                  f"{c['eddy_loss_J'] * 1e3:.2f} mJ of {c['supply_J'] * 1e3:.1f} mJ drawn, energy books closed to "
+                  f"{c['energy_balance_error']:.1e}, R_e {c['R_e_ohm']:.1f} ohm")
+        print(f"wrote {', '.join(doc['files'].values())}")
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
 
@@ -29,6 +30,7 @@ from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.figure import fixed_layout, new_figure
 
 from .common import emit, writable_dir
+from .config import load_config
 from .errors import UsageError
 
 __all__ = ["command", "pullin_stage", "write_plunger_table", "read_table"]
@@ -41,6 +43,14 @@ def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: st
     return ds
 
 
+def table_geometry(ds: xr.Dataset) -> PlungerGeometry:
+    """Return the geometry a plunger table was solved for (its ``geometry`` attribute)."""
+    try:
+        return PlungerGeometry(**json.loads(ds.attrs["geometry"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"the plunger table has no readable geometry ({exc})") from None
+
+
 def read_table(path: str) -> xr.Dataset:
     """Return the checked plunger table of ``path`` (``fem.io.read_plunger_table``); UsageError if unusable."""
     try:
@@ -50,20 +60,27 @@ def read_table(path: str) -> xr.Dataset:
 
 
 def identify_eddy(geom: PlungerGeometry, conductivity_S_per_m: float, gap_m: float = 1e-3, size_scale: float = 1.0,
-                  t_end_s: float = 4e-3) -> dict:
-    """Identify the eddy branch from the transient FEA: a 12 V step at ``gap_m`` (P1, Crank-Nicolson, 20 us).
+                  t_end_s: float = 4e-3, voltage_V: float = 12.0, dt_s: float = 20e-6, theta: float = 0.5,
+                  trace: bool = False) -> dict:
+    """Identify the eddy branch from the transient FEA: a voltage step at ``gap_m`` (P1).
 
-    R_e is the resistance that dissipates the FEA's eddy loss for its flux trace (``fit.eddy``).
+    The defaults are a 12 V step, Crank-Nicolson, 20 us steps.  R_e is the resistance that dissipates the
+    FEA's eddy loss for its flux trace (``fit.eddy``).  ``trace``: also return the time, current and
+    flux-linkage arrays (``t_s``, ``current_A``, ``flux_linkage_Wb``).
     """
     mats = {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}
     model = build_axisym_model(build_plunger_mesh(geom, gap_m, size_scale=size_scale), mats, 1)
     sigma = {STATOR: conductivity_S_per_m, ARMATURE: conductivity_S_per_m}
-    r = transient_step_response(model, sigma, 12.0, geom.resistance_ohm, 20e-6, t_end_s, theta=0.5)
-    return {"R_e_ohm": eddy_resistance_from_loss(r["t_s"], r["flux_linkage_Wb"], float(r["eddy_J"][-1])),
-            "gap_m": gap_m, "conductivity_S_per_m": conductivity_S_per_m, "mesh_size_scale": size_scale,
-            "t_end_s": t_end_s, "eddy_loss_J": float(r["eddy_J"][-1]),
-            "energy_balance_error": r["energy_balance_error"],
-            "current_at_0.1ms_A": float(np.interp(1e-4, r["t_s"], r["current_A"]))}
+    r = transient_step_response(model, sigma, voltage_V, geom.resistance_ohm, dt_s, t_end_s, theta=theta)
+    out = {"R_e_ohm": eddy_resistance_from_loss(r["t_s"], r["flux_linkage_Wb"], float(r["eddy_J"][-1])),
+           "gap_m": gap_m, "conductivity_S_per_m": conductivity_S_per_m, "mesh_size_scale": size_scale,
+           "t_end_s": t_end_s, "voltage_V": voltage_V, "dt_s": dt_s, "theta": theta,
+           "eddy_loss_J": float(r["eddy_J"][-1]), "supply_J": float(r["supply_J"][-1]),
+           "energy_balance_error": r["energy_balance_error"],
+           "current_at_0.1ms_A": float(np.interp(1e-4, r["t_s"], r["current_A"]))}
+    if trace:
+        out.update({k: np.asarray(r[k]) for k in ("t_s", "current_A", "flux_linkage_Wb")})
+    return out
 
 
 def _figure(ours: dict, ref: dict):
@@ -125,7 +142,9 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
 
 def command(args: argparse.Namespace) -> int:
     """Run ``pull-in``."""
-    geom = PlungerGeometry()
+    geom = load_config(args.config).plunger
+    if args.tables and os.path.isfile(args.tables):  # the armature's mass from the geometry the table is of
+        geom = table_geometry(read_table(args.tables))
     if args.load_kg < 0 or args.spring_N_per_m < 0:
         raise UsageError("--load-kg and --spring-N-per-m must not be negative")
     if args.identify_eddy and args.eddy_R_ohm:

@@ -1,9 +1,10 @@
 """``pipeline.py run --actuator plunger``: the plunger family end to end (docs/plunger.md).
 
 validation against the Modelica library's stationary FEA (P2, its 20 positions) -> eddy-current transient at
-1 mm and the eddy branch from it -> pull-in on the plunger's FEA tables against the library's FEA ->
-``report_plunger.md`` / ``.html``.  The validation runs in a worker process while this process does the
-transient and the pull-in; each stage is cached in ``OUT/.stages.json`` as the hinged run's stages are.
+1 mm and the eddy branch from it -> pull-in on the plunger's FEA tables against the library's FEA -> the LPM
+fits and lookup tables of those tables (``fit --actuator plunger``) -> ``report_plunger.md`` / ``.html``.
+The validation runs in a worker process while this process does the transient, the pull-in and the fits;
+each stage is cached in ``OUT/.stages.json`` as the hinged run's stages are.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from clapper_control.pullin import PullInSettings
+from fem.axisym import PLUNGER_TABLE_CURRENTS_A
 from fem.sweep import process_pool, stop_pool
 from fit.reference import plunger_fea_reference
 from geometry.plunger import PlungerGeometry
@@ -23,18 +25,17 @@ from lpm import strict_json
 from lpm.atomic import write_text_atomic
 
 from .common import stderr_line
-from .pullin import identify_eddy, pullin_stage
+from .plunger import PLUNGER_CONDUCTIVITY_S_PER_M, PLUNGER_TABLE_FILE, fit_plunger_stage
+from .pullin import identify_eddy, pullin_stage, read_table
 from .report import markdown_to_html
-from .stages import Stages, stage_hash
+from .stages import Stages, file_digest, stage_hash
 from .validate import plunger_validation_stage
 from .versioning import version
 
 __all__ = ["run_plunger", "PLUNGER_RUN_STAGES"]
 
 #: in the order they report (the validation runs ahead in a worker and is collected last)
-PLUNGER_RUN_STAGES = ("plunger_transient", "plunger_pullin", "plunger_validation")
-#: the conductivity of 9SMnPb28 the run uses (5-7 MS/m)
-CONDUCTIVITY_S_PER_M = 6e6
+PLUNGER_RUN_STAGES = ("plunger_transient", "plunger_pullin", "plunger_fit", "plunger_validation")
 
 
 def _validation_job(job):
@@ -45,7 +46,7 @@ def _validation_job(job):
 
 
 def _transient_job(out, geom, quick):
-    info = identify_eddy(geom, CONDUCTIVITY_S_PER_M, size_scale=2.0 if quick else 1.0,
+    info = identify_eddy(geom, PLUNGER_CONDUCTIVITY_S_PER_M, size_scale=2.0 if quick else 1.0,
                          t_end_s=2e-3 if quick else 4e-3)
     path = os.path.join(out, "transient_plunger.json")
     write_text_atomic(path, strict_json.dumps(info, indent=1))
@@ -59,21 +60,49 @@ def _pullin_job(out, geom, n_gaps):
                                                               "energy_J", "current_at_0.1ms_A")}, None
 
 
-def _report(out: str, recs: dict, wall_s: float) -> dict:
-    v, t, p = (recs[k]["info"] for k in ("plunger_validation", "plunger_transient", "plunger_pullin"))
-    md = ["# Plunger actuator: end-to-end run", "",
-          f"This run: {wall_s:.1f} s. The reference is the Modelica Standard Library's own FEA of the same actuator "
-          "(an independent FEA, not a measurement; fit/data/msl_solenoid_fea.md).", "",
-          f"## Stationary characteristic at 1.2 A against the library's FEA (P{v['element_order']}, "
-          f"{v['positions']} positions)", "",
-          "| quantity | largest error | RMS error |", "|---|---|---|"]
+def _fit_job(out):
+    path = os.path.join(out, PLUNGER_TABLE_FILE)
+    doc = fit_plunger_stage(read_table(path), path, out)
+    info = {"selected": doc["selected"], "targets_met": doc["targets_met"],
+            "forms": {k: {q: f[q] for q in ("lambda_rel_rms", "lambda_rel_max", "force_rel_rms", "force_rel_max",
+                                            "bic")} for k, f in doc["forms"].items()}}
+    return [*doc["files"].values(), *doc["lookup"]["files"]], info, None
+
+
+def _fit_section(f: dict) -> list[str]:
+    md = ["## LPM fits of the pull-in's tables (`fit --actuator plunger`)", "",
+          "| form | λ RMS | λ max | force RMS | force max | BIC |", "|---|---|---|---|---|---|"]
+    for k, v in f["forms"].items():
+        md.append(f"| {k}{' (selected)' if k == f['selected'] else ''} | {v['lambda_rel_rms']:.1%} | "
+                  f"{v['lambda_rel_max']:.1%} | {v['force_rel_rms']:.1%} | {v['force_rel_max']:.1%} | {v['bic']:.0f} |")
+    missed = [k for k, ok in f["targets_met"].items() if not ok]
+    return md + ["", "Targets of the selected form (λ RMS ≤ 4 %, max ≤ 10 %, force RMS ≤ 8 %): "
+                 + ("met." if not missed else "missed: " + ", ".join(missed) + "."), ""]
+
+
+def _validation_section(v: dict | None) -> list[str]:
+    if v is None:
+        return ["## Stationary characteristic against the library's FEA", "",
+                "Not run: the config's [plunger] dimensions differ from the library's, whose FEA is the reference.",
+                ""]
+    md = [f"## Stationary characteristic at 1.2 A against the library's FEA (P{v['element_order']}, "
+          f"{v['positions']} positions)", "", "| quantity | largest error | RMS error |", "|---|---|---|"]
     for key, label in (("inductance_H", "static inductance"), ("armature_flux_Wb", "armature flux"),
                        ("force_N", "force")):
         st = v["statistics"][key]
         md.append(f"| {label} | {st['max_abs_error']:.2%} | {st['rms_error']:.2%} |")
-    md += ["", f"Maxwell-stress and virtual-work forces agree within "
-               f"{v['statistics']['force_methods_max_rel_difference']:.1e}.", "",
-           "## Eddy-current transient at 1 mm (12 V step, Crank-Nicolson)", "",
+    return md + ["", f"Maxwell-stress and virtual-work forces agree within "
+                     f"{v['statistics']['force_methods_max_rel_difference']:.1e}.", ""]
+
+
+def _report(out: str, recs: dict, wall_s: float, geom: PlungerGeometry) -> dict:
+    t, p = (recs[k]["info"] for k in ("plunger_transient", "plunger_pullin"))
+    v = recs["plunger_validation"]["info"] if "plunger_validation" in recs else None
+    md = ["# Plunger actuator: end-to-end run", "",
+          f"This run: {wall_s:.1f} s. The reference is the Modelica Standard Library's own FEA of the same actuator "
+          "(an independent FEA, not a measurement; fit/data/msl_solenoid_fea.md).", "",
+          *_validation_section(v),
+          "## Eddy-current transient at 1 mm (12 V step, Crank-Nicolson)", "",
            f"- conductivity {t['conductivity_S_per_m'] / 1e6:g} MS/m; eddy loss {t['eddy_loss_J'] * 1e3:.2f} mJ; "
            f"energy books closed to {t['energy_balance_error']:.1e}",
            f"- eddy branch R_e = {t['R_e_ohm']:.1f} ohm (coil-referred, from the loss)", "",
@@ -86,9 +115,10 @@ def _report(out: str, recs: dict, wall_s: float) -> dict:
                                     ("current_at_contact_A", "current at contact", 1.0, "A")):
         if o[key] is not None:
             md.append(f"| {label} | {o[key] * scale:.4g} {unit} | {r[key] * scale:.4g} {unit} | {d[key]:+.1%} |")
-    md += ["", "## Figures", "", "![validation against the library's FEA](validation_plunger_msl_fea.png)",
+    figures = (["![validation against the library's FEA](validation_plunger_msl_fea.png)"] if v is not None else [])
+    md += ["", *_fit_section(recs["plunger_fit"]["info"]), "## Figures", "", *figures,
            "![pull-in against the library's FEA](pullin_plunger.png)", "", "## Provenance", "",
-           f"- tool: {version()}", f"- geometry: `{strict_json.dumps(dataclasses.asdict(PlungerGeometry()))}`"]
+           f"- tool: {version()}", f"- geometry: `{strict_json.dumps(dataclasses.asdict(geom))}`"]
     md_path, html_path = os.path.join(out, "report_plunger.md"), os.path.join(out, "report_plunger.html")
     write_text_atomic(md_path, "\n".join(md) + "\n")
     write_text_atomic(html_path, markdown_to_html(md, out))
@@ -96,14 +126,16 @@ def _report(out: str, recs: dict, wall_s: float) -> dict:
 
 
 def run_plunger(out: str, *, quick: bool = False, workers: int | None = None,
-                log: Callable[[str], None] | None = stderr_line) -> dict:
-    """Run the plunger's chain into ``out``.
+                log: Callable[[str], None] | None = stderr_line, geom: PlungerGeometry | None = None) -> dict:
+    """Run the plunger's chain into ``out`` for ``geom`` (default: the library's dimensions).
 
     ``quick``: P1 and three validation positions (0.25, 1, 5 mm), a coarser transient over 2 ms, pull-in tables
-    on 8 gaps (the tests' size).
+    on 8 gaps (the tests' size).  The validation against the library's FEA runs only for the library's
+    dimensions (its FEA is of those); another geometry's report says so.
     """
     t0 = time.perf_counter()
-    geom = PlungerGeometry()
+    geom = geom or PlungerGeometry()
+    validate = geom == PlungerGeometry()
     order = 1 if quick else 2
     ref = plunger_fea_reference()
     rows = [0, 3, ref["x_m"].size - 1] if quick else list(range(ref["x_m"].size))
@@ -111,19 +143,25 @@ def run_plunger(out: str, *, quick: bool = False, workers: int | None = None,
     stages = Stages(out, log=log, plan=PLUNGER_RUN_STAGES)
     workers = workers or os.cpu_count() or 1
     v_inputs = stage_hash(base, rows, order)
-    pool = process_pool(1) if workers > 1 and not stages.is_current("plunger_validation", v_inputs) else None
+    pool = (process_pool(1) if validate and workers > 1 and not stages.is_current("plunger_validation", v_inputs)
+            else None)
     try:
         ahead = pool.submit(_validation_job, (out, rows, order)) if pool is not None else None
         n_gaps = 8 if quick else 12
-        recs = {"plunger_transient": stages.run("plunger_transient", stage_hash(base, CONDUCTIVITY_S_PER_M, quick),
+        t_inputs = stage_hash(base, PLUNGER_CONDUCTIVITY_S_PER_M, quick)
+        recs = {"plunger_transient": stages.run("plunger_transient", t_inputs,
                                                 lambda: _transient_job(out, geom, quick))[0],
-                "plunger_pullin": stages.run("plunger_pullin", stage_hash(base, 1, n_gaps),
+                "plunger_pullin": stages.run("plunger_pullin",
+                                             stage_hash(base, 1, n_gaps, PLUNGER_TABLE_CURRENTS_A.tolist()),
                                              lambda: _pullin_job(out, geom, n_gaps))[0]}
-        recs["plunger_validation"] = stages.run(
-            "plunger_validation", v_inputs,
-            lambda: ahead.result() if ahead is not None else _validation_job((out, rows, order)))[0]
+        recs["plunger_fit"] = stages.run("plunger_fit", stage_hash(file_digest(os.path.join(out, PLUNGER_TABLE_FILE))),
+                                         lambda: _fit_job(out))[0]
+        if validate:
+            recs["plunger_validation"] = stages.run(
+                "plunger_validation", v_inputs,
+                lambda: ahead.result() if ahead is not None else _validation_job((out, rows, order)))[0]
     finally:
         if pool is not None:
             stop_pool(pool)
-    report = _report(out, recs, time.perf_counter() - t0)
+    report = _report(out, recs, time.perf_counter() - t0, geom)
     return {"out": out, "stages": stages.ran, "report": report, "wall_time_s": round(time.perf_counter() - t0, 2)}

@@ -24,7 +24,7 @@ from geometry.plunger import ARMATURE, STATOR, PlungerGeometry, build_plunger_me
 from lpm import strict_json
 
 from .common import gap_m, refuse_hinged_options
-from .config import Config, load_config
+from .config import Config, family_of, load_config
 from .errors import UsageError
 from .ranges import check
 
@@ -55,10 +55,10 @@ def solve_static(cfg: Config, magnet: str, gap_mm: float, mmf_At: float, *, mesh
 
 
 def solve_plunger_static(gap_mm: float, current_A: float, *, order: int = 2, mesh_scale: float = 1.0,
-                         export: str | None = None) -> dict:
+                         export: str | None = None, geom: PlungerGeometry | None = None) -> dict:
     """Solve the plunger at ``gap_mm`` and ``current_A``; return the JSON summary (exporting it to ``export``)."""
     t0 = time.perf_counter()
-    mesh = build_plunger_mesh(PlungerGeometry(), gap_mm * 1e-3, size_scale=mesh_scale)
+    mesh = build_plunger_mesh(geom or PlungerGeometry(), gap_mm * 1e-3, size_scale=mesh_scale)
     model = build_axisym_model(mesh, {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}, order)
     sol = solve_axisym(model, current_A)
     lam = flux_linkage(model, sol)
@@ -73,8 +73,8 @@ def solve_plunger_static(gap_mm: float, current_A: float, *, order: int = 2, mes
     return out
 
 
-def _plunger(args: argparse.Namespace) -> int:
-    refuse_hinged_options(args, "static", "magnet", "mmf_At", "config", "boundary")
+def _plunger(args: argparse.Namespace, geom: PlungerGeometry) -> int:
+    refuse_hinged_options(args, "static", "magnet", "mmf_At", "boundary")
     if args.current_A is None:
         raise UsageError("static --actuator plunger: give --current-A")
     if not (0.0 < args.current_A <= 20.0):
@@ -84,7 +84,7 @@ def _plunger(args: argparse.Namespace) -> int:
         raise UsageError(f"--export {args.export}: is a file; give a directory (it is created if missing)")
     try:
         out = solve_plunger_static(args.gap_mm, args.current_A, order=args.element_order or 2,
-                                   mesh_scale=args.mesh_scale, export=args.export)
+                                   mesh_scale=args.mesh_scale, export=args.export, geom=geom)
     except GeometryError as exc:
         raise UsageError(f"--gap-mm {args.gap_mm:g}: {exc}") from None
     if args.json:
@@ -98,8 +98,9 @@ def _plunger(args: argparse.Namespace) -> int:
 
 def command(args: argparse.Namespace) -> int:
     """Run ``static``; exit status 1 if Newton did not converge."""
-    if args.actuator == "plunger":
-        return _plunger(args)
+    cfg = load_config(args.config)
+    if family_of(args, cfg) == "plunger":
+        return _plunger(args, cfg.plunger)
     if args.magnet is None or args.mmf_At is None:
         raise UsageError("static: give --magnet and --mmf-At (or --actuator plunger with --current-A)")
     if args.current_A is not None:

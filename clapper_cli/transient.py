@@ -26,9 +26,11 @@ from lpm.circuit import Waveform, constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
 from .common import emit, gap_m, writable_dir
-from .config import Config, load_config
+from .config import Config, family_of, load_config
 from .errors import UsageError
+from .plunger import plunger_transient_command
 from .ranges import check
+from .settings import TransientSettings
 
 __all__ = ["command", "transient_stage", "transient_case", "transient_jobs", "transient_summary",
            "eddy_map_case", "eddy_map_jobs", "eddy_map_summary", "eddy_map_table", "iron_loss_case", "mJ",
@@ -192,12 +194,18 @@ def transient_stage(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform
 
 def command(args: argparse.Namespace) -> int:
     """Run ``transient``."""
+    cfg = load_config(args.config)
+    if family_of(args, cfg) == "plunger":
+        return plunger_transient_command(args, cfg.plunger)
+    d = TransientSettings()
+    for name in ("voltage_V", "on_ms", "end_ms", "scheme", "dt_us"):  # the hinged pulse's defaults
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(d, name))
     for flag, val in (("--dt-us", args.dt_us), ("--on-ms", args.on_ms), ("--end-ms", args.end_ms),
                       ("--voltage-V", args.voltage_V)):
         check(flag, val)
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
-    cfg = load_config(args.config)
     if args.small_signal:
         return _small_signal_command(args, cfg)
     if args.waveform:

@@ -23,7 +23,7 @@ from lpm.atomic import atomic_path, save_figure
 from lpm.forms import form_force as lpm_force
 
 from .common import emit, read_table, refuse_hinged_options, writable_dir
-from .config import Config, load_config
+from .config import Config, family_of, load_config
 from .errors import UsageError
 
 __all__ = ["command", "validate_stage", "plunger_validation_stage"]
@@ -107,11 +107,14 @@ def plunger_validation_stage(out: str, rows: np.ndarray, order: int = 2, geom: P
             "statistics": res["summary"], "files": {"csv": csv_path, "figure": png_path}}
 
 
-_HINGED_ONLY = ("measured", "magnet", "tables", "solve", "config")
+_HINGED_ONLY = ("measured", "magnet", "tables", "solve")
 
 
-def _plunger_command(args: argparse.Namespace) -> int:
+def _plunger_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
     refuse_hinged_options(args, "validate", *_HINGED_ONLY)
+    if geom != PlungerGeometry():
+        raise UsageError("validate --actuator plunger: the config's [plunger] dimensions differ from the Modelica "
+                         "library's, whose FEA is the reference; validate the library's dimensions")
     ref = plunger_fea_reference()
     rows = np.arange(ref["x_m"].size)
     if args.positions_mm:
@@ -141,8 +144,9 @@ def _plunger_command(args: argparse.Namespace) -> int:
 
 def command(args: argparse.Namespace) -> int:
     """Run ``validate``."""
-    if args.actuator == "plunger":
-        return _plunger_command(args)
+    cfg = load_config(args.config)
+    if family_of(args, cfg) == "plunger":
+        return _plunger_command(args, cfg.plunger)
     if args.order is not None or args.positions_mm is not None:
         raise UsageError("validate: --order and --positions-mm belong to --actuator plunger")
     args.tables = args.tables or "out"

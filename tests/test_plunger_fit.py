@@ -74,3 +74,64 @@ def test_a_tampered_plunger_table_is_refused_by_fit_and_pull_in(plunger_fit, tmp
         err = capsys.readouterr().err.strip().splitlines()
         assert rc == 2 and len(err) == 1 and word in err[0] and "fea_plunger.nc" in err[0], err
     assert not (tmp_path / "fit").exists() and not (tmp_path / "pull").exists()
+
+
+def test_transient_of_the_plunger_closes_its_energy_books_and_gives_an_eddy_branch(tmp_path, capsys):
+    rc = pipeline.main(["transient", "--actuator", "plunger", "--gap-mm", "1", "--end-ms", "0.6", "--out",
+                        str(tmp_path), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    (case,) = doc["cases"]
+    assert rc == 0 and case["gap_m"] == 1e-3 and case["voltage_V"] == 12.0 and case["dt_s"] == pytest.approx(20e-6)
+    assert abs(case["energy_balance_error"]) < 1e-5 and 0 < case["eddy_loss_J"] < case["supply_J"]
+    assert 50.0 < case["R_e_ohm"] < 1000.0  # a parallel branch far above the 10 ohm coil (197.5 ohm over 4 ms)
+    trace = (tmp_path / "transient_plunger.csv").read_text().splitlines()
+    assert trace[0] == "gap_mm,t_s,current_A,flux_linkage_Wb" and len(trace) == 1 + 31
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--magnet", "opener"], "--magnet belongs to the hinged actuator"),
+    (["--on-ms", "1"], "--on-ms belongs to the hinged actuator"),
+    (["--gap-mm", "6"], "[0.25, 5] mm"),
+    (["--voltage-V", "400"], "(0, 100] V"),
+])
+def test_plunger_transient_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, word):
+    out = tmp_path / "out"
+    rc = pipeline.main(["transient", "--actuator", "plunger", *argv, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and word in err[0] and not out.exists(), err
+
+
+def test_the_config_chooses_the_family_and_its_plunger_dimensions(tmp_path, capsys):
+    """[actuator] family = "plunger" without --actuator; fewer turns: the unsaturated inductance goes with N^2."""
+    cfg = tmp_path / "plunger.toml"
+    cfg.write_text('[actuator]\nfamily = "plunger"\n[plunger]\nturns = 800\n')
+    argv = ["static", "--gap-mm", "1", "--current-A", "0.05", "--json"]
+    assert pipeline.main([*argv, "--config", str(cfg)]) == 0
+    fewer = json.loads(capsys.readouterr().out)
+    assert pipeline.main([*argv, "--actuator", "plunger"]) == 0
+    library = json.loads(capsys.readouterr().out)
+    assert fewer["actuator"] == "plunger"
+    assert fewer["inductance_H"] / library["inductance_H"] == pytest.approx((800 / 957) ** 2, rel=2e-3)
+    # --actuator wins over the config's family
+    assert pipeline.main(["static", "--actuator", "hinged", "--magnet", "opener", "--gap-mm", "1", "--mmf-At", "500",
+                          "--config", str(cfg), "--json"]) == 0
+    hinged = json.loads(capsys.readouterr().out)
+    assert hinged.get("actuator") != "plunger" and hinged["magnet"] == "opener"
+
+
+@pytest.mark.parametrize("text, word", [
+    ('[actuator]\nfamily = "cylinder"\n', "actuator.family 'cylinder'"),
+    ('[actuator]\nfamliy = "plunger"\n', "unknown key 'actuator.famliy'"),
+    ('[plunger]\nr_armature_m = 13.0e-3\n', "leave no coil window"),      # wider than the bore
+    ('[plunger]\nl_pole_m = 30e-3\n', "reach into the armature-side bottom"),  # pole longer than the window
+    ('[plunger]\nr_yoke_in_m = 0.0\n', "must be a positive number"),
+    ('[plunger]\nturns = 9.5\n', "plunger.turns must be of type int"),
+    ('[plunger]\nbore_m = 1e-3\n', "unknown key 'plunger.bore_m'"),
+])
+def test_a_plunger_config_that_cannot_be_built_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, text, word):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[actuator]\nfamily = "plunger"\n' + text if "actuator" not in text else text)
+    out = tmp_path / "out"
+    rc = pipeline.main(["tables", "--config", str(cfg), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and word in err[0] and str(cfg) in err[0] and not out.exists(), err
