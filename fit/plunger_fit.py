@@ -14,8 +14,10 @@ above 0.5 N) and starts from the geometry:
 Unlike the hinged magnets' two-reluctance fit, whose gap offset is the geometry's seat residual and stays
 there, every form's offset is fitted: the plunger's gap closes to 0.25 mm only, and no residual is known.
 
-Every form of :data:`lpm.forms.PLUNGER_FORMS` is fitted (each from three starts that split the permeance
-differently), and the one with the lowest BIC is selected, as for the hinged magnets.  The residuals and the
+Every form of :data:`lpm.forms.PLUNGER_FORMS` is fitted from two starts, the geometry's and one from the
+saturable fit's common parameters (on the P1 and P2 tables both reach the same cost for every form, and
+six starts per form, tried, did no better), and the one with the lowest BIC is selected, as for the hinged
+magnets.  The residuals and the
 weighting are :func:`fit.forms_fit.fit_form`'s.
 """
 
@@ -49,7 +51,7 @@ _OFFSET_M = 0.25e-3
 
 
 def plunger_starts(geom: PlungerGeometry) -> dict[str, list]:
-    """Return the start values of each form (see the module docstring), three per form where the split matters."""
+    """Return the start values of each form from the geometry (see the module docstring)."""
     area = math.pi * geom.r_armature_m ** 2
     psi = geom.turns * _SATURATION_T * area
     beta = geom.turns ** 2 * MU0 * area
@@ -58,21 +60,17 @@ def plunger_starts(geom: PlungerGeometry) -> dict[str, list]:
     iron = 0.1 * 1e-3 / beta
     sat = SaturableParams(psi_Wb=psi, beta_m_per_A=beta / psi, kappa_m=kappa, alpha_per_A=0.1 * beta / psi / 1e-3)
     return {"saturable": [sat],
-            "saturable_leakage": [LeakageParams(psi, beta / psi, kappa, sat.alpha_per_A, lk)
-                                  for lk in (0.3e-3, 1e-3, 1e-2)],
-            "two_reluctance": [TwoReluctanceParams(psi, beta, kappa, iron * f, lk, 0.1 * beta / 1e-3)
-                               for f, lk in ((1.0, 0.3e-3), (0.2, 1e-3), (3.0, 1e-4))],
-            "fringing": [FringingParams(psi, beta, kappa, iron * f, phi, geom.r_armature_m * w)
-                         for f, w in ((1.0, 1.0), (0.3, 3.0), (3.0, 0.3))]}
+            "saturable_leakage": [LeakageParams(psi, beta / psi, kappa, sat.alpha_per_A, 1e-3)],
+            "two_reluctance": [TwoReluctanceParams(psi, beta, kappa, iron, 1e-3, 0.1 * beta / 1e-3)],
+            "fringing": [FringingParams(psi, beta, kappa, iron, phi, geom.r_armature_m)]}
 
 
 def _from_saturable(form: str, p: SaturableParams) -> list:
     beta = p.psi_Wb * p.beta_m_per_A
     if form == "saturable_leakage":
-        return [LeakageParams(p.psi_Wb, p.beta_m_per_A, p.kappa_m, p.alpha_per_A, lk) for lk in (0.3e-3, 1e-3)]
+        return [LeakageParams(p.psi_Wb, p.beta_m_per_A, p.kappa_m, p.alpha_per_A, 0.3e-3)]
     if form == "two_reluctance":
-        return [TwoReluctanceParams(p.psi_Wb, beta, p.kappa_m, f * 1e-3 / beta, lk, 0.1 * beta / 1e-3)
-                for f, lk in ((0.1, 0.3e-3), (0.02, 1e-3), (0.3, 1e-4))]
+        return [TwoReluctanceParams(p.psi_Wb, beta, p.kappa_m, 0.1 * 1e-3 / beta, 0.3e-3, 0.1 * beta / 1e-3)]
     return [FringingParams(p.psi_Wb, beta, p.kappa_m, 0.1 * 1e-3 / beta, 0.1 * beta / 1e-3, 5e-3)]
 
 

@@ -105,11 +105,14 @@ def test_controller_derivatives_at_fixed_flux_match_finite_differences(form):
             assert mag.dflux_dy(gap, i) == pytest.approx(lam_y, rel=1e-5, abs=1e-8)
 
 
-def _synthetic(p, noise=0.002):
-    gaps = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.33, 0.5, 0.75, 1.0, 1.5, 2.0]) * 1e-3
-    cur = np.array([0.5, 1, 2, 4, 6, 8, 10, 15, 20, 25, 30, 40.0])
+HINGED_GAPS = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.33, 0.5, 0.75, 1.0, 1.5, 2.0]) * 1e-3
+HINGED_CURRENTS = np.array([0.5, 1, 2, 4, 6, 8, 10, 15, 20, 25, 30, 40.0])
+
+
+def _synthetic(p, noise=0.002, gaps=HINGED_GAPS, cur=HINGED_CURRENTS, seed=0):
+    """Flux linkage and force of ``p`` on (gaps x currents) with 0.2 % relative noise."""
     G, Ic = np.meshgrid(gaps, cur, indexing="ij")
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     lam = form_flux(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
     F = form_force(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
     return G, Ic, lam, F
@@ -172,14 +175,9 @@ def test_model_selection_prefers_the_form_that_made_the_data():
 
 
 # -- the plunger family's fit (fit.plunger_fit) -----------------------------------------------------------------
-def _plunger_synthetic(p, noise=0.002):
-    gaps = np.geomspace(0.25e-3, 5e-3, 12)
-    cur = np.array([0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.2, 1.5, 2.0, 2.5, 3.0])
-    G, Ic = np.meshgrid(gaps, cur, indexing="ij")
-    rng = np.random.default_rng(1)
-    lam = form_flux(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
-    F = form_force(p, G, Ic) * (1 + noise * rng.standard_normal(G.shape))
-    return G, Ic, lam, F
+def _plunger_synthetic(p):
+    return _synthetic(p, gaps=np.geomspace(0.25e-3, 5e-3, 12), seed=1,
+                      cur=np.array([0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.2, 1.5, 2.0, 2.5, 3.0]))
 
 
 _PLUNGER_KW = {"max_gap_m": 5.1e-3, "currents": (0.05, 3.0), "force_floor_N": 0.5}
