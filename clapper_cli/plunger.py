@@ -18,7 +18,13 @@ import numpy as np
 
 from fit.io import write_lookup
 from fit.lookup import LookupResolution, build_lookup
-from fit.plunger_fit import PLUNGER_FIT_CURRENTS_A, PLUNGER_TARGETS, fit_plunger_forms, targets_met
+from fit.plunger_fit import (
+    PLUNGER_FIT_CURRENTS_A,
+    PLUNGER_FORCE_FLOOR_N,
+    PLUNGER_TARGETS,
+    fit_plunger_forms,
+    targets_met,
+)
 from geometry.plunger import PLUNGER_GAP_MAX_M, PlungerGeometry
 from lpm import strict_json
 from lpm.atomic import write_text_atomic
@@ -40,11 +46,15 @@ PLUNGER_TRANSIENT_GAPS_MM = (0.25, 1.0, 5.0)
 
 def tables_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
     """Run ``tables --actuator plunger`` on ``geom`` (the config's ``[plunger]``)."""
-    refuse_hinged_options(args, "tables", "magnet", "grid", "grid_file", "scheduler", "field_points", "vtu")
+    refuse_hinged_options(args, "tables", "magnet", "grid", "grid_file", "scheduler", "field_points", "vtu",
+                          "verbose")
     n_gaps = 12 if args.gaps is None else args.gaps
     if not 4 <= n_gaps <= 60:
         raise UsageError(f"--gaps {n_gaps}: between 4 and 60 gaps")
     order = 2 if args.order is None else args.order
+    if args.workers is not None:
+        check("--workers", args.workers, integer=True)
+    workers = args.workers or os.cpu_count() or 1
     out = writable_dir(args.out)
     path = os.path.join(out, PLUNGER_TABLE_FILE)
     quiet = args.json or args.quiet or not sys.stderr.isatty()
@@ -55,12 +65,12 @@ def tables_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
 
         bar = tqdm(total=n_gaps, desc="plunger gaps", unit="gap", file=sys.stderr)
     try:
-        ds = write_plunger_table(geom, order, n_gaps, path, bar.update if bar else None)
+        ds = write_plunger_table(geom, order, n_gaps, path, bar.update if bar else None, workers=workers)
     finally:
         if bar is not None:
             bar.close()
     summary = {"actuator": "plunger", "gaps": n_gaps, "currents": int(ds.sizes["current_A"]) - 1,
-               "element_order": order, "newton_iterations": int(ds.attrs["newton_iterations"]),
+               "element_order": order, "workers": workers, "newton_iterations": int(ds.attrs["newton_iterations"]),
                "wall_time_s": round(time.perf_counter() - t0, 2), "files": {"netcdf": path}}
     if emit(summary, args.json):
         print(f"plunger: {n_gaps} gaps x {summary['currents']} currents at P{order} in {summary['wall_time_s']:.1f} s; "
@@ -94,7 +104,7 @@ def fit_plunger_stage(ds, source: str, out: str, *, lookup_scale: float = 1.0, h
            "forms": {k: {**f.summary(), "targets_met": targets_met(f)} for k, f in fits.items()},
            "force_sign": "the forms' force is the attraction (closing the gap), positive; the table's is negative",
            "fit_region": {"gap_m": [float(gaps[0]), float(gaps[-1])], "current_A": list(PLUNGER_FIT_CURRENTS_A),
-                          "force_floor_N": 0.5},
+                          "force_floor_N": PLUNGER_FORCE_FLOOR_N},
            "source": {"table": source, "geometry": ds.attrs.get("geometry"),
                       "element_order": ds.attrs.get("element_order")},
            "lookup": {"files": [files["netcdf"], files["c_header"], files["csv_metadata"], *files["csv"].values()]}}

@@ -22,6 +22,7 @@ from fem.axisym import PLUNGER_TABLE_CURRENTS_A, build_axisym_model, plunger_tab
 from fem.axisym_transient import transient_step_response
 from fem.io import TableError, read_plunger_table
 from fem.materials import STEEL_9SMNPB28
+from fem.sweep import process_pool, stop_pool
 from fit.eddy import eddy_resistance_from_loss
 from fit.reference import plunger_pullin_reference
 from geometry.plunger import ARMATURE, STATOR, PlungerGeometry, build_plunger_mesh
@@ -35,9 +36,21 @@ from .errors import UsageError
 
 __all__ = ["command", "pullin_stage", "write_plunger_table", "read_table"]
 
-def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: str, progress=None) -> xr.Dataset:
-    """Solve the plunger's table (``fem.axisym.plunger_table``) and write it to ``path`` atomically."""
-    ds = plunger_table(geom, n_gaps, order, {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}, progress)
+def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: str, progress=None,
+                        workers: int = 1) -> xr.Dataset:
+    """Solve the plunger's table (``fem.axisym.plunger_table``) and write it to ``path`` atomically.
+
+    ``workers`` > 1: the gaps are solved in that many worker processes (the same table bit for bit).
+    """
+    mats = {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}
+    if workers > 1:
+        pool = process_pool(min(workers, n_gaps))
+        try:
+            ds = plunger_table(geom, n_gaps, order, mats, progress, executor=pool)
+        finally:
+            stop_pool(pool)
+    else:
+        ds = plunger_table(geom, n_gaps, order, mats, progress)
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return ds

@@ -362,18 +362,32 @@ PLUNGER_TABLE_CURRENTS_A = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.
                                      2.0, 2.5, 3.0])
 
 
-def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None):
+def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None, executor=None):
     """Return the plunger's characteristic table as an ``xarray.Dataset`` with units (written as ``fea_plunger.nc``).
 
     ``n_gaps`` gaps log-spaced from the stop at 0.25 mm to 5 mm (denser towards the stop) x
     :data:`PLUNGER_TABLE_CURRENTS_A`; flux linkage [Wb] and the Maxwell-stress force [N] (negative: closing).
+    ``executor`` (a ``concurrent.futures`` executor) solves the gaps side by side; each gap is the same solve
+    as in :func:`characteristic_tables` (its own mesh, the currents warm-started in rising order), so the
+    table is the same bit for bit.
     """
     import json
 
     import xarray as xr
 
     gaps = np.geomspace(PLUNGER_GAP_MIN_M, PLUNGER_GAP_MAX_M, n_gaps)
-    t = characteristic_tables(geom, gaps, PLUNGER_TABLE_CURRENTS_A, materials, order, progress=progress)
+    if executor is None:
+        t = characteristic_tables(geom, gaps, PLUNGER_TABLE_CURRENTS_A, materials, order, progress=progress)
+    else:
+        futures = [executor.submit(characteristic_tables, geom, [g], PLUNGER_TABLE_CURRENTS_A, materials, order)
+                   for g in gaps]
+        parts = []
+        for f in futures:
+            parts.append(f.result())
+            if progress is not None:
+                progress(1)
+        t = {k: np.vstack([p[k] for p in parts]) for k in ("flux_linkage_Wb", "force_N")}
+        t["newton_iterations"] = sum(p["newton_iterations"] for p in parts)
     names = sorted({m.name for m in materials.values()})
     return xr.Dataset({"flux_linkage_Wb": (("gap_m", "current_A"), t["flux_linkage_Wb"], {"units": "Wb"}),
                        "force_N": (("gap_m", "current_A"), t["force_N"], {"units": "N",

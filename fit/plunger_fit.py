@@ -23,7 +23,6 @@ weighting are :func:`fit.forms_fit.fit_form`'s.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -31,15 +30,14 @@ from numpy.typing import ArrayLike
 
 from geometry.plunger import PLUNGER_GAP_MAX_M, PlungerGeometry
 from lpm.forms import PLUNGER_FORMS, FringingParams, LeakageParams, TwoReluctanceParams
-from lpm.published import HALF_STROKE_M
+from lpm.published import HALF_STROKE_M, MU0
 from lpm.saturable import SaturableParams
 
 from .forms_fit import FormFit, fit_form
 
 __all__ = ["PLUNGER_FIT_CURRENTS_A", "PLUNGER_FORCE_FLOOR_N", "PLUNGER_TARGETS", "plunger_starts",
-           "fit_plunger_forms", "targets_met", "params_record"]
+           "fit_plunger_forms", "targets_met"]
 
-MU0 = 4e-7 * math.pi
 #: The currents [A] the plunger's fit covers (its tables' range).
 PLUNGER_FIT_CURRENTS_A = (0.05, 3.0)
 #: Forces [N] below this are not fitted: the relative error of a few hundred mN is the table's noise.
@@ -96,9 +94,3 @@ def fit_plunger_forms(geom: PlungerGeometry, gap_m: ArrayLike, current_A: ArrayL
 def targets_met(fit: FormFit) -> dict[str, bool]:
     """Return, per target of :data:`PLUNGER_TARGETS`, whether ``fit`` meets it."""
     return {k: bool(getattr(fit, k) <= v) for k, v in PLUNGER_TARGETS.items()}
-
-
-def params_record(fit: FormFit) -> dict:
-    """Return the JSON record of one fit (:meth:`FormFit.summary`) with the targets it meets."""
-    return {**fit.summary(), "targets_met": targets_met(fit), "form_parameters": list(
-        f.name for f in dataclasses.fields(fit.params))}

@@ -48,6 +48,7 @@ def test_the_lookup_tables_reproduce_the_fea_table_and_carry_units(plunger_fit):
     (["tables", "--actuator", "plunger", "--magnet", "opener"], "--magnet belongs to the hinged actuator"),
     (["tables", "--actuator", "plunger", "--grid", "quick"], "--grid belongs to the hinged actuator"),
     (["tables", "--gaps", "6"], "--gaps belongs to the plunger actuator"),
+    (["tables", "--actuator", "plunger", "--verbose"], "--verbose belongs to the hinged actuator"),
     (["tables", "--actuator", "plunger", "--gaps", "2"], "--gaps 2"),
     (["fit", "--actuator", "plunger", "--magnet", "closer"], "--magnet belongs to the hinged actuator"),
     (["tables", "--actuator", "cylinder"], "invalid choice: 'cylinder'"),
@@ -135,3 +136,14 @@ def test_a_plunger_config_that_cannot_be_built_is_one_line_exit_2_and_writes_not
     rc = pipeline.main(["tables", "--config", str(cfg), "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and word in err[0] and str(cfg) in err[0] and not out.exists(), err
+
+
+def test_the_table_solved_in_workers_is_the_serial_one_bit_for_bit(plunger_fit, tmp_path):
+    """The fixture's table came from a pool of the machine's cores (one gap per task); this one in process."""
+    assert pipeline.main(["tables", "--actuator", "plunger", "--order", "1", "--gaps", "4", "--workers", "1",
+                          "--out", str(tmp_path), "--json"]) == 0
+    serial = xr.load_dataset(tmp_path / "fea_plunger.nc", engine="h5netcdf")
+    pooled = xr.load_dataset(plunger_fit / "fea_plunger.nc", engine="h5netcdf")
+    for v in ("flux_linkage_Wb", "force_N"):
+        assert (serial[v].values == pooled[v].values).all(), v
+    assert serial.attrs["newton_iterations"] == pooled.attrs["newton_iterations"]
