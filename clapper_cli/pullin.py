@@ -122,11 +122,17 @@ def _relative(ours: dict, ref: dict) -> dict:
 
 
 def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int = 12, tables: str | None = None,
-                 geom: PlungerGeometry | None = None) -> dict:
-    """Solve (or read) the tables, run the pull-in, compare with the library's FEA; write the files."""
+                 geom: PlungerGeometry | None = None, table: xr.Dataset | None = None) -> dict:
+    """Solve (or read) the tables, run the pull-in, compare with the library's FEA; write the files.
+
+    ``table``: the checked table of the file ``tables``, when the caller has read it already.
+    """
     geom = geom or PlungerGeometry()
     nc = os.path.join(out, "fea_plunger.nc")
-    ds = read_table(tables) if tables else write_plunger_table(geom, order, n_gaps, nc)
+    if table is not None:
+        ds = table
+    else:
+        ds = read_table(tables) if tables else write_plunger_table(geom, order, n_gaps, nc)
     act = TableActuator(ds["gap_m"].values, ds["current_A"].values, ds["flux_linkage_Wb"].values,
                         ds["force_N"].values)
     res = pull_in(act, settings)
@@ -155,9 +161,11 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
 
 def command(args: argparse.Namespace) -> int:
     """Run ``pull-in``."""
-    geom = load_config(args.config).plunger
-    if args.tables and os.path.isfile(args.tables):  # the armature's mass from the geometry the table is of
-        geom = table_geometry(read_table(args.tables))
+    if args.tables and not os.path.isfile(args.tables):
+        raise UsageError(f"--tables {args.tables}: no such file")
+    table = read_table(args.tables) if args.tables else None  # checked before anything is written
+    # the armature's mass from the geometry the table is of, else the config's
+    geom = table_geometry(table) if table is not None else load_config(args.config).plunger
     if args.load_kg < 0 or args.spring_N_per_m < 0:
         raise UsageError("--load-kg and --spring-N-per-m must not be negative")
     if args.identify_eddy and args.eddy_R_ohm:
@@ -170,10 +178,6 @@ def command(args: argparse.Namespace) -> int:
                                   eddy_R_ohm=args.eddy_R_ohm)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.tables and not os.path.isfile(args.tables):
-        raise UsageError(f"--tables {args.tables}: no such file")
-    if args.tables:
-        read_table(args.tables)  # checked before anything is written
     if not 4 <= args.gaps <= 60:
         raise UsageError(f"--gaps {args.gaps}: between 4 and 60 gaps")
     out = writable_dir(args.out)
@@ -185,7 +189,7 @@ def command(args: argparse.Namespace) -> int:
     if not args.tables:
         print(f"solving the plunger's tables: {args.gaps} gaps x {PLUNGER_TABLE_CURRENTS_A.size - 1} currents at "
               f"P{args.order} ...", file=sys.stderr, flush=True)
-    doc = pullin_stage(out, settings, args.order, args.gaps, args.tables, geom)
+    doc = pullin_stage(out, settings, args.order, args.gaps, args.tables, geom, table)
     if eddy is not None:
         doc["eddy_identification"] = eddy
         write_text_atomic(doc["files"]["summary"], strict_json.dumps(doc, indent=1))
