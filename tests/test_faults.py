@@ -209,8 +209,11 @@ def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path)
 _UNDER_A_MEMORY_LIMIT = """
 import os, resource, sys
 import numpy, scipy.sparse.linalg, skfem, gmsh  # the footprint of every import, before the limit
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.backends.backend_agg, matplotlib.pyplot, PIL.Image, meshio  # loaded lazily by --export
 import pipeline
-import fem.static
+import clapper_cli.static, fem.static, fem.export, fem.figures
 def vm_bytes():
     with open("/proc/self/status") as fh:
         return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
@@ -225,7 +228,8 @@ def test_running_out_of_memory_is_one_line_and_writes_nothing(tmp_path, mesh_sca
     """400 MB of address space beyond the imports: the default mesh solves, a 4x finer one does not fit.
 
     It was a MemoryError traceback from SuperLU.  (SuperLU is chosen because MKL maps its libraries
-    lazily and aborts by itself when a mapping is refused.)
+    lazily and aborts by itself when a mapping is refused; for the same reason everything the command
+    loads lazily, matplotlib's Agg backend among them, is imported before the limit.)
     """
     out = tmp_path / "export"
     r = subprocess.run([sys.executable, "-c", _UNDER_A_MEMORY_LIMIT, "400", "static", "--magnet", "opener",
@@ -237,5 +241,6 @@ def test_running_out_of_memory_is_one_line_and_writes_nothing(tmp_path, mesh_sca
         assert r.returncode == 0 and (out / "problem.json").exists(), r.stderr[-2000:]
     else:
         assert r.returncode == 1 and len(lines) == 1, r.stderr[-2000:]
-        assert lines[0].startswith(f"error: out of memory under {out};"), lines
+        # SuperLU's C code may have printed "malloc fails for ..." (no newline) to the same stream first
+        assert f"error: out of memory under {out};" in lines[0], lines
         assert not out.exists()
