@@ -14,7 +14,7 @@ import os
 import sys
 from concurrent.futures import BrokenExecutor
 
-from lpm.atomic import disk_full, quiet_full_disk_errors
+from lpm.atomic import disk_full, exception_chain, quiet_full_disk_errors
 from lpm.errors import InputError
 
 from .errors import Interrupted, Stopped, UsageError
@@ -91,13 +91,7 @@ def _where(args) -> str:
 
 def _caused_by(exc: BaseException, kind: type) -> bool:
     """Whether ``exc`` or anything in its cause/context chain is a ``kind``."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, kind):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
+    return any(isinstance(e, kind) for e in exception_chain(exc))
 
 
 def _terminate_as_interrupt():

@@ -110,7 +110,6 @@ def command(args: argparse.Namespace) -> int:
     check("--mesh-scale", args.mesh_scale)
     if args.export and os.path.exists(args.export) and not os.path.isdir(args.export):
         raise UsageError(f"--export {args.export}: is a file; give a directory (it is created if missing)")
-    cfg = load_config(args.config)
     out = solve_static(cfg, args.magnet, args.gap_mm, args.mmf_At, mesh_scale=args.mesh_scale, boundary=args.boundary,
                        element_order=args.element_order, export=args.export)
     if args.json:

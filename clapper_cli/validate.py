@@ -150,7 +150,6 @@ def command(args: argparse.Namespace) -> int:
     if args.order is not None or args.positions_mm is not None:
         raise UsageError("validate: --order and --positions-mm belong to --actuator plunger")
     args.tables = args.tables or "out"
-    cfg = load_config(args.config)
     measured = args.measured or example_path()
     turns = {m: cfg.actuator.magnet(m).turns for m in ("opener", "closer")}
     try:

@@ -21,7 +21,7 @@ import sys
 import tempfile
 
 __all__ = ["atomic_path", "write_text_atomic", "write_bytes_atomic", "publish", "save_figure",
-           "remove_stale_temporaries", "disk_full", "quiet_full_disk_errors"]
+           "remove_stale_temporaries", "disk_full", "exception_chain", "quiet_full_disk_errors"]
 
 
 def _umask() -> int:
@@ -125,15 +125,21 @@ def disk_full(exc: BaseException) -> str | None:
     The libraries report it in several ways: an ``OSError`` with ``ENOSPC``/``EDQUOT`` (Python's own
     writes), or an error of HDF5 or netCDF whose message quotes the system's ("No space left on device").
     """
+    for e in exception_chain(exc):
+        if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+            return f" writing {e.filename}" if e.filename else ""
+        if "No space left on device" in str(e) or "Disk quota exceeded" in str(e):
+            return ""
+    return None
+
+
+def exception_chain(exc: BaseException | None):
+    """Yield ``exc`` and what caused it (``__cause__``, else ``__context__``), each once."""
     seen = set()
     while exc is not None and id(exc) not in seen:
         seen.add(id(exc))
-        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
-            return f" writing {exc.filename}" if exc.filename else ""
-        if "No space left on device" in str(exc) or "Disk quota exceeded" in str(exc):
-            return ""
+        yield exc
         exc = exc.__cause__ or exc.__context__
-    return None
 
 
 def _quiet_when_full(default, unraisable: bool = True):

@@ -206,6 +206,10 @@ def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path)
         _kill_all(procs)
 
 
+#: BLAS and OpenMP without their thread pools: a pool that cannot map a thread's stack under the limit can
+#: wait forever (seen once in the full suite) instead of failing
+_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
 _UNDER_A_MEMORY_LIMIT = """
 import os, resource, sys
 import numpy, scipy.sparse.linalg, skfem, gmsh  # the footprint of every import, before the limit
@@ -235,7 +239,7 @@ def test_running_out_of_memory_is_one_line_and_writes_nothing(tmp_path, mesh_sca
     r = subprocess.run([sys.executable, "-c", _UNDER_A_MEMORY_LIMIT, "400", "static", "--magnet", "opener",
                         "--gap-mm", "0.5", "--mmf-At", "1000", "--element-order", "2", "--mesh-scale",
                         str(mesh_scale), "--export", str(out)], cwd=ROOT, capture_output=True, text=True,
-                       timeout=300, env={**os.environ, "CLAPPER_LINEAR_SOLVER": "superlu"})
+                       timeout=300, env={**os.environ, "CLAPPER_LINEAR_SOLVER": "superlu", **_ONE_THREAD})
     lines = r.stderr.strip().splitlines()
     if fits:  # the control: the limit is not so tight that every solve fails
         assert r.returncode == 0 and (out / "problem.json").exists(), r.stderr[-2000:]
