@@ -11,7 +11,17 @@ import argparse
 import importlib
 from dataclasses import dataclass
 
-from clapper_control.config import CONTROLLERS, ESTIMATORS, LEVER_CONVENTIONS, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from clapper_control.config import (
+    CONTROLLERS,
+    ESTIMATORS,
+    LEVER_CONVENTIONS,
+    PULLIN_LOAD_KG,
+    PULLIN_TIME_S,
+    PULLIN_VOLTAGE_V,
+    SENSING,
+    STIFFNESS_ESTIMATES,
+    SimConfig,
+)
 from fem.grids import GRIDS, MAX_POINTS
 from lpm.published import CONTROL_PERIOD_S, TABLE_B2_VALUES, THESIS_GAPS_MM
 
@@ -267,9 +277,15 @@ def _transient(sub: argparse._SubParsersAction) -> None:
 def _simulate(sub: argparse._SubParsersAction) -> None:
     """Add the ``simulate`` subcommand (defaults from ``clapper_cli.config.SimulateSettings`` and ``SimConfig``)."""
     d, c = SimulateSettings(), SimConfig()
-    sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures")
+    sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures "
+                                         "(plunger: its pull-in stroke)")
+    sm.add_argument("--actuator", choices=["hinged", "plunger"],
+                    help="the family (default hinged): the hinged valve's controlled cycles, or the plunger's pull-in "
+                         "stroke on its FEA tables (as pull-in runs it; docs/plunger.md)")
     sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
-                                    "default: the published Table B.1 LPM for both")
+                                    "default: the published Table B.1 LPM for both. Plunger: the directory of "
+                                    "tables --actuator plunger (its fea_plunger.nc; default: solve the tables)")
+    _stroke_options(sm, "plunger: ", with_defaults=False)
     sm.add_argument("--cycles", type=whole, default=d.cycles, help="engine cycles (an opening and a closing each)")
     sm.add_argument("--evo-bar", default=d.evo_bar, help="P, random:LO:HI or alternate:LO:HI [bar gauge]")
     sm.add_argument("--rpm", type=real, default=0.0, help="engine speed for the piston motion (0: fixed volume)")
@@ -285,19 +301,10 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
                          "state (ideal, a reference only)")
     sm.add_argument("--lever-convention", choices=list(LEVER_CONVENTIONS), default="energy",
                     help="'thesis' multiplies the magnet forces by l_m/l_v as (4.19)-(4.20) do (not energy-consistent)")
-    sm.add_argument("--current-noise-A", type=real, default=c.current_noise_A,
-                    help="Hall sensor noise (standard deviation)")
-    sm.add_argument("--flux-noise-Wb", type=real, default=c.flux_noise_Wb,
-                    help="flux integrator noise (standard deviation)")
-    sm.add_argument("--flux-drift-Wb-per-s", type=real, default=c.flux_drift_Wb_per_s,
-                    help="flux integrator drift c_fd")
-    sm.add_argument("--adc-bits", type=whole, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
-    sm.add_argument("--noise-free", action="store_true",
-                    help="noise-free sensors, the reference case: no noise, quantisation or drift (overrides the "
-                         "four sensor flags above)")
+    _sensor_options(sm, c)
     sm.add_argument("--eddy-R-ohm", type=real,
-                    help="eddy-current LPM in the plant: parallel resistance [ohm] "
-                         "(default: from DIR/transient_summary.json with --model, else none)")
+                    help="eddy-current LPM in the plant: parallel resistance [ohm] (default: from "
+                         "DIR/transient_summary.json with --model, plunger DIR/transient_plunger.json, else none)")
     sm.add_argument("--controller-model", metavar="DIR2",
                     help="the controller's model from another identification (another mesh, geometry or steel); "
                          "the plant stays --model's")
@@ -346,14 +353,41 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.set_defaults(func=Command("clapper_cli.simulate"))
 
 
+def _sensor_options(sm: argparse.ArgumentParser, c: SimConfig) -> None:
+    """Add ``simulate``'s sensor options (their defaults: ``c``, the realistic sensors)."""
+    sm.add_argument("--current-noise-A", type=real, default=c.current_noise_A,
+                    help="Hall sensor noise (standard deviation)")
+    sm.add_argument("--flux-noise-Wb", type=real, default=c.flux_noise_Wb,
+                    help="flux integrator noise (standard deviation)")
+    sm.add_argument("--flux-drift-Wb-per-s", type=real, default=c.flux_drift_Wb_per_s,
+                    help="flux integrator drift c_fd")
+    sm.add_argument("--adc-bits", type=whole, default=c.adc_bits, help="ADC resolution of both sensors (0: none)")
+    sm.add_argument("--noise-free", action="store_true",
+                    help="noise-free sensors, the reference case: no noise, quantisation or drift (overrides the "
+                         "four sensor flags above)")
+
+
+def _stroke_options(p: argparse.ArgumentParser, prefix: str, with_defaults: bool) -> None:
+    """Add the plunger's pull-in stroke options (``pull-in``, and ``simulate --actuator plunger`` with ``prefix``).
+
+    ``with_defaults`` False: they default to None (given or not: the hinged simulation refuses them).
+    """
+    def default(v):
+        return v if with_defaults else None
+    p.add_argument("--voltage-V", type=real, default=default(PULLIN_VOLTAGE_V),
+                   help=prefix + f"voltage step on the 10 ohm coil (default {PULLIN_VOLTAGE_V:g})")
+    p.add_argument("--load-kg", type=real, default=default(PULLIN_LOAD_KG),
+                   help=prefix + f"load mass on the armature (default {PULLIN_LOAD_KG:g})")
+    p.add_argument("--spring-N-per-m", type=real, default=default(0.0), help=prefix + "return spring (default none)")
+    p.add_argument("--t-end-ms", type=real, default=default(PULLIN_TIME_S * 1e3),
+                   help=prefix + f"simulated time (default {PULLIN_TIME_S * 1e3:g} ms)")
+
+
 def _pullin(sub: argparse._SubParsersAction) -> None:
     """Add the ``pull-in`` subcommand."""
     p = sub.add_parser("pull-in", help="the plunger's pull-in stroke on its FEA tables vs the Modelica library's FEA")
-    p.add_argument("--voltage-V", type=real, default=12.0, help="voltage step on the 10 ohm coil (default 12)")
+    _stroke_options(p, "", with_defaults=True)
     p.add_argument("--config", help="TOML config file: its [plunger] dimensions (with --tables: the table's own)")
-    p.add_argument("--load-kg", type=real, default=0.01, help="load mass on the armature (default 0.01)")
-    p.add_argument("--spring-N-per-m", type=real, default=0.0, help="return spring (default none)")
-    p.add_argument("--t-end-ms", type=real, default=16.0, help="simulated time (default 16 ms)")
     p.add_argument("--order", type=whole, choices=[1, 2], default=2, help="element order of the tables (default 2)")
     p.add_argument("--gaps", type=whole, default=12, help="gaps of the tables, log-spaced 0.25-5 mm (default 12)")
     p.add_argument("--tables", help="read the tables from this fea_plunger.nc instead of solving them")

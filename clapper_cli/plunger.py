@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from fit.io import write_lookup
+from fit.io import PLUNGER_TRANSIENT_FILE, plunger_transient_document, write_lookup
 from fit.lookup import LookupResolution, build_lookup
 from fit.plunger_fit import (
     PLUNGER_FIT_CURRENTS_A,
@@ -163,10 +163,8 @@ def plunger_transient_command(args: argparse.Namespace, geom: PlungerGeometry) -
     rows = [f"{g:g},{t:.9g},{i:.9g},{lam:.9g}\n" for g, c in zip(gaps_mm, cases, strict=True)
             for t, i, lam in zip(c["t_s"], c["current_A"], c["flux_linkage_Wb"], strict=True)]
     write_text_atomic(csv_path, "gap_mm,t_s,current_A,flux_linkage_Wb\n" + "".join(rows))
-    doc = {"actuator": "plunger", "cases": [{k: v for k, v in c.items() if not isinstance(v, np.ndarray)}
-                                            for c in cases],
-           "note": "solid 9SMnPb28 steel at 6 MS/m; R_e dissipates the FEA's eddy loss for its flux trace",
-           "files": {"trace": csv_path, "summary": os.path.join(out, "transient_plunger.json")}}
+    doc = plunger_transient_document([{k: v for k, v in c.items() if not isinstance(v, np.ndarray)} for c in cases],
+                                     {"trace": csv_path, "summary": os.path.join(out, PLUNGER_TRANSIENT_FILE)})
     write_text_atomic(doc["files"]["summary"], strict_json.dumps(doc, indent=1))
     if emit(doc, args.json):
         for c in doc["cases"]:

@@ -16,9 +16,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from clapper_control.config import PULLIN_LOAD_KG, PULLIN_TIME_S
 from clapper_control.pullin import PullInSettings
 from fem.axisym import PLUNGER_TABLE_CURRENTS_A
 from fem.sweep import process_pool, stop_pool
+from fit.io import PLUNGER_TRANSIENT_FILE, plunger_transient_document
 from fit.reference import plunger_fea_reference
 from geometry.plunger import PlungerGeometry
 from lpm import strict_json
@@ -48,13 +50,13 @@ def _validation_job(job):
 def _transient_job(out, geom, quick):
     info = identify_eddy(geom, PLUNGER_CONDUCTIVITY_S_PER_M, size_scale=2.0 if quick else 1.0,
                          t_end_s=2e-3 if quick else 4e-3)
-    path = os.path.join(out, "transient_plunger.json")
-    write_text_atomic(path, strict_json.dumps(info, indent=1))
+    path = os.path.join(out, PLUNGER_TRANSIENT_FILE)
+    write_text_atomic(path, strict_json.dumps(plunger_transient_document([info], {"summary": path}), indent=1))
     return [path], info, None
 
 
 def _pullin_job(out, geom, n_gaps):
-    settings = PullInSettings(mass_kg=geom.armature_mass_kg + 0.01, t_end_s=0.016)
+    settings = PullInSettings(mass_kg=geom.armature_mass_kg + PULLIN_LOAD_KG, t_end_s=PULLIN_TIME_S)
     doc = pullin_stage(out, settings, 1, n_gaps, None, geom)
     return list(doc["files"].values()), {k: doc[k] for k in ("ours", "reference", "relative_difference",
                                                               "energy_J", "current_at_0.1ms_A")}, None
@@ -106,7 +108,8 @@ def _report(out: str, recs: dict, wall_s: float, geom: PlungerGeometry) -> dict:
            f"- conductivity {t['conductivity_S_per_m'] / 1e6:g} MS/m; eddy loss {t['eddy_loss_J'] * 1e3:.2f} mJ; "
            f"energy books closed to {t['energy_balance_error']:.1e}",
            f"- eddy branch R_e = {t['R_e_ohm']:.1f} ohm (coil-referred, from the loss)", "",
-           "## Pull-in from 5 mm (12 V, armature + 0.01 kg, P1 tables; no eddy branch: the library's FEA has none)",
+           f"## Pull-in from 5 mm (12 V, armature + {PULLIN_LOAD_KG:g} kg, P1 tables; no eddy branch: the library's "
+           "FEA has none)",
            "",
            "| | this project | library FEA | difference |", "|---|---|---|---|"]
     o, r, d = p["ours"], p["reference"], p["relative_difference"]

@@ -13,16 +13,23 @@ from clapper_control.config import NOISE_FREE, SimConfig
 from clapper_control.figures import simulation_figures
 from clapper_control.simulation import Scenario, pressure_sequence, run_simulation
 from clapper_control.study import thesis_comparison
-from fit.io import ModelError, load_model
+from fit.io import PLUNGER_TRANSIENT_FILE, ModelError, load_model, read_plunger_eddy_resistance
 from fit.model import IdentifiedModel
 from lpm import strict_json
 from lpm.atomic import save_figure, write_text_atomic
 
-from .common import emit, writable_dir
+from . import pullin
+from .common import emit, refuse_plunger_options, writable_dir
 from .errors import UsageError
+from .parsers import build_parser
+from .plunger import PLUNGER_TABLE_FILE
 from .ranges import check
 
 __all__ = ["command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
+
+#: The options ``simulate --actuator plunger`` takes (every other one is the hinged simulation's).
+PLUNGER_OPTIONS = ("actuator", "model", "eddy_R_ohm", "out", "json", "quiet", "func",
+                   "voltage_V", "load_kg", "spring_N_per_m", "t_end_ms")
 
 FIGURE_FILES = {"traces": "simulate_traces.png", "phase_plane": "simulate_phase_plane.png",
                 "histograms": "simulate_impact_histograms.png"}
@@ -114,8 +121,36 @@ def _models(args):
     return model, ctrl
 
 
+def _plunger(args: argparse.Namespace) -> int:
+    """Run ``simulate --actuator plunger``: ``pull-in`` with its defaults, on ``--model``'s tables and eddy branch."""
+    tree = build_parser()
+    hinged = vars(tree.parse_args(["simulate"]))
+    given = ["--" + k.replace("_", "-") for k, v in vars(args).items() if k not in PLUNGER_OPTIONS and v != hinged[k]]
+    if given:
+        raise UsageError(f"simulate --actuator plunger: {', '.join(given)} belongs to the hinged actuator")
+    stroke = tree.parse_args(["pull-in"])
+    for k in ("voltage_V", "load_kg", "spring_N_per_m", "t_end_ms", "eddy_R_ohm"):
+        if getattr(args, k) is not None:
+            setattr(stroke, k, getattr(args, k))
+    stroke.out, stroke.json = args.out, args.json
+    if args.model is not None:
+        stroke.tables = os.path.join(args.model, PLUNGER_TABLE_FILE)
+        if not os.path.isfile(stroke.tables):
+            raise UsageError(f"--model {args.model}: no {PLUNGER_TABLE_FILE} (run tables --actuator plunger first)")
+        summary = os.path.join(args.model, PLUNGER_TRANSIENT_FILE)
+        if args.eddy_R_ohm is None and os.path.isfile(summary):
+            try:
+                stroke.eddy_R_ohm = read_plunger_eddy_resistance(summary)
+            except ModelError as exc:
+                raise UsageError(f"--model {exc}") from None
+    return pullin.command(stroke)
+
+
 def command(args: argparse.Namespace) -> int:
-    """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study)."""
+    """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study; the plunger: its pull-in)."""
+    if args.actuator == "plunger":
+        return _plunger(args)
+    refuse_plunger_options(args, "simulate", "voltage_V", "load_kg", "spring_N_per_m", "t_end_ms")
     cfg = _sim_config(args)
     model, ctrl_model = _models(args)
     out = writable_dir(args.out)

@@ -22,7 +22,7 @@ __all__ = ["MagnetSettings", "SimConfig", "BridgeSettings", "HoldSettings", "Sen
            "FeedforwardSettings", "LawSettings", "ReferenceSettings", "LandingSettings", "StiffnessSettings",
            "NOISE_FREE", "CONTROLLERS", "ESTIMATORS", "SENSING", "STIFFNESS_ESTIMATES", "LEVER_CONVENTIONS",
            "OPENER_SETTINGS",
-           "CLOSER_SETTINGS"]
+           "CLOSER_SETTINGS", "PULLIN_VOLTAGE_V", "PULLIN_LOAD_KG", "PULLIN_TIME_S"]
 
 CONTROLLERS = ("profile", "flatness", "pi", "lti-linear", "lti-saturable")
 #: The state estimators (``SimConfig.estimator``): the extended Kalman filter or the fixed-pole observer.
@@ -33,6 +33,11 @@ SENSING = ("flux", "ideal")
 #: How the magnet forces enter the mechanics (``clapper_control.models.control_magnets``): valve-equivalent
 #: from the coenergy, or times l_m/l_v as the thesis' (4.19)-(4.20) do.
 LEVER_CONVENTIONS = ("energy", "thesis")
+#: The Modelica library's pull-in experiment of the plunger (``ComparisonPullInStroke``, docs/plunger.md): a 12 V
+#: step, a 0.01 kg load on the armature, and the length of its FEA reference trace that we compare with.
+PULLIN_VOLTAGE_V = 12.0
+PULLIN_LOAD_KG = 0.01
+PULLIN_TIME_S = 0.016
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import RectBivariateSpline
 
+from .config import PULLIN_LOAD_KG, PULLIN_VOLTAGE_V
+
 __all__ = ["PullInSettings", "TableActuator", "pull_in", "figures_of_merit"]
 
 
@@ -31,9 +33,10 @@ __all__ = ["PullInSettings", "TableActuator", "pull_in", "figures_of_merit"]
 class PullInSettings:
     """The pull-in experiment (defaults: the Modelica library's ``ComparisonPullInStroke``)."""
 
-    voltage_V: float = 12.0
+    voltage_V: float = PULLIN_VOLTAGE_V
     resistance_ohm: float = 10.0
-    mass_kg: float = 0.01
+    #: the moving mass: armature plus load (the default is the load alone)
+    mass_kg: float = PULLIN_LOAD_KG
     x_start_m: float = 5e-3
     x_min_m: float = 0.25e-3
     x_max_m: float = 5e-3

@@ -5,10 +5,13 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import pipeline
 from clapper_control.pullin import PullInSettings, TableActuator, figures_of_merit, pull_in
+from fit.io import PLUNGER_TRANSIENT_FILE, plunger_transient_document
 from fit.reference import plunger_pullin_reference
+from lpm.atomic import write_text_atomic
 
 
 def _linear_tables(L_H=0.04, k_N_per_A2=0.0):
@@ -80,6 +83,23 @@ def test_the_pull_in_on_the_plungers_fea_tables_agrees_with_the_librarys_fea_unt
                         "--json"])
     again = json.loads(capsys.readouterr().out)
     assert rc == 0 and again["ours"] == doc["ours"]
+    # simulate --actuator plunger is the same stroke on --model's tables ...
+    rc = pipeline.main(["simulate", "--actuator", "plunger", "--model", str(tmp_path), "--out", str(tmp_path / "sim"),
+                        "--json"])
+    sim = json.loads(capsys.readouterr().out)
+    assert rc == 0 and sim["ours"] == doc["ours"] and sim["eddy_R_ohm"] is None
+    # ... with the eddy branch of the transient summary's case nearest 1 mm
+    write_text_atomic(str(tmp_path / PLUNGER_TRANSIENT_FILE), json.dumps(plunger_transient_document(
+        [{"gap_m": 5e-3, "R_e_ohm": 900.0}, {"gap_m": 1.2e-3, "R_e_ohm": 150.0}], {})))
+    rc = pipeline.main(["simulate", "--actuator", "plunger", "--model", str(tmp_path), "--out", str(tmp_path / "sim"),
+                        "--json"])
+    eddy = json.loads(capsys.readouterr().out)
+    assert rc == 0 and eddy["eddy_R_ohm"] == 150.0
+    assert eddy["ours"]["first_contact_s"] > doc["ours"]["first_contact_s"]  # the eddy currents delay the stroke
+    rc = pipeline.main(["simulate", "--actuator", "plunger", "--model", str(tmp_path), "--eddy-R-ohm", "300",
+                        "--voltage-V", "14", "--out", str(tmp_path / "sim"), "--json"])
+    given = json.loads(capsys.readouterr().out)
+    assert rc == 0 and given["eddy_R_ohm"] == 300.0 and given["settings"]["voltage_V"] == 14.0
 
 
 @pytest.mark.parametrize("args, word", [(["--load-kg", "-1"], "must not be negative"),
@@ -94,3 +114,33 @@ def test_pull_in_bad_input_is_one_line_exit_2(tmp_path, capsys, args, word):
     rc = pipeline.main(["pull-in", *args, "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 2 and word in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--actuator", "plunger", "--cycles", "5"], "--cycles belongs to the hinged actuator"),
+    (["--actuator", "plunger", "--controller", "pi", "--rpm", "3000"], "--rpm, --controller belongs to the hinged"),
+    (["--voltage-V", "12"], "simulate --actuator hinged: --voltage-V belongs to the plunger"),
+    (["--actuator", "hinged", "--t-end-ms", "5"], "--t-end-ms belongs to the plunger"),
+    (["--actuator", "plunger", "--model", "/no/such/dir"], "no fea_plunger.nc"),
+    (["--actuator", "plunger", "--load-kg", "-1"], "must not be negative")])
+def test_simulate_plunger_bad_input_is_one_line_exit_2(tmp_path, capsys, args, word):
+    """Each family's simulation refuses the other's options before anything is solved or written."""
+    out = tmp_path / "x"
+    rc = pipeline.main(["simulate", *args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and word in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_simulate_plunger_refuses_a_damaged_transient_summary(tmp_path, capsys):
+    """The eddy branch read back from ``--model`` is checked: another family's summary, or R_e <= 0, is one line."""
+    ds = xr.Dataset()  # any file stands for the tables: the summary is read (and refused) first
+    ds.to_netcdf(tmp_path / "fea_plunger.nc")
+    for doc, word in (({"cases": [{"gap_m": 1e-3, "R_e_ohm": 100.0}]}, "not the plunger's transient summary"),
+                      (plunger_transient_document([{"gap_m": 1e-3, "R_e_ohm": -3.0}], {}), "-3.0 ohm"),
+                      (plunger_transient_document([{"gap_m": 1e-3}], {}), "no R_e_ohm")):
+        (tmp_path / PLUNGER_TRANSIENT_FILE).write_text(json.dumps(doc))
+        rc = pipeline.main(["simulate", "--actuator", "plunger", "--model", str(tmp_path), "--out",
+                            str(tmp_path / "x")])
+        err = capsys.readouterr().err
+        assert rc == 2 and word in err and PLUNGER_TRANSIENT_FILE in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "x").exists()
