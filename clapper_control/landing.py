@@ -35,6 +35,7 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M, MAGNETS
 
 from .config import CONTROLLERS, LawSettings, ReferenceSettings, SimConfig
 from .flatness import Reference, control_voltage, flat_states, force_derivatives, gains, optimise_reference, quintic
+from .profile_kernel import profile_kernel
 
 __all__ = ["NOMINAL_REFERENCE_LAWS", "nominal_references", "CorrectedReference", "FlatnessLanding", "ProfileLanding",
            "PILanding", "LTILanding", "LandingLaw", "landing_law"]
@@ -355,16 +356,10 @@ class ProfileLanding(FlatnessLanding):
         # the natural profile, integrated from the seat outward: the pull F = k y - F_pre + F_d - m dec rises at
         # the fraction rho of the bridge's rate, v (k + m d(dec)/dg) = rho dF/dt; dec(0) = 0, v(0) = v_f.
         # The smallest rho (from profile_slew_fraction up to 1) whose profile reaches v0 at the engagement gap.
+        integrate = profile_kernel()
         for rho in np.arange(self.rho, 1.0001, 0.1):
             rate = rho * F_lam * max(cfg.supply_V - c.R * i_s, 1.0)
-            vn, dn = np.empty(n + 1), np.empty(n + 1)
-            v, dec = vf, 0.0
-            vn[0], dn[0] = v, dec
-            for j in range(1, n + 1):
-                Fp = max(m.k_N_per_m * (HALF_STROKE_M - gs[j - 1]) - self.F_pre + F_d - m.m_kg * dec, 1e-3)
-                dec += max(rate * math.sqrt(Fp / F_seat) / (m.m_kg * v) - m.k_N_per_m / m.m_kg, 0.0) * h
-                v = math.sqrt(v * v + 2 * dec * h)
-                vn[j], dn[j] = v, dec
+            vn, dn = integrate(gs, h, m.k_N_per_m, m.m_kg, self.F_pre, F_d, F_seat, float(rate), vf, HALF_STROKE_M)
             if np.interp(gi, gs, vn) >= v0:
                 break
         self.rho_used, self.rate_N_per_s, self.F_seat_N = float(rho), float(rate), float(F_seat)

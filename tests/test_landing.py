@@ -9,7 +9,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
+from clapper_control import plant_kernel as pk
 from clapper_control.config import CLOSER_SETTINGS, OPENER_SETTINGS, SimConfig
 from clapper_control.cycle import CycleSimulation, simulate_cycles
 from clapper_control.feedforward import capture_current
@@ -17,6 +19,7 @@ from clapper_control.landing import ProfileLanding, nominal_references
 from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.observer import Observer
 from clapper_control.plant import ENERGY_NAMES
+from clapper_control.profile_kernel import natural_profile, profile_kernel
 from clapper_control.records import Sample
 from clapper_control.simulation import Scenario, run_simulation
 from clapper_control.stiffness import flight_stiffness
@@ -141,6 +144,49 @@ def test_the_profile_law_reference_is_voltage_feasible_and_joins_engagement_to_s
     assert (law.rho_used > cfg.profile_slew_fraction) == (v0 > 1.5)
     # its duration is the time the profile takes, between the two constant-speed bounds
     assert g0 / v0 < law.tf < g0 / cfg.v_final_m_per_s
+
+
+def test_the_profile_kernel_converges_at_first_order_to_its_ode():
+    """``natural_profile`` is explicit Euler on d(v^2)/dg = 2 dec, d(dec)/dg = max(rate sqrt(F/F_s)/(m v) - k/m, 0):
+    against scipy's solution of that ODE (rtol 1e-11) the speed's error halves with the step (first order) and
+    is below 0.2 % at the controller's 2 um, here over 1.5 mm with the clamp at 0 active over most of it."""
+    m = TABLE_B2
+    k, mm, F_pre, F_d, rate, vf = m.k_N_per_m, m.m_kg, m.F_v_N, 20.0, 3e4, 0.05
+    F_seat, G = k * HALF_STROKE_M - F_pre + F_d, 1.5e-3
+
+    def rhs(g, z):
+        F = max(k * (HALF_STROKE_M - g) - F_pre + F_d - mm * z[1], 1e-3)
+        return [2.0 * z[1], max(rate * np.sqrt(F / F_seat) / (mm * np.sqrt(z[0])) - k / mm, 0.0)]
+
+    ref = solve_ivp(rhs, (0.0, G), [vf * vf, 0.0], rtol=1e-11, atol=1e-14, dense_output=True)
+    err, clamped = [], 0
+    for h in (2e-6, 1e-6):
+        gs = np.arange(int(round(G / h)) + 1) * h
+        v, dec = natural_profile(gs, h, k, mm, F_pre, F_d, F_seat, rate, vf, HALF_STROKE_M)
+        err.append(np.max(np.abs(v - np.sqrt(ref.sol(gs)[0]))))
+        clamped = max(clamped, int(np.sum(np.diff(dec) == 0.0)))
+    assert 1.9 < err[0] / err[1] < 2.1 and err[0] < 2e-3 * np.sqrt(ref.y[0, -1])
+    assert clamped > 300
+
+
+@pytest.mark.extras
+def test_the_compiled_profile_kernel_gives_the_interpreted_ones_numbers():
+    """``natural_profile`` compiled by numba against the same function interpreted, at 300 random plans over the
+    range the controller meets (spring 0.5-1.5 x, gas and bias forces -50..300 N, seat pulls 1-400 N, pull rates
+    1e3-1e6 N/s, 2-1501 steps): bit-identical here, 1e-12 relative allows a different libm."""
+    if not pk.HAVE_NUMBA:
+        pytest.skip("numba is not installed: the profile is integrated interpreted only")
+    compiled, m = profile_kernel(compiled=True), TABLE_B2
+    assert compiled is not natural_profile
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        h = 2e-6
+        gs = np.arange(int(rng.integers(2, 1502))) * h
+        args = (gs, h, m.k_N_per_m * rng.uniform(0.5, 1.5), m.m_kg, m.F_v_N * rng.uniform(0.9, 1.1),
+                rng.uniform(-50.0, 300.0), rng.uniform(1.0, 400.0), 10 ** rng.uniform(3.0, 6.0),
+                rng.uniform(0.01, 0.2), HALF_STROKE_M)
+        for a, b in zip(natural_profile(*args), compiled(*args), strict=True):
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=0.0)
 
 
 def _engaged_profile_law(**settings):
