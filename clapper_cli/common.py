@@ -26,9 +26,9 @@ def stderr_line(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def refuse_hinged_options(args: argparse.Namespace, command: str, *dests: str) -> None:
-    """One line and exit 2 if any option ``dests`` (argparse names) was given to ``command --actuator plunger``."""
-    _refuse_family_options(args, command, "plunger", "hinged", dests)
+def refuse_hinged_options(args: argparse.Namespace, command: str, *dests: str, family: str = "plunger") -> None:
+    """One line and exit 2 if any option ``dests`` (argparse names) was given to ``command --actuator family``."""
+    _refuse_family_options(args, command, family, "hinged", dests)
 
 
 def refuse_plunger_options(args: argparse.Namespace, command: str, *dests: str) -> None:

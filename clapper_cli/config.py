@@ -1,8 +1,9 @@
 """The run's configuration: one TOML file, typed sections whose defaults come from the library dataclasses.
 
-Tables ``[actuator]`` (``family = "hinged"`` or ``"plunger"``: the family a command works on when it is not
-given ``--actuator``), ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``), ``[plunger]``
-(``geometry.plunger.PlungerGeometry``), ``[mesh]`` (``geometry.MeshSettings``), ``[solver]``
+Tables ``[actuator]`` (``family = "hinged"``, ``"plunger"`` or another family of ``geometry.families``: the family
+a command works on when it is not given ``--actuator``), ``[opener]``, ``[closer]`` (``geometry.MagnetGeometry``),
+one table per family with dimensions of its own, named after it (``[plunger]``:
+``geometry.plunger.PlungerGeometry``), ``[mesh]`` (``geometry.MeshSettings``), ``[solver]``
 (``fem.SolverSettings``), ``[transient]`` (:class:`TransientSettings`), ``[simulate]``
 (:class:`SimulateSettings`) and the top-level key ``materials_dir``.  Every key is optional; an unknown
 key, a value of the wrong type or out of its range is a :class:`~clapper_cli.errors.UsageError`.
@@ -19,16 +20,24 @@ from clapper_control.simulation import pressure_sequence
 from fem.driver import SolverSettings
 from fem.io import read_toml
 from geometry import Actuator, GeometryError, actuator_from_dict
-from geometry.plunger import PlungerGeometry
+from geometry.families import FAMILIES as _FAMILIES
+from geometry.families import geometry_class
 
 from .errors import UsageError
 from .ranges import RANGES, check
 from .settings import SimulateSettings, TransientSettings
 
-__all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver", "FAMILIES", "family_of"]
+__all__ = ["Config", "TransientSettings", "SimulateSettings", "load_config", "check_solver", "family_of",
+           "family_geometry"]
 
-#: The actuator families (``--actuator``, ``[actuator] family``).
-FAMILIES = ("hinged", "plunger")
+
+def _own_tables() -> tuple[str, ...]:
+    """Return the families (``geometry.families``) whose dimensions are a table of their own: all but the hinged."""
+    return tuple(f.name for f in _FAMILIES.values() if f.geometry is not None)
+
+
+def _default_geometries() -> dict:
+    return {name: geometry_class(_FAMILIES[name])() for name in _own_tables()}
 
 
 @dataclass(frozen=True)
@@ -41,12 +50,28 @@ class Config:
     transient: TransientSettings = field(default_factory=TransientSettings)
     simulate: SimulateSettings = field(default_factory=SimulateSettings)
     family: str = "hinged"
-    plunger: PlungerGeometry = field(default_factory=PlungerGeometry)
+    #: per family with a table of its own (``[plunger]``, ...) its dimensions
+    geometries: dict = field(default_factory=_default_geometries)
+
+    def geometry(self, name: str):
+        """Return the dimensions of family ``name`` (its config table over the published defaults)."""
+        return self.geometries[name]
+
+    @property
+    def plunger(self):
+        """The plunger family's dimensions (``[plunger]``)."""
+        return self.geometries["plunger"]
 
 
 def family_of(args, cfg: Config) -> str:
     """Return the family a command works on: ``--actuator`` if given, else the config's ``[actuator] family``."""
     return getattr(args, "actuator", None) or cfg.family
+
+
+def family_geometry(args, cfg: Config):
+    """Return the dimensions of the axisymmetric family the command works on, or None for a planar one."""
+    name = family_of(args, cfg)
+    return cfg.geometry(name) if _FAMILIES[name].symmetry == "axisymmetric" else None
 
 
 def _typed(value, default, where):
@@ -131,11 +156,12 @@ def load_config(path: str | None) -> Config:
     if path is None:
         return Config()
     raw = read_toml(path, "config", UsageError)
-    allowed = {"actuator", "opener", "closer", "plunger", "mesh", "solver", "materials_dir", "transient", "simulate"}
+    allowed = {"actuator", "opener", "closer", *_own_tables(), "mesh", "solver", "materials_dir", "transient",
+               "simulate"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise UsageError(f"config {path}: unknown key {unknown[0]!r}")
-    for k in ("actuator", "opener", "closer", "plunger", "mesh", "solver"):
+    for k in ("actuator", "opener", "closer", *_own_tables(), "mesh", "solver"):
         if k in raw and not isinstance(raw[k], dict):
             raise UsageError(f"config {path}: {k!r} must be a table")
     try:
@@ -155,7 +181,7 @@ def load_config(path: str | None) -> Config:
     sm = _section(raw, "simulate", SimulateSettings, path)
     _check_downstream(tr, sm, path)
     return Config(actuator=act, solver=solver, materials_dir=md, transient=tr, simulate=sm,
-                  family=_family(raw, path), plunger=_plunger(raw, path))
+                  family=_family(raw, path), geometries={n: _dimensions(raw, path, n) for n in _own_tables()})
 
 
 def _family(raw: dict, path: str) -> str:
@@ -164,23 +190,27 @@ def _family(raw: dict, path: str) -> str:
     if unknown:
         raise UsageError(f"config {path}: unknown key 'actuator.{unknown[0]}'")
     family = sec.get("family", "hinged")
-    if family not in FAMILIES:
-        raise UsageError(f"config {path}: actuator.family {family!r}: one of {', '.join(FAMILIES)}")
+    if family not in _FAMILIES:
+        raise UsageError(f"config {path}: actuator.family {family!r}: one of {', '.join(_FAMILIES)}")
     return family
 
 
-def _plunger(raw: dict, path: str) -> PlungerGeometry:
-    """Return the ``[plunger]`` table over the library's dimensions (one line for a dimension that cannot be built)."""
-    sec = raw.get("plunger", {})
-    base = PlungerGeometry()
-    names = {f.name for f in dataclasses.fields(PlungerGeometry)} - {"name"}
+def _dimensions(raw: dict, path: str, name: str):
+    """Return family ``name``'s table ``[name]`` over its published dimensions (one line for one that cannot be built).
+
+    A key is a field of the family's dimensions (``geometry.families.geometry_class``) but its ``name``; a field
+    whose default is None (the plunger's coil inner radius: from the other dimensions) takes a number.
+    """
+    cls = geometry_class(_FAMILIES[name])
+    sec, base = raw.get(name, {}), cls()
+    names = {f.name for f in dataclasses.fields(cls)} - {"name"}
     kw = {}
     for k, v in sec.items():
         if k not in names:
-            raise UsageError(f"config {path}: unknown key 'plunger.{k}'")
-        default = 0.0 if k == "coil_inner_radius_m" else getattr(base, k)
-        kw[k] = _typed(v, default, f"config {path}: plunger.{k}")
+            raise UsageError(f"config {path}: unknown key '{name}.{k}'")
+        default = getattr(base, k)
+        kw[k] = _typed(v, 0.0 if default is None else default, f"config {path}: {name}.{k}")
     try:
-        return PlungerGeometry(**kw)
+        return cls(**kw)
     except GeometryError as exc:
         raise UsageError(f"config {path}: {exc}") from None

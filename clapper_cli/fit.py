@@ -17,7 +17,7 @@ from lpm.atomic import write_text_atomic
 from lpm.published import MAGNETS
 
 from .common import emit, read_table, writable_dir
-from .config import family_of, load_config
+from .config import family_geometry, load_config
 from .errors import UsageError
 from .plunger import fit_command
 from .ranges import check
@@ -57,8 +57,9 @@ def fit_stage(datasets: dict, out: str, *, lookup_scale: float = 1.0, header_flo
 
 def command(args: argparse.Namespace) -> int:
     """Run ``fit``."""
-    if family_of(args, load_config(args.config)) == "plunger":
-        return fit_command(args)
+    geom = family_geometry(args, load_config(args.config))
+    if geom is not None:
+        return fit_command(args, geom)
     magnets = list(MAGNETS) if args.magnet in (None, "both") else [args.magnet]
     datasets = {m: read_table(args.tables, m) for m in magnets}
     out = writable_dir(args.out or args.tables)

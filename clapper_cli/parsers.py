@@ -23,6 +23,7 @@ from clapper_control.config import (
     SimConfig,
 )
 from fem.grids import GRIDS, MAX_POINTS
+from geometry.families import family_names
 from lpm.published import CONTROL_PERIOD_S, TABLE_B2_VALUES, THESIS_GAPS_MM
 
 from .errors import UsageError
@@ -114,7 +115,7 @@ def build_parser(prog: str = "pipeline.py", version_action: type[argparse.Action
 def _static(sub: argparse._SubParsersAction) -> None:
     """Add the ``static`` subcommand."""
     s = sub.add_parser("static", help="one nonlinear magnetostatic solve")
-    s.add_argument("--actuator", choices=["hinged", "plunger"],
+    s.add_argument("--actuator", choices=family_names(),
                    help=FAMILY_HELP + "hinged or the axisymmetric plunger (docs/plunger.md)")
     s.add_argument("--magnet", choices=["opener", "closer"], help="hinged: the magnet (required)")
     s.add_argument("--gap-mm", type=real, required=True,
@@ -154,7 +155,7 @@ def _calibrate(sub: argparse._SubParsersAction) -> None:
 def _tables(sub: argparse._SubParsersAction) -> None:
     """Add the ``tables`` subcommand."""
     t = sub.add_parser("tables", help="regenerate the static FEA tables over an air-gap x MMF grid")
-    t.add_argument("--actuator", choices=["hinged", "plunger"],
+    t.add_argument("--actuator", choices=family_names(),
                    help=FAMILY_HELP + "hinged: both magnets over the air-gap x MMF grid; plunger: the axisymmetric "
                         "solenoid over gap x current into fea_plunger.nc (docs/plunger.md)")
     t.add_argument("--magnet", choices=["opener", "closer", "both"],
@@ -192,7 +193,7 @@ def _fit(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser("fit", help="refit the LPM to the FEA tables; lookup tables and C header; gas f1 fit")
     f.add_argument("--tables", default="out", help="directory with fea_<magnet>.nc")
     f.add_argument("--out", help="output directory (default: the tables directory)")
-    f.add_argument("--actuator", choices=["hinged", "plunger"],
+    f.add_argument("--actuator", choices=family_names(),
                    help=FAMILY_HELP + "hinged: both magnets' fea_<magnet>.nc; plunger: fea_plunger.nc, every plunger "
                         "form (lpm.forms.PLUNGER_FORMS) into lpm_plunger.json and lookup_plunger.nc")
     f.add_argument("--magnet", choices=["opener", "closer", "both"], help="hinged: which magnet to fit (default: both)")
@@ -213,7 +214,7 @@ def _validate(sub: argparse._SubParsersAction) -> None:
                                       "(default: the example generated from the published LPM, NOT measured)")
     v.add_argument("--magnet", choices=["opener", "closer"],
                    help="hinged: the magnet of a CSV without a magnet column (default: the opener)")
-    v.add_argument("--actuator", choices=["hinged", "plunger"],
+    v.add_argument("--actuator", choices=family_names(),
                    help=FAMILY_HELP + "hinged: force data against the tables and the LPM; plunger: the axisymmetric "
                         "FEA against the Modelica library's FEA at 1.2 A (about 2 s per position at P2)")
     v.add_argument("--order", type=whole, choices=[1, 2], help="plunger: element order (default 2)")
@@ -240,7 +241,7 @@ def _transient(sub: argparse._SubParsersAction) -> None:
     """Add the ``transient`` subcommand."""
     d = TransientSettings()
     tr = sub.add_parser("transient", help="transient eddy-current FEA at a fixed gap vs hybrid and LPM")
-    tr.add_argument("--actuator", choices=["hinged", "plunger"],
+    tr.add_argument("--actuator", choices=family_names(),
                     help=FAMILY_HELP + "hinged: the thesis pulse on one magnet; plunger: a voltage step at 0.25, 1 and "
                          "5 mm (or --gap-mm), energy books and the eddy branch R_e of each (docs/plunger.md)")
     tr.add_argument("--magnet", choices=["opener", "closer"],
@@ -279,7 +280,7 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     d, c = SimulateSettings(), SimConfig()
     sm = sub.add_parser("simulate", help="controller simulation: cycles with gas disturbance, statistics, figures "
                                          "(plunger: its pull-in stroke)")
-    sm.add_argument("--actuator", choices=["hinged", "plunger"],
+    sm.add_argument("--actuator", choices=family_names(),
                     help="the family (default hinged): the hinged valve's controlled cycles, or the plunger's pull-in "
                          "stroke on its FEA tables (as pull-in runs it; docs/plunger.md)")
     sm.add_argument("--model", help="directory from 'fit' (FEA tables as plant, identified LPM as controller); "
@@ -428,7 +429,7 @@ def _run(sub: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
     r = sub.add_parser("run", help="main job on the default model: tables -> fits -> validation -> transient -> "
                                    "controller simulations -> report")
-    r.add_argument("--actuator", choices=["hinged", "plunger"],
+    r.add_argument("--actuator", choices=family_names(),
                    help=FAMILY_HELP + "hinged: the thesis actuator; plunger: the Modelica library's solenoid, "
                         "validated against its FEA (docs/plunger.md)")
     r.add_argument("--config", help="TOML config file (default: the built-in model)")

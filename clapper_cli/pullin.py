@@ -25,7 +25,8 @@ from fem.materials import STEEL_9SMNPB28
 from fem.sweep import process_pool, stop_pool
 from fit.eddy import eddy_resistance_from_loss
 from fit.reference import plunger_pullin_reference
-from geometry.plunger import ARMATURE, STATOR, PlungerGeometry, build_plunger_mesh
+from geometry.families import family, geometry_class
+from geometry.plunger import ARMATURE, STATOR, PlungerGeometry
 from lpm import strict_json
 from lpm.atomic import atomic_path, save_figure, write_text_atomic
 from lpm.figure import fixed_layout, new_figure
@@ -34,7 +35,13 @@ from .common import emit, writable_dir
 from .config import load_config
 from .errors import UsageError
 
-__all__ = ["command", "pullin_stage", "write_plunger_table", "read_table"]
+__all__ = ["command", "pullin_stage", "write_plunger_table", "read_table", "table_file", "table_geometry"]
+
+
+def table_file(name: str) -> str:
+    """Return the file name of an axisymmetric family's gap x current table (``fea_<name>.nc``)."""
+    return f"fea_{name}.nc"
+
 
 def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: str, progress=None,
                         workers: int = 1) -> xr.Dataset:
@@ -56,18 +63,18 @@ def write_plunger_table(geom: PlungerGeometry, order: int, n_gaps: int, path: st
     return ds
 
 
-def table_geometry(ds: xr.Dataset) -> PlungerGeometry:
-    """Return the geometry a plunger table was solved for (its ``geometry`` attribute)."""
+def table_geometry(ds: xr.Dataset):
+    """Return the geometry a table was solved for: its family's dimensions (``actuator``) from ``geometry``."""
     try:
-        return PlungerGeometry(**json.loads(ds.attrs["geometry"]))
+        return geometry_class(family(ds.attrs["actuator"]))(**json.loads(ds.attrs["geometry"]))
     except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(f"the plunger table has no readable geometry ({exc})") from None
+        raise UsageError(f"the {ds.attrs.get('actuator', 'plunger')} table has no readable geometry ({exc})") from None
 
 
-def read_table(path: str) -> xr.Dataset:
-    """Return the checked plunger table of ``path`` (``fem.io.read_plunger_table``); UsageError if unusable."""
+def read_table(path: str, name: str = "plunger") -> xr.Dataset:
+    """Return the checked table of family ``name`` in ``path`` (``fem.io.read_plunger_table``); UsageError if not."""
     try:
-        return read_plunger_table(path)
+        return read_plunger_table(path, name)
     except TableError as exc:
         raise UsageError(str(exc)) from None
 
@@ -82,7 +89,7 @@ def identify_eddy(geom: PlungerGeometry, conductivity_S_per_m: float, gap_m: flo
     flux-linkage arrays (``t_s``, ``current_A``, ``flux_linkage_Wb``).
     """
     mats = {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}
-    model = build_axisym_model(build_plunger_mesh(geom, gap_m, size_scale=size_scale), mats, 1)
+    model = build_axisym_model(geom.mesh(gap_m, size_scale=size_scale), mats, 1)
     sigma = {STATOR: conductivity_S_per_m, ARMATURE: conductivity_S_per_m}
     r = transient_step_response(model, sigma, voltage_V, geom.resistance_ohm, dt_s, t_end_s, theta=theta)
     out = {"R_e_ohm": eddy_resistance_from_loss(r["t_s"], r["flux_linkage_Wb"], float(r["eddy_J"][-1])),
@@ -128,11 +135,12 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
     ``table``: the checked table of the file ``tables``, when the caller has read it already.
     """
     geom = geom or PlungerGeometry()
-    nc = os.path.join(out, "fea_plunger.nc")
+    name = geom.name
+    nc = os.path.join(out, table_file(name))
     if table is not None:
         ds = table
     else:
-        ds = read_table(tables) if tables else write_plunger_table(geom, order, n_gaps, nc)
+        ds = read_table(tables, name) if tables else write_plunger_table(geom, order, n_gaps, nc)
     act = TableActuator(ds["gap_m"].values, ds["current_A"].values, ds["flux_linkage_Wb"].values,
                         ds["force_N"].values)
     res = pull_in(act, settings)
@@ -140,7 +148,7 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
     fr = figures_of_merit(ref["t_s"], ref["x_m"], ref["current_A"], settings.x_min_m)
     ours = {k: res[k] for k in _FIGURES}
     rel = _relative(ours, fr)
-    csv_path, png_path = os.path.join(out, "pullin_plunger.csv"), os.path.join(out, "pullin_plunger.png")
+    csv_path, png_path = os.path.join(out, f"pullin_{name}.csv"), os.path.join(out, f"pullin_{name}.png")
     with atomic_path(csv_path) as tmp:
         cols = np.column_stack([res[k] for k in ("t_s", "x_m", "v_m_per_s", "i_A", "lambda_Wb", "force_N")])
         np.savetxt(tmp, cols, delimiter=",", header="t_s,x_m,v_m_per_s,i_A,lambda_Wb,force_N", comments="",
@@ -154,8 +162,8 @@ def pullin_stage(out: str, settings: PullInSettings, order: int = 2, n_gaps: int
            "current_at_0.1ms_A": {"ours": float(np.interp(1e-4, res["t_s"], res["i_A"])),
                                   "reference": float(np.interp(1e-4, ref["t_s"], ref["current_A"]))},
            "files": {"tables": tables or nc, "trace": csv_path, "figure": png_path}}
-    write_text_atomic(os.path.join(out, "pullin_plunger.json"), strict_json.dumps(doc, indent=1))
-    doc["files"]["summary"] = os.path.join(out, "pullin_plunger.json")
+    write_text_atomic(os.path.join(out, f"pullin_{name}.json"), strict_json.dumps(doc, indent=1))
+    doc["files"]["summary"] = os.path.join(out, f"pullin_{name}.json")
     return doc
 
 
@@ -163,9 +171,10 @@ def command(args: argparse.Namespace) -> int:
     """Run ``pull-in``."""
     if args.tables and not os.path.isfile(args.tables):
         raise UsageError(f"--tables {args.tables}: no such file")
-    table = read_table(args.tables) if args.tables else None  # checked before anything is written
+    name = getattr(args, "family", None) or "plunger"  # simulate --actuator NAME runs this command for its family
+    table = read_table(args.tables, name) if args.tables else None  # checked before anything is written
     # the armature's mass from the geometry the table is of, else the config's
-    geom = table_geometry(table) if table is not None else load_config(args.config).plunger
+    geom = table_geometry(table) if table is not None else load_config(args.config).geometry(name)
     if args.load_kg < 0 or args.spring_N_per_m < 0:
         raise UsageError("--load-kg and --spring-N-per-m must not be negative")
     if args.identify_eddy and args.eddy_R_ohm:

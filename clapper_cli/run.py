@@ -35,7 +35,7 @@ from lpm.circuit import thesis_waveform
 from lpm.published import MAGNETS
 
 from .common import connect, refuse_hinged_options, stderr_line, writable_dir
-from .config import Config, family_of, load_config
+from .config import Config, family_geometry, load_config
 from .errors import UsageError
 from .export import FORMATS, export_stage
 from .fit import fit_stage
@@ -321,10 +321,11 @@ def command(args: argparse.Namespace) -> int:
     if args.workers is not None:
         check("--workers", args.workers, integer=True)
     cfg = load_config(args.config)
-    if family_of(args, cfg) == "plunger":
-        refuse_hinged_options(args, "run", "scheduler")
+    geom = family_geometry(args, cfg)
+    if geom is not None:
+        refuse_hinged_options(args, "run", "scheduler", family=geom.name)
         summary = run_plunger(writable_dir(args.out), quick=args.quick, workers=args.workers,
-                              log=None if args.quiet else stderr_line, geom=cfg.plunger)
+                              log=None if args.quiet else stderr_line, geom=geom)
     else:
         out = writable_dir(args.out)
         summary = run_all(cfg, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,

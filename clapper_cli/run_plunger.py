@@ -20,15 +20,15 @@ from clapper_control.config import PULLIN_LOAD_KG, PULLIN_TIME_S
 from clapper_control.pullin import PullInSettings
 from fem.axisym import PLUNGER_TABLE_CURRENTS_A
 from fem.sweep import process_pool, stop_pool
-from fit.io import PLUNGER_TRANSIENT_FILE, plunger_transient_document
+from fit.io import plunger_transient_document, transient_file
 from fit.reference import plunger_fea_reference
 from geometry.plunger import PlungerGeometry
 from lpm import strict_json
 from lpm.atomic import write_text_atomic
 
 from .common import stderr_line
-from .plunger import PLUNGER_CONDUCTIVITY_S_PER_M, PLUNGER_TABLE_FILE, fit_plunger_stage
-from .pullin import identify_eddy, pullin_stage, read_table
+from .plunger import PLUNGER_CONDUCTIVITY_S_PER_M, fit_plunger_stage
+from .pullin import identify_eddy, pullin_stage, read_table, table_file
 from .report import markdown_to_html
 from .stages import Stages, file_digest, stage_hash
 from .validate import plunger_validation_stage
@@ -50,8 +50,9 @@ def _validation_job(job):
 def _transient_job(out, geom, quick):
     info = identify_eddy(geom, PLUNGER_CONDUCTIVITY_S_PER_M, size_scale=2.0 if quick else 1.0,
                          t_end_s=2e-3 if quick else 4e-3)
-    path = os.path.join(out, PLUNGER_TRANSIENT_FILE)
-    write_text_atomic(path, strict_json.dumps(plunger_transient_document([info], {"summary": path}), indent=1))
+    path = os.path.join(out, transient_file(geom.name))
+    doc = plunger_transient_document([info], {"summary": path}, geom.name)
+    write_text_atomic(path, strict_json.dumps(doc, indent=1))
     return [path], info, None
 
 
@@ -62,9 +63,9 @@ def _pullin_job(out, geom, n_gaps):
                                                               "energy_J", "current_at_0.1ms_A")}, None
 
 
-def _fit_job(out):
-    path = os.path.join(out, PLUNGER_TABLE_FILE)
-    doc = fit_plunger_stage(read_table(path), path, out)
+def _fit_job(out, name):
+    path = os.path.join(out, table_file(name))
+    doc = fit_plunger_stage(read_table(path, name), path, out)
     info = {"selected": doc["selected"], "targets_met": doc["targets_met"],
             "forms": {k: {q: f[q] for q in ("lambda_rel_rms", "lambda_rel_max", "force_rel_rms", "force_rel_max",
                                             "bic")} for k, f in doc["forms"].items()}}
@@ -120,9 +121,9 @@ def _report(out: str, recs: dict, wall_s: float, geom: PlungerGeometry) -> dict:
             md.append(f"| {label} | {o[key] * scale:.4g} {unit} | {r[key] * scale:.4g} {unit} | {d[key]:+.1%} |")
     figures = (["![validation against the library's FEA](validation_plunger_msl_fea.png)"] if v is not None else [])
     md += ["", *_fit_section(recs["plunger_fit"]["info"]), "## Figures", "", *figures,
-           "![pull-in against the library's FEA](pullin_plunger.png)", "", "## Provenance", "",
+           f"![pull-in against the library's FEA](pullin_{geom.name}.png)", "", "## Provenance", "",
            f"- tool: {version()}", f"- geometry: `{strict_json.dumps(dataclasses.asdict(geom))}`"]
-    md_path, html_path = os.path.join(out, "report_plunger.md"), os.path.join(out, "report_plunger.html")
+    md_path, html_path = (os.path.join(out, f"report_{geom.name}.{ext}") for ext in ("md", "html"))
     write_text_atomic(md_path, "\n".join(md) + "\n")
     write_text_atomic(html_path, markdown_to_html(md, out))
     return {"markdown": md_path, "html": html_path}
@@ -142,7 +143,7 @@ def run_plunger(out: str, *, quick: bool = False, workers: int | None = None,
     order = 1 if quick else 2
     ref = plunger_fea_reference()
     rows = [0, 3, ref["x_m"].size - 1] if quick else list(range(ref["x_m"].size))
-    base = stage_hash(dataclasses.asdict(geom), "plunger")
+    base = stage_hash(dataclasses.asdict(geom), geom.name)
     stages = Stages(out, log=log, plan=PLUNGER_RUN_STAGES)
     workers = workers or os.cpu_count() or 1
     v_inputs = stage_hash(base, rows, order)
@@ -157,8 +158,9 @@ def run_plunger(out: str, *, quick: bool = False, workers: int | None = None,
                 "plunger_pullin": stages.run("plunger_pullin",
                                              stage_hash(base, 1, n_gaps, PLUNGER_TABLE_CURRENTS_A.tolist()),
                                              lambda: _pullin_job(out, geom, n_gaps))[0]}
-        recs["plunger_fit"] = stages.run("plunger_fit", stage_hash(file_digest(os.path.join(out, PLUNGER_TABLE_FILE))),
-                                         lambda: _fit_job(out))[0]
+        table = os.path.join(out, table_file(geom.name))
+        recs["plunger_fit"] = stages.run("plunger_fit", stage_hash(file_digest(table)),
+                                         lambda: _fit_job(out, geom.name))[0]
         if validate:
             recs["plunger_validation"] = stages.run(
                 "plunger_validation", v_inputs,

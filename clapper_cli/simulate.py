@@ -13,8 +13,9 @@ from clapper_control.config import NOISE_FREE, SimConfig
 from clapper_control.figures import simulation_figures
 from clapper_control.simulation import Scenario, pressure_sequence, run_simulation
 from clapper_control.study import thesis_comparison
-from fit.io import PLUNGER_TRANSIENT_FILE, ModelError, load_model, read_plunger_eddy_resistance
+from fit.io import ModelError, load_model, read_plunger_eddy_resistance, transient_file
 from fit.model import IdentifiedModel
+from geometry.families import family
 from lpm import strict_json
 from lpm.atomic import save_figure, write_text_atomic
 
@@ -22,7 +23,7 @@ from . import pullin
 from .common import emit, refuse_plunger_options, writable_dir
 from .errors import UsageError
 from .parsers import build_parser
-from .plunger import PLUNGER_TABLE_FILE
+from .pullin import table_file
 from .ranges import check
 
 __all__ = ["command", "simulate_stage", "comparison_stage", "FIGURE_FILES"]
@@ -121,26 +122,26 @@ def _models(args):
     return model, ctrl
 
 
-def _plunger(args: argparse.Namespace) -> int:
-    """Run ``simulate --actuator plunger``: ``pull-in`` with its defaults, on ``--model``'s tables and eddy branch."""
+def _plunger(args: argparse.Namespace, name: str) -> int:
+    """Run ``simulate --actuator NAME`` (axisymmetric): ``pull-in``'s stroke on ``--model``'s tables and eddy branch."""
     tree = build_parser()
     hinged = vars(tree.parse_args(["simulate"]))
     given = ["--" + k.replace("_", "-") for k, v in vars(args).items() if k not in PLUNGER_OPTIONS and v != hinged[k]]
     if given:
-        raise UsageError(f"simulate --actuator plunger: {', '.join(given)} belongs to the hinged actuator")
+        raise UsageError(f"simulate --actuator {name}: {', '.join(given)} belongs to the hinged actuator")
     stroke = tree.parse_args(["pull-in"])
     for k in ("voltage_V", "load_kg", "spring_N_per_m", "t_end_ms", "eddy_R_ohm"):
         if getattr(args, k) is not None:
             setattr(stroke, k, getattr(args, k))
-    stroke.out, stroke.json = args.out, args.json
+    stroke.out, stroke.json, stroke.family = args.out, args.json, name
     if args.model is not None:
-        stroke.tables = os.path.join(args.model, PLUNGER_TABLE_FILE)
+        stroke.tables = os.path.join(args.model, table_file(name))
         if not os.path.isfile(stroke.tables):
-            raise UsageError(f"--model {args.model}: no {PLUNGER_TABLE_FILE} (run tables --actuator plunger first)")
-        summary = os.path.join(args.model, PLUNGER_TRANSIENT_FILE)
+            raise UsageError(f"--model {args.model}: no {table_file(name)} (run tables --actuator {name} first)")
+        summary = os.path.join(args.model, transient_file(name))
         if args.eddy_R_ohm is None and os.path.isfile(summary):
             try:
-                stroke.eddy_R_ohm = read_plunger_eddy_resistance(summary)
+                stroke.eddy_R_ohm = read_plunger_eddy_resistance(summary, name)
             except ModelError as exc:
                 raise UsageError(f"--model {exc}") from None
     return pullin.command(stroke)
@@ -148,8 +149,8 @@ def _plunger(args: argparse.Namespace) -> int:
 
 def command(args: argparse.Namespace) -> int:
     """Run ``simulate`` (or, with ``--thesis-comparison``, the Sec. 5.4.6 study; the plunger: its pull-in)."""
-    if args.actuator == "plunger":
-        return _plunger(args)
+    if args.actuator is not None and family(args.actuator).symmetry == "axisymmetric":
+        return _plunger(args, args.actuator)
     refuse_plunger_options(args, "simulate", "voltage_V", "load_kg", "spring_N_per_m", "t_end_ms")
     cfg = _sim_config(args)
     model, ctrl_model = _models(args)

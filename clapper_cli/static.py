@@ -20,11 +20,11 @@ from fem.driver import materials_for, solve_point
 from fem.export import export_problem
 from fem.materials import STEEL_9SMNPB28
 from geometry import GeometryError
-from geometry.plunger import ARMATURE, STATOR, PlungerGeometry, build_plunger_mesh
+from geometry.plunger import ARMATURE, STATOR, PlungerGeometry
 from lpm import strict_json
 
 from .common import gap_m, refuse_hinged_options
-from .config import Config, family_of, load_config
+from .config import Config, family_geometry, load_config
 from .errors import UsageError
 from .ranges import check
 
@@ -58,11 +58,12 @@ def solve_plunger_static(gap_mm: float, current_A: float, *, order: int = 2, mes
                          export: str | None = None, geom: PlungerGeometry | None = None) -> dict:
     """Solve the plunger at ``gap_mm`` and ``current_A``; return the JSON summary (exporting it to ``export``)."""
     t0 = time.perf_counter()
-    mesh = build_plunger_mesh(geom or PlungerGeometry(), gap_mm * 1e-3, size_scale=mesh_scale)
+    geom = geom or PlungerGeometry()
+    mesh = geom.mesh(gap_mm * 1e-3, size_scale=mesh_scale)
     model = build_axisym_model(mesh, {STATOR: STEEL_9SMNPB28, ARMATURE: STEEL_9SMNPB28}, order)
     sol = solve_axisym(model, current_A)
     lam = flux_linkage(model, sol)
-    out = {"actuator": "plunger", "gap_m": gap_mm * 1e-3, "current_A": current_A, "flux_linkage_Wb": lam,
+    out = {"actuator": geom.name, "gap_m": gap_mm * 1e-3, "current_A": current_A, "flux_linkage_Wb": lam,
            "inductance_H": lam / current_A if current_A else None, "armature_flux_Wb": armature_flux(model, sol),
            "force_N": maxwell_force_z(model, sol), "force_virtual_work_N": virtual_work_force_z(model, sol),
            "newton_iterations": sol.iterations, "residual": sol.residual, "converged": True,
@@ -74,7 +75,7 @@ def solve_plunger_static(gap_mm: float, current_A: float, *, order: int = 2, mes
 
 
 def _plunger(args: argparse.Namespace, geom: PlungerGeometry) -> int:
-    refuse_hinged_options(args, "static", "magnet", "mmf_At", "boundary")
+    refuse_hinged_options(args, "static", "magnet", "mmf_At", "boundary", family=geom.name)
     if args.current_A is None:
         raise UsageError("static --actuator plunger: give --current-A")
     if not (0.0 < args.current_A <= 20.0):
@@ -90,7 +91,7 @@ def _plunger(args: argparse.Namespace, geom: PlungerGeometry) -> int:
     if args.json:
         print(strict_json.dumps(out, indent=1))
     else:
-        print(f"plunger gap {args.gap_mm:g} mm, {args.current_A:g} A: lambda {out['flux_linkage_Wb']:.5f} Wb, L "
+        print(f"{geom.name} gap {args.gap_mm:g} mm, {args.current_A:g} A: lambda {out['flux_linkage_Wb']:.5f} Wb, L "
               f"{out['inductance_H']:.5f} H, armature flux {out['armature_flux_Wb']:.4e} Wb, F {out['force_N']:.3f} N "
               f"(virtual work {out['force_virtual_work_N']:.3f}), Newton {out['newton_iterations']} it")
     return 0
@@ -99,8 +100,9 @@ def _plunger(args: argparse.Namespace, geom: PlungerGeometry) -> int:
 def command(args: argparse.Namespace) -> int:
     """Run ``static``; exit status 1 if Newton did not converge."""
     cfg = load_config(args.config)
-    if family_of(args, cfg) == "plunger":
-        return _plunger(args, cfg.plunger)
+    geom = family_geometry(args, cfg)
+    if geom is not None:
+        return _plunger(args, geom)
     if args.magnet is None or args.mmf_At is None:
         raise UsageError("static: give --magnet and --mmf-At (or --actuator plunger with --current-A)")
     if args.current_A is not None:

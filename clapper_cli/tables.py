@@ -23,7 +23,7 @@ from lpm.atomic import remove_stale_temporaries, save_figure
 from lpm.published import MAGNETS
 
 from .common import connect, emit, parse_points, refuse_plunger_options, writable_dir
-from .config import Config, family_of, load_config
+from .config import Config, family_geometry, load_config
 from .errors import Interrupted, Stopped, UsageError
 from .parsers import DEFAULT_FIELD_POINTS
 from .plunger import tables_command
@@ -188,8 +188,9 @@ def _check_work(grid, n_magnets: int, workers: int, max_points: int, cluster: bo
 def command(args: argparse.Namespace) -> int:
     """Run ``tables``; exit 1 if a point did not converge, 130 on Ctrl-C."""
     cfg = load_config(args.config)
-    if family_of(args, cfg) == "plunger":
-        return tables_command(args, cfg.plunger)
+    geom = family_geometry(args, cfg)
+    if geom is not None:
+        return tables_command(args, geom)
     refuse_plunger_options(args, "tables", "gaps", "order")
     try:
         grid = load_grid_file(args.grid_file) if args.grid_file else GRIDS[args.grid or "thesis"]

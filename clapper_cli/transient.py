@@ -26,7 +26,7 @@ from lpm.circuit import Waveform, constant_waveform, thesis_waveform
 from lpm.published import THESIS_GAPS_MM
 
 from .common import emit, gap_m, writable_dir
-from .config import Config, family_of, load_config
+from .config import Config, family_geometry, load_config
 from .errors import UsageError
 from .plunger import plunger_transient_command
 from .ranges import check
@@ -195,8 +195,9 @@ def transient_stage(cfg: Config, magnet: str, gaps_mm: Sequence[float], waveform
 def command(args: argparse.Namespace) -> int:
     """Run ``transient``."""
     cfg = load_config(args.config)
-    if family_of(args, cfg) == "plunger":
-        return plunger_transient_command(args, cfg.plunger)
+    geom = family_geometry(args, cfg)
+    if geom is not None:
+        return plunger_transient_command(args, geom)
     d = TransientSettings()
     for name in ("voltage_V", "on_ms", "end_ms", "scheme", "dt_us"):  # the hinged pulse's defaults
         if getattr(args, name) is None:

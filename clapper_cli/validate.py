@@ -23,7 +23,7 @@ from lpm.atomic import atomic_path, save_figure
 from lpm.forms import form_force as lpm_force
 
 from .common import emit, read_table, refuse_hinged_options, writable_dir
-from .config import Config, family_of, load_config
+from .config import Config, family_geometry, load_config
 from .errors import UsageError
 
 __all__ = ["command", "validate_stage", "plunger_validation_stage"]
@@ -111,7 +111,7 @@ _HINGED_ONLY = ("measured", "magnet", "tables", "solve")
 
 
 def _plunger_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
-    refuse_hinged_options(args, "validate", *_HINGED_ONLY)
+    refuse_hinged_options(args, "validate", *_HINGED_ONLY, family=geom.name)
     if geom != PlungerGeometry():
         raise UsageError("validate --actuator plunger: the config's [plunger] dimensions differ from the Modelica "
                          "library's, whose FEA is the reference; validate the library's dimensions")
@@ -145,8 +145,9 @@ def _plunger_command(args: argparse.Namespace, geom: PlungerGeometry) -> int:
 def command(args: argparse.Namespace) -> int:
     """Run ``validate``."""
     cfg = load_config(args.config)
-    if family_of(args, cfg) == "plunger":
-        return _plunger_command(args, cfg.plunger)
+    geom = family_geometry(args, cfg)
+    if geom is not None:
+        return _plunger_command(args, geom)
     if args.order is not None or args.positions_mm is not None:
         raise UsageError("validate: --order and --positions-mm belong to --actuator plunger")
     args.tables = args.tables or "out"

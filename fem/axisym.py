@@ -38,11 +38,8 @@ from geometry.plunger import (
     AXIS,
     COIL,
     OUTER,
-    PLUNGER_GAP_MAX_M,
-    PLUNGER_GAP_MIN_M,
     STATOR,
     PlungerMesh,
-    build_plunger_mesh,
 )
 from lpm.published import NU0
 
@@ -313,7 +310,7 @@ def characteristic(geom, gaps_m, current_A: float, materials: dict, order: int =
             "newton_iterations", "nodes")
     out = {k: [] for k in keys}
     for gap in gaps_m:
-        mesh = build_plunger_mesh(geom, float(gap), size_scale=size_scale)
+        mesh = geom.mesh(float(gap), size_scale=size_scale)
         model = build_axisym_model(mesh, materials, order)
         sol = solve_axisym(model, current_A)
         lam = flux_linkage(model, sol)
@@ -343,7 +340,7 @@ def characteristic_tables(geom, gaps_m, currents_A, materials: dict, order: int 
     lam, force = np.zeros((gaps.size, cur.size)), np.zeros((gaps.size, cur.size))
     iterations = 0
     for a, gap in enumerate(gaps):
-        model = build_axisym_model(build_plunger_mesh(geom, float(gap), size_scale=size_scale), materials, order)
+        model = build_axisym_model(geom.mesh(float(gap), size_scale=size_scale), materials, order)
         psi = None
         for k, i in enumerate(cur):
             if i == 0.0:
@@ -363,7 +360,7 @@ PLUNGER_TABLE_CURRENTS_A = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.
 
 
 def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None, executor=None):
-    """Return the plunger's characteristic table as an ``xarray.Dataset`` with units (written as ``fea_plunger.nc``).
+    """Return the characteristic table of an axisymmetric family's ``geom`` (``fea_<name>.nc``), with units.
 
     ``n_gaps`` gaps log-spaced from the stop at 0.25 mm to 5 mm (denser towards the stop) x
     :data:`PLUNGER_TABLE_CURRENTS_A`; flux linkage [Wb] and the Maxwell-stress force [N] (negative: closing).
@@ -375,7 +372,7 @@ def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None,
 
     import xarray as xr
 
-    gaps = np.geomspace(PLUNGER_GAP_MIN_M, PLUNGER_GAP_MAX_M, n_gaps)
+    gaps = np.geomspace(*geom.gap_range_m, n_gaps)  # between the family's stops
     if executor is None:
         t = characteristic_tables(geom, gaps, PLUNGER_TABLE_CURRENTS_A, materials, order, progress=progress)
     else:
@@ -394,6 +391,6 @@ def plunger_table(geom, n_gaps: int, order: int, materials: dict, progress=None,
                                                                           "note": "negative: closing the gap"})},
                       coords={"gap_m": ("gap_m", gaps, {"units": "m"}),
                               "current_A": ("current_A", PLUNGER_TABLE_CURRENTS_A, {"units": "A"})},
-                      attrs={"actuator": "plunger", "element_order": order, "material": ", ".join(names),
+                      attrs={"actuator": geom.name, "element_order": order, "material": ", ".join(names),
                              "geometry": json.dumps(dataclasses.asdict(geom), sort_keys=True),
                              "newton_iterations": int(t["newton_iterations"])})

@@ -10,6 +10,7 @@ import tomllib
 import numpy as np
 import xarray as xr
 
+from geometry.families import family, geometry_class
 from lpm import strict_json
 from lpm.atomic import atomic_path, write_text_atomic
 from lpm.circuit import Waveform
@@ -131,21 +132,22 @@ def _check_table_schema(path: str, ds: xr.Dataset, magnet: str | None) -> None:
         raise TableError(f"{path}: {exc}") from None
 
 
-def read_plunger_table(path: str) -> xr.Dataset:
-    """Open a plunger table (``fem.axisym.plunger_table``, ``fea_plunger.nc``) and check what it holds.
+def read_plunger_table(path: str, family_name: str = "plunger") -> xr.Dataset:
+    """Open the table of an axisymmetric family (``fem.axisym.plunger_table``, ``fea_<name>.nc``) and check it.
 
-    The two variables on (gap_m, current_A) with their units, the family named in it, strictly increasing
-    axes within the stoppers (0.25-5 mm) and 0-100 A, finite values, a flux linkage that is not negative and a
-    force that closes the gap.  :class:`TableError` names the file and the problem.
+    The two variables on (gap_m, current_A) with their units, the family ``family_name`` named in it, strictly
+    increasing axes within the family's stoppers (the plunger's 0.25-5 mm, with a margin) and 0-100 A, finite
+    values, a flux linkage that is not negative and a force that closes the gap.  :class:`TableError` names the
+    file and the problem.
     """
     try:
         with xr.open_dataset(path, engine="h5netcdf") as lazy:
             want = {"flux_linkage_Wb": "Wb", "force_N": "N"}
             bad = [v for v, u in want.items() if v not in lazy or lazy[v].attrs.get("units") != u
                    or lazy[v].dims != ("gap_m", "current_A")]
-            if bad or lazy.attrs.get("actuator") != "plunger":
-                raise TableError(f"{path}: not a plunger table of this tool (no {', '.join(bad) or 'actuator'} as "
-                                 "written by tables --actuator plunger)")
+            if bad or lazy.attrs.get("actuator") != family_name:
+                raise TableError(f"{path}: not a {family_name} table of this tool (no {', '.join(bad) or 'actuator'} "
+                                 f"as written by tables --actuator {family_name})")
             if lazy.sizes["gap_m"] * lazy.sizes["current_A"] > TABLE_MAX_POINTS:
                 raise TableError(f"{path}: more than {TABLE_MAX_POINTS} points; not read")
             ds = lazy.load()
@@ -154,7 +156,8 @@ def read_plunger_table(path: str) -> xr.Dataset:
             raise
         raise TableError(f"{path}: not a readable netCDF file ({exc})") from None
     g, c = ds.gap_m.values, ds.current_A.values
-    for name, a, lo, hi in (("gap_m", g, 0.2e-3, 5.2e-3), ("current_A", c, 0.0, 100.0)):
+    stops = geometry_class(family(family_name)).gap_range_m
+    for name, a, lo, hi in (("gap_m", g, 0.8 * stops[0], 1.04 * stops[1]), ("current_A", c, 0.0, 100.0)):
         if a.size < 4 or not (np.all(np.isfinite(a)) and np.all(np.diff(a) > 0) and a[0] >= lo and a[-1] <= hi):
             raise TableError(f"{path}: the {name} axis must be at least 4 strictly increasing values in "
                              f"[{lo:g}, {hi:g}]")

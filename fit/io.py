@@ -33,8 +33,8 @@ from .model import IdentifiedModel, eddy_resistance_of, hysteresis_of, identifie
 
 __all__ = ["ModelError", "write_identification", "write_lookup", "read_lookup", "save_model", "load_model",
            "load_identified", "write_transient_summary", "read_eddy_resistance", "read_gas_shape", "MODEL_FILES",
-           "GAS_SHAPE_KEYS", "PLUNGER_TRANSIENT_FILE", "PLUNGER_EDDY_GAP_M", "plunger_transient_document",
-           "read_plunger_eddy_resistance"]
+           "GAS_SHAPE_KEYS", "PLUNGER_TRANSIENT_FILE", "transient_file", "PLUNGER_EDDY_GAP_M",
+           "plunger_transient_document", "read_plunger_eddy_resistance"]
 
 #: The files a model directory must have (``fea_*.nc``, ``gas_f1.json``, ``transient_summary.json`` are optional).
 MODEL_FILES = ("lookup_opener.nc", "lookup_closer.nc", "lpm_opener.json", "lpm_closer.json")
@@ -179,34 +179,39 @@ def _read_summary(directory: str) -> tuple[dict | None, dict | None]:
     return eddy, hyst
 
 
+def transient_file(name: str) -> str:
+    """Return the transient summary's file name of axisymmetric family ``name`` (``transient_<name>.json``)."""
+    return f"transient_{name}.json"
+
+
 #: The file the plunger's transient stage writes (``transient --actuator plunger``, ``run --actuator plunger``).
-PLUNGER_TRANSIENT_FILE = "transient_plunger.json"
+PLUNGER_TRANSIENT_FILE = transient_file("plunger")
 #: The plunger's pull-in takes the eddy branch identified nearest this working gap [m] (the run identifies it there).
 PLUNGER_EDDY_GAP_M = 1e-3
 
 
-def plunger_transient_document(cases: list[dict], files: dict) -> dict:
-    """Return the plunger's transient summary: per fixed position its energy books and eddy branch R_e."""
-    return {"actuator": "plunger", "cases": cases,
+def plunger_transient_document(cases: list[dict], files: dict, name: str = "plunger") -> dict:
+    """Return family ``name``'s transient summary: per fixed position its energy books and eddy branch R_e."""
+    return {"actuator": name, "cases": cases,
             "note": "solid 9SMnPb28 steel; R_e dissipates the FEA's eddy loss for its flux trace", "files": files}
 
 
-def read_plunger_eddy_resistance(path: str) -> float:
-    """Return the eddy branch R_e [ohm] of a plunger transient summary: its case nearest :data:`PLUNGER_EDDY_GAP_M`.
+def read_plunger_eddy_resistance(path: str, name: str = "plunger") -> float:
+    """Return the eddy branch R_e [ohm] of family ``name``'s summary: its case nearest :data:`PLUNGER_EDDY_GAP_M`.
 
-    :class:`ModelError` naming the file if it is not the plunger's summary or R_e is not a positive finite number.
+    :class:`ModelError` naming the file if it is not that family's summary or R_e is not a positive finite number.
     """
     try:
         doc = json.loads(read_text(path, "transient summary"))
-        if not isinstance(doc, dict) or doc.get("actuator") != "plunger":
-            raise TypeError("no 'actuator': 'plunger'")
+        if not isinstance(doc, dict) or doc.get("actuator") != name:
+            raise TypeError(f"no 'actuator': '{name}'")
         cases = [(float(c["gap_m"]), c["R_e_ohm"]) for c in doc["cases"]]
         if not cases:
             raise ValueError("no case")
     except (OSError, ValueError, TypeError) as exc:
-        raise ModelError(f"{path}: not the plunger's transient summary ({exc})") from None
+        raise ModelError(f"{path}: not the {name}'s transient summary ({exc})") from None
     except KeyError as exc:
-        raise ModelError(f"{path}: not the plunger's transient summary (no {exc.args[0]})") from None
+        raise ModelError(f"{path}: not the {name}'s transient summary (no {exc.args[0]})") from None
     r = min(cases, key=lambda c: abs(c[0] - PLUNGER_EDDY_GAP_M))[1]
     if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and r > 0.0):
         raise ModelError(f"{path}: the eddy resistance is {r!r} ohm, not a positive finite number")

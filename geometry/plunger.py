@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -56,6 +57,8 @@ class PlungerGeometry:
     #: the coil's inner radius; None: the armature radius plus the guide clearance (the reading of docs/plunger.md)
     coil_inner_radius_m: float | None = None
     name: str = "plunger"
+    #: the working gap between the library's stoppers [m] (the family's position range)
+    gap_range_m: ClassVar[tuple[float, float]] = (PLUNGER_GAP_MIN_M, PLUNGER_GAP_MAX_M)
 
     def __post_init__(self):
         for f in fields(self):
@@ -108,6 +111,10 @@ class PlungerGeometry:
     def armature_mass_kg(self) -> float:
         """Mass of the armature from its volume and density [kg]."""
         return self.density_kg_per_m3 * math.pi * self.r_armature_m ** 2 * self.l_armature_m
+
+    def mesh(self, gap_m: float, size_scale: float = 1.0, air_radius_factor: float = 4.0) -> PlungerMesh:
+        """Mesh this actuator at the working gap ``gap_m`` [m] (:func:`build_plunger_mesh`; its family's mesher)."""
+        return build_plunger_mesh(self, gap_m, size_scale, air_radius_factor)
 
 
 @dataclass
