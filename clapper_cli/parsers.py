@@ -329,6 +329,9 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--restitution", type=real, default=0.0, help="stops' coefficient of restitution (0: plastic)")
     sm.add_argument("--hold-ms", type=real, default=c.hold_s * 1e3,
                     help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
+    sm.add_argument("--settle-ms", type=real, default=c.settle_s * 1e3,
+                    help="seated by the measurement, the landing law keeps the coil this long before the hold's "
+                         "regulation to 4 A [ms] (docs/simulate.md: a false seat is pulled in gently, at a cost)")
     sm.add_argument("--pre-release-ms", type=real, default=c.pre_release_s * 1e3,
                     help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
     sm.add_argument("--pre-release-A", type=real, default=c.pre_release_A,

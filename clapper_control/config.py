@@ -190,6 +190,7 @@ class LandingSettings:
     seated_samples: int
     seated_average_samples: int
     hold_after_reference: bool
+    settle_s: float
     replan_after_s: float
     replan_time_s: float
     max_replans: int
@@ -234,6 +235,7 @@ class SimConfig:
     seated_samples: int = 1            # ... for this many samples in a row
     seated_average_samples: int = 3    # ... the mean of this many measured positions (1: each sample alone)
     hold_after_reference: bool = False  # ... and not before the reference's end (True: wait for it)
+    settle_s: float = 0.0              # seated by the measurement, the landing law pulls this long before the hold
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
     controller: str = "profile"
@@ -364,7 +366,8 @@ class SimConfig:
     def landing(self) -> LandingSettings:
         """The landing mode's settings."""
         return LandingSettings(self.i_bias_A, self.seated_tolerance_m, self.seated_samples,
-                               self.seated_average_samples, self.hold_after_reference, self.replan_after_s,
+                               self.seated_average_samples, self.hold_after_reference, self.settle_s,
+                               self.replan_after_s,
                                self.replan_time_s, self.max_replans, self.force_correction, self.timeout_s,
                                self.liftoff_tolerance_m)
 

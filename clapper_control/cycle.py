@@ -392,9 +392,11 @@ class CycleSimulation:
                 st.bias_samples.append((s.y, st.observer.bias))  # the observer has had 0.2 ms to find the bias
         st.seated_n = st.seated_n + 1 if y_seat >= y_reach else 0
         early = s.y_meas is not None and not ls.hold_after_reference
-        if st.seated_n >= ls.seated_samples and (tl > st.law.tf or early):
+        if st.seated_n >= ls.seated_samples and (tl > st.law.tf or early) and st.t_seated is None:
+            st.t_seated = self.t  # seated by the measurement: the law settles it (a false seat is pulled in gently)
+        if st.t_seated is not None and self.t - st.t_seated >= ls.settle_s - 1e-12:
             st.mode = "hold"
-        elif tl > st.law.tf + ls.replan_after_s:
+        elif st.t_seated is None and tl > st.law.tf + ls.replan_after_s:
             if st.replans < ls.max_replans:
                 st.law.replan(s.y, s.yd, s.lam_l, F_d, ls.replan_time_s)
                 st.t_land0, st.replans = self.t, st.replans + 1

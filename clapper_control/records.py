@@ -69,6 +69,7 @@ class Stroke:
     replans: int = 0
     seated_n: int = 0
     seat_window: list = field(default_factory=list)  # the last measured positions (seat detection)
+    t_seated: float | None = None  # when the controller first found it seated (its settling starts)
     n: int = 0
     t_hold: float | None = None
     flight: list = field(default_factory=list)  # closing flight: (t, measured y, net magnet force)

@@ -211,7 +211,8 @@ def test_sigterm_ends_a_sweep_in_one_line_with_143_and_no_process_left(tmp_path)
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 _UNDER_A_MEMORY_LIMIT = """
-import os, resource, sys
+import faulthandler, os, resource, sys
+faulthandler.dump_traceback_later(240, exit=True)  # a hang (twice in the full suite with every extra) shows where
 import numpy, scipy.sparse.linalg, skfem, gmsh  # the footprint of every import, before the limit
 import matplotlib
 matplotlib.use("Agg")

@@ -610,3 +610,30 @@ def test_an_armature_stalling_short_of_the_landing_gap_is_handed_to_the_landing_
     st2.moved, st2.t_moved, st2.n = True, 0.0, 1
     sim._feedforward_voltage(st2, Sample(15.0, lam, 0.0, y, y, 2.0, 0.0, 0.0))
     assert st2.mode == "feedforward"
+
+
+@pytest.mark.parametrize("settle_s", [0.5e-3, 0.0])
+def test_seated_by_the_measurement_the_landing_law_settles_the_armature_before_the_hold(settle_s):
+    """The hold's on-off regulation to 4 A pulls hard, so a false seat must not start it: in 1000 identified
+    nominal cycles one opening stalled 6 um short while its measured position read seated, and the hold brought it
+    in at 0.12 m/s.  Seated by the measurement, the landing law (pull at contact 10 % over the push) keeps the
+    coil for ``settle_s`` (0.5 ms: 25 control periods) before the hold; with ``settle_s`` 0 (the default, since it
+    costs openings at engine speed: docs/simulate.md) the hold starts at once.
+    """
+    mags = _published()
+    cfg = SimConfig.noise_free(settle_s=settle_s)
+    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags), cfg)
+    st = sim._start_stroke(sim.o, sim.c, 3.0)
+    st.moved, st.t_moved, st.n = True, 0.0, 1
+    y = HALF_STROKE_M - 1.4e-3
+    sim._feedforward_voltage(st, Sample(8.0, mags["opener"].flux(1.4e-3, 8.0), 0.0, y, y, 1.0, 0.0, 0.0))
+    assert st.mode == "landing"
+    seat = Sample(1.5, mags["opener"].flux(0.0, 1.5), 0.0, HALF_STROKE_M, HALF_STROKE_M, 0.0, 0.0, 0.0)
+    modes = []
+    for _ in range(60):
+        sim._landing_voltage(st, seat)
+        modes.append(st.mode)
+        if st.mode == "hold":
+            break
+        sim.t += cfg.bridge.dt_control_s
+    assert modes.index("hold") == round(settle_s / cfg.bridge.dt_control_s)
