@@ -33,6 +33,9 @@ from .view import MagnetView
 
 __all__ = ["quantise", "lpm_gap", "PositionTable", "Sensors"]
 
+#: How many standard normals the sensors draw from their generator at a time.
+NORMAL_BLOCK = 4096
+
 
 def quantise(val: float, full_scale: float, bits: int) -> float:
     """``val`` rounded to an ADC of ``bits`` bits over ±``full_scale`` (0 bits: unchanged)."""
@@ -103,10 +106,23 @@ class Sensors:
         #: the integrators' actual gain over the nominal (hardware: the plant side, unknown to the controller)
         self.flux_gain = flux_gain
         self.rng = np.random.default_rng(settings.seed)
+        # standard normals drawn from ``rng`` in blocks and consumed in order: the same values, in the same order, as
+        # one ``rng.normal`` call per reading (``normal(0, s)`` is ``s`` times the next standard normal), at a
+        # fraction of the per-call cost
+        self._normals: list[float] = []
+        self._next_normal = 0
         #: samples the controller's readings lag behind (sensor delay in whole control periods)
         self.delay = settings.delay_periods
         self._buf = {}
         self._integ = {}  # per coil: the reset offset [Wb], reset time [s] and the linked flux at the reset [Wb]
+
+    def _normal(self, sigma: float) -> float:
+        """Return the next Gaussian draw of standard deviation ``sigma`` from the sensors' stream."""
+        k = self._next_normal
+        if k >= len(self._normals):
+            self._normals, k = self.rng.standard_normal(NORMAL_BLOCK).tolist(), 0
+        self._next_normal = k + 1
+        return sigma * self._normals[k]
 
     def sensed(self, coil: MagnetChannel, i: float) -> float:
         """Return the flux the sensing coil links (scaled to N_ec): the plant's own table if it has one."""
@@ -166,12 +182,12 @@ class Sensors:
         i = coil.terminal_current(self.plant.x, i_m)  # what the Hall sensor sees
         if cfg.sensing == "ideal":
             return i_m, lam_s
-        i_m = i + (self.rng.normal(0.0, cfg.current_noise_A) if cfg.current_noise_A else 0.0)
+        i_m = i + (self._normal(cfg.current_noise_A) if cfg.current_noise_A else 0.0)
         offset, t0, s0 = self._integ.get(id(coil), (0.0, 0.0, 0.0))
         # the integrator reads its reset value plus gain x the change of the linked flux, plus its drift
         lam_m = lam_s + offset + (self.flux_gain - 1.0) * (lam_s - s0) + cfg.flux_drift_Wb_per_s * (self.clock() - t0)
         if cfg.flux_noise_Wb:
-            lam_m += self.rng.normal(0.0, cfg.flux_noise_Wb)
+            lam_m += self._normal(cfg.flux_noise_Wb)
         i_q = quantise(i_m, cfg.current_range_A, cfg.adc_bits)
         view = self.views[coil.sign]
         if view.R_e and i_q > 0.0:  # the identified eddy-current LPM: magnetising current from the terminal one

@@ -81,3 +81,33 @@ def test_delay_prediction_brings_the_estimate_to_the_present():
     delayed one's over 6 cycles (seeds 0 and 1, measured); over 2 cycles one realisation came to 0.60."""
     late, ahead = _estimate_error(False), _estimate_error(True)
     assert ahead < 0.6 * late, (ahead, late)
+
+
+def test_the_sensor_noise_is_the_generator_s_normal_stream_in_reading_order():
+    """The Hall and integrator noise of successive readings are the draws ``rng.normal(0, sigma)`` of the sensors'
+    seeded generator, one per reading and channel in order -- also across the blocks the draws are taken in.
+    """
+    from clapper_control.sensors import NORMAL_BLOCK
+
+    cfg = dataclasses.replace(SimConfig(), flux_drift_Wb_per_s=0.0, adc_bits=0, current_noise_A=0.05,
+                              flux_noise_Wb=2e-5, seed=11)
+    view = MagnetView(control_magnets(None).ctrl["opener"], 1, None, None, 0.0)
+
+    class Coil:
+        sign, mag, lam, L_ew, u = 1, None, 0.03, 0.0, 0.0
+
+        def current(self, x):
+            return 6.0
+
+        def terminal_current(self, x, i):
+            return i
+
+    class Plant:
+        x = 0.0
+
+    sens = Sensors(cfg.sensors, Plant(), lambda: 0.0, {1: view})
+    n = NORMAL_BLOCK + 300  # each reading draws two: the block boundary falls inside
+    got = np.array([sens.read(Coil()) for _ in range(n)])
+    rng = np.random.default_rng(11)
+    want = np.array([(6.0 + rng.normal(0.0, 0.05), 0.03 + rng.normal(0.0, 2e-5)) for _ in range(n)])
+    assert np.array_equal(got, want)
