@@ -108,7 +108,18 @@ def factorize(K: sp.spmatrix):
 
 
 def _superlu(K):
-    return splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    """SuperLU's factor of ``K``; an allocation it could not make is a ``MemoryError`` whichever way it says so.
+
+    SuperLU reports a refused allocation either as ``MemoryError`` or, from its own allocator, as
+    ``RuntimeError("SUPERLU_MALLOC fails for buf in intCalloc() ...")`` (scipy/scipy#14984, seen here under an
+    address-space limit); the command's out-of-memory line needs the first.
+    """
+    try:
+        return splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    except RuntimeError as exc:
+        if "SUPERLU_MALLOC" in str(exc):
+            raise MemoryError(str(exc)) from exc
+        raise
 
 
 class _PardisoError(RuntimeError):

@@ -228,6 +228,31 @@ raise SystemExit(pipeline.main(sys.argv[2:]))
 """
 
 
+def test_superlu_s_own_allocation_failure_is_a_memory_error(monkeypatch):
+    """SuperLU says a refused allocation as a RuntimeError from its allocator as often as a MemoryError.
+
+    Under the address-space limit below the factorisation raised ``RuntimeError: SUPERLU_MALLOC fails for buf in
+    intCalloc()``, a traceback instead of the out-of-memory line; any other RuntimeError stays what it is.
+    """
+    import scipy.sparse as sp
+
+    from fem import linsolve
+
+    def refuse(message):
+        def splu(*a, **k):
+            raise RuntimeError(message)
+        return splu
+
+    K = sp.identity(3, format="csc")
+    monkeypatch.setattr(linsolve, "splu", refuse("SUPERLU_MALLOC fails for buf in intCalloc() at line 173"))
+    with pytest.raises(MemoryError, match="SUPERLU_MALLOC") as info:
+        linsolve._superlu(K)
+    assert isinstance(info.value.__cause__, RuntimeError)
+    monkeypatch.setattr(linsolve, "splu", refuse("Factor is exactly singular"))
+    with pytest.raises(RuntimeError, match="singular"):
+        linsolve._superlu(K)
+
+
 @pytest.mark.parametrize("mesh_scale, fits", [(1.0, True), (0.25, False)])
 def test_running_out_of_memory_is_one_line_and_writes_nothing(tmp_path, mesh_scale, fits):
     """400 MB of address space beyond the imports: the default mesh solves, a 4x finer one does not fit.
