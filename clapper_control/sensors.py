@@ -66,7 +66,7 @@ class PositionTable:
         ax0, ax1, v = lookup.pos_cur, lookup.pos_r, lookup.position
         self.c0, self.dc, self.n = float(ax0[0]), float(ax0[1] - ax0[0]), len(ax0)
         self.r0, self.dr, self.nr = float(ax1[0]), float(ax1[1] - ax1[0]), len(ax1)
-        self.rows = [list(map(float, row)) for row in v]
+        self.rows = np.asarray(v, float).tolist()
         self.lo, self.hi = list(map(float, lookup.pos_lam_lo)), list(map(float, lookup.pos_lam_hi))
         #: (smallest current, largest current, largest gap) of the table
         self.range = (self.c0, float(ax0[-1]), float(np.nanmax(v)))

@@ -217,7 +217,7 @@ def table_current_force(cur_t: np.ndarray, F_t: np.ndarray, u: float, lam: float
 
 
 def _rows(a):
-    return [list(map(float, r)) for r in np.asarray(a, float)]
+    return np.asarray(a, float).tolist()  # Python floats, as the scalar kernels index them
 
 
 class TableMagnet:
