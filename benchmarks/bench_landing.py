@@ -1,7 +1,7 @@
 r"""Issue-14 landing targets: every row measured by the real ``simulate`` command, and the 5-bar release bound.
 
     python benchmarks/bench_landing.py --model DIR [--controller-model DIR2] [--cycles 200] [--out DIR]
-                                       [--rows nominal_s0,k1.1,...]
+                                       [--rows nominal_s0,k1.1,...] [--seeds 0,1,2]
     python benchmarks/bench_landing.py --model DIR --tradeoff [--out DIR]
 
 ``DIR``: an identified model on the thesis grid (the output directory of ``python pipeline.py run``).
@@ -10,10 +10,13 @@ r"""Issue-14 landing targets: every row measured by the real ``simulate`` comman
     printf '[mesh]\nscale = 1.6\n' > dir2.toml
     python pipeline.py tables --config dir2.toml --out dir2 && python pipeline.py fit --tables dir2 --out dir2
 
-Rows that need ``DIR2`` are left out without it.  Two ``simulate`` commands run at a time (the machine's
-two cores), so a row's wall time is with the other core busy.  Prints one line per row, then every
-target of the issue with its measured value, then the release delay at 5 bar against the holding
-coil's flux bound (``clapper_control.release``): the part of command-to-impact that no landing law can shorten.
+Rows that need ``DIR2`` are left out without it.  ``--seeds 0,1,2`` runs each row once per seed (a row that
+names its own seed runs once), and a target is met only if it is on every seed: the seed draws the sensors'
+noise, the EVO pressures and the scenario's spreads, and one seed's 200 cycles miss the tails that a failure of
+a fraction of a percent leaves.  Two ``simulate`` commands run at a time (the machine's two cores), so a row's
+wall time is with the other core busy.  Prints one line per run, then every target of the issue with its
+measured value, then the release delay at 5 bar against the holding coil's flux bound
+(``clapper_control.release``): the part of command-to-impact that no landing law can shorten.
 
 ``--tradeoff`` instead runs, in process, the profile law with its default gains and with faster ones
 (:data:`TRADEOFF`): 5-bar command-to-impact against the impact speeds of 60 random cycles, nominal and
@@ -327,8 +330,8 @@ class RowFailed(RuntimeError):
     """A row's ``simulate`` command failed (bad input, missing model files)."""
 
 
-def _run(name, flags, a, out):
-    cmd = [sys.executable, "pipeline.py", "simulate", "--cycles", str(a.cycles), "--out", os.path.join(out, name)]
+def _run(label, name, flags, a, out):
+    cmd = [sys.executable, "pipeline.py", "simulate", "--cycles", str(a.cycles), "--out", os.path.join(out, label)]
     if name != "published":
         cmd += ["--model", a.model]
     cmd += [f.replace("{DIR2}", a.controller_model or "") for f in flags]
@@ -337,8 +340,24 @@ def _run(name, flags, a, out):
     wall = time.perf_counter() - t
     if r.returncode not in (0, 1):
         raise RowFailed(f"row {name}: simulate exited {r.returncode}: {r.stderr.strip()[-400:]}")
-    with open(os.path.join(out, name, "simulate.json")) as f:
-        return name, json.load(f)["summary"], wall, cmd
+    with open(os.path.join(out, label, "simulate.json")) as f:
+        return label, json.load(f)["summary"], wall, cmd
+
+
+def _runs(names, seeds):
+    """(label, row, flags) of every run: each row once per seed, but a row that names its own seed runs once.
+
+    With one seed the labels are the rows' names; with more, ``row@sN``.
+    """
+    runs = []
+    for n in names:
+        flags = ROWS[n][0]
+        if "--seed" in flags:
+            runs.append((n, n, flags))
+            continue
+        for sd in seeds:
+            runs.append((n if len(seeds) == 1 else f"{n}@s{sd}", n, flags + ["--seed", str(sd)]))
+    return runs
 
 
 def _fmt_row(name, s, wall):
@@ -387,6 +406,8 @@ def main():
     ap.add_argument("--cycles", type=int, default=200)
     ap.add_argument("--out")
     ap.add_argument("--rows", help="comma-separated subset of: " + ",".join(ROWS))
+    ap.add_argument("--seeds", default="0", help="comma-separated sensor-noise and scenario seeds: each row (but "
+                    "those that name their own) runs once per seed, and a target is met only on every seed")
     ap.add_argument("--tradeoff", action="store_true", help="the landing law's speed against its softness")
     a = ap.parse_args()
     if a.tradeoff:
@@ -400,21 +421,26 @@ def main():
     if unknown:
         ap.error(f"--rows: unknown {', '.join(unknown)}")
     names = [n for n in names if a.controller_model or not ROWS[n][1]]
+    try:
+        seeds = [int(x) for x in a.seeds.split(",")]
+    except ValueError:
+        ap.error(f"--seeds: {a.seeds!r} is not a comma-separated list of integers")
+    runs = _runs(names, seeds)
     out = a.out or tempfile.mkdtemp(prefix="bench_landing_")
-    print(f"{len(names)} rows of {a.cycles} cycles, two at a time, into {out}")
-    res = {}
+    print(f"{len(runs)} runs of {a.cycles} cycles ({len(names)} rows, seeds {a.seeds}), two at a time, into {out}")
+    res, row_of = {}, {label: n for label, n, _ in runs}
     try:
         with ThreadPoolExecutor(2) as ex:
-            for name, s, wall, cmd in ex.map(lambda n: _run(n, ROWS[n][0], a, out), names):
-                res[name] = (s, wall)
-                print(_fmt_row(name, s, wall), flush=True)
+            for label, s, wall, cmd in ex.map(lambda r: _run(*r, a, out), runs):
+                res[label] = (s, wall)
+                print(_fmt_row(label, s, wall), flush=True)
                 print("    python " + " ".join(cmd[1:]))
     except RowFailed as e:
         print(f"bench_landing: {e}", file=sys.stderr)
         sys.exit(2)
     print("\ntargets:")
     for rows, what, ok in TARGETS:
-        got = [n for n in rows if n in res and (n != "published" or rows == ["published"])]
+        got = [lab for lab in res if row_of[lab] in rows and (row_of[lab] != "published" or rows == ["published"])]
         if got:
             met = [n for n in got if ok(res[n][0])]
             print(f"  {what:48s} {'met' if len(met) == len(got) else 'MISSED'} ({len(met)}/{len(got)} rows: "
@@ -422,8 +448,9 @@ def main():
     if a.cycles == 200:
         walls = [w for n, (s, w) in res.items()]
         print(f"  {'200 cycles in <= 30 s':48s} slowest row {max(walls):.1f} s (two rows at a time)")
-    if "evo5" in res:
-        _release_bound(a.model, res["evo5"][0])
+    evo5 = next((lab for lab in res if row_of[lab] == "evo5"), None)
+    if evo5:
+        _release_bound(a.model, res[evo5][0])
 
 
 if __name__ == "__main__":
