@@ -15,7 +15,7 @@ _EXPORTS = {
         "CLOSER_SETTINGS", "CONTROLLERS", "OPENER_SETTINGS", "SENSING", "MagnetSettings", "SimConfig",
         "LEVER_CONVENTIONS",
     ],
-    "cycle": ["CycleSimulation", "simulate_cycles"],
+    "cycle": ["CycleSimulation"],
     "feedforward": ["current_for_force", "energy_excess", "feedforward_current"],
     "figures": ["impact_histograms", "phase_plane", "simulation_figures", "traces"],
     "flatness": [
@@ -31,7 +31,7 @@ _EXPORTS = {
     "observer": ["Observer"],
     "plant": ["STATE_NAMES", "MagnetChannel", "Plant", "PlantRecord", "plant_record", "rhs"],
     "sensors": ["PositionTable", "Sensors", "lpm_gap", "quantise"],
-    "simulation": ["pressure_sequence", "run_simulation"],
+    "simulation": ["pressure_sequence", "run_simulation", "simulate_cycles"],
     "stats": ["summarise"],
     "study": ["THESIS_5_4_6", "land_from", "thesis_comparison"],
 }

@@ -41,13 +41,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M, LANDING_GAP_M, POSITION_98_M
 
-from .config import CONTROLLERS, ESTIMATORS, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from .config import SimConfig
 from .feedforward import capture_current, current_for_force, feedforward_current
 from .flatness import force_derivatives
 from .hbridge import clip_to_supply, current_limit, hold_voltage
@@ -63,7 +62,7 @@ from .sensors import Sensors
 from .stiffness import flight_stiffness, landing_stiffness, moved_stiffness
 from .view import MagnetView
 
-__all__ = ["CycleSimulation", "simulate_cycles", "TRACE_KEYS"]
+__all__ = ["CycleSimulation", "TRACE_KEYS"]
 
 TRACE_KEYS = ("t", "x", "v", "io", "ic", "uo", "uc", "P", "mode", "x_est", "v_est", "x_meas")
 
@@ -455,44 +454,3 @@ class CycleSimulation:
             self.plant.end_blowdown()
         return rec
 
-
-def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_bar: Sequence[float],
-                    cfg: SimConfig | None = None, *, trace: bool = False, progress: Callable[[int], None] | None = None,
-                    initialise: bool = False):
-    """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
-
-    ``plant``: the simulated actuator; ``controller``: what the controller knows of it.  ``initialise``:
-    start from rest at the spring equilibrium and swing the armature closed first (its record is the first
-    cycle's ``initialisation``).  ``progress(n)`` after each cycle.  Returns (per-cycle records, trace dict
-    or None).
-    """
-    cfg = cfg or SimConfig()
-    for name, value, choices in (("controller", cfg.controller, CONTROLLERS), ("sensing", cfg.sensing, SENSING),
-                                 ("stiffness_estimate", cfg.stiffness_estimate, STIFFNESS_ESTIMATES),
-                                 ("estimator", cfg.estimator, ESTIMATORS)):
-        if value not in choices:
-            raise ValueError(f"{name} {value!r}: choose one of {', '.join(choices)}")
-    sim = CycleSimulation(plant, controller, cfg, trace)
-    cycles = []
-    init = sim.initialise() if initialise else None
-    # the closer's integrator was last reset at zero current (at the swing's start, or the simulation starts
-    # as if it had been): with the seat calibration this first hold calibrates the closer before its stroke
-    first = sim.seatcal.settings.enabled and (init is None or init["initialised"])
-    sim.hold(sim.c, sim.o, cfg.hold_s, after_stroke=first)
-    if first:
-        sim._reset_seated(sim.c)
-    for n, p_bar in enumerate(pressures_bar):
-        rec = {"cycle": n, "evo_bar": float(p_bar)}
-        if plant.cycle_mechanics is not None:
-            mech_n = plant.cycle_mechanics(n)
-            sim.plant.set_mechanics(mech_n)
-            rec["plant_mechanics"] = {"F_v_N": mech_n.F_v_N, "b_N_s_per_m": mech_n.b_N_s_per_m}
-        if n == 0 and init is not None:
-            rec["initialisation"] = init
-        rec["open"] = sim.stroke(sim.o, sim.c, p_bar)
-        rec["close"] = sim.stroke(sim.c, sim.o, 0.0)
-        rec["controller_stiffness_N_per_m"] = sim.mech.k_N_per_m
-        cycles.append(rec)
-        if progress is not None:
-            progress(n)
-    return cycles, sim.tr

@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,14 +17,15 @@ from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.mechanics import TABLE_B2
 from lpm.published import EXHAUST_VALVES_PER_CYLINDER
 
-from .config import SimConfig
-from .cycle import simulate_cycles
+from .config import CONTROLLERS, ESTIMATORS, SENSING, STIFFNESS_ESTIMATES, SimConfig
+from .cycle import CycleSimulation
 from .landing import NOMINAL_REFERENCE_LAWS, nominal_references
 from .models import ControllerModel, PlantModel, control_magnets
 from .release import seat_push_N
 from .stats import energy_per_cycle, summarise
 
-__all__ = ["Scenario", "pressure_sequence", "parse_pressure_spec", "run_simulation", "PRESSURE_RANGE_BAR"]
+__all__ = ["Scenario", "pressure_sequence", "parse_pressure_spec", "run_simulation", "simulate_cycles",
+           "PRESSURE_RANGE_BAR"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,48 @@ def _cycle_mechanics(plant_mech, sc: Scenario, rng, n_cycles: int):
         return dataclasses.replace(plant_mech, F_v_N=plant_mech.F_v_N * (1 + sc.preload_sigma * draws[n, 0]),
                                    b_N_s_per_m=plant_mech.b_N_s_per_m * max(1 + sc.damping_sigma * draws[n, 1], 0.0))
     return per_cycle
+
+
+def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_bar: Sequence[float],
+                    cfg: SimConfig | None = None, *, trace: bool = False, progress: Callable[[int], None] | None = None,
+                    initialise: bool = False):
+    """Run one open-close cycle per entry of ``pressures_bar`` (EVO gauge pressure [bar]).
+
+    ``plant``: the simulated actuator; ``controller``: what the controller knows of it.  ``initialise``:
+    start from rest at the spring equilibrium and swing the armature closed first (its record is the first
+    cycle's ``initialisation``).  ``progress(n)`` after each cycle.  Returns (per-cycle records, trace dict
+    or None).
+    """
+    cfg = cfg or SimConfig()
+    for name, value, choices in (("controller", cfg.controller, CONTROLLERS), ("sensing", cfg.sensing, SENSING),
+                                 ("stiffness_estimate", cfg.stiffness_estimate, STIFFNESS_ESTIMATES),
+                                 ("estimator", cfg.estimator, ESTIMATORS)):
+        if value not in choices:
+            raise ValueError(f"{name} {value!r}: choose one of {', '.join(choices)}")
+    sim = CycleSimulation(plant, controller, cfg, trace)
+    cycles = []
+    init = sim.initialise() if initialise else None
+    # the closer's integrator was last reset at zero current (at the swing's start, or the simulation starts
+    # as if it had been): with the seat calibration this first hold calibrates the closer before its stroke
+    first = sim.seatcal.settings.enabled and (init is None or init["initialised"])
+    sim.hold(sim.c, sim.o, cfg.hold_s, after_stroke=first)
+    if first:
+        sim._reset_seated(sim.c)
+    for n, p_bar in enumerate(pressures_bar):
+        rec = {"cycle": n, "evo_bar": float(p_bar)}
+        if plant.cycle_mechanics is not None:
+            mech_n = plant.cycle_mechanics(n)
+            sim.plant.set_mechanics(mech_n)
+            rec["plant_mechanics"] = {"F_v_N": mech_n.F_v_N, "b_N_s_per_m": mech_n.b_N_s_per_m}
+        if n == 0 and init is not None:
+            rec["initialisation"] = init
+        rec["open"] = sim.stroke(sim.o, sim.c, p_bar)
+        rec["close"] = sim.stroke(sim.c, sim.o, 0.0)
+        rec["controller_stiffness_N_per_m"] = sim.mech.k_N_per_m
+        cycles.append(rec)
+        if progress is not None:
+            progress(n)
+    return cycles, sim.tr
 
 
 def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: IdentifiedModel | None = None,

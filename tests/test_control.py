@@ -10,12 +10,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from clapper_control.config import SimConfig
-from clapper_control.cycle import simulate_cycles
 from clapper_control.flatness import flat_current, flat_states, optimise_reference
 from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.observer import Observer
 from clapper_control.plant import MagnetChannel, Plant
 from clapper_control.sensors import lpm_gap
+from clapper_control.simulation import simulate_cycles
 from lpm.circuit import constant_waveform, lpm_curve, simulate_circuit
 from lpm.gas import TESTBENCH_F1, GasParams
 from lpm.magnets import SaturableMagnet

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from clapper_control.config import SimConfig
-from clapper_control.cycle import CycleSimulation, simulate_cycles
+from clapper_control.cycle import CycleSimulation
 from clapper_control.models import ControllerModel, PlantModel
 from clapper_control.plant import MagnetChannel, Plant
 from clapper_control.sensors import PositionTable
+from clapper_control.simulation import simulate_cycles
 from lpm.gas import GasParams
 from lpm.magnets import GapTables, SaturableMagnet, TableMagnet
 from lpm.mechanics import TABLE_B2

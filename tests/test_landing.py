@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from clapper_control import plant_kernel as pk
 from clapper_control.config import CLOSER_SETTINGS, OPENER_SETTINGS, SimConfig
-from clapper_control.cycle import CycleSimulation, simulate_cycles
+from clapper_control.cycle import CycleSimulation
 from clapper_control.feedforward import capture_current
 from clapper_control.landing import ProfileLanding, nominal_references
 from clapper_control.models import ControllerModel, PlantModel
@@ -21,7 +21,7 @@ from clapper_control.observer import Observer
 from clapper_control.plant import ENERGY_NAMES
 from clapper_control.profile_kernel import natural_profile, profile_kernel
 from clapper_control.records import Sample
-from clapper_control.simulation import Scenario, run_simulation
+from clapper_control.simulation import Scenario, run_simulation, simulate_cycles
 from clapper_control.stiffness import flight_stiffness
 from fit.lookup import TableInterpolant, build_lookup
 from lpm.gas import TESTBENCH_F1, GasParams
