@@ -327,18 +327,7 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--damping-sigma", type=real, default=0.0, help="per-cycle relative spread of the damping")
     sm.add_argument("--evo-sigma-bar", type=real, default=0.0, help="per-cycle spread of the EVO pressure [bar]")
     sm.add_argument("--restitution", type=real, default=0.0, help="stops' coefficient of restitution (0: plastic)")
-    sm.add_argument("--hold-ms", type=real, default=c.hold_s * 1e3,
-                    help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
-    sm.add_argument("--settle-ms", type=real, default=c.settle_s * 1e3,
-                    help="seated by the measurement, the landing law keeps the coil this long before the hold's "
-                         "regulation to 4 A [ms] (docs/simulate.md: a false seat is pulled in gently, at a cost)")
-    sm.add_argument("--pre-release-ms", type=real, default=c.pre_release_s * 1e3,
-                    help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
-    sm.add_argument("--pre-release-A", type=real, default=c.pre_release_A,
-                    help="the hold current of that last part [A]; its pull must still beat the spring's push")
-    sm.add_argument("--release-V", type=real, default=None,
-                    help="a separate discharge path: the releasing coil discharges at this voltage [V] "
-                         "(default: the bridge's -V, the supply)")
+    _hold_options(sm, c)
     sm.add_argument("--plant-supply-V", type=real, default=None,
                     help="the bridge's actual supply [V], unknown to the controller (a sag); default: --supply-V")
     sm.add_argument("--discharge-scale", type=real, default=1.0,
@@ -355,6 +344,27 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
     sm.add_argument("--quiet", action="store_true", help="no progress bar (errors still print)")
     sm.set_defaults(func=Command("clapper_cli.simulate"))
+
+
+def _hold_options(sm: argparse.ArgumentParser, c: SimConfig) -> None:
+    """Add ``simulate``'s options of the holds, the seat confirmation and the release (defaults: ``c``)."""
+    sm.add_argument("--hold-ms", type=real, default=c.hold_s * 1e3,
+                    help="each hold (the dwell between strokes) this long [ms]; the lift-off watch covers all of it")
+    sm.add_argument("--settle-ms", type=real, default=c.settle_s * 1e3,
+                    help="seated by the measurement, the landing law keeps the coil this long before the hold's "
+                         "regulation to 4 A [ms] (docs/simulate.md: a false seat is pulled in gently, at a cost)")
+    sm.add_argument("--seat-confirm-ms", type=real, default=c.seat_confirm_s * 1e3,
+                    help="the hold's first part watches the measured position and hands a stroke that reads "
+                         "unseated back to the landing law [ms] (0: off; docs/simulate.md)")
+    sm.add_argument("--unseat-gap-um", type=real, default=c.unseat_gap_m * 1e6,
+                    help="... unseated: the mean of three measured gaps beyond this [um]")
+    sm.add_argument("--pre-release-ms", type=real, default=c.pre_release_s * 1e3,
+                    help="the last part of each hold before the next (known) event held at --pre-release-A [ms]")
+    sm.add_argument("--pre-release-A", type=real, default=c.pre_release_A,
+                    help="the hold current of that last part [A]; its pull must still beat the spring's push")
+    sm.add_argument("--release-V", type=real, default=None,
+                    help="a separate discharge path: the releasing coil discharges at this voltage [V] "
+                         "(default: the bridge's -V, the supply)")
 
 
 def _sensor_options(sm: argparse.ArgumentParser, c: SimConfig) -> None:

@@ -53,6 +53,8 @@ RANGES = {
     "--hold-ms": (0.1, 100.0, "ms", "the dwell between strokes (cost grows with it)"),
     "--pre-release-ms": (0.0, 2.0, "ms", "at most the default hold"),
     "--settle-ms": (0.0, 2.0, "ms", "at most the default hold"),
+    "--seat-confirm-ms": (0.0, 2.0, "ms", "at most the default hold"),
+    "--unseat-gap-um": (1.0, 100.0, "um", "the mean of three measured gaps"),
     "--pre-release-A": (0.5, 10.0, "A", ""),
     "--release-V": (0.1, 500.0, "V", "a discharge path beside the bridge's -V"),
     "--discharge-scale": (0.1, 3.0, "1", "the plant's blowdown discharge coefficient x this"),

@@ -80,8 +80,12 @@ def _sim_config(args) -> SimConfig:
     check("--adc-bits", args.adc_bits, integer=True)
     for flag in ("--plant-resistance-scale", "--sensor-delay-us", "--preload-sigma", "--damping-sigma",
                  "--evo-sigma-bar", "--restitution", "--discharge-scale", "--evo-crank-offset-deg", "--hold-ms",
-                 "--pre-release-ms", "--pre-release-A", "--flux-sensor-gain", "--settle-ms"):
+                 "--pre-release-ms", "--pre-release-A", "--flux-sensor-gain", "--settle-ms", "--seat-confirm-ms",
+                 "--unseat-gap-um"):
         check(flag, getattr(args, flag[2:].replace("-", "_")))
+    if args.seat_confirm_ms >= args.hold_ms:
+        raise UsageError(f"--seat-confirm-ms: {args.seat_confirm_ms:g} ms is not shorter than the hold "
+                         f"(--hold-ms {args.hold_ms:g}), whose first part it is")
     if args.eddy_R_ohm is not None:
         check("--eddy-R-ohm", args.eddy_R_ohm)
     if args.plant_supply_V is not None:
@@ -99,7 +103,8 @@ def _sim_config(args) -> SimConfig:
     return SimConfig(supply_V=args.supply_V, controller=args.controller, sensing=args.sensing, seed=args.seed,
                      sensor_delay_s=args.sensor_delay_us * 1e-6,
                      hold_s=args.hold_ms * 1e-3, pre_release_s=args.pre_release_ms * 1e-3,
-                     settle_s=args.settle_ms * 1e-3,
+                     settle_s=args.settle_ms * 1e-3, seat_confirm_s=args.seat_confirm_ms * 1e-3,
+                     unseat_gap_m=args.unseat_gap_um * 1e-6,
                      pre_release_A=args.pre_release_A, release_V=args.release_V,
                      stiffness_estimate=args.stiffness_estimate, estimator=args.estimator,
                      predict_delay=not args.no_delay_prediction, seat_calibrate=not args.no_seat_calibration,

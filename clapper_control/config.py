@@ -191,6 +191,9 @@ class LandingSettings:
     seated_average_samples: int
     hold_after_reference: bool
     settle_s: float
+    confirm_s: float
+    unseat_gap_m: float
+    unseat_sigmas: float
     replan_after_s: float
     replan_time_s: float
     max_replans: int
@@ -236,6 +239,9 @@ class SimConfig:
     seated_average_samples: int = 3    # ... the mean of this many measured positions (1: each sample alone)
     hold_after_reference: bool = False  # ... and not before the reference's end (True: wait for it)
     settle_s: float = 0.0              # seated by the measurement, the landing law pulls this long before the hold
+    seat_confirm_s: float = 3e-4       # the hold's first part watches the measured position (0: off) ...
+    unseat_gap_m: float = 7e-6         # ... and hands the stroke back to the landing law beyond this (mean of three)
+    unseat_sigmas: float = 3.0         # ... and beyond this many standard deviations of one reading at the seat
     liftoff_tolerance_m: float = 5e-6  # landed: at the seat and never more than this off it through the hold
     i_limit_A: float = CURRENT_LIMIT_A
     controller: str = "profile"
@@ -367,7 +373,7 @@ class SimConfig:
         """The landing mode's settings."""
         return LandingSettings(self.i_bias_A, self.seated_tolerance_m, self.seated_samples,
                                self.seated_average_samples, self.hold_after_reference, self.settle_s,
-                               self.replan_after_s,
+                               self.seat_confirm_s, self.unseat_gap_m, self.unseat_sigmas, self.replan_after_s,
                                self.replan_time_s, self.max_replans, self.force_correction, self.timeout_s,
                                self.liftoff_tolerance_m)
 

@@ -191,19 +191,58 @@ class CycleSimulation:
         """One stroke toward ``land``'s poles (EVO gauge pressure ``p_bar`` [bar], opening only) and the hold after it.
 
         The transition runs until the controller's estimate says seated (or its timeout), then ``land``
-        holds for ``hold_s`` while the seat is watched.
+        holds for ``hold_s`` while the seat is watched; the hold's first ``seat_confirm_s`` confirms the seat
+        (:meth:`_seat_holds`) and hands a stroke that reads unseated back to the landing law.
         """
         st = self._start_stroke(land, other, p_bar)
-        while self.t - st.t_cmd < self.cfg.landing.timeout_s:
-            if self._stroke_step(st):
-                break
-        st.t_hold = self.t
-        self.hold(land, other, self.cfg.hold.hold_s, after_stroke=True)
+        confirmed = self._transition(st)
+        st.t_hold = self.t - confirmed
+        self.hold(land, other, self.cfg.hold.hold_s - confirmed, after_stroke=True)
         self._watch = None
         # at the end of the hold the armature has sat on the seat (if it landed): the integrator is reset to
         # the seated flux again, so an early belief at the hold's start does not carry into the next stroke
         self._reset_seated(land)
         return self._finish_stroke(st)
+
+    def _transition(self, st: Stroke) -> float:
+        """Run the stroke's control periods until the controller holds (or the time-out).
+
+        Returns for how long [s] the hold's start has already confirmed the seat (:meth:`_seat_holds`; 0 without
+        the confirmation).
+        """
+        while self.t - st.t_cmd < self.cfg.landing.timeout_s:
+            if self._stroke_step(st):
+                t0 = self.t
+                if st.t_seated is None or self._seat_holds(st):  # (a hold after the last re-plan is not watched)
+                    return self.t - t0
+                st.mode, st.t_seated, st.seated_n, st.seat_window = "landing", None, 0, []
+        return 0.0
+
+    def _seat_holds(self, st: Stroke) -> bool:
+        """Hold for the first ``confirm_s`` watching the measured position; False if it reads unseated.
+
+        A stall a few micrometres short of the seat can read seated on three noisy samples, and the hold's full
+        voltage then pulls it onto the seat hard (docs/simulate.md).  Unseated: the mean of three measured gaps
+        beyond ``unseat_gap_m`` and beyond ``unseat_sigmas`` (3) standard deviations of one reading at the seat at
+        the present current (:meth:`Sensors.gap_variance`; the readings are clipped at the seat, so their mean
+        there is biased by about 0.7 of one), i.e. about four of the mean's.  The stroke then goes back to the
+        landing law.
+        """
+        ls, hs, br, sens = self.cfg.landing, self.cfg.hold, self.cfg.bridge, self.sensors
+        t_end, window = self.t + ls.confirm_s, []
+        while self.t < t_end - 1e-12:
+            s = self._measure(st)
+            if s.y_meas is not None:
+                window = (window + [HALF_STROKE_M - s.y_meas])[-3:]
+                if len(window) == 3 and sum(window) / 3 > ls.unseat_gap_m:
+                    var = sens.gap_variance(st.land, s.i_l, sens.seated_flux(st.land, s.i_l))
+                    if sum(window) / 3 > ls.unseat_sigmas * math.sqrt(var):
+                        return False
+            st.land.u = hold_voltage(s.i_l, st.land.u, hs.i_hold_A, hs.hold_band_A, br.supply_V, 0.0)
+            st.other.u = -br.discharge_V
+            self._advance()
+            self._record("hold", s.y, st.sign, s.yd, s.y_meas)
+        return True
 
     def _start_stroke(self, land, other, p_bar) -> Stroke:
         sign = land.sign

@@ -74,6 +74,8 @@ REFUSED = [
     (["simulate", "--seed", "-1"], "--seed"),
     (["simulate", "--evo-bar", "random:-1:5", "--cycles", "12"], "--evo-bar"),
     (["simulate", "--rpm", "-5"], "--rpm"),
+    (["simulate", "--seat-confirm-ms", "0.5", "--hold-ms", "0.4"], "--seat-confirm-ms"),
+    (["simulate", "--unseat-gap-um", "0.5"], "--unseat-gap-um"),
     (["transient", "--gap-mm", "0.5", "--voltage-V", "1e6"], "--voltage-V"),
     (["tables", "--workers", "0"], "--workers"),
     (["transient", "--small-signal", "--gap-mm", "0.5", "--bias-A", "3", "-2"], "--bias-A"),

@@ -273,11 +273,12 @@ def test_the_capture_current_pulls_what_the_landing_profile_starts_with(name):
 
 
 def test_the_capture_current_keeps_a_stiffer_springs_closing_from_stalling_short_of_the_seat(monkeypatch):
-    """Published model, spring 10 % stiffer (the controller estimates it in closed loop), 6 cycles: with the
+    """Published model, spring 10 % stiffer (the controller estimates it in closed loop), 12 cycles: with the
     thesis' engagement current the closer arrives with half the pull its profile needs, the bridge saturates
-    for 1.2 ms (59-66 samples) while the armature slows far from the seat, and the wound-up integral brings
-    it in at 0.06-0.09 m/s; raised to the capture current 1 mm before the landing gap: 12-51 samples and
-    0.031-0.043 m/s (measured).
+    for up to 1.2 ms while the armature slows far from the seat, and the wound-up integral brings it in
+    harder; raised to the capture current 1 mm before the landing gap it saturates about half as long.
+    Measured: closer mean 0.059 against 0.047 m/s, 666 against 354 saturated samples (6 cycles, before the
+    seat confirmation drew the sensors' noise differently: 0.065 against 0.045 m/s).
     """
     saturated = []
     voltage = ProfileLanding.voltage
@@ -292,7 +293,7 @@ def test_the_capture_current_keeps_a_stiffer_springs_closing_from_stalling_short
     out = {}
     for lead in (SimConfig.capture_lead_m, 0.0):
         saturated.clear()
-        doc, _ = run_simulation(dataclasses.replace(SimConfig(), capture_lead_m=lead), 6, "random:1:5",
+        doc, _ = run_simulation(dataclasses.replace(SimConfig(), capture_lead_m=lead), 12, "random:1:5",
                                 scenario=Scenario(stiffness_scale=1.1))
         iv = [c["closer"]["impact_velocity_m_per_s"] for c in doc["cycles"]]
         out[lead] = (all(c["closer"]["landed"] for c in doc["cycles"]), float(np.mean(iv)), sum(saturated))
@@ -637,3 +638,64 @@ def test_seated_by_the_measurement_the_landing_law_settles_the_armature_before_t
             break
         sim.t += cfg.bridge.dt_control_s
     assert modes.index("hold") == round(settle_s / cfg.bridge.dt_control_s)
+
+
+def _false_seat(cfg: SimConfig, gap_m: float, pull_over_push: float, closing: bool = True):
+    """A stroke the controller has just read seated while the armature stands ``gap_m`` off its seat, at rest,
+    pulled with ``pull_over_push`` times the spring's push there: the simulation and the stroke, both at the
+    moment the hold would start."""
+    mags = _published()
+    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags), cfg)
+    land, other = (sim.c, sim.o) if closing else (sim.o, sim.c)
+    st = sim._start_stroke(land, other, 0.0)  # (an opening at zero EVO pressure: no gas)
+    name = "closer" if closing else "opener"
+    y = HALF_STROKE_M - gap_m
+    push = TABLE_B2.k_N_per_m * y + (TABLE_B2.F_v_N if closing else -TABLE_B2.F_v_N)
+    i = mags[name].current_for_force(gap_m, pull_over_push * push)
+    sim.plant.x, sim.plant.v = st.sign * y, 0.0
+    land.lam, other.lam = mags[name].flux(gap_m, i), 0.0
+    sim.sensors.reset_at_zero(land)
+    st.moved, st.t_moved, st.n = True, sim.t, 1
+    st.observer.pin(y)
+    st.law.start(y, 0.0, land.lam, 0.0)
+    st.t_land0 = sim.t - 5e-3  # its reference has long ended
+    st.mode, st.t_seated = "hold", sim.t  # read seated by the measurement
+    return sim, st
+
+
+@pytest.mark.parametrize("confirm_s", [SimConfig.seat_confirm_s, 0.0])
+def test_a_false_seat_a_few_micrometres_out_is_handed_back_to_the_landing_law(confirm_s):
+    """A closing that stalled 10 um short with a pull 10 % below the push and read seated: the hold's rise to 4 A
+    pulls it onto the seat at 0.17 m/s (as the spring x 0.9 first closing of seed 1 came in at 0.219 m/s, and the
+    1000-cycle opening of seed 0 at 0.122).  With the seat confirmation (the default 0.3 ms) the measured 10 um
+    hands it back to the landing law, which re-plans and lands it at 0.036 m/s."""
+    cfg = SimConfig.noise_free(seat_confirm_s=confirm_s)
+    sim, st = _false_seat(cfg, 10e-6, 0.9)
+    confirmed = sim._transition(st)
+    sim.hold(st.land, st.other, cfg.hold.hold_s - confirmed, after_stroke=True)
+    assert len(st.book.impacts) == 1 and st.book.lift_offs == 0
+    assert confirmed == pytest.approx(confirm_s)
+    if confirm_s:
+        assert st.book.impacts[0] < 0.08, st.book.impacts
+    else:
+        assert st.book.impacts[0] > 0.12, st.book.impacts
+
+
+@pytest.mark.parametrize("sigmas", [SimConfig.unseat_sigmas, 0.0])
+def test_the_seat_confirmation_reads_unseated_beyond_the_readings_noise_not_within_it(sigmas):
+    """Seated on the opener at 1.2 A with realistic sensors: the pull is below the push, so the armature lifts up
+    to 4 um (within the lift-off tolerance) before the hold's rising current pulls it back.  With the threshold at
+    three standard deviations of one reading there (``Sensors.gap_variance``: 4.4 um at 1.2 A) it was read
+    unseated on 1 of 40 seeds; on the fixed 7 um alone the noise handed 13 of them back to the landing law."""
+    unseated = 0
+    for seed in range(40):
+        sim, st = _false_seat(dataclasses.replace(SimConfig(seed=seed), unseat_sigmas=sigmas), 0.0, 1.0,
+                              closing=False)
+        st.land.lam = sim.views[1].ctrl.flux(0.0, 1.2)
+        sim.sensors.reset_at_zero(st.land)
+        assert sim._stroke_step(st)
+        unseated += not sim._seat_holds(st)
+    if sigmas:
+        assert unseated <= 3
+    else:
+        assert unseated >= 8

@@ -36,7 +36,7 @@ def _run(calibrate, monkeypatch):
         return finish(self, st)
 
     monkeypatch.setattr(cycle_module.CycleSimulation, "_finish_stroke", spy)
-    doc, _ = run_simulation(dataclasses.replace(SimConfig(), seat_calibrate=calibrate), 6, "random:1:5",
+    doc, _ = run_simulation(dataclasses.replace(SimConfig(), seat_calibrate=calibrate), 12, "random:1:5",
                             scenario=Scenario(flux_sensor_gain=0.97))
     landed = [c[m]["landed"] for c in doc["cycles"] for m in ("opener", "closer")]
     return landed, scales[-1], scales[0]
@@ -48,8 +48,8 @@ def test_holds_recover_an_integrator_gain_error(monkeypatch):
     # the closer was calibrated by the first hold, before its first stroke
     assert first[-1] == pytest.approx(0.97, abs=0.005)
     assert all(landed)
-    # the same run without the calibration: the error is one a controller must handle (3 of the 12 strokes
-    # lost, measured; 4 before the landing current was raised to the capture current near engagement)
+    # the same run without the calibration: the error is one a controller must handle (6 of the 24 strokes
+    # lost, measured; 8 without the seat confirmation, which hands some of its false seats back)
     landed_off, scale_off, _ = _run(False, monkeypatch)
     assert scale_off == {1: 1.0, -1: 1.0}
-    assert landed_off.count(False) >= 3
+    assert landed_off.count(False) >= 4
