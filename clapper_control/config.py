@@ -163,6 +163,7 @@ class LawSettings:
     profile_seat_gap_m: float
     profile_seated_margin: float
     profile_contact_gap_m: float
+    profile_contact_latch: float
 
 
 @dataclass(frozen=True)
@@ -307,6 +308,7 @@ class SimConfig:
     profile_seat_gap_m: float = 5e-6             # ... and never below the spring's this close to the seat
     profile_seated_margin: float = 0.1           # ... and, measured at the seat, this much above the spring's
     profile_contact_gap_m: float = 2e-6          # ... as also once its estimate is this close to the seat
+    profile_contact_latch: float = 3e-6          # ... and keeps it once measured seated with its estimate this close
     # the controller's spring k: "landing" moved by each opener landing's force bias at the seat, "flight"
     # identified from each closing flight, "off" the model's
     stiffness_estimate: str = "landing"
@@ -360,7 +362,7 @@ class SimConfig:
                            self.integral_gain_N_per_m_s, self.integral_limit_N, self.supply_V, self.seated_tolerance_m,
                            self.profile_velocity_gain_per_s, self.profile_force_gain_per_s, self.profile_slew_fraction,
                            self.profile_force_floor, self.profile_seat_gap_m, self.profile_seated_margin,
-                           self.profile_contact_gap_m)
+                           self.profile_contact_gap_m, self.profile_contact_latch)
 
     @cached_property
     def reference(self) -> ReferenceSettings:

@@ -226,7 +226,7 @@ class CycleSimulation:
         beyond ``unseat_gap_m`` and beyond ``unseat_sigmas`` (3) standard deviations of one reading at the seat at
         the present current (:meth:`Sensors.gap_variance`; the readings are clipped at the seat, so their mean
         there is biased by about 0.7 of one), i.e. about four of the mean's.  The stroke then goes back to the
-        landing law.
+        landing law, re-planned from where the armature is.
         """
         ls, hs, br, sens = self.cfg.landing, self.cfg.hold, self.cfg.bridge, self.sensors
         t_end, window = self.t + ls.confirm_s, []
@@ -236,7 +236,10 @@ class CycleSimulation:
                 window = (window + [HALF_STROKE_M - s.y_meas])[-3:]
                 if len(window) == 3 and sum(window) / 3 > ls.unseat_gap_m:
                     var = sens.gap_variance(st.land, s.i_l, sens.seated_flux(st.land, s.i_l))
-                    if sum(window) / 3 > ls.unseat_sigmas * math.sqrt(var):
+                    if sum(window) / 3 > ls.unseat_sigmas * math.sqrt(var):  # re-planned from here (uncounted)
+                        F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
+                        st.law.replan(s.y, s.yd, s.lam_l, F_d, ls.replan_time_s)
+                        st.t_land0 = self.t
                         return False
             st.land.u = hold_voltage(s.i_l, st.land.u, hs.i_hold_A, hs.hold_band_A, br.supply_V, 0.0)
             st.other.u = -br.discharge_V

@@ -319,7 +319,8 @@ class ProfileLanding(FlatnessLanding):
     left to soften: within ``profile_seat_gap_m`` (by the estimate) :math:`F^*` is at least the spring's, and at
     contact (the measured position seated, or the estimate within ``profile_contact_gap_m``) at least
     :math:`1 +` ``profile_seated_margin`` times it, so that the pull at contact exceeds the push by more than
-    the model's error there (the armature is not pushed back off the seat).
+    the model's error there (the armature is not pushed back off the seat).  A contact measured with the estimate
+    within ``profile_contact_latch`` keeps that margin until a re-plan, whatever the next noisy readings say.
     Inner loop (the flux-driven model's force, exact in :math:`\lambda`):
     :math:`u = R i + (K_F (F^* - F(y, \lambda)) - F_y \dot y)/F_\lambda`.
     """
@@ -334,6 +335,7 @@ class ProfileLanding(FlatnessLanding):
         self.rho, self.floor = c.profile_slew_fraction, c.profile_force_floor
         self.seat_gap, self.seated_margin = c.profile_seat_gap_m, c.profile_seated_margin
         self.contact_gap = c.profile_contact_gap_m
+        self.latch, self.contact = c.profile_contact_latch, False  # [m]; whether the contact was measured
         self.a_dec = 0.0
 
     def start(self, y: float, yd: float, lam: float, F_d: float):
@@ -375,11 +377,13 @@ class ProfileLanding(FlatnessLanding):
                       np.interp(gq, self._g, self._v))
         self.tf = float(np.trapezoid(1.0 / vq, gq))
         self.F_I, self.t_prev = 0.0, 0.0
+        self.contact = False
 
     def replan(self, y: float, yd: float, lam: float, F_d: float, t_span: float):
         """Not seated in time: the profile is a function of the gap and stays; only the clock restarts."""
         self.tf = t_span
         self.t_prev = 0.0
+        self.contact = False
 
     def profile(self, g: float):
         """(v*, dv*/dg) at the gap g [m]."""
@@ -405,8 +409,11 @@ class ProfileLanding(FlatnessLanding):
         a_star = -dvdg * yd + self.K_v * ev
         spring = m.k_N_per_m * y - self.F_pre + F_d
         F_star = max(m.m_kg * a_star + m.b_N_s_per_m * yd + spring + self.F_I, self.floor * spring, 0.0)
-        if seated or HALF_STROKE_M - y <= self.contact_gap:  # at the seat by the measurement (the estimate may
-            # lag) or by the estimate: no impact left to soften, pull it there with a margin over the model's push
+        # once measured seated with the estimate within ``profile_contact_latch``, the contact is kept until a
+        # re-plan: the next readings, 2-4 um of noise at the seat, must not drop the margin while the pull is short
+        self.contact = self.contact or (self.latch > 0 and seated and HALF_STROKE_M - y < self.latch)
+        if seated or self.contact or HALF_STROKE_M - y <= self.contact_gap:  # at the seat by the measurement (the
+            # estimate may lag) or by the estimate: no impact left to soften, pull it there with a margin over the push
             F_star = max(F_star, (1.0 + self.seated_margin) * spring)
         elif HALF_STROKE_M - y < self.seat_gap:  # the last micrometres: no more braking, the pull holds the seat
             F_star = max(F_star, spring)

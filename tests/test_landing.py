@@ -229,6 +229,30 @@ def test_measured_at_the_seat_the_profile_law_pulls_above_the_spring_while_its_e
     assert raising == (margin > 0.05), (u, Ri)
 
 
+@pytest.mark.parametrize("latch_m", [SimConfig.profile_contact_latch, 0.0])
+def test_once_measured_seated_the_profile_law_keeps_its_margin_through_the_noisy_readings(latch_m):
+    """One measurement seated with the estimate 2.5 um out, then a reading 6 um out (the noise at the seat is
+    2-4 um) with the estimate 3 um out and a pull 5 % above the push: with the latch (the default 3 um) the law keeps
+    raising the pull to its seated margin.  Without it, it lowers the flux on the second reading.  That is how 1 in
+    200 openings met the seat with the pull 7-9 % short, drifted 5-7 um off before three readings confirmed the
+    contact, and was not landed: with the latch the largest lift-off after contact went from 2.5-5.3 to 0.6-3.0 um
+    on the nominal, other-FEA, combined and 3000-rpm runs (docs/simulate.md)."""
+    mag, m, law = _engaged_profile_law(profile_contact_latch=latch_m)
+
+    def command(gap_m, y_meas, pull_over_push):
+        y = HALF_STROKE_M - gap_m
+        i = mag.current_for_force(gap_m, pull_over_push * (m.k_N_per_m * HALF_STROKE_M - m.F_v_N))
+        return law.voltage(1e-3, y, 0.05, mag.flux(gap_m, i), i, 0.0, y_meas=y_meas), mag.R * i
+
+    u, Ri = command(2.5e-6, HALF_STROKE_M, 1.05)
+    assert u > Ri  # measured seated: the margin, with or without the latch
+    u, Ri = command(3e-6, HALF_STROKE_M - 6e-6, 1.05)
+    assert (u > Ri) == (latch_m > 0), (u, Ri)
+    law.replan(HALF_STROKE_M - 3e-6, 0.05, 0.0, 0.0, 1e-3)  # a re-plan (or the seat confirmation's hand-back) ...
+    u, Ri = command(3e-6, HALF_STROKE_M - 6e-6, 1.05)
+    assert u <= Ri, (u, Ri)  # ... forgets the contact
+
+
 @pytest.mark.parametrize("contact_gap_m", [SimConfig.profile_contact_gap_m, 0.0])
 def test_with_its_estimate_at_the_seat_the_profile_law_pulls_above_the_spring(contact_gap_m):
     """The estimate 1.5 um from the seat (no seated measurement yet), arriving faster than the profile, with a
@@ -679,6 +703,20 @@ def test_a_false_seat_a_few_micrometres_out_is_handed_back_to_the_landing_law(co
         assert st.book.impacts[0] < 0.08, st.book.impacts
     else:
         assert st.book.impacts[0] > 0.12, st.book.impacts
+
+
+def test_a_stroke_handed_back_by_the_seat_confirmation_is_re_planned_and_forgets_its_contact():
+    """The false seat above, but the contact was measured (the profile law's latch set) while its reference still
+    ran: handed back, the law re-plans from where the armature is and lands it at 0.033 m/s.  Kept latched, the
+    law would pull with its seated margin from 10 um out (0.094 m/s measured without the re-plan)."""
+    cfg = SimConfig.noise_free()
+    sim, st = _false_seat(cfg, 10e-6, 0.9)
+    st.t_land0 = sim.t
+    st.law.contact = True
+    confirmed = sim._transition(st)
+    sim.hold(st.land, st.other, cfg.hold.hold_s - confirmed, after_stroke=True)
+    assert st.book.impacts and max(st.book.impacts) < 0.06, st.book.impacts
+    assert st.replans == 0  # the hand-back's re-plan is not one of the time-out's max_replans
 
 
 @pytest.mark.parametrize("sigmas", [SimConfig.unseat_sigmas, 0.0])
