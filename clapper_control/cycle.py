@@ -244,7 +244,7 @@ class CycleSimulation:
             st.land.u = hold_voltage(s.i_l, st.land.u, hs.i_hold_A, hs.hold_band_A, br.supply_V, 0.0)
             st.other.u = -br.discharge_V
             self._advance()
-            self._record("hold", s.y, st.sign, s.yd, s.y_meas)
+            self._record("confirm", s.y, st.sign, s.yd, s.y_meas)
         return True
 
     def _start_stroke(self, land, other, p_bar) -> Stroke:

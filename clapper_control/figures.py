@@ -12,7 +12,8 @@ from lpm.published import HALF_STROKE_M, LANDING_GAP_M, P_ATM
 
 __all__ = ["traces", "phase_plane", "impact_histograms", "simulation_figures"]
 
-MODE_COLOURS = {"hold": "#dddddd", "feedforward": "#cfe8ff", "landing": "#ffe0c0", "init": "#e4f5dc"}
+MODE_COLOURS = {"hold": "#dddddd", "confirm": "#bbbbbb", "feedforward": "#cfe8ff", "landing": "#ffe0c0",
+                "init": "#e4f5dc"}
 
 
 
@@ -61,8 +62,8 @@ def traces(tr: dict | None, cycles: list[dict]):
                 for a in ax:
                     a.axvspan(ts[start], ts[k - 1], color=c, lw=0)
             start = k
-    ax[0].set_title("control modes: green initialisation, grey hold, blue release + feedforward, orange landing "
-                    "(Fig. 5.3)", fontsize=9)
+    ax[0].set_title("control modes: green initialisation, grey hold (darker: its seat confirmation), blue release + "
+                    "feedforward, orange landing (Fig. 5.3)", fontsize=9)
     fixed_layout(fig, hspace=0.15)
     return fig
 

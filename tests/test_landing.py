@@ -664,12 +664,12 @@ def test_seated_by_the_measurement_the_landing_law_settles_the_armature_before_t
     assert modes.index("hold") == round(settle_s / cfg.bridge.dt_control_s)
 
 
-def _false_seat(cfg: SimConfig, gap_m: float, pull_over_push: float, closing: bool = True):
+def _false_seat(cfg: SimConfig, gap_m: float, pull_over_push: float, closing: bool = True, trace: bool = False):
     """A stroke the controller has just read seated while the armature stands ``gap_m`` off its seat, at rest,
     pulled with ``pull_over_push`` times the spring's push there: the simulation and the stroke, both at the
     moment the hold would start."""
     mags = _published()
-    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags), cfg)
+    sim = CycleSimulation(PlantModel(mags), ControllerModel(mags), cfg, trace=trace)
     land, other = (sim.c, sim.o) if closing else (sim.o, sim.c)
     st = sim._start_stroke(land, other, 0.0)  # (an opening at zero EVO pressure: no gas)
     name = "closer" if closing else "opener"
@@ -694,13 +694,18 @@ def test_a_false_seat_a_few_micrometres_out_is_handed_back_to_the_landing_law(co
     1000-cycle opening of seed 0 at 0.122).  With the seat confirmation (the default 0.3 ms) the measured 10 um
     hands it back to the landing law, which re-plans and lands it at 0.036 m/s."""
     cfg = SimConfig.noise_free(seat_confirm_s=confirm_s)
-    sim, st = _false_seat(cfg, 10e-6, 0.9)
+    sim, st = _false_seat(cfg, 10e-6, 0.9, trace=True)
     confirmed = sim._transition(st)
     sim.hold(st.land, st.other, cfg.hold.hold_s - confirmed, after_stroke=True)
     assert len(st.book.impacts) == 1 and st.book.lift_offs == 0
     assert confirmed == pytest.approx(confirm_s)
+    modes = sim.tr["mode"]
+    # the trace's modes: one hold after the stroke however often the confirmation hands it back (the figures and
+    # the bench count strokes by the holds' starts)
+    assert sum(1 for k, m in enumerate(modes) if m == "hold" and (k == 0 or modes[k - 1] != "hold")) == 1
     if confirm_s:
         assert st.book.impacts[0] < 0.08, st.book.impacts
+        assert "landing" in modes[modes.index("confirm"):]  # handed back
     else:
         assert st.book.impacts[0] > 0.12, st.book.impacts
 
