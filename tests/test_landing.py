@@ -301,7 +301,7 @@ def test_the_capture_current_keeps_a_stiffer_springs_closing_from_stalling_short
     thesis' engagement current the closer arrives with half the pull its profile needs, the bridge saturates
     for up to 1.2 ms while the armature slows far from the seat, and the wound-up integral brings it in
     harder; raised to the capture current 1 mm before the landing gap it saturates about half as long.
-    Measured: closer mean 0.059 against 0.047 m/s, 666 against 354 saturated samples (6 cycles, before the
+    Measured: closer mean 0.057 against 0.044 m/s, 680 against 375 saturated samples (6 cycles, before the
     seat confirmation drew the sensors' noise differently: 0.065 against 0.045 m/s).
     """
     saturated = []
