@@ -234,13 +234,13 @@ class CycleSimulation:
             s = self._measure(st)
             if s.y_meas is not None:
                 window = (window + [HALF_STROKE_M - s.y_meas])[-3:]
-                if len(window) == 3 and sum(window) / 3 > ls.unseat_gap_m:
-                    var = sens.gap_variance(st.land, s.i_l, sens.seated_flux(st.land, s.i_l))
-                    if sum(window) / 3 > ls.unseat_sigmas * math.sqrt(var):  # re-planned from here (uncounted)
-                        F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
-                        st.law.replan(s.y, s.yd, s.lam_l, F_d, ls.replan_time_s)
-                        st.t_land0 = self.t
-                        return False
+                gap = sum(window) / 3
+                if len(window) == 3 and gap > ls.unseat_gap_m and gap > ls.unseat_sigmas * math.sqrt(
+                        sens.gap_variance(st.land, s.i_l, sens.seated_flux(st.land, s.i_l))):
+                    # re-planned from here (not counted against max_replans)
+                    st.law.replan(s.y, s.yd, s.lam_l, self._law_disturbance(st, s), ls.replan_time_s)
+                    st.t_land0 = self.t
+                    return False
             st.land.u = hold_voltage(s.i_l, st.land.u, hs.i_hold_A, hs.hold_band_A, br.supply_V, 0.0)
             st.other.u = -br.discharge_V
             self._advance()
@@ -351,18 +351,19 @@ class CycleSimulation:
             u_land = self._landing_voltage(st, s)
         return u_land, u_other
 
-    def _force_error(self, st: Stroke, y, lam, i_l, i_o):
-        """Return the force the landing law treats as a known disturbance.
+    def _law_disturbance(self, st: Stroke, s: Sample) -> float:
+        """Return the force [N] the landing law treats as a known disturbance in sample ``s``.
 
-        The releasing coil's pull and, when the model has identified force tables, how much the law's
-        LPM force F(y, lambda) exceeds the table's F(y, i) at the measured current — so the acceleration
-        the law predicts is the table's, while its flat maps and derivatives stay the LPM's.
+        The observer's gas (and bias) estimate, the releasing coil's pull and, when the model has identified
+        force tables, how much the law's LPM force F(y, lambda) exceeds the table's F(y, i) at the measured
+        current — so the acceleration the law predicts is the table's, while its flat maps and derivatives stay
+        the LPM's.
         """
-        view = st.view
-        F = st.other_view.force_model().force(HALF_STROKE_M + y, i_o)
+        view, y = st.view, s.y
+        F = st.other_view.force_model().force(HALF_STROKE_M + y, s.i_o)
         if view.obs_model is not None and self.cfg.landing.force_correction:
-            F += force_derivatives(view.ctrl, y, lam)[0] - view.obs_model.force(HALF_STROKE_M - y, i_l)
-        return F
+            F += force_derivatives(view.ctrl, y, s.lam_l)[0] - view.obs_model.force(HALF_STROKE_M - y, s.i_l)
+        return s.F_gas + F  # (in this order: the sum as it was, to the last bit)
 
     def _releasing_voltage(self, st: Stroke, s: Sample) -> float:
         """Return the releasing coil's command: discharge at -V, or drive (free-wheel) it to brake an excess."""
@@ -405,14 +406,14 @@ class CycleSimulation:
             st.mode = "landing"
             if self.cfg.observer.landing_bias:
                 st.observer.to_bias(self.cfg.observer.bias_limit_N)
-            st.law.start(s.y, s.yd, s.lam_l, s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o))
+            st.law.start(s.y, s.yd, s.lam_l, self._law_disturbance(st, s))
             st.t_land0 = self.t
         return u
 
     def _landing_voltage(self, st: Stroke, s: Sample) -> float:
         """Return the landing law's command (floor i_bias); hold once seated by the measurement, re-plan if late."""
         ls, V = self.cfg.landing, self.cfg.bridge.supply_V
-        F_d = s.F_gas + self._force_error(st, s.y, s.lam_l, s.i_l, s.i_o)
+        F_d = self._law_disturbance(st, s)
         tl = self.t - st.t_land0
         u = clip_to_supply(st.law.voltage(tl, s.y, s.yd, s.lam_l, s.i_l, F_d, s.y_meas), V)
         if s.i_l < ls.i_bias_A:  # the sensing floor: enough current for the flux-based position
