@@ -169,6 +169,9 @@ def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_ba
                                  ("estimator", cfg.estimator, ESTIMATORS)):
         if value not in choices:
             raise ValueError(f"{name} {value!r}: choose one of {', '.join(choices)}")
+    if not 0.0 <= cfg.seat_confirm_s < cfg.hold_s:
+        raise ValueError(f"seat_confirm_s {cfg.seat_confirm_s:g} s: the first part of the hold, in [0, hold_s "
+                         f"{cfg.hold_s:g} s)")
     sim = CycleSimulation(plant, controller, cfg, trace)
     cycles = []
     init = sim.initialise() if initialise else None

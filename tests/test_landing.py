@@ -724,6 +724,13 @@ def test_a_stroke_handed_back_by_the_seat_confirmation_is_re_planned_and_forgets
     assert st.replans == 0  # the hand-back's re-plan is not one of the time-out's max_replans
 
 
+@pytest.mark.parametrize("confirm_s", [2e-3, 3e-3, -1e-4])
+def test_a_seat_confirmation_not_inside_the_hold_is_refused(confirm_s):
+    mags = _published()
+    with pytest.raises(ValueError, match="seat_confirm_s"):
+        simulate_cycles(PlantModel(mags), ControllerModel(mags), [2.0], SimConfig.noise_free(seat_confirm_s=confirm_s))
+
+
 @pytest.mark.parametrize("sigmas", [SimConfig.unseat_sigmas, 0.0])
 def test_the_seat_confirmation_reads_unseated_beyond_the_readings_noise_not_within_it(sigmas):
     """Seated on the opener at 1.2 A with realistic sensors: the pull is below the push, so the armature lifts up
