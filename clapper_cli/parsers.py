@@ -320,6 +320,9 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
                     help="do not calibrate the flux sensing at the seat during each hold (default: calibrate)")
     sm.add_argument("--no-delay-prediction", action="store_true",
                     help="use the delayed estimate as it is (default: predicted over the known sensor delay)")
+    sm.add_argument("--no-landing-blowdown", action="store_true",
+                    help="hold the opening landing's frozen gas estimate along the gas shape f1 in lift, as the thesis "
+                         "does (default: propagated by the controller's own blowdown model in time)")
     sm.add_argument("--estimator", choices=list(ESTIMATORS), default=c.estimator,
                     help="state estimator: fixed-pole nonlinear observer (poles) or an extended Kalman filter "
                          "weighted by the sensors' noise (kalman); docs/simulate.md compares them")

@@ -108,7 +108,7 @@ def _sim_config(args) -> SimConfig:
                      pre_release_A=args.pre_release_A, release_V=args.release_V,
                      stiffness_estimate=args.stiffness_estimate, estimator=args.estimator,
                      predict_delay=not args.no_delay_prediction, seat_calibrate=not args.no_seat_calibration,
-                     **sensors)
+                     landing_blowdown=not args.no_landing_blowdown, **sensors)
 
 
 def _models(args):

@@ -126,6 +126,7 @@ class ObserverSettings:
     bias_sigma0_N: float    # ... the force bias' initial standard deviation [N]
     position_sigma_m: float  # ... the position table's own error beside the sensors' noise [m]
     predict_delay: bool     # the estimate predicted over the known sensor delay
+    landing_blowdown: bool = True  # the landing's frozen gas follows the controller's blowdown model
 
 
 @dataclass(frozen=True)
@@ -293,6 +294,8 @@ class SimConfig:
     reference_voltage_fraction: float = 0.6    # the nominal reference uses at most this much of the supply
     # landing: the opener's observer freezes its gas estimate and estimates a force bias (None: with ``profile``)
     landing_bias_observer: bool | None = None
+    # ... and propagates the frozen gas by the controller's blowdown model (its gas model known), not the shape
+    landing_blowdown: bool = True
     bias_observer: bool = True         # the closing stroke's observer estimates a force bias (no gas there)
     integral_gain_N_per_m_s: float = 4.0e8   # dF_I/dt = gain * (y_ref - y_measured)
     integral_limit_N: float = 300.0    # anti-windup: |F_I| at most this
@@ -346,7 +349,7 @@ class SimConfig:
                                 self.bias_observer, bool(lbo or (lbo is None and self.controller == "profile")),
                                 self.integral_limit_N, self.estimator, self.kalman_accel_psd, self.kalman_force_psd,
                                 self.kalman_bias_psd, self.kalman_gas_sigma0_bar, self.kalman_bias_sigma0_N,
-                                self.position_sigma_m, self.predict_delay)
+                                self.position_sigma_m, self.predict_delay, self.landing_blowdown)
 
     @cached_property
     def feedforward(self) -> FeedforwardSettings:

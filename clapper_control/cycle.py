@@ -83,7 +83,7 @@ class CycleSimulation:
     """
 
     def __init__(self, plant: PlantModel, controller: ControllerModel, cfg: SimConfig, trace: bool = False):
-        self.cfg, self.gas_shape, mech = cfg, controller.gas_shape, controller.mech
+        self.cfg, self.gas_shape, self.gas, mech = cfg, controller.gas_shape, controller.gas, controller.mech
         self.mech = mech  # the controller's mechanics: its spring moves with the closed-loop estimate
         pe, ce = plant.eddy_R_ohm or {}, controller.eddy_R_ohm or {}
         self.o, self.c = (MagnetChannel(plant.magnets[n], s, float(pe.get(n) or 0.0))
@@ -252,7 +252,7 @@ class CycleSimulation:
         name = "opener" if sign > 0 else "closer"
         if sign > 0:
             self.plant.start_blowdown(p_bar * 1e5)
-        obs = stroke_observer(self.cfg.observer, self.mech, sign, self.gas_shape)
+        obs = stroke_observer(self.cfg.observer, self.mech, sign, self.gas_shape, self.gas)
         self.sensors.reset(land, 0.0)  # the landing coil carries no current when its stroke starts
         other.u = -self.cfg.bridge.discharge_V
         land.u = 0.0
@@ -405,7 +405,7 @@ class CycleSimulation:
         if (gap <= LANDING_GAP_M or stalled) and (s.y_meas is not None or self.cfg.sensors.sensing == "ideal"):
             st.mode = "landing"
             if self.cfg.observer.landing_bias:
-                st.observer.to_bias(self.cfg.observer.bias_limit_N)
+                st.observer.to_bias(self.cfg.observer.bias_limit_N, self.t - st.t_cmd)
             st.law.start(s.y, s.yd, s.lam_l, self._law_disturbance(st, s))
             st.t_land0 = self.t
         return u

@@ -78,6 +78,8 @@ class ControllerModel:
         The observer's gas-force shape f1 (c1, c2 [1/m], c3 [1/m^2]).
     eddy_R_ohm : dict or None
         Per magnet the eddy branch it removes from the Hall reading [Ω] (None: none).
+    gas : GasParams or None
+        Its (nominal) gas model, whose blowdown the opening's landing follows (None: the shape f1 alone).
     nominal : dict or None
         Per magnet the nominal SLSQP reference (None: optimised from the above when the simulation starts).
     """
@@ -89,6 +91,7 @@ class ControllerModel:
     gas_shape: tuple = TESTBENCH_F1
     eddy_R_ohm: dict | None = None
     nominal: dict | None = None
+    gas: GasParams | None = None
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from lpm.gas import GasParams, cylinder_volume, gas_force_N, outflow
 from lpm.mechanics import MechParams
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M
 
@@ -25,11 +26,19 @@ class Observer:
     closing stroke's: a wrong spring, preload or force model), which the landing law takes as a known
     disturbance.
     Discretised by the trapezoidal (Tustin) rule with one predictor-corrector pass.
+
+    With ``blowdown`` (the controller's own, nominal, gas model) the gas estimate frozen by :meth:`to_bias` is
+    not held along the shape f1 but taken as the cylinder's pressure at that instant and propagated from there
+    by the blowdown through the estimated valve lift (docs/theory.md §9), a fourth state without correction:
+    the shape f1 is fitted along one nominal stroke in lift, while the cylinder empties in time, so a slow
+    landing finds the gas far lower at the seat than the shape says.
     """
 
     def __init__(self, mech: MechParams, F_pre: float, w0: float, f1: tuple, gamma0: float = 0.0, gas: bool = True,
-                 gamma_max: float = math.inf, gamma_min: float = 0.0, w_gas: float | None = None):
+                 gamma_max: float = math.inf, gamma_min: float = 0.0, w_gas: float | None = None,
+                 blowdown: GasParams | None = None):
         self.m, self.F_pre, self.w0, self.f1c, self.gas = mech, F_pre, w0, f1, gas
+        self.blowdown, self.t_gas = blowdown, 0.0  # the gas model, and the time since the valve was commanded [s]
         self._poles(w0, w0 if w_gas is None else w_gas)
         self.z = [0.0, 0.0, gamma0 if gas else 0.0]
         self.gamma_max, self.gamma_min = gamma_max, gamma_min
@@ -42,14 +51,20 @@ class Observer:
         # the error system's characteristic polynomial (s + w0)^2 (s + wg) = s^3 + c2 s^2 + c1 s + c0
         self.c2, self.c1, self.c0 = 2 * w0 + wg, w0 * w0 + 2 * w0 * wg, w0 * w0 * wg
 
-    def to_bias(self, limit_N: float) -> None:
+    def to_bias(self, limit_N: float, t_gas: float = 0.0) -> None:
         """Freeze the gas estimate and make the third state a force bias of either sign (from 0).
 
-        The bias is estimated at the full observer pole ``w0``: it must be found within the landing.
+        The bias is estimated at the full observer pole ``w0``: it must be found within the landing.  With a
+        blowdown model the frozen gas force becomes the cylinder's pressure, ``t_gas`` [s] after the valve was
+        commanded open, and follows the blowdown from there.
         """
         if self.gamma_frozen is not None or not self.gas:
             return
         self._poles(self.w0, self.w0)
+        if self.blowdown is not None:
+            g = self.blowdown
+            self.z.append(g.p_atm_Pa + self.z[2] * self.f1(self.z[0]) / (g.C_gf * g.A_v_m2))
+            self.t_gas = t_gas
         self.gamma_frozen = self.z[2]
         self.z[2] = 0.0
         self.gamma_max, self.gamma_min = limit_N, -limit_N
@@ -68,7 +83,19 @@ class Observer:
         """Return the estimated disturbance force [N] at y: γ̂ f1(y), plus the bias in bias mode."""
         if self.gamma_frozen is None:
             return self.z[2] * self.f1(y)
-        return self.gamma_frozen * self.f1(y) + self.z[2]
+        return self._frozen_gas(self.z, y) + self.z[2]
+
+    def _frozen_gas(self, z: list, y: float) -> float:
+        """Return the frozen gas estimate's force [N] at y: along the shape, or from the blowdown's pressure z[3]."""
+        if len(z) > 3:
+            return gas_force_N(self.blowdown, z[3] - self.blowdown.p_atm_Pa)
+        return self.gamma_frozen * self.f1(y)
+
+    def _pressure_rate(self, P: float, y: float) -> float:
+        """dP/dt [Pa/s] of the blowdown model at pressure ``P`` [Pa abs] and the landing coordinate y (the lift)."""
+        g = self.blowdown
+        V, dV = cylinder_volume(g, self.t_gas)
+        return (-outflow(g, P, y + HALF_STROKE_M) * g.R_g * g.T_K - P * dV) / V
 
     def f1(self, y: float) -> float:
         """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""
@@ -85,28 +112,30 @@ class Observer:
         ``y_meas`` None: the model's prediction alone (no correction).
         """
         m = self.m
-        y, v, gamma = z
+        y, v, gamma = z[0], z[1], z[2]
         if self.gamma_frozen is None:
             f1 = self.f1(y)
             dist = gamma * f1
         else:
             f1 = 1.0
-            dist = self.gamma_frozen * self.f1(y) + gamma
+            dist = self._frozen_gas(z, y) + gamma
         acc = (-m.b_N_s_per_m * v - m.k_N_per_m * y + self.F_pre + Fm(y) - dist) / m.m_kg
+        tail = [self._pressure_rate(z[3], y)] if len(z) > 3 else []  # the blowdown: propagated, not corrected
         if y_meas is None:
-            return [v, acc, 0.0]
+            return [v, acc, 0.0] + tail
         e = y_meas - y
         l1 = self.c2 - m.b_N_s_per_m / m.m_kg
         # the magnets' stiffness at fixed current enters the error dynamics: compensated in l2
         l2 = self.c1 - (m.k_N_per_m - Fm_y) / m.m_kg - l1 * m.b_N_s_per_m / m.m_kg
         l3 = -self.c0 * m.m_kg / f1 if (self.gas and f1 > self.f1_min) else 0.0
-        return [v + l1 * e, acc + l2 * e, l3 * e]
+        return [v + l1 * e, acc + l2 * e, l3 * e] + tail
 
     def update(self, dt: float, y_meas: float | None, Fm: Callable[[float], float], r: float | None = None) -> None:
         """One sample: ``Fm(y)`` the net magnet force at position y (the measured currents held); ``r`` unused."""
         z, _ = self._heun(dt, y_meas, Fm)
         z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
         self.z = z
+        self.t_gas += dt
 
     def _heun(self, dt: float, y_meas: float | None, Fm: Callable[[float], float]) -> tuple[list, float]:
         """Return (the estimate after ``dt`` by the trapezoidal rule with one predictor pass, the magnets' dF/dy)."""
@@ -158,8 +187,8 @@ class KalmanObserver(Observer):
 
     def __init__(self, mech: MechParams, F_pre: float, f1: tuple, gamma0: float = 0.0, gas: bool = True,
                  gamma_max: float = math.inf, gamma_min: float = 0.0, *, accel_psd: float, force_psd: float,
-                 bias_psd: float, gamma_sigma0: float, bias_sigma0: float):
-        super().__init__(mech, F_pre, 1.0, f1, gamma0, gas, gamma_max, gamma_min)
+                 bias_psd: float, gamma_sigma0: float, bias_sigma0: float, blowdown: GasParams | None = None):
+        super().__init__(mech, F_pre, 1.0, f1, gamma0, gas, gamma_max, gamma_min, blowdown=blowdown)
         self.q_a, self.q_F, self.q_b, self.bias_sigma0 = accel_psd, force_psd, bias_psd, bias_sigma0
         self.P = [[1e-12, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, gamma_sigma0 ** 2 if gas else 0.0]]
         self.K = (0.0, 0.0, 0.0)  #: the last correction's gain
@@ -198,7 +227,7 @@ class KalmanObserver(Observer):
         # the linearised model at the prior state
         f, df = self._shape(z0[0])
         bias = self.gamma_frozen is not None
-        g_shape = self.gamma_frozen if bias else z0[2]
+        g_shape = (0.0 if len(z0) > 3 else self.gamma_frozen) if bias else z0[2]  # (the blowdown: not a shape in y)
         a21 = (-m.k_N_per_m + Fm_y - g_shape * df) / m.m_kg
         a22 = -m.b_N_s_per_m / m.m_kg
         a23 = (-1.0 if bias else -f) / m.m_kg if self.gas else 0.0
@@ -223,22 +252,26 @@ class KalmanObserver(Observer):
             S = n00 + max(r if r is not None else 1e-12, 1e-18)  # an exact reading (ideal sensing) still divides
             K = self.K = (n00 / S, n01 / S, n02 / S if observable else 0.0)
             e = y_meas - z[0]
-            z = [z[0] + K[0] * e, z[1] + K[1] * e, z[2] + K[2] * e]
+            z = [z[0] + K[0] * e, z[1] + K[1] * e, z[2] + K[2] * e] + z[3:]
             hrow = N[0]
             # Joseph form: P - K h^T - h K^T + S K K^T (h the first row of N)
             N = [[N[i][j] - K[i] * hrow[j] - hrow[i] * K[j] + S * K[i] * K[j] for j in range(3)] for i in range(3)]
         self.P = N
         z[2] = min(max(z[2], self.gamma_min), self.gamma_max) if self.gas else 0.0
         self.z = z
+        self.t_gas += dt
 
 
-def stroke_observer(settings: ObserverSettings, mech: MechParams, sign: int, gas_shape: tuple) -> Observer:
+def stroke_observer(settings: ObserverSettings, mech: MechParams, sign: int, gas_shape: tuple,
+                    gas: GasParams | None = None) -> Observer:
     """Return the estimator of one stroke (``sign`` +1 opening, -1 closing), pinned to its starting stop.
 
-    Opening: gas mode with ``gas_shape``, the amplitude from ``gamma0_bar``; closing: no gas, a force bias
-    of either sign (``closing_bias``) or order 2.
+    Opening: gas mode with ``gas_shape``, the amplitude from ``gamma0_bar``, and the landing's frozen gas
+    propagated by the blowdown of ``gas`` (the controller's gas model; None or ``landing_blowdown`` off: held
+    along the shape); closing: no gas, a force bias of either sign (``closing_bias``) or order 2.
     """
     os_, F_pre = settings, sign * mech.F_v_N
+    blowdown = gas if sign > 0 and os_.landing_blowdown else None
     if sign > 0:
         shape, g0, gas, lims = gas_shape, os_.gamma0_bar * GAMMA_PER_BAR_N, True, (0.0, 10 * GAMMA_PER_BAR_N)
     else:
@@ -247,9 +280,10 @@ def stroke_observer(settings: ObserverSettings, mech: MechParams, sign: int, gas
         obs = KalmanObserver(mech, F_pre, shape, g0, gas, lims[1], lims[0], accel_psd=os_.accel_psd,
                              force_psd=os_.force_psd if sign > 0 else os_.bias_psd, bias_psd=os_.bias_psd,
                              bias_sigma0=os_.bias_sigma0_N,
-                             gamma_sigma0=(os_.gas_sigma0_bar * GAMMA_PER_BAR_N if sign > 0 else os_.bias_sigma0_N))
+                             gamma_sigma0=(os_.gas_sigma0_bar * GAMMA_PER_BAR_N if sign > 0 else os_.bias_sigma0_N),
+                             blowdown=blowdown)
     else:
         obs = Observer(mech, F_pre, os_.pole_rad_s, shape, g0, gas=gas, gamma_max=lims[1], gamma_min=lims[0],
-                       w_gas=os_.gas_pole_rad_s if sign > 0 else None)
+                       w_gas=os_.gas_pole_rad_s if sign > 0 else None, blowdown=blowdown)
     obs.pin(-HALF_STROKE_M)
     return obs

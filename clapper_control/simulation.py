@@ -238,7 +238,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
                        (sc.plant_supply_V or cfg.supply_V) / cfg.supply_V, sc.restitution,
                        _cycle_mechanics(plant_mech, sc, var_rng, n_cycles), sc.flux_sensor_gain)
     controller = ControllerModel(mags.ctrl, mech, mags.positions, mags.observer_forces, f1, ctrl_eddy,
-                                 {k: v[0] for k, v in nominal.items()})
+                                 {k: v[0] for k, v in nominal.items()}, nominal_gas)
     cycles, tr = simulate_cycles(plant, controller, pressures, cfg, trace=trace, progress=progress,
                                  initialise=initialise)
     _hysteresis(cycles, model.hysteresis if model is not None else None)
@@ -248,7 +248,7 @@ def run_simulation(cfg: SimConfig, n_cycles: int, evo_spec: str, *, model: Ident
               "controller_model_dir": controller_model.source if controller_model is not None else None,
               "cycles": n_cycles, "evo_bar": evo_spec, "evo_sigma_bar": sc.evo_sigma_bar, "rpm": sc.rpm,
               "exhaust_valves": gas.exhaust_valves, "observer_gas_shape_at_speed": gas_shape,
-              "observer_gas_shape": list(f1),
+              "observer_gas_shape": list(f1), "controller_gas_model": dataclasses.asdict(nominal_gas),
               "initialisation": cycles[0].get("initialisation") if cycles else None,
               "eddy_current_lpm_R_ohm": eddy, "controller_eddy_R_ohm": ctrl_eddy,
               "stiffness_scale": sc.stiffness_scale, "damping_scale": sc.damping_scale,

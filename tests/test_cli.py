@@ -10,6 +10,7 @@ import pytest
 import xarray as xr
 
 import pipeline
+from lpm.gas import GasParams
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -346,3 +347,16 @@ def test_the_parser_is_built_without_the_numerical_stack_and_names_a_runnable_mo
     for name, sp in subcommands(clapper_cli.build_parser()).items():
         func = sp.get_default("func")
         assert callable(importlib.import_module(func.module).command), name
+
+
+@pytest.mark.parametrize("flag, blowdown", [([], True), (["--no-landing-blowdown"], False)])
+def test_simulate_records_the_landing_s_gas_model_and_its_switch(tmp_path, capsys, flag, blowdown):
+    """The opening landing's frozen gas follows the controller's blowdown model unless switched off; the report
+    names the switch and that gas model (the nominal one at the engine speed, not the plant's altered one)."""
+    rc = pipeline.main(["simulate", "--cycles", "1", "--evo-bar", "3", "--rpm", "3000", "--discharge-scale", "0.8",
+                        "--out", str(tmp_path), "--json", *flag])
+    c = json.loads(capsys.readouterr().out)["config"]
+    assert rc == 0 and c["sim"]["landing_blowdown"] is blowdown
+    gas = c["controller_gas_model"]
+    assert gas["rpm"] == 3000.0 and gas["exhaust_valves"] == 2
+    assert gas["C_d"] == pytest.approx(GasParams().C_d)  # the controller keeps its nominal discharge coefficient

@@ -297,3 +297,48 @@ def test_the_compiled_plant_step_gives_the_interpreted_plants_simulation(monkeyp
             assert b[k] == pytest.approx(v, rel=1e-10, abs=1e-300), k
         else:
             assert b[k] == v, k
+
+
+def test_the_landing_observer_follows_the_cylinder_s_blowdown_in_time_not_the_gas_shape_in_lift():
+    """A slow landing at 3000 rpm (two valves): from 5.8 mm lift at 5 ms after the command to the seat in 6.4 ms.
+
+    The cylinder empties in time, so at the seat the gas is nearly gone, while the shape f1, fitted in lift along
+    one nominal (faster) stroke, still says ~40 % of the amplitude.  With its gas model the observer's frozen gas
+    is the cylinder's pressure propagated by the blowdown through the estimated lift: it must follow the true
+    blowdown (solve_ivp on the prescribed lift) within 1 N all the way, and its bias stay near zero.
+    """
+    from fit.gas_fit import fit_f1_stroke
+    from lpm.gas import cylinder_volume, gas_force_N, outflow
+
+    gas = GasParams(rpm=3000.0, exhaust_valves=2)
+    shape = fit_f1_stroke(gas)
+    f1c = (shape["c1"], shape["c2_per_m"], shape["c3_per_m2"])
+    t0, T, lift0, P0 = 5e-3, 6.4e-3, 5.8e-3, gas.p_atm_Pa + 3.4e5
+    v = (2 * S2 - lift0) / T
+    lift = lambda t: min(lift0 + v * (t - t0), 2 * S2)  # noqa: E731
+
+    def rhs(t, P):
+        V, dV = cylinder_volume(gas, t)
+        return [(-outflow(gas, P[0], lift(t)) * gas.R_g * gas.T_K - P[0] * dV) / V]
+
+    dt = 20e-6
+    ts = t0 + np.arange(0, T + dt / 2, dt)
+    true = solve_ivp(rhs, (t0, ts[-1]), [P0], t_eval=ts, rtol=1e-9, atol=1e-3).y[0]
+    F_true = [gas_force_N(gas, P - gas.p_atm_Pa) for P in true]
+    obs = Observer(MECH, MECH.F_v_N, 6000.0, f1c, gas=True, gamma_max=1e4, blowdown=gas)
+    y0 = lift0 - S2
+    f_shape = lambda y: f1c[0] + f1c[1] * (y + S2) + f1c[2] * (y + S2) ** 2  # noqa: E731
+    obs.z = [y0, v, F_true[0] / f_shape(y0)]  # the gas estimate found before the landing
+    obs.to_bias(300.0, t0)
+    err = []
+    for k, t in enumerate(ts[:-1]):
+        # the magnet force that moves the armature along the prescribed lift against the true gas (over the step)
+        F_mid = 0.5 * (F_true[k] + F_true[k + 1])
+        Fm = lambda yy, F=F_mid: MECH.k_N_per_m * yy + MECH.b_N_s_per_m * v - MECH.F_v_N + F  # noqa: E731
+        obs.update(dt, lift(t) - S2, Fm)
+        y = obs.z[0]
+        err.append(obs.disturbance(y) - obs.bias - F_true[k + 1])
+    assert F_true[-1] < 0.1 * F_true[0]  # nearly empty at the seat
+    assert obs.gamma_frozen * f_shape(S2) - F_true[-1] > 40.0  # what the shape would still have said [N]
+    assert max(abs(e) for e in err) < 1.0
+    assert abs(obs.bias) < 1.0

@@ -749,3 +749,48 @@ def test_the_seat_confirmation_reads_unseated_beyond_the_readings_noise_not_with
         assert unseated <= 3
     else:
         assert unseated >= 8
+
+
+@pytest.mark.slow
+def test_engine_speed_landings_against_a_late_slow_blowdown_are_softer_with_the_controller_s_blowdown_model():
+    """3000 rpm with the plant's gas off the controller's (discharge coefficient x 0.8, EVO 5 deg late), 4-5 bar.
+
+    The landing's frozen gas held along the shape f1 still pushes ~100 N at the seat where the cylinder is
+    nearly empty; the bias estimate lags that fall and the landing law under-brakes.  Propagated by the
+    controller's own (nominal) blowdown model it follows the cylinder: noise-free, every opening lands softer
+    than the softest one without it (0.032-0.035 against 0.046-0.054 m/s when written).
+    """
+    sc = Scenario(rpm=3000.0, discharge_scale=0.8, evo_crank_offset_deg=5.0)
+    impacts = {}
+    for blowdown in (True, False):
+        cfg = dataclasses.replace(SimConfig.noise_free(), landing_blowdown=blowdown)
+        doc, _ = run_simulation(cfg, 4, "random:4:5", scenario=sc)
+        impacts[blowdown] = [c["opener"]["impact_velocity_m_per_s"] for c in doc["cycles"]]
+        assert all(c["opener"]["landed"] for c in doc["cycles"])
+    assert max(impacts[True]) < min(impacts[False])
+
+
+def test_the_landing_observer_s_blowdown_clock_starts_at_the_command_as_the_cylinder_s(monkeypatch):
+    """The controller commands the exhaust valve, so it knows the blowdown's time (its crank angle at speed): at
+    the landing's start the observer's gas clock equals the plant cylinder's time since the command."""
+    import clapper_control.cycle as cy
+
+    sims, clocks = [], []
+    start = cy.CycleSimulation._start_stroke
+    to_bias = Observer.to_bias
+
+    def spy_start(self, *a):
+        sims.append(self)
+        return start(self, *a)
+
+    def spy_bias(self, limit_N, t_gas=0.0):
+        if self.blowdown is not None:
+            clocks.append((t_gas, sims[-1].plant.t_gas))
+        return to_bias(self, limit_N, t_gas)
+
+    monkeypatch.setattr(cy.CycleSimulation, "_start_stroke", spy_start)
+    monkeypatch.setattr(Observer, "to_bias", spy_bias)
+    run_simulation(SimConfig.noise_free(), 2, "4", scenario=Scenario(rpm=3000.0))
+    assert len(clocks) == 2 and all(t > 2e-3 for t, _ in clocks)
+    for t_obs, t_plant in clocks:
+        assert t_obs == pytest.approx(t_plant, abs=1e-9)
