@@ -193,11 +193,11 @@ class KalmanObserver(Observer):
         self.P = [[1e-12, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, gamma_sigma0 ** 2 if gas else 0.0]]
         self.K = (0.0, 0.0, 0.0)  #: the last correction's gain
 
-    def to_bias(self, limit_N: float) -> None:
+    def to_bias(self, limit_N: float, t_gas: float = 0.0) -> None:
         """As :meth:`Observer.to_bias`; the third state's variance restarts at ``bias_sigma0``², uncorrelated."""
         if self.gamma_frozen is not None or not self.gas:
             return
-        super().to_bias(limit_N)
+        super().to_bias(limit_N, t_gas)
         self.q_F = self.q_b
         P = self.P
         P[0][2] = P[1][2] = P[2][0] = P[2][1] = 0.0

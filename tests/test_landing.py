@@ -770,9 +770,11 @@ def test_engine_speed_landings_against_a_late_slow_blowdown_are_softer_with_the_
     assert max(impacts[True]) < min(impacts[False])
 
 
-def test_the_landing_observer_s_blowdown_clock_starts_at_the_command_as_the_cylinder_s(monkeypatch):
+@pytest.mark.parametrize("estimator", ["poles", "kalman"])
+def test_the_landing_observer_s_blowdown_clock_starts_at_the_command_as_the_cylinder_s(monkeypatch, estimator):
     """The controller commands the exhaust valve, so it knows the blowdown's time (its crank angle at speed): at
-    the landing's start the observer's gas clock equals the plant cylinder's time since the command."""
+    the landing's start the observer's gas clock equals the plant cylinder's time since the command (with
+    either estimator)."""
     import clapper_control.cycle as cy
 
     sims, clocks = [], []
@@ -790,7 +792,9 @@ def test_the_landing_observer_s_blowdown_clock_starts_at_the_command_as_the_cyli
 
     monkeypatch.setattr(cy.CycleSimulation, "_start_stroke", spy_start)
     monkeypatch.setattr(Observer, "to_bias", spy_bias)
-    run_simulation(SimConfig.noise_free(), 2, "4", scenario=Scenario(rpm=3000.0))
+    cfg = dataclasses.replace(SimConfig.noise_free(), estimator=estimator)
+    doc, _ = run_simulation(cfg, 2, "4", scenario=Scenario(rpm=3000.0))
+    assert all(c["opener"]["landed"] for c in doc["cycles"])
     assert len(clocks) == 2 and all(t > 2e-3 for t, _ in clocks)
     for t_obs, t_plant in clocks:
         assert t_obs == pytest.approx(t_plant, abs=1e-9)
