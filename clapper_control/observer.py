@@ -263,15 +263,15 @@ class KalmanObserver(Observer):
 
 
 def stroke_observer(settings: ObserverSettings, mech: MechParams, sign: int, gas_shape: tuple,
-                    gas: GasParams | None = None) -> Observer:
+                    gas_model: GasParams | None = None) -> Observer:
     """Return the estimator of one stroke (``sign`` +1 opening, -1 closing), pinned to its starting stop.
 
     Opening: gas mode with ``gas_shape``, the amplitude from ``gamma0_bar``, and the landing's frozen gas
-    propagated by the blowdown of ``gas`` (the controller's gas model; None or ``landing_blowdown`` off: held
+    propagated by the blowdown of ``gas_model`` (the controller's gas model; None or ``landing_blowdown`` off: held
     along the shape); closing: no gas, a force bias of either sign (``closing_bias``) or order 2.
     """
     os_, F_pre = settings, sign * mech.F_v_N
-    blowdown = gas if sign > 0 and os_.landing_blowdown else None
+    blowdown = gas_model if sign > 0 and os_.landing_blowdown else None
     if sign > 0:
         shape, g0, gas, lims = gas_shape, os_.gamma0_bar * GAMMA_PER_BAR_N, True, (0.0, 10 * GAMMA_PER_BAR_N)
     else:
