@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from clapper_control.config import SimConfig  # noqa: E402
 from clapper_control.simulation import Scenario, run_simulation  # noqa: E402
 from fit.io import load_model  # noqa: E402
-from lpm.gas import GasParams, cylinder_volume, gas_force_N, outflow  # noqa: E402
+from lpm.gas import GasParams, gas_force_N, pressure_rate_Pa_per_s  # noqa: E402
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M  # noqa: E402
 
 
@@ -57,8 +57,7 @@ def replay(doc: dict, tr: dict, j: int) -> list:
         if (k - k_eng) % every == 0 or k == k_seat:
             rows.append(((t[k] - t[k_eng]) * 1e3, (x[k] + HALF_STROKE_M) * 1e3,
                          gas_force_N(gas, P[k] - gas.p_atm_Pa), shape(k), gas_force_N(gas, Pm - gas.p_atm_Pa)))
-        V, dV = cylinder_volume(gas, t[k] - t[k_cmd])
-        Pm += (t[k + 1] - t[k]) * (-outflow(gas, Pm, x[k] + HALF_STROKE_M) * gas.R_g * gas.T_K - Pm * dV) / V
+        Pm += (t[k + 1] - t[k]) * pressure_rate_Pa_per_s(gas, Pm, x[k] + HALF_STROKE_M, t[k] - t[k_cmd])
     return rows
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from lpm.gas import GasParams, cylinder_volume, gas_force_N, outflow
+from lpm.gas import GasParams, gas_force_N, pressure_rate_Pa_per_s
 from lpm.mechanics import MechParams
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M
 
@@ -93,9 +93,7 @@ class Observer:
 
     def _pressure_rate(self, P: float, y: float) -> float:
         """dP/dt [Pa/s] of the blowdown model at pressure ``P`` [Pa abs] and the landing coordinate y (the lift)."""
-        g = self.blowdown
-        V, dV = cylinder_volume(g, self.t_gas)
-        return (-outflow(g, P, y + HALF_STROKE_M) * g.R_g * g.T_K - P * dV) / V
+        return pressure_rate_Pa_per_s(self.blowdown, P, y + HALF_STROKE_M, self.t_gas)
 
     def f1(self, y: float) -> float:
         """Evaluate the gas shape f1 at the landing coordinate y (0 when closing), clipped at 0."""

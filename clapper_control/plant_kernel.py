@@ -23,7 +23,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lpm.gas import GasParams, curtain_area_m2, cylinder_volume, gas_force_N, mass_flow_kg_per_s, outflow
+from lpm.gas import (
+    GasParams,
+    curtain_area_m2,
+    cylinder_volume,
+    gas_force_N,
+    mass_flow_kg_per_s,
+    outflow,
+    pressure_rate_Pa_per_s,
+)
 from lpm.jit import HAVE_NUMBA, compile_kernels
 from lpm.magnets import SaturableMagnet, TableMagnet, table_current_force
 from lpm.mechanics import MechParams
@@ -167,8 +175,8 @@ def rhs(t: float, x: np.ndarray, u: tuple[float, float, float], params: PlantRec
         a, v = 0.0, 0.0
     dP = 0.0
     if P > gas.p_atm_Pa:
-        V, dV = cylinder_volume(gas, t)  # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
-        dP = (-outflow(gas, P, pos + S2) * gas.R_g * gas.T_K - P * dV) / V
+        # fixed head volume, or the piston motion (4.26)-(4.29) when rpm > 0
+        dP = pressure_rate_Pa_per_s(gas, P, pos + S2, t)
     eo, it_o, ie_o = coil(u_o, lam_o, mo.R_ohm, i_o, mo.eddy_R_ohm)
     ec, it_c, ie_c = coil(u_c, lam_c, mc.R_ohm, i_c, mc.eddy_R_ohm)
     po, pc = u_o * it_o, u_c * it_c
@@ -268,8 +276,8 @@ def step(s: np.ndarray, t: float, h: float, u: tuple[float, float, float], resti
 
 #: Every function the step calls, in this module and below it (compiled together).
 KERNELS = (bilinear_cell, log_gap_index, table_current_force, saturable_force, saturable_current_force, gas_force_N,
-           cylinder_volume, curtain_area_m2, mass_flow_kg_per_s, outflow, current_force, coil, rhs, rk4, _event,
-           _locate, step)
+           cylinder_volume, curtain_area_m2, mass_flow_kg_per_s, outflow, pressure_rate_Pa_per_s, current_force, coil,
+           rhs, rk4, _event, _locate, step)
 
 
 def compiled_available() -> bool:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from lpm.gas import GasParams, blowdown_opening, cylinder_volume, f1, outflow
+from lpm.gas import GasParams, blowdown_opening, f1, pressure_rate_Pa_per_s
 from lpm.mechanics import TABLE_B2, MechParams
 from lpm.published import STROKE_M, TABLE_B2_F1
 
@@ -71,8 +71,7 @@ def fit_f1_stroke(p: GasParams, pressures_bar: Sequence[float] = (1, 2, 3, 4, 5)
     for pb in pressures_bar:
         def rhs(t: float, y: np.ndarray):
             lift = 0.5 * stroke_m * (1 - math.cos(math.pi * min(t, T) / T))
-            V, dV = cylinder_volume(p, t)
-            return [(-outflow(p, y[0], lift) * p.R_g * p.T_K - y[0] * dV) / V]
+            return [pressure_rate_Pa_per_s(p, y[0], lift, t)]
         ts = T / math.pi * np.arccos(1 - 2 * grid / stroke_m)  # the times the grid lifts are passed
         sol = solve_ivp(rhs, (0.0, T), [p.p_atm_Pa + pb * 1e5], t_eval=ts, rtol=1e-8, atol=1e-3, max_step=2e-6)
         L.append(grid)

@@ -47,7 +47,7 @@ from .published import (
 )
 
 __all__ = ["GasParams", "gas_force_N", "curtain_area_m2", "mass_flow_kg_per_s", "outflow", "curtain_area", "mass_flow",
-           "cylinder_volume", "blowdown_opening", "f1", "TESTBENCH_F1"]
+           "cylinder_volume", "pressure_rate_Pa_per_s", "blowdown_opening", "f1", "TESTBENCH_F1"]
 
 #: The gas-force shape f1 (c1, c2 [1/m], c3 [1/m^2]) of the testbench blowdown, refitted from this module's
 #: compressible-flow model by ``fit.gas_fit.fit_f1`` and rounded (Table B.2's c-values contradict the thesis'
@@ -142,6 +142,16 @@ def cylinder_volume(p: GasParams, t: float):
     return V, dV
 
 
+def pressure_rate_Pa_per_s(p: GasParams, P: float, lift_m: float, t: float) -> float:
+    """Return dP/dt [Pa/s] of the cylinder at ``P`` [Pa abs] with every exhaust valve at ``lift_m`` [m] (scalar kernel).
+
+    ``t`` [s] is the time since the valve was commanded open (the piston's crank angle at speed); isothermal,
+    d(PV)/dt = -m' R_g T (docs/theory.md §9).  The plant, the gas-shape fit and the landing observer use it.
+    """
+    V, dV = cylinder_volume(p, t)
+    return (-outflow(p, P, lift_m) * p.R_g * p.T_K - P * dV) / V
+
+
 def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_B2, stroke_m: float = STROKE_M,
                      t_end_s: float = 6e-3):
     """Free opening flight from closed (lift 0) against the gas force, with the blowdown.
@@ -155,8 +165,7 @@ def blowdown_opening(p: GasParams, p0_gauge_Pa: float, mech: MechParams = TABLE_
     def rhs(t: float, y: np.ndarray):
         P, x, v = y
         lift = x + stroke_m / 2
-        V, dV = cylinder_volume(p, t)
-        dP = (-outflow(p, P, lift) * p.R_g * p.T_K - P * dV) / V
+        dP = pressure_rate_Pa_per_s(p, P, lift, t)
         Fg = gas_force_N(p, P - p.p_atm_Pa)
         a = (-b * v - k * x + Fv - Fg) / m
         return [dP, v, a]
