@@ -161,7 +161,11 @@ def simulate_cycles(plant: PlantModel, controller: ControllerModel, pressures_ba
     ``plant``: the simulated actuator; ``controller``: what the controller knows of it.  ``initialise``:
     start from rest at the spring equilibrium and swing the armature closed first (its record is the first
     cycle's ``initialisation``).  ``progress(n)`` after each cycle.  Returns (per-cycle records, trace dict
-    or None).
+    or None).  The trace has one row per control period, taken at its end ``t``: the plant's ``x``, ``v``,
+    currents, commands, pressure and the mode.  ``x_est`` and ``v_est`` are the estimate the controller used in
+    that period, of the instant at its start (t - dt; without the delay prediction, of its readings' instant),
+    and ``x_meas`` is the position measured from readings ``delay`` periods before that start.  So compare
+    ``x_est[k]`` with ``x[k - 1]`` and ``x_meas[k]`` with ``x[k - 1 - delay]``: at 2 m/s one period is 40 um.
     """
     cfg = cfg or SimConfig()
     for name, value, choices in (("controller", cfg.controller, CONTROLLERS), ("sensing", cfg.sensing, SENSING),
