@@ -73,12 +73,16 @@ def _estimate_error(predict):
     _, tr = run_simulation(cfg, 6, "random:1:5", trace=True)
     x, xe, mode = np.array(tr["x"]), np.array(tr["x_est"]), np.array(tr["mode"])
     moving = np.isin(mode, ("feedforward", "landing")) & np.isfinite(xe)
-    return float(np.sqrt(np.mean((xe[moving] - x[moving]) ** 2)))
+    moving[0] = False
+    k = np.flatnonzero(moving)
+    # a row's estimate is of the instant its control period starts, the previous row's (simulate_cycles)
+    return float(np.sqrt(np.mean((xe[k] - x[k - 1]) ** 2)))
 
 
 def test_delay_prediction_brings_the_estimate_to_the_present():
-    """With 60 us of sensor delay the predicted estimate's RMS position error while moving is 0.41-0.48 of the
-    delayed one's over 6 cycles (seeds 0 and 1, measured); over 2 cycles one realisation came to 0.60."""
+    """With 60 us of sensor delay the predicted estimate's RMS position error while moving, against the plant at
+    the instant the controller acts, is 0.45-0.52 of the delayed one's over 6 cycles (seeds 0 and 1, measured);
+    over 2 cycles the realisations spread over 0.36-0.93 (seeds 0-2)."""
     late, ahead = _estimate_error(False), _estimate_error(True)
     assert ahead < 0.6 * late, (ahead, late)
 
