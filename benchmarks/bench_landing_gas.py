@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from clapper_control.config import SimConfig  # noqa: E402
 from clapper_control.simulation import Scenario, run_simulation  # noqa: E402
 from fit.io import load_model  # noqa: E402
-from lpm.gas import GasParams, gas_force_N, pressure_rate_Pa_per_s  # noqa: E402
+from lpm.gas import GasParams, f1, gas_force_N, pressure_rate_Pa_per_s  # noqa: E402
 from lpm.published import GAMMA_PER_BAR_N, HALF_STROKE_M  # noqa: E402
 
 
@@ -48,8 +48,7 @@ def replay(doc: dict, tr: dict, j: int) -> list:
     k_cmd, k_eng, k_seat = _landing(tr, j)
 
     def shape(k):
-        lift = x[k] + HALF_STROKE_M
-        return gamma * max(c[0] + c[1] * lift + c[2] * lift * lift, 0.0)
+        return gamma * max(float(f1(c, x[k] + HALF_STROKE_M)), 0.0)
 
     Pm = gas.p_atm_Pa + shape(k_eng) / (gas.C_gf * gas.A_v_m2)
     rows, every = [], max((k_seat - k_eng) // 8, 1)
